@@ -1,0 +1,5 @@
+import sys
+
+from exploregs.cli import main
+
+sys.exit(main())

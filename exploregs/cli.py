@@ -1,0 +1,51 @@
+"""The ``exploregs`` command: argparse, one thin subcommand per library function.
+
+Each area registers its own subcommands (``shared.cli``, ``edge.cli``, ``server.cli``, ``flows.cli``);
+those modules import only argparse at the top, so ``exploregs select`` never loads torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from shared.errors import InputError
+
+AREAS = ("shared.cli", "edge.cli", "server.cli", "flows.cli")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="exploregs", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version="exploregs 0.1.0")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for mod in AREAS:
+        try:
+            area = importlib.import_module(mod)
+        except ModuleNotFoundError as e:
+            if e.name == mod:
+                continue
+            raise
+        area.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        rc = args.func(args)
+    except InputError as e:
+        print(f"exploregs {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# open3d needs Debian's libusb-1.0-0. Install it when we can (root + apt), else stop and say so.
+set -euo pipefail
+if ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+  exit 0
+fi
+if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
+  echo "installing libusb-1.0-0 (needed by open3d)..."
+  (apt-get install -y -q libusb-1.0-0 >/dev/null 2>&1 || { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q libusb-1.0-0 >/dev/null; })
+  exit 0
+fi
+echo "error: open3d needs the system library libusb-1.0 (Debian/Ubuntu: sudo apt-get install libusb-1.0-0)" >&2
+exit 1
