@@ -1,0 +1,152 @@
+"""An RGB-D camera by ray casting (open3d ``RaycastingScene``): no GL needed.
+
+One ray per pixel centre, direction ``R @ ((u - cx) / fx, (v - cy) / fy, 1)`` (OpenCV axes, see
+:mod:`shared.camera`), so the hit distance ``t_hit`` *is* the z-depth. ``primitive_uvs`` from open3d are the
+barycentric weights ``(b1, b2)`` of corners 1 and 2 (corner 0 gets ``1 - b1 - b2``), not texture coordinates:
+the triangle's corner UVs are interpolated with them, wrapped to [0, 1), and looked up at column ``s * W``,
+row ``(1 - t) * H`` (the convention of :mod:`edge.sim.world`), bilinear. Colour = texture x a headlight
+Lambert term ``ambient + (1 - ambient) * |n . ray|`` so that faces of one texture still differ in shade.
+
+Depth is 0 where nothing is hit or beyond ``max_depth``; ``noise=True`` adds RealSense-D455-like noise, an RMS
+error growing with the square of the distance (2 % at 4 m: ``sigma = 0.005 z^2``), and drops returns closer
+than ``min_depth``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from edge.sim.world import World
+from shared.camera import Camera, check_pose
+from shared.errors import InputError
+
+
+@dataclass
+class CameraConfig:
+    """Intrinsics and range of the simulated RGB-D camera (default: 320x240, 90 x 74 deg field of view)."""
+
+    width: int = 320
+    height: int = 240
+    fx: float = 160.0
+    fy: float = 160.0
+    cx: float | None = None
+    cy: float | None = None
+    min_depth: float = 0.2
+    max_depth: float = 8.0
+    noise: bool = False
+    noise_coeff: float = 0.005  # sigma(z) = noise_coeff * z^2 (D455: ~2 % RMS at 4 m)
+    ambient: float = 0.45
+
+    def camera(self) -> Camera:
+        cx = (self.width - 1) / 2 if self.cx is None else self.cx
+        cy = (self.height - 1) / 2 if self.cy is None else self.cy
+        return Camera(self.width, self.height, self.fx, self.fy, cx, cy)
+
+
+def build_scene(world: World):
+    """An open3d ``RaycastingScene`` holding the world mesh (geometry id 0, primitive ids = triangle ids)."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(world.mesh.vertices.astype(np.float32)),
+                        o3d.core.Tensor(world.mesh.triangles.astype(np.uint32)))
+    return scene
+
+
+class RGBDCamera:
+    """Renders float32 RGB (HxWx3, [0, 1]) and z-depth (HxW metres, 0 = no return) from an OpenCV c2w pose."""
+
+    def __init__(self, world: World, config: CameraConfig | None = None, scene=None, seed: int = 0):
+        self.world = world
+        self.config = config or CameraConfig()
+        self.camera = self.config.camera()
+        self.scene = scene if scene is not None else build_scene(world)
+        self._rays_cam = self.camera.pixel_rays().reshape(-1, 3).astype(np.float32)
+        self._rng = np.random.default_rng(seed)
+        self._tri_uv = world.mesh.uvs.astype(np.float32)
+        self._tri_mat = world.mesh.material_ids
+        # every material as one texture in a flat texel array (a flat colour is a 1x1 texture)
+        texs = [m.texture if m.texture is not None else np.array([[m.color]], np.float32) for m in world.materials]
+        self._tex_w = np.array([t.shape[1] for t in texs], np.int64)
+        self._tex_h = np.array([t.shape[0] for t in texs], np.int64)
+        self._tex_off = np.concatenate([[0], np.cumsum(self._tex_w * self._tex_h)[:-1]]).astype(np.int64)
+        self._texels = np.concatenate([t.reshape(-1, 3) for t in texs]).astype(np.float32)
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray) -> dict:
+        """Raw open3d hits for N rays: ``t_hit``, ``primitive_ids``, ``primitive_uvs``, ``primitive_normals``."""
+        import open3d as o3d
+
+        rays = np.concatenate([origins, directions], axis=1).astype(np.float32)
+        ans = self.scene.cast_rays(o3d.core.Tensor(rays))
+        return {k: ans[k].numpy() for k in ("t_hit", "primitive_ids", "primitive_uvs", "primitive_normals")}
+
+    def shade(self, prim: np.ndarray, bary: np.ndarray, normals: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Colour of N hits: textured (bilinear, wrapped UVs) or flat, with headlight Lambert shading."""
+        n = len(prim)
+        rgb = np.zeros((n, 3), np.float32)
+        hit = prim != np.iinfo(np.uint32).max
+        if not hit.any():
+            return rgb
+        idx = np.nonzero(hit)[0]
+        pid = prim[idx].astype(np.int64)
+        b1, b2 = bary[idx, 0], bary[idx, 1]
+        uv = self._tri_uv[pid]
+        st = (1 - b1 - b2)[:, None] * uv[:, 0] + b1[:, None] * uv[:, 1] + b2[:, None] * uv[:, 2]
+        st -= np.floor(st)
+        mats = self._tri_mat[pid]
+        w, h, off = self._tex_w[mats], self._tex_h[mats], self._tex_off[mats]
+        x = st[:, 0] * w - 0.5
+        y = (1.0 - st[:, 1]) * h - 0.5
+        x0, y0 = np.floor(x), np.floor(y)
+        fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+        x0, y0 = x0.astype(np.int64) % w, y0.astype(np.int64) % h
+        x1, y1 = (x0 + 1) % w, (y0 + 1) % h
+        t = self._texels
+        col = ((t[off + y0 * w + x0] * (1 - fx) + t[off + y0 * w + x1] * fx) * (1 - fy)
+               + (t[off + y1 * w + x0] * (1 - fx) + t[off + y1 * w + x1] * fx) * fy)
+        d = dirs[idx] / np.linalg.norm(dirs[idx], axis=1, keepdims=True)
+        lam = np.abs(np.sum(normals[idx] * d, axis=1))
+        a = self.config.ambient
+        rgb[idx] = col * (a + (1 - a) * lam)[:, None]
+        return np.clip(rgb, 0.0, 1.0)
+
+    def render(self, c2w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """RGB and z-depth from an OpenCV camera-to-world pose."""
+        m = check_pose(c2w, "camera pose")
+        dirs = self._rays_cam @ m[:3, :3].T.astype(np.float32)
+        origins = np.broadcast_to(m[:3, 3].astype(np.float32), dirs.shape)
+        hits = self.cast(origins, dirs)
+        h, w = self.camera.height, self.camera.width
+        depth = hits["t_hit"].astype(np.float32)
+        rgb = self.shade(hits["primitive_ids"], hits["primitive_uvs"], hits["primitive_normals"], dirs)
+        depth[~np.isfinite(depth)] = 0.0
+        c = self.config
+        if c.noise:
+            depth = depth + self._rng.normal(0.0, 1.0, depth.shape).astype(np.float32) * c.noise_coeff * depth ** 2
+        depth[(depth < c.min_depth) | (depth > c.max_depth)] = 0.0
+        return rgb.reshape(h, w, 3), depth.reshape(h, w)
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Unsigned distance from each of N points to the world mesh (for collision checks)."""
+        import open3d as o3d
+
+        p = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        if not np.all(np.isfinite(p)):
+            raise InputError("distance query: points contain NaN or infinite values")
+        return self.scene.compute_distance(o3d.core.Tensor(p)).numpy()
+
+
+def vehicle_camera_pose(position: np.ndarray, yaw: float, pitch: float = 0.0) -> np.ndarray:
+    """OpenCV c2w of a forward camera on a level vehicle at ``position`` with ENU ``yaw`` (0 = +x, CCW).
+
+    ``pitch`` > 0 tilts the camera up.
+    """
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    fwd = np.array([cy * cp, sy * cp, sp])
+    right = np.array([sy, -cy, 0.0])
+    down = np.cross(fwd, right)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = right, down, fwd, np.asarray(position, dtype=np.float64)
+    return m

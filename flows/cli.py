@@ -1,0 +1,82 @@
+"""``exploregs run`` (the whole chain), ``exploregs demo`` (the same on the built-in dataset) and
+``exploregs reprocess`` (scheduled reprocessing of stored missions)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+DEFAULT_DATA = Path(__file__).resolve().parents[1] / "exploregs" / "data"
+
+
+def default_dataset() -> Path:
+    """The dataset that ships in the package: a simulated warehouse flight when present, else the TUM subset."""
+    for name in ("warehouse_flight", "tum_office"):
+        if (DEFAULT_DATA / name).is_dir():
+            return DEFAULT_DATA / name
+    raise FileNotFoundError(f"no built-in dataset under {DEFAULT_DATA}")
+
+
+def _add_run_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--intrinsics", default=None, help="fx,fy,cx,cy[,k1,k2,p1,p2] for a plain image folder")
+    p.add_argument("--strategy", default="bow", help="pair selection: bow | complete | swin-K")
+    p.add_argument("--route", default="auto", choices=["auto", "pointmaps", "sfm"])
+    p.add_argument("--backend", default="auto", help="auto | stereo | depth | onnx:MODEL.onnx")
+    p.add_argument("--poses", default="none", choices=["given", "prior", "none"])
+    p.add_argument("--max-size", type=int, default=512)
+    p.add_argument("--iterations", type=int, default=None)
+    p.add_argument("--test-every", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--engine", default="prefect", choices=["prefect", "local"],
+                   help="prefect: flows (ephemeral unless PREFECT_API_URL is set); local: one process, no Prefect")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    r = sub.add_parser("run", help="photos or a mission -> splat, report (the whole chain)")
+    r.add_argument("dataset")
+    _add_run_args(r)
+    r.set_defaults(func=_run)
+    d = sub.add_parser("demo", help="`run` on the built-in dataset")
+    _add_run_args(d)
+    d.set_defaults(func=_demo, dataset=None)
+
+
+def run(cfg) -> dict:
+    """Run the chain with the chosen engine; returns summary.json's content."""
+    from flows import stages
+
+    stages.open_run_dataset(cfg)  # fail at once on a missing or empty dataset
+    cfg.out_dir.mkdir(parents=True, exist_ok=True)
+    if cfg.engine == "local":
+        from flows.local import run_local
+
+        return run_local(cfg)
+    from flows.env import configure_prefect
+
+    configure_prefect(cfg.cache_dir)
+    from flows.pipeline import run_flow
+
+    return run_flow(cfg)
+
+
+def _config(args: argparse.Namespace):
+    from flows.config import RunConfig
+
+    return RunConfig(dataset=str(args.dataset), out=args.out, intrinsics=args.intrinsics, strategy=args.strategy,
+                     route=args.route, backend=args.backend, poses=args.poses, max_size=args.max_size,
+                     iterations=args.iterations, test_every=args.test_every, seed=args.seed, engine=args.engine)
+
+
+def _run(args: argparse.Namespace) -> int:
+    s = run(_config(args))
+    print(f"done: PSNR {s.get('psnr')} dB, {s['n_keyframes']} keyframes, {s['n_pairs']} pairs, "
+          f"{s['seconds']['total']:.0f} s")
+    print(f"report: {Path(args.out).resolve() / 'report.html'}")
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    args.dataset = default_dataset()
+    print(f"demo dataset: {args.dataset}")
+    return _run(args)

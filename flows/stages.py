@@ -1,0 +1,309 @@
+"""The pipeline's stages as plain functions over files in the run folder.
+
+Each stage reads what the previous one wrote under ``RunConfig.out`` and returns a small JSON-able dict, so
+the Prefect flow (:mod:`flows.pipeline`) can persist and cache it, and the local engine (:mod:`flows.local`)
+can run the same code in one process with no Prefect at all. Heavy imports stay inside the functions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from flows.config import RunConfig
+from shared.datasets import Dataset, open_dataset
+from shared.errors import InputError
+from shared.pairs import PairSet
+
+STAGES = ("select", "pointmaps", "align", "train", "eval", "report")
+
+
+class InjectedFailure(RuntimeError):
+    """Raised by a stage named in ``RunConfig.fail_stage`` (tests of resume)."""
+
+
+def log(msg: str) -> None:
+    print(f"[exploregs] {msg}", file=sys.stderr, flush=True)
+
+
+def maybe_fail(cfg: RunConfig, stage: str) -> None:
+    if cfg.fail_stage == stage:
+        raise InjectedFailure(f"injected failure in stage {stage}")
+
+
+def open_run_dataset(cfg: RunConfig) -> Dataset:
+    """Open the dataset, failing at once with a message naming it when it is missing or empty."""
+    p = Path(cfg.dataset)
+    if not p.exists():
+        raise InputError(f"dataset not found: {p}")
+    if p.is_dir() and not any(p.iterdir()):
+        raise InputError(f"dataset folder is empty: {p}")
+    ds = open_dataset(p, cfg.intrinsics)
+    if len(ds) < 2:
+        raise InputError(f"dataset {p} has {len(ds)} image(s); a reconstruction needs at least 2")
+    return ds
+
+
+def dataset_fingerprint(cfg: RunConfig) -> str:
+    """Hash of the dataset's file list, sizes and mtimes plus the options that change results."""
+    ds = open_run_dataset(cfg)
+    h = hashlib.sha1()
+    for f in ds.frames:
+        st = f.path.stat()
+        h.update(f"{f.name}:{st.st_size}:{int(st.st_mtime)};".encode())
+    opts = cfg.to_dict()
+    for k in ("out", "engine"):
+        opts.pop(k)
+    h.update(json.dumps(opts, sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def resolve_backend(cfg: RunConfig, ds: Dataset) -> tuple[str, str]:
+    """``(route, backend)`` for "auto": depth pointmaps with RGB-D, otherwise the route measured best on CPU."""
+    route, backend = cfg.route, cfg.backend
+    if backend == "auto":
+        backend = "depth" if ds.has_depth else "stereo"
+    if route == "auto":
+        route = "pointmaps" if backend == "depth" or backend.startswith("onnx") else "sfm"
+    return route, backend
+
+
+def split_views(ds: Dataset, test_every: int) -> tuple[list[int], list[int]]:
+    """Train and test frame indices: every ``test_every``-th frame in file order is held out (i % k == 0)."""
+    if test_every and test_every > 0 and len(ds) >= 2 * test_every // 2 + 2:
+        test = [i for i in range(len(ds)) if i % test_every == 0]
+    else:
+        test = []
+    train = [i for i in range(len(ds)) if i not in set(test)]
+    return train, test
+
+
+# ------------------------------------------------------------------------------------------- select
+
+
+def bridge_components(ps: PairSet) -> tuple[PairSet, int]:
+    """Join a disconnected pair graph by pairing consecutive keyframes across components; returns added count."""
+    comps = ps.components()
+    if len(comps) <= 1:
+        return ps, 0
+    comp_of = {k: c for c, comp in enumerate(comps) for k in comp}
+    added = []
+    merged = set(range(len(comps)))
+    parent = {c: c for c in merged}
+
+    def find(c: int) -> int:
+        while parent[c] != c:
+            c = parent[c]
+        return c
+
+    for k in range(len(ps.keyframes) - 1):
+        a, b = find(comp_of[k]), find(comp_of[k + 1])
+        if a != b:
+            parent[b] = a
+            added.append((k, k + 1))
+    out = PairSet(ps.keyframes, ps.pairs + added, ps.strategy, ps.params, ps.ms_per_frame, dict(ps.extra))
+    return out, len(added)
+
+
+def select(cfg: RunConfig) -> dict:
+    """Keyframes and pairs over the training frames; writes ``pairs.json``."""
+    maybe_fail(cfg, "select")
+    ds = open_run_dataset(cfg)
+    t0 = time.perf_counter()
+    train, test = split_views(ds, cfg.test_every)
+    test_names = [ds.frames[i].name for i in test]
+    note = None
+    given = Path(cfg.dataset) / "pairs.json"
+    if cfg.strategy == "bow" and given.is_file():
+        # A mission dataset carries the pairs its onboard selector emitted: keep them, less the test views.
+        ps0 = PairSet.load(given)
+        keep = [k for k, n in enumerate(ps0.keyframes) if n not in set(test_names)]
+        remap = {k: r for r, k in enumerate(keep)}
+        ps = PairSet([ps0.keyframes[k] for k in keep],
+                     [(remap[i], remap[j]) for i, j in ps0.pairs if i in remap and j in remap],
+                     ps0.strategy, ps0.params, ps0.ms_per_frame, {"source": "onboard selector (dataset pairs.json)"})
+        note = "pairs from the dataset's onboard selector"
+    else:
+        from edge.select import select_pairs
+
+        ps = select_pairs(ds.subset(train), cfg.strategy, max_size=640, progress=True)
+    if ds.has_poses:
+        ps, bridged = bridge_components(ps)
+    else:
+        ps, bridged = _attach_test_views(ds, ps, test)
+    ps.extra["test_views"] = test_names
+    ps.extra["bridged_pairs"] = bridged
+    ps.save(cfg.out_dir / "pairs.json")
+    log(f"select: {len(ds)} images -> {len(ps.keyframes)} keyframes, {len(ps.pairs)} pairs "
+        f"({note or cfg.strategy}; {len(test)} held out for evaluation)")
+    return {"n_images": len(ds), "n_keyframes": len(ps.keyframes), "n_pairs": len(ps.pairs),
+            "seconds": time.perf_counter() - t0, "ms_per_frame": ps.ms_per_frame, "bridged": bridged}
+
+
+def _attach_test_views(ds: Dataset, ps: PairSet, test: list[int]) -> tuple[PairSet, int]:
+    """Without ground-truth poses the test views must be registered by the alignment: pair each with the
+    keyframes just before and after it in flight order. Their pixels never reach the trainer."""
+    if not test:
+        return bridge_components(ps)
+    order = {f.name: k for k, f in enumerate(ds.frames)}
+    kf = list(ps.keyframes)
+    pairs = list(ps.pairs)
+    for t in test:
+        name = ds.frames[t].name
+        if name in kf:
+            continue
+        kf.append(name)
+        ti = len(kf) - 1
+        before = [k for k, n in enumerate(kf[:-1]) if order[n] < t]
+        after = [k for k, n in enumerate(kf[:-1]) if order[n] > t]
+        for cand in (max(before, key=lambda k: order[kf[k]], default=None),
+                     min(after, key=lambda k: order[kf[k]], default=None)):
+            if cand is not None:
+                pairs.append((cand, ti))
+    # keep keyframes in flight order
+    new_order = sorted(range(len(kf)), key=lambda k: order[kf[k]])
+    remap = {old: new for new, old in enumerate(new_order)}
+    out = PairSet([kf[k] for k in new_order], [(remap[i], remap[j]) for i, j in pairs], ps.strategy, ps.params,
+                  ps.ms_per_frame, dict(ps.extra))
+    out.extra["registered_test_views"] = True
+    return bridge_components(out)
+
+
+# ---------------------------------------------------------------------------------------- pointmaps
+
+
+def pointmap_path(cfg: RunConfig, a: str, b: str) -> Path:
+    safe = hashlib.sha1(f"{a}|{b}".encode()).hexdigest()[:12]
+    return cfg.cache_dir / "pointmaps" / f"{safe}.npz"
+
+
+def pointmap(cfg: RunConfig, i: int, j: int) -> str:
+    """Pointmaps of one pair (keyframe indices into pairs.json), saved to the cache; returns the file."""
+    from server.pointmaps.base import get_backend
+    from server.views import load_views
+
+    maybe_fail(cfg, "pointmaps")
+    ds = open_run_dataset(cfg)
+    ps = PairSet.load(cfg.out_dir / "pairs.json")
+    _, backend = resolve_backend(cfg, ds)
+    vi, vj = load_views(ds, [ps.keyframes[i], ps.keyframes[j]], cfg.max_size, progress=False)
+    pm = get_backend(backend).infer(vi, vj, i, j)
+    out = pointmap_path(cfg, ps.keyframes[i], ps.keyframes[j])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(out, i=i, j=j, pts_i=pm.pts_i.astype(np.float32), pts_j=pm.pts_j.astype(np.float32),
+             conf_i=pm.conf_i.astype(np.float32), conf_j=pm.conf_j.astype(np.float32))
+    return str(out)
+
+
+# -------------------------------------------------------------------------------------------- align
+
+
+def align(cfg: RunConfig, pointmap_files: list[str] | None) -> dict:
+    """Global alignment and fusion; writes points.ply, sparse/0, transforms.json, align.json."""
+    from server.align.api import align_dataset, align_pointmaps, write_alignment
+
+    maybe_fail(cfg, "align")
+    ds = open_run_dataset(cfg)
+    ps = PairSet.load(cfg.out_dir / "pairs.json")
+    route, backend = resolve_backend(cfg, ds)
+    t0 = time.perf_counter()
+    if route == "pointmaps":
+        from server.pointmaps.base import PairPointmap
+        from server.views import load_views
+
+        views = load_views(ds, ps.keyframes, cfg.max_size, progress=False)
+        pms = []
+        for f in pointmap_files or []:
+            z = np.load(f)
+            pms.append(PairPointmap(int(z["i"]), int(z["j"]), z["pts_i"], z["pts_j"], z["conf_i"], z["conf_j"]))
+        result = align_pointmaps(views, pms, poses=cfg.poses, progress=True)
+        result.stats.update({"route": route, "backend": backend})
+    else:
+        result = align_dataset(ds, ps, route=route, backend=backend, poses=cfg.poses, max_size=cfg.max_size,
+                               progress=True)
+    write_alignment(result, cfg.out_dir)
+    stats = dict(result.stats)
+    stats["wall_seconds"] = time.perf_counter() - t0
+    log(f"align: {stats.get('n_registered')}/{stats.get('n_views')} views registered, "
+        f"{len(result.points)} points, ATE {stats.get('ate')}")
+    return stats
+
+
+# ---------------------------------------------------------------------------------------- train/eval
+
+
+def _train_config(cfg: RunConfig):
+    from server.splat.api import TrainConfig
+
+    kw = {"test_every": cfg.test_every, "seed": cfg.seed}
+    if cfg.iterations is not None:
+        kw["iterations"] = cfg.iterations
+    if cfg.max_size is not None:
+        kw["max_size"] = cfg.max_size
+    return TrainConfig(**kw)
+
+
+def train(cfg: RunConfig) -> str:
+    """Train the splats from the fused cloud; saves the trained model in the cache, returns its path."""
+    import pickle
+
+    from server.splat.api import prepare_scene
+    from server.splat.api import train as train_splats
+
+    maybe_fail(cfg, "train")
+    ds = open_run_dataset(cfg)
+    tcfg = _train_config(cfg)
+    scene = prepare_scene(ds, cfg.out_dir, tcfg)
+    outcome = train_splats(scene, tcfg, progress=True)
+    path = cfg.cache_dir / "trained.pkl"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        pickle.dump(outcome, f)
+    return str(path)
+
+
+def evaluate(cfg: RunConfig, trained: str) -> dict:
+    """Held-out evaluation and export: renders/{test,gt}, splat.ply, train.json."""
+    import pickle
+
+    from server.splat.api import evaluate as evaluate_splats
+    from server.splat.api import export, prepare_scene
+
+    maybe_fail(cfg, "eval")
+    ds = open_run_dataset(cfg)
+    tcfg = _train_config(cfg)
+    scene = prepare_scene(ds, cfg.out_dir, tcfg)
+    with open(trained, "rb") as f:
+        outcome = pickle.load(f)
+    t0 = time.perf_counter()
+    metrics = evaluate_splats(scene, outcome, cfg.out_dir, tcfg)
+    export(outcome, cfg.out_dir)
+    metrics["eval_seconds"] = time.perf_counter() - t0
+    metrics.update(_train_summary(outcome))
+    (cfg.out_dir / "train.json").write_text(json.dumps(metrics, indent=2, default=_json_default))
+    log(f"eval: PSNR {metrics.get('psnr')} dB, SSIM {metrics.get('ssim')} on {len(metrics.get('test_images', []))} "
+        "held-out views")
+    return json.loads(json.dumps(metrics, default=_json_default))
+
+
+def _train_summary(outcome) -> dict:
+    out = {}
+    for k in ("iterations", "seconds", "gaussians", "it_per_s", "history"):
+        if hasattr(outcome, k):
+            out[k] = getattr(outcome, k)
+    return out
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    return str(o)

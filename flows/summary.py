@@ -1,0 +1,41 @@
+"""summary.json and the report at the end of a run (both engines)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+from flows import stages
+from flows.config import RunConfig
+from flows.report import write_report
+from shared.datasets import Dataset
+
+
+def finish_run(cfg: RunConfig, ds: Dataset, sel: dict, al: dict, ev: dict, seconds: dict, t0: float, route: str,
+               backend: str) -> dict:
+    """Write summary.json and report.html; returns the summary."""
+    seconds = dict(seconds)
+    seconds["total"] = time.perf_counter() - t0
+    summary = {
+        "dataset": str(cfg.dataset),
+        "n_images": sel["n_images"],
+        "n_keyframes": sel["n_keyframes"],
+        "n_pairs": sel["n_pairs"],
+        "route": route,
+        "backend": backend,
+        "poses": cfg.poses,
+        "psnr": ev.get("psnr"),
+        "ssim": ev.get("ssim"),
+        "ate": al.get("ate"),
+        "n_registered": al.get("n_registered"),
+        "gaussians": ev.get("gaussians"),
+        "test_images": len(ev.get("test_images", [])),
+        "seconds": {k: round(float(v), 3) for k, v in seconds.items()},
+    }
+    if isinstance(ev.get("per_view"), dict):
+        summary["per_view"] = ev["per_view"]
+    (cfg.out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=stages._json_default))
+    t = time.perf_counter()
+    path = write_report(cfg.out_dir, summary, ds.root, ev.get("history"))
+    stages.log(f"report: {path} ({time.perf_counter() - t:.1f} s); total {seconds['total']:.1f} s")
+    return summary

@@ -1,0 +1,84 @@
+"""The pointmap interface every backend implements, and the backend registry."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.errors import InputError
+
+
+@dataclass
+class PairPointmap:
+    """Pointmaps of views ``i`` and ``j`` (indices into the views list), both in view ``i``'s camera frame
+    (OpenCV axes), at the size of each view's image, with a confidence per pixel (0 = no point).
+
+    ``T_ij`` is the pose of camera ``j`` in camera ``i``'s frame (4x4 rigid, in the pair's own units) when the
+    backend knows it; the aligner estimates it by PnP from ``pts_j`` otherwise (as DUSt3R does)."""
+
+    i: int
+    j: int
+    pts_i: np.ndarray  # HixWix3
+    pts_j: np.ndarray  # HjxWjx3
+    conf_i: np.ndarray  # HixWi, >= 0
+    conf_j: np.ndarray  # HjxWj, >= 0
+    T_ij: np.ndarray | None = None
+    score: float | None = None  # pair quality for the spanning tree (default: summed confidence)
+
+    def validate(self, name: str | None = None) -> PairPointmap:
+        """Raise InputError naming the pair when shapes disagree or values are not finite."""
+        tag = name or f"pointmap of pair ({self.i}, {self.j})"
+        for side, p, c in (("i", self.pts_i, self.conf_i), ("j", self.pts_j, self.conf_j)):
+            if p.ndim != 3 or p.shape[2] != 3:
+                raise InputError(f"{tag}: pts_{side} must be HxWx3, got {p.shape}")
+            if c.shape != p.shape[:2]:
+                raise InputError(f"{tag}: conf_{side} shape {c.shape} does not match pts_{side} {p.shape[:2]}")
+            if not np.all(np.isfinite(p)):
+                raise InputError(f"{tag}: pts_{side} contains NaN or infinite values")
+            if not np.all(np.isfinite(c)) or np.any(c < 0):
+                raise InputError(f"{tag}: conf_{side} must be finite and >= 0")
+        if self.i == self.j:
+            raise InputError(f"{tag}: a pair needs two different views")
+        if self.T_ij is not None:
+            t = np.asarray(self.T_ij, np.float64)
+            if t.shape != (4, 4) or not np.all(np.isfinite(t)):
+                raise InputError(f"{tag}: T_ij must be a finite 4x4 matrix")
+        return self
+
+    @property
+    def weight(self) -> float:
+        return float(self.score) if self.score is not None else float(self.conf_i.sum() + self.conf_j.sum())
+
+
+class PointmapBackend:
+    """Turns a pair of views into a :class:`PairPointmap`."""
+
+    name = "base"
+
+    def infer(self, vi, vj, i: int, j: int) -> PairPointmap:  # noqa: ANN001 - server.views.View
+        raise NotImplementedError
+
+
+def check_pair_views(vi, vj) -> None:  # noqa: ANN001
+    """Both views of a pair must have images of the same size (every backend here assumes it)."""
+    if vi.image.shape != vj.image.shape:
+        raise InputError(f"views {vi.name!r} and {vj.name!r} have images of different sizes "
+                         f"({vi.image.shape[1]}x{vi.image.shape[0]} vs {vj.image.shape[1]}x{vj.image.shape[0]})")
+
+
+def get_backend(spec: str, **kwargs) -> PointmapBackend:
+    """``"stereo"`` | ``"depth"`` | ``"onnx:MODEL.onnx"`` to a backend instance."""
+    if spec == "stereo":
+        from server.pointmaps.stereo import StereoBackend
+
+        return StereoBackend(**kwargs)
+    if spec == "depth":
+        from server.pointmaps.depth import DepthBackend
+
+        return DepthBackend(**kwargs)
+    if spec.startswith("onnx:"):
+        from server.pointmaps.onnx import OnnxBackend
+
+        return OnnxBackend(spec[5:], **kwargs)
+    raise InputError(f"unknown pointmap backend {spec!r} (stereo, depth, onnx:MODEL.onnx)")

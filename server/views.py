@@ -1,0 +1,55 @@
+"""Views the server reconstructs from: undistorted images at the evaluated size, with camera, depth and
+(for the metrics or the priors only) the dataset pose."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.camera import Camera
+from shared.datasets import Dataset
+from shared.errors import InputError
+
+
+@dataclass
+class View:
+    """One keyframe as the pointmap backends see it."""
+
+    name: str
+    image: np.ndarray  # HxWx3 float32, undistorted, at the evaluated size
+    camera: Camera  # camera of that image (no distortion)
+    depth: np.ndarray | None  # HxW metres (0 = invalid) or None
+    c2w_gt: np.ndarray | None  # dataset pose (OpenCV c2w) if any
+
+
+def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, progress: bool = True) -> list[View]:
+    """Load ``names`` (dataset frame names, in that order) undistorted at long side ``max_size``.
+
+    Depth is loaded when the frame has one; a depth map on a distorted camera is undistorted with the same
+    map (nearest neighbour) so that it stays aligned with the image."""
+    import cv2
+
+    if not names:
+        raise InputError(f"no views to load from {dataset.root}")
+    idx = [dataset.index_of(n) for n in names]
+    out: list[View] = []
+    it = enumerate(zip(names, idx, strict=True))
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, total=len(idx), desc="load views", file=sys.stderr, leave=False)
+    for _, (name, i) in it:
+        cam = dataset.camera(i, max_size)
+        img = dataset.image(i, max_size, undistort=True)
+        depth = None
+        if dataset.frames[i].depth_path is not None:
+            depth = dataset.depth(i, max_size)
+            if cam.has_distortion:
+                m1, m2 = cv2.initUndistortRectifyMap(cam.K, np.asarray(cam.dist), None, cam.K,
+                                                     (cam.width, cam.height), cv2.CV_32FC1)
+                depth = cv2.remap(depth, m1, m2, cv2.INTER_NEAREST)
+        c2w = dataset.frames[i].c2w
+        out.append(View(name, img, cam.undistorted(), depth, None if c2w is None else np.array(c2w, np.float64)))
+    return out
