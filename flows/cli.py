@@ -40,6 +40,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     d = sub.add_parser("demo", help="`run` on the built-in dataset")
     _add_run_args(d)
     d.set_defaults(func=_demo, dataset=None)
+    rp = sub.add_parser("reprocess", help="reconstruct the stored missions that have no current results")
+    rp.add_argument("store", help="folder of mission datasets")
+    rp.add_argument("--results", required=True, help="folder of results, one sub-folder per mission")
+    rp.add_argument("--serve", action="store_true", help="serve on a schedule (needs PREFECT_API_URL)")
+    rp.add_argument("--cron", default="0 3 * * *")
+    rp.add_argument("--iterations", type=int, default=None)
+    rp.add_argument("--max-size", type=int, default=512)
+    rp.set_defaults(func=_reprocess)
 
 
 def run(cfg) -> dict:
@@ -80,3 +88,24 @@ def _demo(args: argparse.Namespace) -> int:
     args.dataset = default_dataset()
     print(f"demo dataset: {args.dataset}")
     return _run(args)
+
+
+def _reprocess(args: argparse.Namespace) -> int:
+    import os
+
+    from flows.config import RunConfig
+    from flows.env import configure_prefect
+
+    configure_prefect(Path(args.results) / ".cache")
+    from flows.deployments import reprocess_missions, serve_reprocessing
+
+    template = RunConfig(dataset="", out="", iterations=args.iterations, max_size=args.max_size)
+    if args.serve:
+        if not os.environ.get("PREFECT_API_URL"):
+            print("--serve needs a Prefect server: set PREFECT_API_URL (e.g. http://127.0.0.1:4200/api)")
+            return 2
+        serve_reprocessing(args.store, args.results, args.cron, template)
+        return 0
+    done = reprocess_missions(args.store, args.results, template)
+    print(f"reprocessed {len(done)} mission(s): {done}")
+    return 0

@@ -32,6 +32,10 @@ def log(msg: str) -> None:
 
 
 def maybe_fail(cfg: RunConfig, stage: str) -> None:
+    """Record that ``stage`` executed (``.cache/executions.log``) and raise if the config injects a failure."""
+    cfg.cache_dir.mkdir(parents=True, exist_ok=True)
+    with open(cfg.cache_dir / "executions.log", "a") as f:
+        f.write(stage + "\n")
     if cfg.fail_stage == stage:
         raise InjectedFailure(f"injected failure in stage {stage}")
 

@@ -1,0 +1,1 @@
+"""Simulation: Gazebo SDF world, ray-cast RGB-D camera, MAVLink multirotor."""

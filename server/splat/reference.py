@@ -61,7 +61,7 @@ def render(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, opaci
             d = means[i] - campos
             col = torch.clamp_min(eval_sh(sh_degree, colors[i:i + 1], (d / torch.sqrt((d * d).sum()))[None])[0]
                                   + 0.5, 0.0)
-        splats.append((float(z), i, mean2d, conic, opacities[i], col))
+        splats.append((float(z.detach()), i, mean2d, conic, opacities[i], col))
     splats.sort(key=lambda s: (s[0], s[1]))
     T = torch.ones(height, width, dtype=f64)
     done = torch.zeros(height, width, dtype=torch.bool)

@@ -1,0 +1,1 @@
+"""Autonomous exploration: occupancy map, frontiers, viewpoints, ATSP tour, B-spline trajectory, planner."""
