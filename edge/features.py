@@ -128,3 +128,73 @@ def _spread(kps: tuple, shape: tuple[int, int], cfg: FeatureConfig) -> list:
 def extract_features(image: np.ndarray, config: FeatureConfig | None = None) -> Features:
     """One-shot FAST + BRIEF (builds the OpenCV objects each call; use :class:`FeatureExtractor` in loops)."""
     return FeatureExtractor(config).extract(image)[0]
+
+
+def _hamming_rows(a64: np.ndarray, b64: np.ndarray) -> np.ndarray:
+    x = np.bitwise_count(a64 ^ b64)
+    return x[:, 0].astype(np.int16) + x[:, 1] + x[:, 2] + x[:, 3]
+
+
+def _best_per(key: np.ndarray, other: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Index (into the candidate list) of the nearest candidate for each distinct ``key`` (ties: lower other)."""
+    order = np.lexsort((other, dist, key))
+    k = key[order]
+    first = np.ones(len(k), bool)
+    first[1:] = k[1:] != k[:-1]
+    return order[first]
+
+
+def match_descriptors(da: np.ndarray, db: np.ndarray, ga: np.ndarray | None = None, gb: np.ndarray | None = None,
+                      max_hamming: int = 64) -> np.ndarray:
+    """Mutual nearest neighbours by Hamming distance (<= ``max_hamming``) between Nx32 uint8 descriptor sets,
+    comparing only descriptors in the same group (``ga``/``gb``, e.g. vocabulary nodes: DBoW2's direct index);
+    no groups compares all. Returns Mx2 index pairs (into a, into b), ties to the lower index."""
+    na, nb = len(da), len(db)
+    ga = np.zeros(na, np.int64) if ga is None else np.asarray(ga, np.int64)
+    gb = np.zeros(nb, np.int64) if gb is None else np.asarray(gb, np.int64)
+    if not na or not nb:
+        return np.zeros((0, 2), np.int64)
+    a64 = np.ascontiguousarray(da, np.uint8).view(np.uint64)
+    b64 = np.ascontiguousarray(db, np.uint8).view(np.uint64)
+    ob = np.argsort(gb, kind="stable")
+    gbs = gb[ob]
+    start = np.searchsorted(gbs, ga, "left")
+    cnt = np.searchsorted(gbs, ga, "right") - start
+    tot = int(cnt.sum())
+    if not tot:
+        return np.zeros((0, 2), np.int64)
+    ia = np.repeat(np.arange(na), cnt)
+    off = np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    ib = ob[np.repeat(start, cnt) + off]
+    dist = _hamming_rows(a64[ia], b64[ib])
+    best_a = _best_per(ia, ib, dist)  # for each a: its nearest b
+    best_b = _best_per(ib, ia, dist)  # for each b: its nearest a
+    nn_of_b = np.full(nb, -1, np.int64)
+    nn_of_b[ib[best_b]] = ia[best_b]
+    keep = best_a[(nn_of_b[ib[best_a]] == ia[best_a]) & (dist[best_a] <= max_hamming)]
+    return np.stack([ia[keep], ib[keep]], axis=1)
+
+
+def match_descriptors_reference(da: np.ndarray, db: np.ndarray, ga: np.ndarray | None = None,
+                                gb: np.ndarray | None = None, max_hamming: int = 64) -> np.ndarray:
+    """Slow obvious twin of :func:`match_descriptors` (Python loops, Python integer popcounts)."""
+    ga = [0] * len(da) if ga is None else list(ga)
+    gb = [0] * len(db) if gb is None else list(gb)
+    ia_int = [int.from_bytes(r.tobytes(), "little") for r in da]
+    ib_int = [int.from_bytes(r.tobytes(), "little") for r in db]
+
+    def nearest(x: int, g: int, pool: list[int], groups: list) -> tuple[int, int]:
+        best, best_d = -1, 1 << 30
+        for j, y in enumerate(pool):
+            if groups[j] == g:
+                dd = bin(x ^ y).count("1")
+                if dd < best_d:
+                    best, best_d = j, dd
+        return best, best_d
+
+    out = []
+    for i, x in enumerate(ia_int):
+        j, dd = nearest(x, ga[i], ib_int, gb)
+        if j >= 0 and dd <= max_hamming and nearest(ib_int[j], gb[j], ia_int, ga)[0] == i:
+            out.append((i, j))
+    return np.array(out, np.int64).reshape(-1, 2)

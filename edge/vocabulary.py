@@ -19,7 +19,8 @@ key                dtype / shape   meaning
 ``format``         str             ``"exploregs-bow-v1"``
 ``k``, ``levels``  int64 scalars   branching factor and depth limit
 ``centers``        uint8 (M, 32)   node centres; row 0 is the root (unused, zeros)
-``children``       int32 (M, k)    child node ids of each node, ``-1`` where absent
+``first_child``    int32 (M,)      id of a node's first child (its children are contiguous), ``-1`` at leaves
+``n_children``     int32 (M,)      number of children (0 at leaves, at most ``k``)
 ``word_of_node``   int32 (M,)      word id of each leaf node, ``-1`` for inner nodes
 ``idf``            float32 (W,)    idf weight of each word (W = number of leaves)
 ``meta``           str             JSON: descriptor, seed, training images, ...
@@ -89,27 +90,39 @@ class Vocabulary:
     k: int
     levels: int
     centers: np.ndarray
-    children: np.ndarray
+    first_child: np.ndarray
+    n_children: np.ndarray
     word_of_node: np.ndarray
     idf: np.ndarray
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.centers = np.ascontiguousarray(self.centers, np.uint8)
-        self.children = np.ascontiguousarray(self.children, np.int32)
+        self.first_child = np.ascontiguousarray(self.first_child, np.int32)
+        self.n_children = np.ascontiguousarray(self.n_children, np.int32)
         self.word_of_node = np.ascontiguousarray(self.word_of_node, np.int32)
         self.idf = np.ascontiguousarray(self.idf, np.float64)
         m = len(self.centers)
-        ok = (self.centers.ndim == 2 and self.centers.shape[1] == 32 and self.children.shape == (m, self.k)
-              and self.word_of_node.shape == (m,) and m >= 1 and self.children.max(initial=-1) < m
+        nc, fc = self.n_children, self.first_child
+        ok = (self.centers.ndim == 2 and self.centers.shape[1] == 32 and fc.shape == (m,) and nc.shape == (m,)
+              and self.word_of_node.shape == (m,) and m >= 1 and nc.min(initial=0) >= 0
+              and nc.max(initial=0) <= self.k and np.all((nc == 0) | ((fc > 0) & (fc + nc <= m)))
+              and np.array_equal(nc == 0, self.word_of_node >= 0)
               and len(self.idf) == int(self.word_of_node.max(initial=-1)) + 1)
         if not ok:
-            raise InputError("vocabulary arrays are inconsistent (centers/children/word_of_node/idf)")
+            raise InputError("vocabulary arrays are inconsistent (centers/first_child/n_children/word_of_node/idf)")
         self._c64 = _as_u64(self.centers)
-        # padded children: absent children point at node 0 and get an impossible distance
-        self._has = self.children >= 0
-        self._ch = np.where(self._has, self.children, 0)
-        self._leaf = ~self._has.any(axis=1)
+        # padded k-wide child table: absent children point at node 0 and get an impossible distance
+        j = np.arange(self.k)
+        self._has = j[None, :] < nc[:, None]
+        self._ch = np.where(self._has, fc[:, None] + j[None, :], 0).astype(np.int32)
+        self._leaf = nc == 0
+        self._pen = np.where(self._has, 0, 1024).astype(np.int16)  # absent children never win
+
+    def children(self, node: int) -> range:
+        """Child node ids of ``node`` (empty at a leaf)."""
+        f, n = int(self.first_child[node]), int(self.n_children[node])
+        return range(f, f + n)
 
     @property
     def n_words(self) -> int:
@@ -119,18 +132,27 @@ class Vocabulary:
 
     def words(self, descriptors: np.ndarray) -> np.ndarray:
         """Word id of each Nx32 uint8 descriptor (vectorised: one level of the tree at a time)."""
+        return self.words_and_nodes(descriptors)[0]
+
+    def words_and_nodes(self, descriptors: np.ndarray, level: int = 2) -> tuple[np.ndarray, np.ndarray]:
+        """Word ids and the node each descriptor passed at depth ``level`` (its leaf where the tree is
+        shallower): descriptors that share that node are candidate matches (DBoW2's direct index)."""
         d = _check_desc(descriptors)
         d64 = _as_u64(d)
         node = np.zeros(len(d), np.int64)
-        for _ in range(self.levels):
+        at_level = None
+        for depth in range(self.levels):
             act = np.flatnonzero(~self._leaf[node])
             if not len(act):
                 break
-            ch = self._ch[node[act]]  # (n, k)
-            dist = np.bitwise_count(d64[act, None, :] ^ self._c64[ch]).sum(-1, dtype=np.int32)
-            dist[~self._has[node[act]]] = 1 << 20
+            na = node[act]
+            ch = self._ch[na]  # (n, k)
+            x = np.bitwise_count(d64[act, None, :] ^ self._c64[ch])  # (n, k, 4) popcounts of 64-bit words
+            dist = x[..., 0].astype(np.int16) + x[..., 1] + x[..., 2] + x[..., 3] + self._pen[na]
             node[act] = ch[np.arange(len(act)), dist.argmin(1)]
-        return self.word_of_node[node]
+            if depth + 1 == level:
+                at_level = node.copy()
+        return self.word_of_node[node], (node.copy() if at_level is None else at_level)
 
     def words_reference(self, descriptors: np.ndarray) -> np.ndarray:
         """Slow obvious twin of :meth:`words`: one descriptor at a time, Python integers for Hamming."""
@@ -142,9 +164,7 @@ class Vocabulary:
             node = 0
             while self.word_of_node[node] < 0:
                 best, best_d = -1, 1 << 30
-                for c in self.children[node]:
-                    if c < 0:
-                        continue
+                for c in self.children(node):
                     dist = bin(x ^ cent[c]).count("1")
                     if dist < best_d:
                         best, best_d = int(c), dist
@@ -186,7 +206,8 @@ class Vocabulary:
         p.parent.mkdir(parents=True, exist_ok=True)
         with open(p, "wb") as f:
             np.savez_compressed(f, format=np.array(FORMAT), k=np.int64(self.k), levels=np.int64(self.levels),
-                                centers=self.centers, children=self.children, word_of_node=self.word_of_node,
+                                centers=self.centers, first_child=self.first_child,
+                                n_children=self.n_children, word_of_node=self.word_of_node,
                                 idf=self.idf.astype(np.float32), meta=np.array(json.dumps(self.meta, sort_keys=True)))
 
     @classmethod
@@ -199,8 +220,8 @@ class Vocabulary:
             with np.load(p, allow_pickle=False) as z:
                 if str(z["format"]) != FORMAT:
                     raise InputError(f"{p}: not an {FORMAT} vocabulary (format {str(z['format'])!r})")
-                return cls(int(z["k"]), int(z["levels"]), z["centers"], z["children"], z["word_of_node"],
-                           z["idf"], json.loads(str(z["meta"])))
+                return cls(int(z["k"]), int(z["levels"]), z["centers"], z["first_child"], z["n_children"],
+                           z["word_of_node"], z["idf"], json.loads(str(z["meta"])))
         except (OSError, KeyError, ValueError) as e:
             raise InputError(f"{p}: not a readable vocabulary file ({e})") from e
 
@@ -303,14 +324,13 @@ def train_vocabulary(descriptor_sets: list[np.ndarray], k: int = 10, levels: int
     if bar is not None:
         bar.close()
     m = len(centers)
-    ch = np.full((m, k), -1, np.int32)
-    for i, c in enumerate(children):
-        ch[i, : len(c)] = c
-    is_leaf = (ch < 0).all(1)
-    is_leaf[0] = m == 1
+    n_ch = np.array([len(c) for c in children], np.int32)
+    first = np.array([c[0] if c else -1 for c in children], np.int32)
+    assert all(c == list(range(c[0], c[0] + len(c))) for c in children if c)  # contiguous by construction
+    is_leaf = n_ch == 0
     word_of_node = np.full(m, -1, np.int32)
     word_of_node[is_leaf] = np.arange(int(is_leaf.sum()), dtype=np.int32)
-    voc = Vocabulary(k, levels, np.stack(centers), ch, word_of_node, np.ones(int(is_leaf.sum())),
+    voc = Vocabulary(k, levels, np.stack(centers), first, n_ch, word_of_node, np.ones(int(is_leaf.sum())),
                      dict(meta or {}, seed=seed, n_images=len(sets), n_descriptors=int(len(all_d))))
     df = np.zeros(voc.n_words)
     for d in sets:
@@ -348,6 +368,7 @@ def train_from_images(paths: list[str | Path], k: int = 10, levels: int = 5, see
     :func:`train_vocabulary`. Each view counts as one training image for the idf weights; files with identical
     bytes are used once."""
     import hashlib
+
     from edge.features import FeatureConfig, FeatureExtractor
     from shared.images import load_image
 

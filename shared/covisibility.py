@@ -88,8 +88,12 @@ def sampson_distance(f: np.ndarray, xi: np.ndarray, xj: np.ndarray) -> np.ndarra
 
 def _key(kind: str, dataset, params: dict) -> str:
     names = [f.name for f in dataset.frames]
-    blob = json.dumps({"kind": kind, "root": str(Path(dataset.root).resolve()), "names": names, **params},
-                      sort_keys=True)
+    h = hashlib.sha1()
+    for f in dataset.frames:  # poses and cameras are part of the truth: a changed pose is another answer
+        h.update(np.asarray(f.c2w if f.c2w is not None else np.zeros(0), np.float64).tobytes())
+        h.update(repr(f.camera).encode())
+    blob = json.dumps({"kind": kind, "root": str(Path(dataset.root).resolve()), "names": names,
+                       "geometry": h.hexdigest(), **params}, sort_keys=True)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 

@@ -113,7 +113,7 @@ class RGBDCamera:
         return np.clip(rgb, 0.0, 1.0)
 
     def render(self, c2w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """RGB and z-depth from an OpenCV camera-to-world pose."""
+        """RGB and z-depth from an OpenCV camera-to-world pose (noise-free depth kept in ``last_clean_depth``)."""
         m = check_pose(c2w, "camera pose")
         dirs = self._rays_cam @ m[:3, :3].T.astype(np.float32)
         origins = np.broadcast_to(m[:3, 3].astype(np.float32), dirs.shape)
@@ -123,6 +123,9 @@ class RGBDCamera:
         rgb = self.shade(hits["primitive_ids"], hits["primitive_uvs"], hits["primitive_normals"], dirs)
         depth[~np.isfinite(depth)] = 0.0
         c = self.config
+        clean = depth.copy()
+        clean[(clean < c.min_depth) | (clean > c.max_depth)] = 0.0
+        self.last_clean_depth = clean.reshape(h, w)
         if c.noise:
             depth = depth + self._rng.normal(0.0, 1.0, depth.shape).astype(np.float32) * c.noise_coeff * depth ** 2
         depth[(depth < c.min_depth) | (depth > c.max_depth)] = 0.0

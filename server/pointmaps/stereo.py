@@ -23,12 +23,14 @@ class StereoConfig:
     ratio: float = 0.8  # Lowe ratio test
     ransac_px: float = 2.0  # two-view RANSAC threshold in pixels
     min_inliers: int = 40
-    min_tri_angle_deg: float = 1.0
+    min_tri_angle_deg: float = 2.5  # fox 20 frames: 1.0 -> ATE 4.5%, 2.5 -> 1.3%
     max_forward: float = 0.8  # |t_z| / |t| above which the pair is not rectified (sparse only)
     max_rect_rotation_deg: float = 45.0
     block: int = 5  # SGBM block size
     lr_tol: float = 1.5  # left-right consistency tolerance in disparity pixels
     disp_margin: float = 0.15  # widen the sparse disparity range by this share on both sides
+    sparse_conf: float = 1.0  # confidence of the triangulated inlier matches (dense ones are <= 1)
+    disp_ref: float = 30.0  # > 0: confidence times min(1, |d| / disp_ref)^2 (depth noise grows as 1/d^2)
 
 
 @dataclass
@@ -179,6 +181,10 @@ def stereo_pointmaps(img_i: np.ndarray, img_j: np.ndarray, cam_i: Camera, cam_j:
     num_d = int(np.ceil((hi - min_d) / 16.0) * 16)
     num_d = int(min(max(num_d, 16), 16 * ((w // 2) // 16)))
     b = cfg.block
+    while num_d >= 16 and w - (min_d + num_d) <= b // 2 + 1:
+        num_d -= 16
+    if num_d < 16:
+        return None
     sgbm = cv2.StereoSGBM_create(minDisparity=min_d, numDisparities=num_d, blockSize=b, P1=8 * b * b,
                                  P2=32 * b * b, disp12MaxDiff=-1, uniquenessRatio=10, speckleWindowSize=100,
                                  speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM)
@@ -204,6 +210,8 @@ def stereo_pointmaps(img_i: np.ndarray, img_j: np.ndarray, cam_i: Camera, cam_j:
         rc = _rect_coords(cam, rr, pp)
         dd = _sample(disp, rc)
         cc = _sample(cons, rc) * _sample(tex, rc)
+        if cfg.disp_ref > 0:
+            cc = cc * np.clip(np.abs(dd) / cfg.disp_ref, 0, 1) ** 2
         z = -tx * f / dd
         x_rect = (rc[..., 0] - cx) * z / f - (tx if right else 0.0)
         y_rect = (rc[..., 1] - cy) * z / f
@@ -252,6 +260,6 @@ class StereoBackend(PointmapBackend):
             # the triangulated inliers are the most reliable points: keep them where they land
             for p, c, sp_p, sp_c in ((pts_i, ci, sp[0], sp[2]), (pts_j, cj, sp[1], sp[3])):
                 k = sp_c > 0
-                p[k], c[k] = sp_p[k], 1.0
+                p[k], c[k] = sp_p[k], self.cfg.sparse_conf
         score = float(len(m.pts_i))
         return PairPointmap(i, j, pts_i, pts_j, ci, cj, t_ij, score).validate()

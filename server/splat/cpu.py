@@ -38,6 +38,21 @@ def set_threads(n: int | None = None) -> int:
     return n
 
 
+EXP_STEP = 64
+EXP_TABLE = np.exp(-np.arange(6 * EXP_STEP + 2) / EXP_STEP)
+
+
+@nb.njit(cache=True, inline="always")
+def _exp_neg(etab, sigma):
+    """``exp(-sigma)`` for ``0 <= sigma <= 6``: table at 1/64 steps times a 4th-order Taylor term (relative
+    error < 1e-11), several times faster than libm's exp in these loops."""
+    u = sigma * EXP_STEP
+    k = int(u)
+    r = (u - k) * (etab[0] / EXP_STEP)
+    one = etab[0]
+    return etab[k] * (one - r * (one - r * (one / 2 - r * (one / 6 - r * (one / 24)))))
+
+
 @nb.njit(cache=True)
 def _bin(means2d, conics, opac, order, width, height, tile):
     """Pixel boxes per Gaussian and the per-tile lists of Gaussian ids in ``order`` (front to back)."""
@@ -90,7 +105,7 @@ def _bin(means2d, conics, opac, order, width, height, tile):
 
 
 @nb.njit(parallel=True, cache=True)
-def _forward(means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, img, tfinal, last):
+def _forward(etab, means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, img, tfinal, last):
     tw = (width + tile - 1) // tile
     th = (height + tile - 1) // tile
     nch = colors.shape[1]
@@ -106,27 +121,31 @@ def _forward(means2d, conics, opac, colors, bg, box, inst, starts, width, height
         lastk = np.zeros(npx, np.int64)
         done = np.zeros(npx, np.bool_)
         ndone = 0
+        zero = colors[0, 0] * 0
+        half, one = zero + np.float32(0.5), zero + np.float32(1.0)
+        amax, tmin = zero + np.float32(_ALPHA_MAX), zero + np.float32(_T_MIN)
         for k in range(starts[t], starts[t + 1]):
             g = inst[k]
             bx0, bx1 = max(box[g, 0], px0), min(box[g, 1], px1 - 1)
             by0, by1 = max(box[g, 2], py0), min(box[g, 3], py1 - 1)
-            mx, my = means2d[g, 0], means2d[g, 1]
-            a, b, c, o = conics[g, 0], conics[g, 1], conics[g, 2], opac[g]
+            mx, my = means2d[g, 0] - half, means2d[g, 1] - half
+            a, b, c, o = half * conics[g, 0], conics[g, 1], half * conics[g, 2], opac[g]
+            lo = math.log(o * 255)  # alpha >= 1/255  <=>  sigma <= lo
             for y in range(by0, by1 + 1):
-                dy = my - (y + 0.5)
+                dy = my - y
+                cy2 = c * dy * dy
+                bdy = b * dy
                 for x in range(bx0, bx1 + 1):
                     p = (y - py0) * w + (x - px0)
                     if done[p]:
                         continue
-                    dx = mx - (x + 0.5)
-                    sigma = 0.5 * (a * dx * dx + c * dy * dy) + b * dx * dy
-                    if sigma < 0:
+                    dx = mx - x
+                    sigma = (a * dx + bdy) * dx + cy2
+                    if sigma > lo or sigma < zero:
                         continue
-                    al = min(_ALPHA_MAX, o * math.exp(-sigma))
-                    if al < _ALPHA_MIN:
-                        continue
-                    nt = T[p] * (1 - al)
-                    if nt < _T_MIN:
+                    al = min(amax, o * _exp_neg(etab, sigma))
+                    nt = T[p] * (one - al)
+                    if nt < tmin:
                         done[p] = True
                         ndone += 1
                         continue
@@ -147,7 +166,7 @@ def _forward(means2d, conics, opac, colors, bg, box, inst, starts, width, height
 
 
 @nb.njit(parallel=True, cache=True)
-def _backward(means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, tfinal, last,
+def _backward(etab, means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, tfinal, last,
               g_img, g_alpha, ginst):
     """Per-instance gradients ``ginst[k] = (d mx, d my, d a, d b, d c, d o, d colour...)``."""
     tw = (width + tile - 1) // tile
@@ -173,30 +192,34 @@ def _backward(means2d, conics, opac, colors, bg, box, inst, starts, width, heigh
                 for ch in range(nch):
                     R[p, ch] = bg[ch]
         gc_ = np.zeros(nch, colors.dtype)
+        zero = colors[0, 0] * 0
+        half, amax = zero + np.float32(0.5), zero + np.float32(_ALPHA_MAX)
         for k in range(kmax - 1, starts[t] - 1, -1):
             g = inst[k]
             bx0, bx1 = max(box[g, 0], px0), min(box[g, 1], px1 - 1)
             by0, by1 = max(box[g, 2], py0), min(box[g, 3], py1 - 1)
-            mx, my = means2d[g, 0], means2d[g, 1]
+            mx, my = means2d[g, 0] - half, means2d[g, 1] - half
             a, b, c, o = conics[g, 0], conics[g, 1], conics[g, 2], opac[g]
-            gmx = gmy = ga = gb = gcc = go = 0.0
+            ha, hc = half * a, half * c
+            lo = math.log(o * 255)
+            gmx = gmy = ga = gb = gcc = go = zero
             for ch in range(nch):
                 gc_[ch] = 0.0
             for y in range(by0, by1 + 1):
-                dy = my - (y + 0.5)
+                dy = my - y
+                cy2 = hc * dy * dy
+                bdy = b * dy
                 for x in range(bx0, bx1 + 1):
                     p = (y - py0) * w + (x - px0)
                     if k >= lastk[p]:
                         continue
-                    dx = mx - (x + 0.5)
-                    sigma = 0.5 * (a * dx * dx + c * dy * dy) + b * dx * dy
-                    if sigma < 0:
+                    dx = mx - x
+                    sigma = (ha * dx + bdy) * dx + cy2
+                    if sigma > lo or sigma < zero:
                         continue
-                    G = math.exp(-sigma)
+                    G = _exp_neg(etab, sigma)
                     al_raw = o * G
-                    al = min(_ALPHA_MAX, al_raw)
-                    if al < _ALPHA_MIN:
-                        continue
+                    al = min(amax, al_raw)
                     Tp = T[p] / (1 - al)
                     dal = g_alpha[y, x] * tfinal[y, x] / (1 - al)
                     for ch in range(nch):
@@ -205,7 +228,7 @@ def _backward(means2d, conics, opac, colors, bg, box, inst, starts, width, heigh
                         dal += Tp * (colors[g, ch] - R[p, ch]) * gpix
                         R[p, ch] = al * colors[g, ch] + (1 - al) * R[p, ch]
                     T[p] = Tp
-                    if al_raw > _ALPHA_MAX:
+                    if al_raw > amax:
                         continue
                     go += G * dal
                     dsig = -al * dal
@@ -241,7 +264,7 @@ def forward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, colors
     img = np.empty((height, width, colors.shape[1]), dt)
     tfinal = np.empty((height, width), dt)
     last = np.empty((height, width), np.int64)
-    _forward(means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, img, tfinal, last)
+    _forward(EXP_TABLE.astype(dt), means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, img, tfinal, last)
     return img, 1 - tfinal, (box, inst, starts, tfinal, last)
 
 
@@ -251,7 +274,7 @@ def backward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, color
     """Gradients ``(N, 6 + C)``: means2d (2), conics (3), opacity (1), colours (C)."""
     box, inst, starts, tfinal, last = state
     ginst = np.zeros((inst.shape[0], 6 + colors.shape[1]), colors.dtype)
-    _backward(means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, tfinal, last,
+    _backward(EXP_TABLE.astype(colors.dtype), means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, tfinal, last,
               g_img, g_alpha, ginst)
     out = np.zeros((means2d.shape[0], ginst.shape[1]), colors.dtype)
     _scatter(inst, ginst, out)

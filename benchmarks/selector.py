@@ -1,0 +1,136 @@
+"""Match Selector benchmark: bow (the chosen normalised reading, with and without the geometric check, and
+the paper's literal reading) vs complete vs swin-5 on fox (posed: precision, neighbour recall, connectivity
+against SIFT ground truth) and TUM fr3 office (counts and timing only), plus the per-frame cost split.
+
+    .venv/bin/python benchmarks/selector.py            # ~2 min the first time (fox ground truth is cached)
+
+Timings are single-threaded (OpenCV pinned to one thread) on frames already in memory; the machine may be
+shared, so the script also prints speed ratios measured side by side in this run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from edge.database import Database  # noqa: E402
+from edge.selector import MatchSelector, SelectorConfig  # noqa: E402
+from edge.vocabulary import default_vocabulary  # noqa: E402
+from shared.covisibility import evaluate_pairs, sift_covisibility  # noqa: E402
+from shared.datasets import open_dataset  # noqa: E402
+from shared.pairs import complete_pairs, sliding_window_pairs  # noqa: E402
+
+VARIANTS = {
+    "bow": SelectorConfig(),
+    "bow-noverify": SelectorConfig(verify=False),
+    "bow-literal": SelectorConfig(reading="literal"),
+}
+
+
+def run_selector(images: list[np.ndarray], names: list[str], cfg: SelectorConfig) -> MatchSelector:
+    s = MatchSelector(cfg)
+    for img, n in zip(images, names, strict=True):
+        s.add_frame(img, n)
+    return s
+
+
+def row(label: str, names: list[str], kf: list[str], pairs: list[tuple[int, int]], cov, ms: dict | None) -> str:
+    n_kf, n_p = len(kf), len(pairs)
+    out = f"  {label:<13} kf {n_kf:>3}/{len(names):<3} pairs {n_p:>4} (ordered {2 * n_p:>4})  per-kf {n_p / n_kf:5.2f}"
+    if cov is not None:
+        m = evaluate_pairs(kf, pairs, cov)
+        out += (f"  precision {m['precision']:.3f}  nbr-recall {m['neighbour_recall']:.3f}  "
+                f"connected {'yes' if m['connected'] else 'NO '}")
+    else:
+        from shared.pairs import PairSet
+
+        out += f"  connected {'yes' if PairSet(kf, pairs).is_connected() else 'NO '}"
+    if ms:
+        out += "  ms/frame " + " ".join(f"{k} {ms[k]:.2f}" for k in ("fast", "brief", "bow", "verify", "total"))
+    return out
+
+
+def bench(label: str, ds, cov, max_size: int, repeats: int) -> None:
+    images = [ds.image(i, max_size) for i in range(len(ds))]
+    h, w = images[0].shape[:2]
+    print(f"\n{label}: {len(ds)} frames at {w}x{h}")
+    names = ds.names
+    for v, cfg in VARIANTS.items():
+        best = None
+        for _ in range(repeats):  # the fastest of a few runs: contention only ever adds time
+            s = run_selector(images, names, cfg)
+            t = s.mean_timings_ms()
+            best = t if best is None or t["total"] < best["total"] else best
+        print(row(v, names, s.keyframes, s.pairs, cov, best))
+    print(row("complete", names, names, complete_pairs(len(names)), cov, None))
+    print(row("swin-5", names, names, sliding_window_pairs(len(names), 5), cov, None))
+
+
+def ratios(ds, max_size: int) -> None:
+    """Fast paths against their slow twins, timed side by side now."""
+    from edge.features import FeatureExtractor
+
+    voc = default_vocabulary()
+    fe = FeatureExtractor()
+    d = fe.extract(ds.image(0, max_size))[0].descriptors[:200]
+    t0 = time.perf_counter()
+    for _ in range(20):
+        voc.words(d)
+    t1 = time.perf_counter()
+    voc.words_reference(d)
+    t2 = time.perf_counter()
+    fast, ref = (t1 - t0) / 20, t2 - t1
+    print(f"\nBoW transform, 200 descriptors: vectorised {fast * 1e3:.2f} ms vs reference {ref * 1e3:.1f} ms "
+          f"-> {ref / fast:.0f}x")
+    db = Database()
+    vecs = [voc.transform(fe.extract(ds.image(i, max_size))[0].descriptors) for i in range(len(ds))]
+    for v in vecs:
+        db.add(v)
+    t0 = time.perf_counter()
+    for v in vecs:
+        db.scores(v)
+    t1 = time.perf_counter()
+    for v in vecs:
+        db.scores_reference(v)
+    t2 = time.perf_counter()
+    print(f"database query over {len(db)} entries: inverted index {(t1 - t0) / len(vecs) * 1e3:.2f} ms vs "
+          f"brute force {(t2 - t1) / len(vecs) * 1e3:.2f} ms -> {(t2 - t1) / (t1 - t0):.1f}x")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
+    ap.add_argument("--max-size", type=int, default=640)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--cache", default=str(REPO / "out" / "cache"), help="ground-truth cache folder")
+    args = ap.parse_args()
+    cv2.setNumThreads(1)
+    data = Path(args.data)
+    fox = open_dataset(data / "fox")
+    cov = sift_covisibility(fox, cache_dir=args.cache)
+    print(f"fox ground truth: SIFT at 512 px, Sampson <= 2 px, covisible >= 30 matches: "
+          f"{int(np.triu(cov.covisible, 1).sum())} of {len(fox) * (len(fox) - 1) // 2} pairs")
+    bench("fox", fox, cov, args.max_size, args.repeats)
+    bench("fox, first 20 frames (the paper's 20-image case)", fox.subset(list(range(20))), cov, args.max_size,
+          1)
+    tum = open_dataset(data / "tum_fr3_office_seq", "535.4,539.2,320.1,247.6")
+    bench("tum_fr3_office_seq (no poses: counts and timing)", tum, None, args.max_size, args.repeats)
+    ratios(tum, args.max_size)
+    print("\npaper (20 images): complete 380 ordered pairs, swin 100, selector < 60")
+    cfg = replace(SelectorConfig())
+    print(f"defaults: tau {cfg.tau}, thr_in {cfg.thr_in}, eta_in {cfg.eta_in}, eta_pair {cfg.eta_pair}, "
+          f"max_pairs {cfg.max_pairs}, verify {cfg.verify} (min_inliers {cfg.min_inliers})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,66 @@
+"""Dataset-level pair selection: a dataset's frames, in file order, as a flight sequence -> a PairSet."""
+
+from __future__ import annotations
+
+import re
+import sys
+import time
+
+from edge.selector import MatchSelector, SelectorConfig
+from edge.vocabulary import Vocabulary
+from shared.datasets import Dataset
+from shared.errors import InputError
+from shared.pairs import PairSet, complete_pairs, sliding_window_pairs
+
+STRATEGIES = "bow | complete | swin-K"
+
+
+def parse_strategy(strategy: str) -> tuple[str, int]:
+    """``"bow"``, ``"complete"`` or ``"swin-K"`` (K >= 1) to ``(kind, K)``."""
+    s = strategy.strip().lower()
+    if s in ("bow", "complete"):
+        return s, 0
+    m = re.fullmatch(r"swin-(\d+)", s)
+    if m and int(m.group(1)) >= 1:
+        return "swin", int(m.group(1))
+    raise InputError(f"--strategy {strategy!r}: expected {STRATEGIES}")
+
+
+def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None = 640,
+                 config: SelectorConfig | None = None, progress: bool = True,
+                 vocabulary: Vocabulary | None = None) -> PairSet:
+    """Keyframes and pairs of ``dataset`` by ``strategy``: ``bow`` streams every frame through the
+    :class:`~edge.selector.MatchSelector` (images at long side ``max_size``); ``complete`` and ``swin-K`` keep
+    every frame as a keyframe and pair all frames, or each frame with its next K. A missing or unreadable
+    image file raises :class:`InputError` naming it."""
+    kind, k = parse_strategy(strategy)
+    names = dataset.names
+    if not names:
+        raise InputError(f"dataset {dataset.root} has no frames")
+    if kind == "complete":
+        return PairSet(names, complete_pairs(len(names)), "complete", {}, 0.0)
+    if kind == "swin":
+        return PairSet(names, sliding_window_pairs(len(names), k), f"swin-{k}", {"window": k}, 0.0)
+    sel = MatchSelector(config, vocabulary)
+    it = range(len(dataset))
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(dataset), desc="select", unit="frame", file=sys.stderr)
+        except ImportError:
+            bar = None
+    t0 = time.perf_counter()
+    for i in it:
+        img = dataset.image(i, max_size)
+        sel.add_frame(img, names[i])
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(keyframes=len(sel.keyframes), pairs=len(sel.pairs))
+    if bar is not None:
+        bar.close()
+    ps = sel.pair_set()
+    ps.params["max_size"] = max_size
+    ps.extra["wall_s"] = time.perf_counter() - t0
+    return ps

@@ -1,0 +1,88 @@
+"""``exploregs select`` (pairs.json from a dataset) and ``exploregs vocab train`` (a BoW vocabulary)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from shared.cli import add_dataset_args
+
+    p = sub.add_parser("select", help="keyframes and pairs of a dataset (writes DIR/pairs.json)")
+    add_dataset_args(p, max_size=640)
+    p.add_argument("--out", required=True, help="output folder (pairs.json is written there)")
+    p.add_argument("--strategy", default="bow", help="bow | complete | swin-K (default bow)")
+    p.add_argument("--vocab", default=None, help="vocabulary .npz (default: the shipped edge/data/vocab.npz)")
+    p.add_argument("--reading", default=None, choices=["normalised", "literal"], help="thresholds reading")
+    for name, help_ in (("tau", "pair threshold (paper 0.03)"), ("thr-in", "admission threshold (paper 0.04)"),
+                        ("eta-in", "normalised: admit below this eta"),
+                        ("eta-pair", "normalised: pair candidates from this eta")):
+        p.add_argument(f"--{name}", type=float, default=None, help=help_)
+    p.add_argument("--max-pairs", type=int, default=None, help="pairs per new keyframe")
+    p.add_argument("--no-verify", action="store_true", help="skip the geometric check of candidate pairs")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_select)
+
+    v = sub.add_parser("vocab", help="bag-of-words vocabularies")
+    vsub = v.add_subparsers(dest="vocab_command", metavar="ACTION", required=True)
+    t = vsub.add_parser("train", help="train a k-majority vocabulary on images (deterministic with --seed)")
+    t.add_argument("images", nargs="+", help="image files or folders (searched recursively, sorted)")
+    t.add_argument("--out", required=True, help="vocabulary .npz to write")
+    t.add_argument("--k", type=int, default=10, help="branching factor")
+    t.add_argument("--levels", type=int, default=6, help="tree depth L")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--views", type=int, default=60, help="random perspective views per training image")
+    t.add_argument("--fast-threshold", type=int, default=10, help="FAST threshold for training features")
+    t.add_argument("--max-size", type=int, default=640, help="long image side")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=_vocab_train)
+
+
+def _select(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from edge.select import select_pairs
+    from edge.selector import SelectorConfig
+    from edge.vocabulary import Vocabulary
+    from shared.datasets import open_dataset
+
+    ds = open_dataset(args.dataset, args.intrinsics)
+    over = {k: getattr(args, k) for k in ("reading", "tau", "thr_in", "eta_in", "eta_pair", "max_pairs")
+            if getattr(args, k) is not None}
+    if args.no_verify:
+        over["verify"] = False
+    cfg = replace(SelectorConfig(), **over)
+    voc = Vocabulary.load(args.vocab) if args.vocab else None
+    ps = select_pairs(ds, args.strategy, args.max_size, cfg, progress=not args.quiet, vocabulary=voc)
+    out = Path(args.out)
+    ps.save(out / "pairs.json")
+    print(f"{ps.strategy}: {len(ps.keyframes)} keyframes of {len(ds)} frames, {len(ps.pairs)} pairs, "
+          f"{ps.ms_per_frame:.1f} ms/frame -> {out / 'pairs.json'}")
+    return 0
+
+
+def _vocab_train(args: argparse.Namespace) -> int:
+    from edge.features import FeatureConfig
+    from edge.vocabulary import train_from_images
+    from shared.errors import InputError
+    from shared.images import IMAGE_SUFFIXES
+
+    paths: list[Path] = []
+    for a in args.images:
+        p = Path(a)
+        if p.is_dir():
+            paths += sorted(f for f in p.rglob("*") if f.is_file() and f.suffix.lower() in IMAGE_SUFFIXES)
+        elif p.is_file():
+            paths.append(p)
+        else:
+            raise InputError(f"training image not found: {p}")
+    if not paths:
+        raise InputError(f"no images found in {args.images}")
+    voc = train_from_images(paths, args.k, args.levels, args.seed, args.max_size, args.views,
+                            FeatureConfig(fast_threshold=args.fast_threshold), progress=not args.quiet)
+    voc.save(args.out)
+    size = Path(args.out).stat().st_size
+    print(f"vocabulary: {voc.n_words} words (k={voc.k}, L={voc.levels}) from {voc.meta['n_images']} views, "
+          f"{size / 1e6:.1f} MB -> {args.out}")
+    return 0

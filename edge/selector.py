@@ -1,0 +1,273 @@
+"""The onboard Match Selector: a stream of RGB frames in, keyframes and the pairs that overlap out.
+
+Per frame k: FAST + BRIEF (:mod:`edge.features`), a BoW vector ``v_k`` (:mod:`edge.vocabulary`), then
+
+- **reference (Eq. 3 normaliser)**: the most recent earlier frame ``k - dt`` with ``dt < T_max`` whose raw
+  score ``s(v_{k-dt}, v_k) > tau``; ``eta(v_i, v_k) = s(v_i, v_k) / s(v_{k-dt}, v_k)``. Without such a
+  frame there is no normaliser (the frame is unlike its recent past).
+- **admission (Eq. 5)** and **pairs**, in one of two readings (``SelectorConfig.reading``):
+
+  ``"literal"``: the paper's numbers as written. Frame k is admitted when the raw score of frame k-1 with
+  the last keyframe is below ``thr_in``; an admitted frame is paired with every earlier keyframe whose
+  ``eta > tau``. With the paper's tau = 0.03 and thr_in = 0.04 this collapses on real sequences: raw
+  scores of unrelated views of one scene are ~0.06-0.1 with this vocabulary, so ``s < thr_in`` hardly ever
+  holds (almost no keyframes) and ``eta > tau`` holds for every pair (all pairs).
+
+  ``"normalised"`` (the default, the reading chosen here): the keyframe test and the pair test are made
+  on eta, which is scale-free across vocabularies and scenes; the paper's tau and thr_in keep their raw-score
+  roles as floors (tau for the reference frame, thr_in as the least raw score of an emitted pair). When
+  ``eta(v_KF, v_k) < eta_in`` the view has drifted from the last keyframe, and frame **k-1** (Eq. 5 looks
+  at k-1: the last frame that still resembled the keyframe) is admitted, so consecutive keyframes always
+  overlap; when k-1 is itself the last keyframe (or ``admit="current"``), frame k is admitted. An admitted
+  keyframe is paired with the last keyframe and with up to ``max_pairs - 1`` more earlier keyframes whose
+  ``eta >= eta_pair`` (best first), found through the inverted index (:mod:`edge.database`).
+
+Each :meth:`MatchSelector.add_frame` costs one feature extraction, one BoW transform and at most ``T_max``
+sparse scores, plus one inverted-index query when a keyframe is admitted.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from edge.database import Database
+from edge.features import FeatureConfig, FeatureExtractor, Features, match_descriptors
+from edge.vocabulary import BowVector, Vocabulary, default_vocabulary, score
+from shared.errors import InputError
+from shared.pairs import PairSet
+
+READINGS = ("normalised", "literal")
+
+
+@dataclass
+class SelectorConfig:
+    """Thresholds of the selector. ``tau``/``thr_in`` are the paper's; the rest are this implementation's."""
+
+    tau: float = 0.03  # pair threshold on eta (literal); least raw score of a reference frame (both)
+    thr_in: float = 0.04  # admission threshold on a raw score (literal); least raw score of a pair (normalised)
+    t_max: int = 4  # reference frame k-dt with 1 <= dt < t_max
+    reading: str = "normalised"  # "normalised" | "literal"
+    eta_in: float = 0.6  # normalised: admit when eta(last keyframe, k) < eta_in
+    eta_pair: float = 0.3  # normalised: pair candidates are earlier keyframes whose eta >= eta_pair
+    max_pairs: int = 3  # normalised: pairs formed by one new keyframe (the last keyframe included)
+    admit: str = "previous"  # normalised: admit frame k-1 ("previous", Eq. 5) or frame k ("current")
+    verify: bool = True  # normalised: keep a candidate pair only if BRIEF matches fit an epipolar geometry
+    candidates: int = 6  # normalised + verify: earlier keyframes checked per new keyframe (best eta first)
+    min_inliers: int = 40  # normalised + verify: RANSAC fundamental-matrix inliers that make a pair real
+    ransac_px: float = 2.0  # normalised + verify: inlier threshold in pixels (at the selector's image size)
+    match_level: int = 2  # normalised + verify: BRIEF matches are sought among descriptors sharing this tree node
+    fast_threshold: int = 20
+    max_keypoints: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.reading not in READINGS:
+            raise InputError(f"reading must be one of {READINGS}, got {self.reading!r}")
+        if self.admit not in ("previous", "current"):
+            raise InputError(f"admit must be 'previous' or 'current', got {self.admit!r}")
+        if self.t_max < 2:
+            raise InputError(f"t_max must be at least 2 (dt < t_max), got {self.t_max}")
+        if self.max_pairs < 1:
+            raise InputError(f"max_pairs must be at least 1, got {self.max_pairs}")
+        for k in ("tau", "thr_in", "eta_in", "eta_pair"):
+            v = getattr(self, k)
+            if not np.isfinite(v) or v < 0:
+                raise InputError(f"{k} must be a finite non-negative number, got {v}")
+
+    def features(self) -> FeatureConfig:
+        return FeatureConfig(fast_threshold=self.fast_threshold, max_keypoints=self.max_keypoints)
+
+
+@dataclass
+class Decision:
+    """What the selector did with one frame."""
+
+    frame_index: int  # index of the frame in the stream (k, or k-1 when Eq. 5 admits the previous frame)
+    admitted: bool  # became a keyframe
+    keyframe_index: int | None  # its index among keyframes when admitted
+    pairs: list[tuple[int, int]]  # new pairs (keyframe indices, i < j) formed by this frame
+    timings_ms: dict[str, float]  # fast, brief, bow, total
+    name: str = ""  # name of the frame ``frame_index`` refers to
+    eta_keyframe: float | None = None  # eta of the current frame against the last keyframe (None: no reference)
+
+
+@dataclass
+class _Recent:
+    index: int
+    name: str
+    bow: BowVector
+    s_ref: float | None  # Eq. 3 normaliser of this frame
+    features: Features | None = None
+    groups: np.ndarray | None = None  # vocabulary node of each descriptor at ``match_level``
+
+
+@dataclass
+class _Stats:
+    n: int = 0
+    sums: dict[str, float] = field(default_factory=lambda: {"fast": 0.0, "brief": 0.0, "bow": 0.0, "verify": 0.0,
+                                                            "total": 0.0})
+
+
+class MatchSelector:
+    """Streaming Match Selector (see the module docstring); one :meth:`add_frame` per camera frame."""
+
+    def __init__(self, config: SelectorConfig | None = None, vocabulary: Vocabulary | None = None):
+        self.config = config or SelectorConfig()
+        self.vocabulary = vocabulary if vocabulary is not None else default_vocabulary()
+        self._fe = FeatureExtractor(self.config.features())
+        self._db = Database()
+        self._recent: deque[_Recent] = deque(maxlen=self.config.t_max)
+        self._kf_frames: list[int] = []
+        self._kf_features: list[tuple[Features, np.ndarray | None] | None] = []
+        self._n = 0
+        self._stats = _Stats()
+        self.keyframes: list[str] = []
+        self.pairs: list[tuple[int, int]] = []
+
+    # ------------------------------------------------------------------------------------ stream
+
+    @property
+    def frames_seen(self) -> int:
+        return self._n
+
+    @property
+    def keyframe_frames(self) -> list[int]:
+        """Stream indices of the keyframes."""
+        return list(self._kf_frames)
+
+    def add_frame(self, image: np.ndarray, name: str | None = None) -> Decision:
+        """Process one HxWx3 RGB frame (uint8, or float in [0, 1]); :class:`InputError` leaves state as it was."""
+        name = name if name is not None else f"frame_{self._n:06d}"
+        t0 = time.perf_counter()
+        feats, tm = self._fe.extract(image, name)
+        t1 = time.perf_counter()
+        words, groups = self.vocabulary.words_and_nodes(feats.descriptors, self.config.match_level)
+        bow = self.vocabulary.bow_from_words(words)
+        tm["bow"] = (time.perf_counter() - t1) * 1e3
+        d = self.add_bow(bow, name, feats, groups)
+        tm["bow"] += d.timings_ms.get("bow", 0.0)
+        tm["verify"] = d.timings_ms.get("verify", 0.0)
+        tm["total"] = (time.perf_counter() - t0) * 1e3
+        d.timings_ms = tm
+        self._stats.n += 1
+        for k in tm:
+            self._stats.sums[k] = self._stats.sums.get(k, 0.0) + tm[k]
+        return d
+
+    def add_bow(self, bow: BowVector, name: str, features: Features | None = None,
+                groups: np.ndarray | None = None) -> Decision:
+        """The selector's logic on a frame's BoW vector (:meth:`add_frame` after the features); without
+        ``features`` no pair can be verified geometrically."""
+        t0 = time.perf_counter()
+        cfg = self.config
+        k = self._n
+        s_ref = None
+        for r in reversed(self._recent):  # most recent first: dt = 1, 2, ... < t_max
+            s = score(r.bow, bow)
+            if s > cfg.tau:
+                s_ref = s
+                break
+        cur = _Recent(k, name, bow, s_ref, features, groups)
+        eta_kf = None
+        admit: _Recent | None = None
+        if not self.keyframes:
+            admit = cur
+        else:
+            last_kf = self._db.vector(len(self.keyframes) - 1)
+            s_kf = score(bow, last_kf)
+            eta_kf = s_kf / s_ref if s_ref else None
+            prev = self._recent[-1]
+            if cfg.reading == "literal":
+                if score(prev.bow, last_kf) < cfg.thr_in:
+                    admit = cur
+            elif eta_kf is None or eta_kf < cfg.eta_in or s_kf < cfg.thr_in:
+                use_prev = cfg.admit == "previous" and prev.index != self._kf_frames[-1]
+                admit = prev if use_prev else cur
+        new_pairs: list[tuple[int, int]] = []
+        kf_index = None
+        t_verify = 0.0
+        if admit is not None:
+            kf_index = len(self.keyframes)
+            tv = time.perf_counter()
+            new_pairs = self._pairs_for(admit, kf_index)
+            t_verify = (time.perf_counter() - tv) * 1e3
+            self._db.add(admit.bow)
+            self.keyframes.append(admit.name)
+            self._kf_frames.append(admit.index)
+            keep = cfg.verify and admit.features is not None
+            self._kf_features.append((admit.features, admit.groups) if keep else None)
+            self.pairs.extend(new_pairs)
+        self._recent.append(cur)
+        self._n += 1
+        ref = admit if admit is not None else cur
+        return Decision(ref.index, admit is not None, kf_index, new_pairs,
+                        {"bow": (time.perf_counter() - t0) * 1e3 - t_verify, "verify": t_verify}, ref.name, eta_kf)
+
+    def _pairs_for(self, f: _Recent, kf_index: int) -> list[tuple[int, int]]:
+        cfg = self.config
+        if kf_index == 0:
+            return []
+        raw = self._db.scores(f.bow)
+        if cfg.reading == "literal":
+            eta = raw / (f.s_ref if f.s_ref else 1.0)
+            return [(int(i), kf_index) for i in np.flatnonzero(eta > cfg.tau)]
+        if not f.s_ref:  # no normaliser: the frame is unlike its recent past, no pair can be trusted
+            return []
+        eta = raw / f.s_ref
+        last = kf_index - 1
+        order = [int(i) for i in np.lexsort((np.arange(len(eta)), -eta)) if i != last]
+        cands = ([last] if raw[last] > cfg.thr_in else []) + [
+            i for i in order if eta[i] >= cfg.eta_pair and raw[i] > cfg.thr_in]
+        if not cfg.verify or f.features is None:
+            return sorted((i, kf_index) for i in cands[: cfg.max_pairs])
+        inl = {i: self._inliers((f.features, f.groups), self._kf_features[i]) for i in cands[: cfg.candidates]}
+        good = [i for i in inl if inl[i] >= cfg.min_inliers]
+        keep = sorted(good, key=lambda i: (-inl[i], i))[: cfg.max_pairs]
+        if last in good and last not in keep:  # the chain link keeps consecutive keyframes tied
+            keep[-1] = last
+        return sorted((i, kf_index) for i in keep)
+
+    def _inliers(self, a: tuple | None, b: tuple | None) -> int:
+        """RANSAC fundamental-matrix inliers among mutual BRIEF matches of two frames."""
+        if a is None or b is None:
+            return 0
+        return epipolar_inliers(a[0], b[0], self.config.ransac_px, groups_a=a[1], groups_b=b[1])
+
+    # ------------------------------------------------------------------------------------ results
+
+    def mean_timings_ms(self) -> dict[str, float]:
+        """Mean per-frame time of each stage over the frames seen (ms)."""
+        n = max(self._stats.n, 1)
+        return {k: v / n for k, v in self._stats.sums.items()}
+
+    def pair_set(self) -> PairSet:
+        """Keyframes and pairs so far as a :class:`shared.pairs.PairSet` (strategy ``"bow"``)."""
+        params = asdict(self.config)
+        params.update({"vocabulary_words": self.vocabulary.n_words, "vocabulary_k": self.vocabulary.k,
+                       "vocabulary_levels": self.vocabulary.levels, "frames": self._n})
+        t = self.mean_timings_ms()
+        return PairSet(list(self.keyframes), list(self.pairs), "bow", params, t["total"],
+                       {"ms_per_frame_split": t, "keyframe_frames": list(self._kf_frames)})
+
+
+def epipolar_inliers(a: Features, b: Features, ransac_px: float = 2.0, max_hamming: int = 64,
+                     groups_a: np.ndarray | None = None, groups_b: np.ndarray | None = None) -> int:
+    """Geometric check of a candidate pair: mutual-nearest BRIEF matches (Hamming <= ``max_hamming``, within
+    the same vocabulary node when groups are given) that are inliers of a fundamental matrix fitted by
+    OpenCV's USAC (RANSAC with local optimisation; deterministic for given inputs)."""
+    import cv2
+
+    if len(a) < 8 or len(b) < 8:
+        return 0
+    m = match_descriptors(a.descriptors, b.descriptors, groups_a, groups_b, max_hamming)
+    if len(m) < 8:
+        return 0
+    pa = a.xy[m[:, 0]].astype(np.float64)
+    pb = b.xy[m[:, 1]].astype(np.float64)
+    f, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_FAST, ransac_px, 0.99, 1000)
+    if f is None or mask is None:
+        return 0
+    return int(mask.sum())

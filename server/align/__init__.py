@@ -1,0 +1,1 @@
+"""Global alignment of pairwise pointmaps (Eq. 10), the pycolmap route, fusion, and the align API."""

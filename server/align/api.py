@@ -1,0 +1,360 @@
+"""Scene geometry from the selected pairs: ``align_dataset`` (both routes), ``align_pointmaps`` (Eq. 10 +
+fusion + metrics, after per-pair inference), and the output folder (``write_alignment`` / ``read_alignment``).
+
+Reading choices (see the issue): a reconstruction from images alone (``--poses none``) is in its own frame, up
+to a similarity; the metrics fit a Sim(3) to the ground truth only to measure. ``--poses prior`` stands in for a
+drone's odometry: the dataset poses plus white noise and a random-walk drift (seeded, :class:`AlignConfig`).
+``--poses given`` trusts the dataset poses (strong priors). Pairs whose backend failed are dropped; without
+priors only the largest connected component of what is left is registered (the input pair graph itself must be
+connected, else an InputError names its components)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from server.align.global_align import AlignConfig, global_align
+from server.pointmaps.base import PairPointmap
+from server.views import View, load_views
+from shared.camera import Camera, invert_pose
+from shared.datasets import (
+    Dataset,
+    read_points_ply,
+    read_transforms,
+    write_colmap_text,
+    write_points_ply,
+    write_transforms,
+)
+from shared.errors import InputError
+from shared.images import fit_size
+from shared.metrics import ate as ate_metric
+from shared.pairs import PairSet, sliding_window_pairs
+
+__all__ = ["AlignConfig", "AlignResult", "align_dataset", "align_pointmaps", "write_alignment", "read_alignment",
+           "make_priors", "resolve_pairs", "check_pair_graph"]
+
+ROUTES = ("pointmaps", "sfm")
+POSES = ("none", "prior", "given")
+
+
+@dataclass
+class AlignResult:
+    names: list[str]  # registered views (input file names)
+    c2w: np.ndarray  # (N,4,4) OpenCV camera-to-world
+    cameras: list[Camera]  # at the evaluated size (undistorted)
+    points: np.ndarray  # fused cloud (M,3)
+    colors: np.ndarray  # (M,3) float in [0, 1]
+    confidence: np.ndarray | None
+    stats: dict  # align.json
+
+
+# ------------------------------------------------------------------------------------------- inputs
+
+
+def resolve_pairs(dataset: Dataset, pairs: PairSet | None) -> tuple[PairSet, str]:
+    """The pairs to use and where they came from: given, ``DIR/pairs.json`` beside the dataset, or swin-5."""
+    if pairs is not None:
+        return pairs, "given"
+    p = Path(dataset.root) / "pairs.json"
+    if p.is_file():
+        return PairSet.load(p), str(p)
+    n = len(dataset)
+    return PairSet(list(dataset.names), sliding_window_pairs(n, 5), "swin-5", {"k": 5}), "swin-5 (no pairs given)"
+
+
+def check_pair_graph(pairs: PairSet) -> None:
+    """An empty or disconnected pair graph is an InputError naming its components."""
+    if len(pairs.keyframes) < 2:
+        raise InputError(f"pair graph: need at least 2 keyframes, got {len(pairs.keyframes)}")
+    if not pairs.pairs:
+        raise InputError(f"pair graph is empty: {len(pairs.keyframes)} keyframes and no pairs")
+    comps = pairs.components()
+    if len(comps) > 1:
+        def show(c: list[int]) -> str:
+            names = [pairs.keyframes[k] for k in c]
+            return "[" + ", ".join(names[:4]) + (f", ... ({len(c)} views)" if len(c) > 4 else "") + "]"
+
+        raise InputError(f"pair graph is disconnected: {len(comps)} components " + "; ".join(show(c) for c in comps))
+
+
+def make_priors(gt_c2w: np.ndarray, config: AlignConfig | None = None) -> np.ndarray:
+    """Stand-in odometry: ground-truth poses with white noise plus a random-walk drift (seeded).
+
+    Noise and drift of the centres are shares of the ground-truth camera-centre bbox diagonal; the drift's
+    standard deviation reaches ``prior_drift_pos`` at the end of the sequence."""
+    cfg = config or AlignConfig()
+    gt = np.asarray(gt_c2w, np.float64)
+    n = len(gt)
+    rng = np.random.default_rng(cfg.prior_seed)
+    c = gt[:, :3, 3]
+    diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
+    steps = rng.normal(0, cfg.prior_drift_pos * diag / np.sqrt(max(n, 1)), (n, 3))
+    drift = np.cumsum(steps, 0)
+    noise = rng.normal(0, cfg.prior_noise_pos * diag, (n, 3))
+    rsteps = rng.normal(0, np.radians(cfg.prior_drift_rot_deg) / np.sqrt(max(n, 1)), (n, 3))
+    rdrift = np.cumsum(rsteps, 0) + rng.normal(0, np.radians(cfg.prior_noise_rot_deg), (n, 3))
+    out = gt.copy()
+    import cv2
+
+    for k in range(n):
+        out[k, :3, :3] = cv2.Rodrigues(rdrift[k])[0] @ gt[k, :3, :3]
+        out[k, :3, 3] = c[k] + drift[k] + noise[k]
+    return out
+
+
+def _metrics(c2w: np.ndarray, views: list[View], reg: np.ndarray) -> dict:
+    gts = [v.c2w_gt for v, r in zip(views, reg, strict=True) if r]
+    if len(gts) < 3 or any(g is None for g in gts):
+        return {"ate": None, "rre_deg": None}
+    m = ate_metric(c2w[reg], np.stack(gts))
+    return {"ate": m["ate"], "rre_deg": m["rre_deg"], "ate_rms": m["ate_rms"]}
+
+
+def _priors_for(views: list[View], poses: str, cfg: AlignConfig) -> tuple[np.ndarray | None, float | None]:
+    if poses not in POSES:
+        raise InputError(f"--poses {poses!r}: expected one of {', '.join(POSES)}")
+    if poses == "none":
+        return None, None
+    if any(v.c2w_gt is None for v in views):
+        raise InputError(f"--poses {poses}: the dataset has no poses for every view")
+    gt = np.stack([v.c2w_gt for v in views])
+    if poses == "given":
+        return gt, cfg.given_weight
+    return make_priors(gt, cfg), cfg.prior_weight
+
+
+# ------------------------------------------------------------------------------------------ pointmaps
+
+
+def align_pointmaps(views: list[View], pointmaps: list[PairPointmap], poses: str = "none",
+                    config: AlignConfig | None = None, progress: bool = True) -> AlignResult:
+    """Global alignment (Eq. 10) + fusion + metrics, after per-pair inference."""
+    from server.align.fusion import fuse_pointmaps
+
+    cfg = config or AlignConfig()
+    t0 = time.perf_counter()
+    if not pointmaps:
+        raise InputError("pair graph is empty: no pointmaps to align")
+    for p in pointmaps:
+        if not (0 <= p.i < len(views) and 0 <= p.j < len(views)):
+            raise InputError(f"pointmap pair ({p.i}, {p.j}) is out of range for {len(views)} views")
+        p.validate(f"pointmap of pair ({views[p.i].name}, {views[p.j].name})")
+        for v, pts in ((views[p.i], p.pts_i), (views[p.j], p.pts_j)):
+            if pts.shape[:2] != v.image.shape[:2]:
+                raise InputError(f"pointmap of view {v.name!r} is {pts.shape[:2]} but its image is "
+                                 f"{v.image.shape[:2]}")
+    check_pair_graph(PairSet([v.name for v in views], [(p.i, p.j) for p in pointmaps]))
+    priors, pw = _priors_for(views, poses, cfg)
+    al = global_align(len(views), pointmaps, [v.camera for v in views], priors, pw, cfg, progress)
+    t_align = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pts, cols, conf = fuse_pointmaps([v.image for v in views], al.edges, al.sim3, cfg.conf_threshold, cfg.voxel,
+                                     cfg.fuse_stride, cfg.outlier_neighbors, cfg.outlier_std, cfg.max_points,
+                                     progress)
+    t_fuse = time.perf_counter() - t0
+    reg = al.registered
+    stats = {"n_views": len(views), "n_registered": int(reg.sum()), "n_pairs": len(pointmaps),
+             "n_pairs_used": len(al.edges), "dropped_pairs": [[int(i), int(j)] for i, j in al.dropped],
+             **_metrics(al.c2w, views, reg), "seconds": t_align + t_fuse, "route": "pointmaps",
+             "backend": None, "poses": poses, "solver": cfg.solver,
+             "seconds_detail": {"align": t_align, "fusion": t_fuse}, "n_points": len(pts),
+             "align_cost": al.cost[-1] if al.cost else None, "align_iters": len(al.cost)}
+    if priors is not None:
+        stats["prior_metrics"] = _metrics(priors, views, np.ones(len(views), bool))
+    return AlignResult([v.name for v, r in zip(views, reg, strict=True) if r], al.c2w[reg],
+                       [v.camera for v, r in zip(views, reg, strict=True) if r], pts, cols, conf, stats)
+
+
+def infer_pointmaps(views: list[View], pairs: list[tuple[int, int]], backend: str = "stereo",
+                    progress: bool = True) -> list[PairPointmap]:
+    """Run the backend on every pair (one call per pair; the Prefect flow maps this over pairs)."""
+    from server.pointmaps import get_backend
+
+    be = get_backend(backend)
+    it = pairs
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(pairs, desc=f"pointmaps ({backend})", file=sys.stderr, leave=False)
+    return [be.infer(views[i], views[j], i, j) for i, j in it]
+
+
+# -------------------------------------------------------------------------------------------- sfm route
+
+
+def _dense_pairs(pairs: list[tuple[int, int]], sr, c2w: np.ndarray, mode: str) -> list[tuple[int, int]]:  # noqa: ANN001
+    """Pairs to densify: registered, with shared tracks; ``per-view`` keeps for each view its pair with the most
+    shared tracks among those with a triangulation angle of at least 3 degrees at the median track depth."""
+    ok = [(i, j) for i, j in pairs if sr.registered[i] and sr.registered[j] and (i, j) in sr.tracks
+          and len(sr.tracks[(i, j)][0]) >= 8]
+    if mode == "all":
+        return ok
+    if mode != "per-view":
+        raise InputError(f"dense_pairs {mode!r}: expected per-view or all")
+    depth = 1.0
+    if len(sr.points):
+        cen = np.array([c2w[k][:3, 3] for k in range(len(c2w)) if sr.registered[k]])
+        depth = float(np.median(np.linalg.norm(sr.points[:, None, :] - cen[None, :min(len(cen), 8)], axis=2)))
+    best: dict[int, tuple[int, tuple[int, int]]] = {}
+    for i, j in ok:
+        base = float(np.linalg.norm(c2w[i][:3, 3] - c2w[j][:3, 3]))
+        if np.degrees(2 * np.arctan2(base / 2, depth)) < 3.0:
+            continue
+        n = len(sr.tracks[(i, j)][0])
+        for v in (i, j):
+            if v not in best or n > best[v][0]:
+                best[v] = (n, (i, j))
+    return sorted({q for _, q in best.values()})
+
+
+def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg: AlignConfig, progress: bool,
+               mapper: str = "incremental") -> AlignResult:
+    from server.align.fusion import fuse_pointmaps
+    from server.align.sfm import run_sfm
+    from server.pointmaps.stereo import StereoConfig, stereo_pointmaps
+
+    priors, _ = _priors_for(views, poses, cfg)
+    prior_std = None
+    if priors is not None:
+        c = priors[:, :3, 3]
+        diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
+        prior_std = diag * (0.001 if poses == "given" else max(cfg.prior_noise_pos, 1e-4) * 2)
+    t0 = time.perf_counter()
+    sr = run_sfm(views, pairs, mapper, priors, prior_std, progress=progress, max_features=cfg.sfm_max_features,
+                 first_octave=cfg.sfm_first_octave)
+    c2w, reg = sr.c2w, sr.registered.copy()
+    if priors is not None:
+        # the reconstruction is in the priors' frame (pose-prior BA); views it could not register keep the prior
+        for k in np.nonzero(~reg)[0]:
+            c2w[k] = priors[k]
+        reg[:] = True
+    t_sfm = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    scfg = StereoConfig()
+    pms, sims = [], []
+    it = _dense_pairs(pairs, sr, c2w, cfg.dense_pairs)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="dense stereo", file=sys.stderr, leave=False)
+    for i, j in it:
+        t_ji = invert_pose(c2w[j]) @ c2w[i]
+        d = stereo_pointmaps(views[i].image, views[j].image, views[i].camera, views[j].camera, t_ji[:3, :3],
+                             t_ji[:3, 3], scfg, sr.tracks[(i, j)])
+        if d is None:
+            continue
+        pi, pj, ci, cj, _ = d
+        pms.append(PairPointmap(i, j, pi, pj, ci, cj, invert_pose(t_ji), float(len(sr.tracks[(i, j)][0]))))
+        sims.append((1.0, c2w[i][:3, :3], c2w[i][:3, 3]))
+    t_dense = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pts, cols, conf = fuse_pointmaps([v.image for v in views], pms, sims, cfg.conf_threshold, cfg.voxel,
+                                     cfg.fuse_stride, cfg.outlier_neighbors, cfg.outlier_std, cfg.max_points,
+                                     progress)
+    if len(pts) == 0 and len(sr.points):
+        pts, cols, conf = sr.points, sr.colors, np.ones(len(sr.points))
+    t_fuse = time.perf_counter() - t0
+    stats = {"n_views": len(views), "n_registered": int(reg.sum()), "n_registered_sfm": int(sr.registered.sum()),
+             "n_pairs": len(pairs), "n_pairs_dense": len(pms), **_metrics(c2w, views, reg),
+             "seconds": t_sfm + t_dense + t_fuse, "route": "sfm", "backend": "pycolmap+stereo", "poses": poses,
+             "mapper": mapper, "n_points": len(pts), "n_sparse_points": len(sr.points),
+             "seconds_detail": {**sr.seconds, "dense": t_dense, "fusion": t_fuse}}
+    if priors is not None:
+        stats["prior_metrics"] = _metrics(priors, views, np.ones(len(views), bool))
+    return AlignResult([v.name for v, r in zip(views, reg, strict=True) if r], c2w[reg],
+                       [v.camera for v, r in zip(views, reg, strict=True) if r], pts, cols, conf, stats)
+
+
+# ------------------------------------------------------------------------------------------------- API
+
+
+def align_dataset(dataset: Dataset, pairs: PairSet | None = None, route: str = "pointmaps", backend: str = "stereo",
+                  poses: str = "none", max_size: int | None = 512, config: AlignConfig | None = None,
+                  progress: bool = True, mapper: str = "incremental") -> AlignResult:
+    """Poses and a fused cloud for the keyframes of ``pairs`` (see the module docs for where pairs come from)."""
+    cfg = config or AlignConfig()
+    if route not in ROUTES:
+        raise InputError(f"--route {route!r}: expected one of {', '.join(ROUTES)}")
+    if poses not in POSES:
+        raise InputError(f"--poses {poses!r}: expected one of {', '.join(POSES)}")
+    t_all = time.perf_counter()
+    ps, source = resolve_pairs(dataset, pairs)
+    check_pair_graph(ps)
+    views = load_views(dataset, ps.keyframes, max_size, progress)
+    t_load = time.perf_counter() - t_all
+    if route == "sfm":
+        res = _sfm_route(views, ps.pairs, poses, cfg, progress, mapper)
+        res.stats["seconds_detail"]["load"] = t_load
+    else:
+        t0 = time.perf_counter()
+        pms = infer_pointmaps(views, ps.pairs, backend, progress)
+        t_inf = time.perf_counter() - t0
+        res = align_pointmaps(views, pms, poses, cfg, progress)
+        res.stats["backend"] = backend
+        res.stats["seconds_detail"].update({"load": t_load, "pointmaps": t_inf})
+    res.stats["seconds"] = time.perf_counter() - t_all
+    res.stats["pairs_source"] = source
+    res.stats["max_size"] = max_size
+    res.stats["dataset"] = str(dataset.root)
+    return res
+
+
+def _jsonable(x):  # noqa: ANN001, ANN202
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+def write_alignment(result: AlignResult, out_dir: Path, dataset: Dataset | None = None) -> None:
+    """``points.ply``, ``sparse/0/{cameras,images,points3D}.txt``, ``transforms.json``, ``align.json``.
+
+    COLMAP and transforms.json carry the cameras at the evaluated size without distortion (the images the
+    poses were found on are the undistorted ones); ``file_path`` is the input's file name and
+    ``dataset_root`` says where those files are."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_points_ply(out / "points.ply", result.points, result.colors, confidence=result.confidence)
+    write_colmap_text(out / "sparse" / "0", result.names, result.c2w, result.cameras, result.points, result.colors)
+    root = result.stats.get("dataset") or (str(dataset.root) if dataset is not None else None)
+    extra = {"dataset_root": root, "undistorted": True, "max_size": result.stats.get("max_size")}
+    write_transforms(out / "transforms.json", result.names, result.c2w, result.cameras, extra)
+    (out / "align.json").write_text(json.dumps(_jsonable(result.stats), indent=2))
+
+
+def read_alignment(align_dir: Path) -> AlignResult:
+    """What :func:`write_alignment` wrote (what the splat trainer reads)."""
+    d = Path(align_dir)
+    if not (d / "align.json").is_file():
+        raise InputError(f"{d}: no align.json (not an `exploregs align` output folder)")
+    try:
+        stats = json.loads((d / "align.json").read_text())
+    except ValueError as e:
+        raise InputError(f"{d / 'align.json'}: not valid JSON ({e})") from e
+    ds = read_transforms(d / "transforms.json")
+    pts, cols = read_points_ply(d / "points.ply")
+    from shared.datasets import read_ply_vertices
+
+    v = read_ply_vertices(d / "points.ply")
+    conf = np.asarray(v["confidence"], np.float64) if "confidence" in (v.dtype.names or ()) else None
+    names = [f.name for f in ds.frames]
+    raw = json.loads((d / "transforms.json").read_text())
+    names = [fr["file_path"] for fr in raw["frames"]]
+    return AlignResult(names, ds.poses(), [f.camera for f in ds.frames], pts,
+                       cols if cols is not None else np.full((len(pts), 3), 0.5), conf, stats)
+
+
+def eval_size_camera(camera: Camera, max_size: int | None) -> Camera:
+    """The undistorted camera at the evaluated size (what :func:`server.views.load_views` gives)."""
+    w, h = fit_size(camera.width, camera.height, max_size)
+    return camera.scaled_to(w, h).undistorted()

@@ -1,0 +1,73 @@
+"""Fusion of aligned pointmaps into one coloured cloud: confidence threshold, a confidence-weighted mean per
+view pixel over the pairs that saw it (the chi of Eq. 10 at full resolution), voxel down-sampling and
+statistical outlier removal (open3d)."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from server.pointmaps.base import PairPointmap
+
+
+def fuse_pointmaps(images: list[np.ndarray], pointmaps: list[PairPointmap],
+                   sim3: list[tuple[float, np.ndarray, np.ndarray]], conf_threshold: float = 0.3,
+                   voxel: float = 0.004, stride: int = 2, neighbors: int = 20, std_ratio: float = 2.0,
+                   max_points: int = 400_000, progress: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World points (M,3), colours (M,3) in [0, 1] and confidence (M,) from pointmaps and their pair transforms
+    (``x_world = s R x_i + t``). ``voxel`` is a share of the cloud's bounding-box diagonal."""
+    acc: dict[int, list[np.ndarray]] = {}
+    it = zip(pointmaps, sim3, strict=True)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, total=len(pointmaps), desc="fusion", file=sys.stderr, leave=False)
+    for p, (s, r, t) in it:
+        for v, x, c in ((p.i, p.pts_i, p.conf_i), (p.j, p.pts_j, p.conf_j)):
+            xs = x[::stride, ::stride].reshape(-1, 3)
+            cs = c[::stride, ::stride].reshape(-1).astype(np.float64)
+            cs = np.where(cs >= conf_threshold, cs, 0.0)
+            if v not in acc:
+                acc[v] = [np.zeros_like(xs, dtype=np.float64), np.zeros(len(cs)), np.zeros(len(cs))]
+            a = acc[v]
+            a[0] += cs[:, None] * (s * xs @ r.T + t)
+            a[1] += cs
+            a[2] = np.maximum(a[2], cs)
+    pts, cols, confs = [], [], []
+    for v, (sx, sw, cmax) in sorted(acc.items()):
+        ok = sw > 0
+        if not ok.any():
+            continue
+        pts.append(sx[ok] / sw[ok, None])
+        cols.append(images[v][::stride, ::stride].reshape(-1, 3)[ok])
+        confs.append(cmax[ok])
+    if not pts:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+    return clean_cloud(np.vstack(pts), np.vstack(cols), np.concatenate(confs), voxel, neighbors, std_ratio,
+                       max_points)
+
+
+def clean_cloud(points: np.ndarray, colors: np.ndarray, conf: np.ndarray, voxel: float = 0.004,
+                neighbors: int = 20, std_ratio: float = 2.0, max_points: int = 400_000
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Voxel down-sampling (``voxel`` x robust bbox diagonal) then statistical outlier removal, with open3d."""
+    import open3d as o3d
+
+    if len(points) == 0:
+        return points, colors, conf
+    lo, hi = np.percentile(points, 1, axis=0), np.percentile(points, 99, axis=0)
+    diag = float(np.linalg.norm(hi - lo)) or 1.0
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    pc.colors = o3d.utility.Vector3dVector(np.clip(colors, 0, 1).astype(np.float64))
+    # carry confidence through the voxel grid in the normals' x (averaged like the colours)
+    pc.normals = o3d.utility.Vector3dVector(np.c_[conf, np.zeros((len(conf), 2))].astype(np.float64))
+    if voxel > 0:
+        pc = pc.voxel_down_sample(voxel * diag)
+    if neighbors > 0 and len(pc.points) > neighbors:
+        pc, _ = pc.remove_statistical_outlier(nb_neighbors=neighbors, std_ratio=std_ratio)
+    p, c, n = np.asarray(pc.points), np.asarray(pc.colors), np.asarray(pc.normals)[:, 0]
+    if len(p) > max_points:
+        k = np.random.default_rng(0).choice(len(p), max_points, replace=False)
+        p, c, n = p[k], c[k], n[k]
+    return p, c, n

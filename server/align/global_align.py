@@ -1,0 +1,517 @@
+"""Global alignment of pairwise pointmaps: the paper's Eq. 10 (DUSt3R's global aligner)
+
+    min_{chi, P_e, s_e}  sum_e sum_{v in e} sum_p  C_p^{v,e} || chi_p^v - s_e P_e X_p^{v,e} ||
+
+over one world pointmap ``chi^v`` per view, one rigid pose ``P_e`` and one scale ``s_e`` per pair, with the
+scale gauge fixed by ``prod_e s_e = 1`` (no priors) or by the priors. Camera poses follow from the pairs:
+camera i of pair e sits at ``P_e``; camera j at ``P_e`` composed with the pair's ``T_ij`` (scaled by ``s_e``).
+
+Initialisation: a maximum spanning tree over the pair scores, walking outward from the best pair and fitting
+each new pair's Sim(3) to the world pointmap of the view it shares (weighted Umeyama), as DUSt3R's "mst" init.
+
+Solvers:
+- ``closed`` (default, fast): block coordinate descent with closed-form blocks. For fixed pair transforms the
+  best ``chi`` is a confidence-weighted mean; for fixed ``chi`` the best ``(s_e, P_e)`` is a weighted Umeyama
+  fit. The non-squared norm of Eq. 10 is handled by iteratively reweighted least squares (weights
+  ``C / max(r, delta)``), so each sweep does not increase the Eq. 10 cost.
+- ``adam`` (the reference design, slow): DUSt3R's optimiser, Adam with a cosine schedule (300 steps, lr 0.01)
+  over all variables at once, in torch, started from the same spanning-tree init.
+
+Odometry priors enter as extra weighted correspondences in each pair's fit (camera centres and axis points of
+the prior poses), the "prior term in Eq. 10"; with priors every view with a prior is registered, also one whose
+pairs all failed (it then keeps its prior pose).
+"""
+
+from __future__ import annotations
+
+import heapq
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from server.pointmaps.base import PairPointmap
+from shared.camera import Camera
+from shared.errors import InputError
+
+
+@dataclass
+class AlignConfig:
+    """Global alignment and fusion settings."""
+
+    solver: str = "closed"  # closed | adam
+    iters: int = 60  # closed-form sweeps (upper bound; stops at tol)
+    tol: float = 1e-6  # relative cost change to stop
+    adam_steps: int = 300
+    adam_lr: float = 0.01
+    stride: int = 8  # pixel subsampling of the pointmaps inside the aligner
+    robust: bool = True  # IRLS for the non-squared norm of Eq. 10 (False: squared norm)
+    prior_weight: float = 0.05  # share of a pair's confidence mass given to each prior pseudo-point
+    prior_rot_share: float = 0.1  # weight of the prior's axis points relative to its centre points
+    given_weight: float = 50.0  # the same for --poses given (trusted poses)
+    prior_noise_pos: float = 0.005  # --poses prior: white noise on camera centres, share of the bbox diagonal
+    prior_noise_rot_deg: float = 0.5
+    prior_drift_pos: float = 0.02  # random-walk drift over the whole sequence, share of the bbox diagonal
+    prior_drift_rot_deg: float = 1.0
+    prior_seed: int = 0
+    conf_threshold: float = 0.3  # fusion: pointmap confidence kept
+    voxel: float = 0.004  # fusion: voxel size, share of the scene bbox diagonal
+    fuse_stride: int = 2  # fusion: pixel subsampling of the full pointmaps
+    outlier_neighbors: int = 20
+    outlier_std: float = 2.0
+    max_points: int = 400_000
+    sfm_max_features: int = 4096  # route sfm: SIFT features per image
+    sfm_first_octave: int = 0  # route sfm: 0 = no upsampling (COLMAP's default -1 is ~3x slower; fox ATE 0.07->0.12%)
+    dense_pairs: str = "per-view"  # route sfm: dense stereo on each view's best pair ("per-view") or on "all" pairs
+
+
+@dataclass
+class Alignment:
+    """What the aligner found: a pose per view (``registered`` says which), a Sim(3) per pair, and the
+    subsampled world pointmaps."""
+
+    c2w: np.ndarray  # (N,4,4)
+    registered: np.ndarray  # (N,) bool
+    edges: list[PairPointmap]  # the pairs used (valid ones)
+    sim3: list[tuple[float, np.ndarray, np.ndarray]]  # per used pair: s, R, t (frame i -> world)
+    cost: list[float] = field(default_factory=list)
+    dropped: list[tuple[int, int]] = field(default_factory=list)
+    components: list[list[int]] = field(default_factory=list)
+
+
+# --------------------------------------------------------------------------------------------- helpers
+
+
+def weighted_umeyama(src: np.ndarray, dst: np.ndarray, w: np.ndarray, scale: bool = True
+                     ) -> tuple[float, np.ndarray, np.ndarray]:
+    """``s, R, t`` minimising ``sum w ||dst - (s R src + t)||^2`` (weighted Umeyama)."""
+    ws = float(w.sum())
+    if ws <= 0 or len(src) < 3:
+        return 1.0, np.eye(3), np.zeros(3)
+    mu_s = (w[:, None] * src).sum(0) / ws
+    mu_d = (w[:, None] * dst).sum(0) / ws
+    xs, xd = src - mu_s, dst - mu_d
+    cov = (w[:, None] * xd).T @ xs / ws
+    u, d, vt = np.linalg.svd(cov)
+    fix = np.ones(3)
+    if np.linalg.det(u) * np.linalg.det(vt) < 0:
+        fix[2] = -1.0
+    r = (u * fix) @ vt
+    var = float((w * (xs * xs).sum(1)).sum() / ws)
+    s = float((d * fix).sum() / var) if scale and var > 0 else 1.0
+    return s, r, mu_d - s * r @ mu_s
+
+
+def _apply(s: float, r: np.ndarray, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    return s * x @ r.T + t
+
+
+def _rot_mean(rs: list[np.ndarray], ws: list[float]) -> np.ndarray:
+    m = sum(w * r for r, w in zip(rs, ws, strict=True))
+    u, _, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt))
+    return u @ np.diag([1.0, 1.0, d]) @ vt
+
+
+def pnp_pose(pts_j: np.ndarray, conf_j: np.ndarray, cam_j: Camera, stride: int = 4) -> np.ndarray | None:
+    """Pose of camera j in camera i's frame from its pointmap expressed in frame i (PnP RANSAC)."""
+    import cv2
+
+    ys, xs = np.nonzero(conf_j[::stride, ::stride] > 0)
+    if len(ys) < 12:
+        return None
+    obj = pts_j[::stride, ::stride][ys, xs].astype(np.float64)
+    img = np.c_[xs * stride, ys * stride].astype(np.float64)
+    ok, rvec, tvec, inl = cv2.solvePnPRansac(obj, img, cam_j.K, None, reprojectionError=3.0,
+                                             iterationsCount=200, flags=cv2.SOLVEPNP_EPNP)
+    if not ok or inl is None or len(inl) < 12:
+        return None
+    t_ji = np.eye(4)
+    t_ji[:3, :3] = cv2.Rodrigues(rvec)[0]
+    t_ji[:3, 3] = tvec.ravel()
+    return np.linalg.inv(t_ji)
+
+
+def pair_components(n: int, pairs: list[tuple[int, int]]) -> list[list[int]]:
+    """Connected components of a pair graph over ``n`` views (largest first)."""
+    parent = list(range(n))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for i, j in pairs:
+        parent[find(i)] = find(j)
+    comps: dict[int, list[int]] = {}
+    for v in range(n):
+        comps.setdefault(find(v), []).append(v)
+    return sorted(comps.values(), key=lambda c: (-len(c), c[0]))
+
+
+# ------------------------------------------------------------------------------------------ the problem
+
+
+@dataclass
+class _Edge:
+    i: int
+    j: int
+    xi: np.ndarray  # n_i x 3 (frame i, subsampled)
+    xj: np.ndarray
+    ci: np.ndarray
+    cj: np.ndarray
+    t_ij: np.ndarray
+    weight: float
+    weight_mass: float = 0.0
+    s: float = 1.0
+    r: np.ndarray = field(default_factory=lambda: np.eye(3))
+    t: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+def _subsample(p: PairPointmap, stride: int) -> tuple[np.ndarray, ...]:
+    xi = p.pts_i[::stride, ::stride].reshape(-1, 3).astype(np.float64)
+    xj = p.pts_j[::stride, ::stride].reshape(-1, 3).astype(np.float64)
+    ci = p.conf_i[::stride, ::stride].reshape(-1).astype(np.float64)
+    cj = p.conf_j[::stride, ::stride].reshape(-1).astype(np.float64)
+    return xi, xj, ci, cj
+
+
+class _Problem:
+    def __init__(self, n: int, edges: list[_Edge], sizes: list[int], priors: np.ndarray | None,
+                 prior_w: float, cfg: AlignConfig) -> None:
+        self.n, self.edges, self.sizes, self.cfg = n, edges, sizes, cfg
+        self.priors, self.prior_w = priors, prior_w
+        self.chi = [np.zeros((m, 3)) for m in sizes]
+        self.chi_w = [np.zeros(m) for m in sizes]
+        self.irls = [(np.ones_like(e.ci), np.ones_like(e.cj)) for e in edges]
+        self.delta = 1e-3
+
+    # camera poses implied by pair transforms
+    def camera_candidates(self) -> dict[int, list[tuple[np.ndarray, np.ndarray, float]]]:
+        cand: dict[int, list] = {}
+        for e in self.edges:
+            cand.setdefault(e.i, []).append((e.r, e.t, e.weight))
+            cand.setdefault(e.j, []).append((e.r @ e.t_ij[:3, :3], e.s * e.r @ e.t_ij[:3, 3] + e.t, e.weight))
+        return cand
+
+    def camera_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        c2w = np.tile(np.eye(4), (self.n, 1, 1))
+        reg = np.zeros(self.n, bool)
+        for v, cs in self.camera_candidates().items():
+            ws = [c[2] for c in cs]
+            c2w[v, :3, :3] = _rot_mean([c[0] for c in cs], ws)
+            c2w[v, :3, 3] = sum(w * c[1] for c, w in zip(cs, ws, strict=True)) / sum(ws)
+            reg[v] = True
+        return c2w, reg
+
+    def update_chi(self) -> None:
+        for v in range(self.n):
+            self.chi[v][:] = 0.0
+            self.chi_w[v][:] = 0.0
+        for e, (wi, wj) in zip(self.edges, self.irls, strict=True):
+            for v, x, c, w in ((e.i, e.xi, e.ci, wi), (e.j, e.xj, e.cj, wj)):
+                ww = c * w
+                self.chi[v] += ww[:, None] * _apply(e.s, e.r, e.t, x)
+                self.chi_w[v] += ww
+        for v in range(self.n):
+            ok = self.chi_w[v] > 0
+            self.chi[v][ok] /= self.chi_w[v][ok, None]
+
+    def _prior_points(self, e: _Edge, mass: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pseudo-correspondences (src in frame i, dst in world, weight) from the priors of e's cameras."""
+        src, dst, w = [], [], []
+        length = float(np.median(np.linalg.norm(e.xi[e.ci > 0], axis=1))) if (e.ci > 0).any() else 1.0
+        wc = self.prior_w * mass / 2
+        wr = self.prior_w * self.cfg.prior_rot_share * mass / 6
+        for cam_r, cam_t, prior in ((np.eye(3), np.zeros(3), self.priors[e.i]),
+                                    (e.t_ij[:3, :3], e.t_ij[:3, 3], self.priors[e.j])):
+            src.append(cam_t)
+            dst.append(prior[:3, 3])
+            w.append(wc)
+            for k in range(3):
+                src.append(cam_t + length * cam_r[:, k])
+                dst.append(prior[:3, 3] + e.s * length * prior[:3, k])
+                w.append(wr)
+        w = np.array(w)
+        return np.array(src), np.array(dst), w
+
+    def update_edges(self) -> None:
+        for e, (wi, wj) in zip(self.edges, self.irls, strict=True):
+            mi, mj = self.chi_w[e.i] > 0, self.chi_w[e.j] > 0
+            src = np.vstack([e.xi[mi], e.xj[mj]])
+            dst = np.vstack([self.chi[e.i][mi], self.chi[e.j][mj]])
+            w = np.concatenate([(e.ci * wi)[mi], (e.cj * wj)[mj]])
+            if self.priors is not None:
+                ps, pd, pw = self._prior_points(e, float(w.sum()) or e.weight_mass)
+                src, dst, w = np.vstack([src, ps]), np.vstack([dst, pd]), np.concatenate([w, pw])
+            if w.sum() > 0 and len(src) >= 3:
+                e.s, e.r, e.t = weighted_umeyama(src, dst, w)
+
+    def residuals(self) -> float:
+        """Eq. 10 cost (confidence-weighted non-squared norm; squared when not robust), normalised by the
+        confidence mass, and refresh the IRLS weights."""
+        tot, mass = 0.0, 0.0
+        for k, e in enumerate(self.edges):
+            out = []
+            for v, x, c in ((e.i, e.xi, e.ci), (e.j, e.xj, e.cj)):
+                r = np.linalg.norm(self.chi[v] - _apply(e.s, e.r, e.t, x), axis=1)
+                tot += float((c * (r if self.cfg.robust else r * r)).sum())
+                mass += float(c.sum())
+                out.append(1.0 / np.maximum(r, self.delta) if self.cfg.robust else np.ones_like(r))
+            self.irls[k] = (out[0], out[1])
+        return tot / max(mass, 1e-12)
+
+    def normalise_gauge(self) -> None:
+        if self.priors is not None or not self.edges:
+            return
+        g = float(np.exp(np.mean([np.log(e.s) for e in self.edges])))
+        for e in self.edges:
+            e.s /= g
+            e.t = e.t / g
+        for v in range(self.n):
+            self.chi[v] /= g
+
+    def scene_scale(self) -> float:
+        pts = np.vstack([c[w > 0] for c, w in zip(self.chi, self.chi_w, strict=True) if (w > 0).any()])
+        return float(np.median(np.linalg.norm(pts - np.median(pts, 0), axis=1))) if len(pts) else 1.0
+
+
+def _mst_init(prob: _Problem, comp: list[int]) -> None:
+    """Place the pairs of one component along a maximum spanning tree of the pair scores."""
+    cs = set(comp)
+    idx = [k for k, e in enumerate(prob.edges) if e.i in cs]
+    if not idx:
+        return
+    by_view: dict[int, list[int]] = {}
+    for k in idx:
+        by_view.setdefault(prob.edges[k].i, []).append(k)
+        by_view.setdefault(prob.edges[k].j, []).append(k)
+    best = max(idx, key=lambda k: prob.edges[k].weight)
+    e0 = prob.edges[best]
+    e0.s, e0.r, e0.t = 1.0, np.eye(3), np.zeros(3)
+    placed: set[int] = set()
+    done: set[int] = set()
+
+    def place(v: int, x: np.ndarray, c: np.ndarray, e: _Edge) -> None:
+        prob.chi[v] = _apply(e.s, e.r, e.t, x)
+        prob.chi_w[v] = c.copy()
+        placed.add(v)
+
+    place(e0.i, e0.xi, e0.ci, e0)
+    place(e0.j, e0.xj, e0.cj, e0)
+    done.add(best)
+    heap = [(-prob.edges[k].weight, k) for v in (e0.i, e0.j) for k in by_view[v] if k != best]
+    heapq.heapify(heap)
+    while heap:
+        _, k = heapq.heappop(heap)
+        if k in done:
+            continue
+        e = prob.edges[k]
+        if e.i in placed and e.j in placed:
+            continue
+        done.add(k)
+        known, new = (e.i, e.j) if e.i in placed else (e.j, e.i)
+        xk, ck = (e.xi, e.ci) if known == e.i else (e.xj, e.cj)
+        w = ck * (prob.chi_w[known] > 0)
+        e.s, e.r, e.t = weighted_umeyama(xk, prob.chi[known], w)
+        xn, cn = (e.xj, e.cj) if new == e.j else (e.xi, e.ci)
+        place(new, xn, cn, e)
+        for k2 in by_view[new]:
+            if k2 not in done:
+                heapq.heappush(heap, (-prob.edges[k2].weight, k2))
+    # the pairs off the tree: fit to both placed views
+    for k in idx:
+        if k in done:
+            continue
+        e = prob.edges[k]
+        mi, mj = prob.chi_w[e.i] > 0, prob.chi_w[e.j] > 0
+        src = np.vstack([e.xi[mi], e.xj[mj]])
+        dst = np.vstack([prob.chi[e.i][mi], prob.chi[e.j][mj]])
+        w = np.concatenate([e.ci[mi], e.cj[mj]])
+        e.s, e.r, e.t = weighted_umeyama(src, dst, w)
+
+
+def _gauge_to_priors(prob: _Problem, comp: list[int]) -> None:
+    """Move one component into the priors' frame: rotation by averaging, scale from the centre spread,
+    translation from the centroid (works for two views, where Umeyama on centres alone is ill-posed)."""
+    c2w, _ = prob.camera_poses()
+    pri = prob.priors
+    rs = [pri[v, :3, :3] @ c2w[v, :3, :3].T for v in comp]
+    rot = _rot_mean(rs, [1.0] * len(rs))
+    ce = np.array([c2w[v, :3, 3] for v in comp])
+    cp = np.array([pri[v, :3, 3] for v in comp])
+    spread_e = np.linalg.norm(ce - ce.mean(0), axis=1).sum()
+    spread_p = np.linalg.norm(cp - cp.mean(0), axis=1).sum()
+    s = spread_p / spread_e if spread_e > 1e-12 and spread_p > 1e-12 else 1.0
+    t = cp.mean(0) - s * rot @ ce.mean(0)
+    cs = set(comp)
+    for e in prob.edges:
+        if e.i in cs:
+            e.s, e.r, e.t = s * e.s, rot @ e.r, s * rot @ e.t + t
+    for v in comp:
+        prob.chi[v] = _apply(s, rot, t, prob.chi[v])
+
+
+def _adam(prob: _Problem, cfg: AlignConfig, progress: bool) -> list[float]:
+    """DUSt3R's optimiser on Eq. 10: Adam, cosine schedule, all variables at once (torch, CPU)."""
+    import torch
+
+    scale = prob.scene_scale() or 1.0
+    dt = torch.float64
+    ne = len(prob.edges)
+    offs = np.concatenate([[0], np.cumsum(prob.sizes)])
+    xs, cs, eidx, pidx = [], [], [], []
+    for k, e in enumerate(prob.edges):
+        for v, x, c in ((e.i, e.xi, e.ci), (e.j, e.xj, e.cj)):
+            m = c > 0
+            xs.append(x[m] / scale)
+            cs.append(c[m])
+            eidx.append(np.full(m.sum(), k))
+            pidx.append(offs[v] + np.nonzero(m)[0])
+    x_all = torch.tensor(np.vstack(xs), dtype=dt)
+    c_all = torch.tensor(np.concatenate(cs), dtype=dt)
+    e_all = torch.tensor(np.concatenate(eidx), dtype=torch.long)
+    p_all = torch.tensor(np.concatenate(pidx), dtype=torch.long)
+    mass = float(c_all.sum())
+    e_s = torch.tensor([np.log(e.s) for e in prob.edges], dtype=dt, requires_grad=True)
+    r0 = torch.tensor(np.stack([e.r for e in prob.edges]), dtype=dt)
+    e_w = torch.zeros(ne, 3, dtype=dt, requires_grad=True)  # axis-angle update on top of the init
+    e_t = torch.tensor(np.stack([e.t for e in prob.edges]) / scale, dtype=dt, requires_grad=True)
+    chi = torch.tensor(np.vstack(prob.chi) / scale, dtype=dt, requires_grad=True)
+    pri = None if prob.priors is None else torch.tensor(prob.priors, dtype=dt)
+    ei = torch.tensor([e.i for e in prob.edges])
+    ej = torch.tensor([e.j for e in prob.edges])
+    tij_t = torch.tensor(np.stack([e.t_ij[:3, 3] for e in prob.edges]) / scale, dtype=dt)
+    opt = torch.optim.Adam([e_s, e_w, e_t, chi], lr=cfg.adam_lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.adam_steps)
+    hist = []
+    eye = torch.eye(3, dtype=dt)
+
+    def rodrigues(w: torch.Tensor) -> torch.Tensor:
+        th = torch.sqrt((w * w).sum(-1, keepdim=True) + 1e-24)
+        k = w / th
+        z = torch.zeros_like(k[:, 0])
+        kx = torch.stack([z, -k[:, 2], k[:, 1], k[:, 2], z, -k[:, 0], -k[:, 1], k[:, 0], z], 1).view(-1, 3, 3)
+        th = th[..., None]
+        return eye + torch.sin(th) * kx + (1 - torch.cos(th)) * kx @ kx
+
+    def params() -> tuple[torch.Tensor, torch.Tensor]:
+        ls = e_s if pri is not None else e_s - e_s.mean()
+        return torch.exp(ls), rodrigues(e_w) @ r0
+
+    steps = range(cfg.adam_steps)
+    if progress:
+        from tqdm import tqdm
+
+        steps = tqdm(steps, desc="global alignment (adam)", file=sys.stderr, leave=False)
+    threads = torch.get_num_threads()
+    if len(x_all) < 200_000:
+        torch.set_num_threads(1)  # small problems: thread start-up costs more than it saves
+    for _ in steps:
+        opt.zero_grad()
+        s, r = params()
+        pred = s[e_all, None] * torch.einsum("mab,mb->ma", r[e_all], x_all) + e_t[e_all]
+        d = chi[p_all] - pred
+        rr = torch.sqrt((d * d).sum(1) + 1e-18) if cfg.robust else (d * d).sum(1)
+        loss = (c_all * rr).sum() / mass
+        if pri is not None:
+            cj = s[:, None] * torch.einsum("kab,kb->ka", r, tij_t) + e_t
+            pl = ((e_t - pri[ei, :3, 3] / scale) ** 2).sum() + ((cj - pri[ej, :3, 3] / scale) ** 2).sum()
+            pl = pl + 0.1 * ((r - pri[ei, :3, :3]) ** 2).sum()
+            loss = loss + prob.prior_w * pl / ne
+        loss.backward()
+        opt.step()
+        sched.step()
+        hist.append(float(loss.detach()))
+    torch.set_num_threads(threads)
+    with torch.no_grad():
+        s, r = params()
+    t = e_t.detach().numpy() * scale
+    for k, e in enumerate(prob.edges):
+        e.s, e.r, e.t = float(s[k]), r[k].numpy(), t[k]
+    flat = chi.detach().numpy() * scale
+    for v in range(prob.n):
+        prob.chi[v] = flat[offs[v]:offs[v + 1]].copy()
+    return hist
+
+
+def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Camera],
+                 priors: np.ndarray | None = None, prior_weight: float | None = None,
+                 config: AlignConfig | None = None, progress: bool = True) -> Alignment:
+    """Solve Eq. 10 for ``n_views`` views from pairwise pointmaps (see the module docs).
+
+    Pairs with zero score (the backend failed on them) are dropped. Without priors, only the largest
+    connected component of the remaining pairs is registered; with priors (``(N,4,4)`` c2w) every view is."""
+    cfg = config or AlignConfig()
+    if cfg.solver not in ("closed", "adam"):
+        raise InputError(f"unknown alignment solver {cfg.solver!r} (closed, adam)")
+    if priors is not None:
+        priors = np.asarray(priors, np.float64)
+        if priors.shape != (n_views, 4, 4) or not np.all(np.isfinite(priors)):
+            raise InputError(f"pose priors must be a finite ({n_views},4,4) array, got {priors.shape}")
+    valid, dropped = [], []
+    for p in pointmaps:
+        p.validate()
+        if not (0 <= p.i < n_views and 0 <= p.j < n_views):
+            raise InputError(f"pointmap pair ({p.i}, {p.j}) is out of range for {n_views} views")
+        (valid if p.weight > 0 and p.conf_i.any() and p.conf_j.any() else dropped).append(p)
+    edges: list[_Edge] = []
+    used: list[PairPointmap] = []
+    for p in valid:
+        t_ij = p.T_ij if p.T_ij is not None else pnp_pose(p.pts_j, p.conf_j, cameras[p.j])
+        if t_ij is None:
+            dropped.append(p)
+            continue
+        xi, xj, ci, cj = _subsample(p, cfg.stride)
+        e = _Edge(p.i, p.j, xi, xj, ci, cj, np.asarray(t_ij, np.float64), p.weight)
+        e.weight_mass = float(ci.sum() + cj.sum())
+        edges.append(e)
+        used.append(p)
+    comps = pair_components(n_views, [(e.i, e.j) for e in edges])
+    if priors is None:
+        keep = set(comps[0]) if edges else set()
+        sel = [k for k, e in enumerate(edges) if e.i in keep]
+        edges, used = [edges[k] for k in sel], [used[k] for k in sel]
+    sizes = [len(cameras[v].pixel_rays()[::cfg.stride, ::cfg.stride].reshape(-1, 3)) for v in range(n_views)]
+    pw = cfg.prior_weight if prior_weight is None else prior_weight
+    prob = _Problem(n_views, edges, sizes, priors, pw, cfg)
+    for comp in comps:
+        if len(comp) > 1 and (priors is not None or comp == comps[0]):
+            _mst_init(prob, comp)
+            if priors is not None:
+                _gauge_to_priors(prob, comp)
+    hist: list[float] = []
+    if edges:
+        prob.normalise_gauge()
+        prob.delta = 1e-3 * prob.scene_scale()
+        if cfg.solver == "closed":
+            it = range(cfg.iters)
+            if progress:
+                from tqdm import tqdm
+
+                it = tqdm(it, desc="global alignment", file=sys.stderr, leave=False)
+            prob.update_chi()
+            prev = prob.residuals()
+            hist.append(prev)
+            for _ in it:
+                prob.update_edges()
+                prob.update_chi()
+                prob.normalise_gauge()
+                cur = prob.residuals()
+                hist.append(cur)
+                if abs(prev - cur) <= cfg.tol * max(abs(prev), 1e-12):
+                    break
+                prev = cur
+        else:
+            prob.update_chi()
+            hist = _adam(prob, cfg, progress)
+            hist.append(prob.residuals())  # the Eq. 10 cost in the closed solver's units and gauge
+    c2w, reg = prob.camera_poses()
+    if priors is not None:
+        for v in range(n_views):
+            if not reg[v]:
+                c2w[v] = priors[v]
+                reg[v] = True
+    return Alignment(c2w, reg, used, [(e.s, e.r, e.t) for e in edges], hist,
+                     [(p.i, p.j) for p in dropped], comps)

@@ -1,0 +1,250 @@
+"""Gaussian splatting from an alignment: ``prepare_scene`` -> ``train`` -> ``evaluate`` -> ``export``, and
+``train_dataset`` that does all of it and writes ``train.json`` (what ``exploregs train`` runs).
+
+Reading choices: held-out views are every ``test_every``-th image of the *dataset* in file order, starting
+with the first (Mip-NeRF 360: ``idx % 8 == 0``); no training step sees their pixels. Images are undistorted
+and resized so the long side is ``max_size``; the intrinsics are ALIGN_DIR's (scaled to that size), whose
+aspect must agree with the image's. Poses from ALIGN_DIR may be up to scale: learning rates of the means and
+the densification thresholds scale with the camera spread (the 3DGS "scene extent").
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from server.splat.evaluate import evaluate_views, map_pose, sim3_gt_to_est, stem_png
+from server.splat.model import Gaussians, init_from_points
+from server.splat.rasterize import pick_backend
+from server.splat.train import DensifyStrategy, View, default_lrs, fit
+from shared.camera import Camera
+from shared.datasets import Dataset, read_ply_vertices, read_transforms
+from shared.errors import InputError
+
+__all__ = ["TrainConfig", "SplatScene", "TrainOutcome", "prepare_scene", "train", "evaluate", "export",
+           "train_dataset"]
+
+
+@dataclass
+class TrainConfig:
+    """Settings of a training run (defaults chosen by measurement on fox, see benchmarks/splat.py)."""
+
+    iterations: int = 1000
+    test_every: int = 8
+    sh_degree: int = 1
+    seed: int = 0
+    backend: str = "auto"
+    max_gaussians: int = 50_000
+    max_size: int | None = 320
+    densify: bool = False
+    refine_cameras: bool = False
+    test_pose_refinement: str = "auto"  # auto (where poses were estimated) | on | off
+    refine_steps: int = 60
+    ssim_lambda: float = 0.2
+    lr_scale: float = 1.0
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    threads: int | None = None
+    init_opacity: float = 0.1
+
+
+@dataclass
+class SplatScene:
+    train_views: list[View]
+    test_views: list[View]
+    test_refine: list[bool]
+    points: np.ndarray
+    colors: np.ndarray
+    confidence: np.ndarray | None
+    scene_scale: float
+    notes: dict = field(default_factory=dict)
+
+
+@dataclass
+class TrainOutcome:
+    gaussians: Gaussians
+    iterations: int
+    seconds: float
+    it_per_s: float
+    curves: dict
+    initial_gaussians: int
+    backend: str
+
+
+def _read_align(align_dir: Path) -> tuple[list[str], np.ndarray, list[Camera], np.ndarray, np.ndarray,
+                                          np.ndarray | None, dict]:
+    d = Path(align_dir)
+    if not d.is_dir():
+        raise InputError(f"--points {d}: alignment folder not found")
+    for f in ("transforms.json", "points.ply"):
+        if not (d / f).is_file():
+            raise InputError(f"--points {d}: no {f} (is this an `exploregs align` output folder?)")
+    meta = {}
+    if (d / "align.json").is_file():
+        try:
+            meta = json.loads((d / "align.json").read_text())
+        except ValueError as e:
+            raise InputError(f"{d / 'align.json'}: not valid JSON ({e})") from e
+    ds = read_transforms(d / "transforms.json")
+    try:
+        raw = json.loads((d / "transforms.json").read_text())
+        names = [fr["file_path"] for fr in raw["frames"]]
+    except (ValueError, KeyError) as e:
+        raise InputError(f"{d / 'transforms.json'}: malformed ({e})") from e
+    v = read_ply_vertices(d / "points.ply")
+    fields = v.dtype.names or ()
+    if not {"x", "y", "z"} <= set(fields):
+        raise InputError(f"{d / 'points.ply'}: PLY has no x/y/z")
+    pts = np.stack([v["x"], v["y"], v["z"]], 1).astype(np.float64)
+    cols = (np.stack([v["red"], v["green"], v["blue"]], 1).astype(np.float64) / 255.0
+            if {"red", "green", "blue"} <= set(fields) else np.full((len(pts), 3), 0.5))
+    conf = np.asarray(v["confidence"], np.float64) if "confidence" in fields else None
+    return names, ds.poses(), [f.camera for f in ds.frames], pts, cols, conf, meta
+
+
+def _view(dataset: Dataset, i: int, cam: Camera, c2w: np.ndarray, max_size: int | None, where: str) -> View:
+    img = dataset.image(i, max_size, undistort=True)
+    h, w = img.shape[:2]
+    if abs(cam.width / cam.height - w / h) > 0.01 * (w / h):
+        raise InputError(f"{where}: camera is {cam.width}x{cam.height} but image {dataset.frames[i].name} is "
+                         f"{dataset.frames[i].camera.width}x{dataset.frames[i].camera.height} (aspect differs)")
+    k = torch.tensor(cam.scaled_to(w, h).K, dtype=torch.float32)
+    return View(dataset.frames[i].name, torch.from_numpy(np.ascontiguousarray(img)), k,
+                torch.tensor(c2w, dtype=torch.float64), i)
+
+
+def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> SplatScene:
+    """Read ALIGN_DIR and the dataset images; split train/test; place every test view (see evaluate.py)."""
+    names, c2w, cams, pts, cols, conf, meta = _read_align(Path(align_dir))
+    where = str(Path(align_dir) / "transforms.json")
+    reg: dict[int, int] = {}
+    for k, nm in enumerate(names):
+        try:
+            reg[dataset.index_of(nm)] = k
+        except InputError:
+            try:
+                reg[dataset.index_of(Path(nm).name)] = k
+            except InputError as e:
+                raise InputError(f"{where}: frame {nm!r} is not an image of dataset {dataset.root}") from e
+    te = config.test_every
+    is_test = [te > 0 and i % te == 0 for i in range(len(dataset))]
+    train_ids = [i for i in range(len(dataset)) if not is_test[i] and i in reg]
+    if not train_ids:
+        raise InputError(f"{where}: no registered training views (test_every={te}, {len(reg)} registered)")
+    estimated = meta.get("poses", "none") != "given"
+    refine_mode = config.test_pose_refinement
+    if refine_mode not in ("auto", "on", "off"):
+        raise InputError(f"test_pose_refinement {refine_mode!r}: expected auto, on or off")
+    do_refine = refine_mode == "on" or (refine_mode == "auto" and estimated)
+    trains = [_view(dataset, i, cams[reg[i]], c2w[reg[i]], config.max_size, where) for i in train_ids]
+    tests, refine, reg_notes = [], [], {}
+    sim = None
+    if dataset.has_poses and len(train_ids) >= 3:
+        gt = dataset.poses()
+        est_tr = np.stack([c2w[reg[i]] for i in train_ids])
+        gt_tr = gt[train_ids]
+        sim = sim3_gt_to_est(est_tr, gt_tr) + (est_tr, gt_tr)
+    for i in range(len(dataset)):
+        if not is_test[i]:
+            continue
+        nm = dataset.frames[i].name
+        if i in reg:
+            tests.append(_view(dataset, i, cams[reg[i]], c2w[reg[i]], config.max_size, where))
+            how = "aligned"
+        elif sim is not None:
+            s, r, t, est_tr, gt_tr = sim
+            pose = map_pose(dataset.poses()[i], s, r, t, est_tr, gt_tr)
+            tests.append(_view(dataset, i, cams[0], pose, config.max_size, where))
+            how = "sim3 from ground truth"
+        else:
+            reg_notes[nm] = "skipped: not registered and the dataset has no ground-truth poses"
+            continue
+        refine.append(do_refine)
+        reg_notes[nm] = how + (" + test-time pose refinement (Gaussians frozen)" if do_refine else "")
+    centres = np.stack([v.c2w[:3, 3].numpy() for v in trains])
+    scale = float(1.1 * np.linalg.norm(centres - centres.mean(0), axis=1).max()) if len(trains) > 1 else 1.0
+    if not scale > 0:
+        scale = 1.0
+    notes = {"poses": meta.get("poses", "unknown"), "pose_source": "estimated" if estimated else "given",
+             "registration": reg_notes, "train_views": len(trains), "test_views": len(tests),
+             "resolution": f"{trains[0].width}x{trains[0].height}", "points": len(pts)}
+    return SplatScene(trains, tests, refine, pts, cols, conf, scale, notes)
+
+
+def _set_threads(config: TrainConfig) -> None:
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    from server.splat.cpu import set_threads
+
+    set_threads(torch.get_num_threads())
+
+
+def train(scene: SplatScene, config: TrainConfig, progress: bool = True) -> TrainOutcome:
+    """Initialise Gaussians from the cloud and optimise them on the training views."""
+    _set_threads(config)
+    backend = pick_backend(config.backend)
+    g = init_from_points(scene.points, scene.colors, scene.confidence, config.max_gaussians, config.sh_degree,
+                         config.init_opacity, config.seed)
+    n0 = len(g)
+    lrs = {k: v * config.lr_scale for k, v in default_lrs(scene.scene_scale).items()}
+    strategy = DensifyStrategy(max_gaussians=max(config.max_gaussians, n0), refine_stop=config.iterations // 2,
+                               reset_every=0) if config.densify else None
+    bg = torch.tensor(config.background, dtype=torch.float32)
+    res = fit(g, scene.train_views, config.iterations, lrs, scene.scene_scale, seed=config.seed,
+              ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy,
+              refine_cameras=config.refine_cameras, background=bg, backend=backend, progress=progress)
+    return TrainOutcome(g, config.iterations, res["seconds"], res["it_per_s"], res, n0, backend)
+
+
+def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: TrainConfig) -> dict:
+    """Score the held-out views; writes ``renders/test/<name>.png`` and ``renders/gt/<name>.png``."""
+    _set_threads(config)
+    bg = torch.tensor(config.background, dtype=torch.float32)
+    res = evaluate_views(outcome.gaussians, scene.test_views, Path(out_dir), scene.test_refine, config.refine_steps,
+                         bg, outcome.backend)
+    return {"psnr": res["psnr"], "ssim": res["ssim"], "test_images": [v.name for v in scene.test_views],
+            "renders": [stem_png(v.name) for v in scene.test_views], "registration": scene.notes["registration"],
+            "per_view": res["per_view"], "lpips": "not computed (needs network weights that cannot be fetched)"}
+
+
+def export(outcome: TrainOutcome, out_dir: Path) -> None:
+    """``splat.ply`` (INRIA 3DGS layout) and ``splat.splat``."""
+    from server.splat.export import save_ply, save_splat
+
+    save_ply(outcome.gaussians, Path(out_dir) / "splat.ply")
+    save_splat(outcome.gaussians, Path(out_dir) / "splat.splat")
+
+
+def _thin(curve: list[float], n: int = 100) -> list[float]:
+    if len(curve) <= n:
+        return [round(x, 5) for x in curve]
+    step = len(curve) / n
+    return [round(float(np.mean(curve[int(k * step):int((k + 1) * step)])), 5) for k in range(n)]
+
+
+def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: TrainConfig | None = None,
+                  progress: bool = True) -> dict:
+    """Prepare, train, evaluate, export; writes ``OUT/train.json`` and returns its content."""
+    config = config or TrainConfig()
+    t0 = time.perf_counter()
+    scene = prepare_scene(dataset, Path(align_dir), config)
+    outcome = train(scene, config, progress)
+    t_train = time.perf_counter()
+    ev = evaluate(scene, outcome, Path(out_dir), config)
+    export(outcome, Path(out_dir))
+    out = {"psnr": ev["psnr"], "ssim": ev["ssim"], "iterations": outcome.iterations,
+           "seconds": round(outcome.seconds, 3), "gaussians": len(outcome.gaussians),
+           "it_per_s": round(outcome.it_per_s, 3), "test_images": ev["test_images"],
+           "initial_gaussians": outcome.initial_gaussians, "backend": outcome.backend,
+           "resolution": scene.notes["resolution"], "train_views": scene.notes["train_views"],
+           "pose_source": scene.notes["pose_source"], "registration": ev["registration"],
+           "per_view": ev["per_view"], "lpips": ev["lpips"], "eval_seconds": round(time.perf_counter() - t_train, 3),
+           "total_seconds": round(time.perf_counter() - t0, 3), "loss_curve": _thin(outcome.curves["loss"]),
+           "densify_events": outcome.curves["events"], "config": asdict(config)}
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    (Path(out_dir) / "train.json").write_text(json.dumps(out, indent=2, default=float))
+    return out

@@ -1,0 +1,339 @@
+"""Training: Adam with per-parameter learning rates, L1 + D-SSIM (lambda 0.2), an optional densify/prune
+strategy (:class:`DensifyStrategy`), optional camera refinement, a tqdm bar, and a seed that makes runs
+repeatable (the CPU kernels are deterministic: each tile is summed by one thread, in a fixed order)."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from server.splat.model import Gaussians
+from server.splat.rasterize import rasterize
+
+# ------------------------------------------------------------------------------------------- losses
+
+
+def _gauss_1d(size: int = 11, sigma: float = 1.5, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    x = torch.arange(size, dtype=dtype) - size // 2
+    g = torch.exp(-x * x / (2 * sigma * sigma))
+    return g / g.sum()
+
+
+def ssim_torch(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """SSIM of two ``(H, W, C)`` images (11x11 Gaussian window, sigma 1.5, separable; 'valid' borders like the
+    3DGS code's padding-free interior) as a differentiable scalar."""
+    c = a.shape[-1]
+    x = torch.stack([a, b, a * a, b * b, a * b]).permute(0, 3, 1, 2).reshape(1, 5 * c, *a.shape[:2])
+    g = _gauss_1d(dtype=a.dtype)
+    x = F.conv2d(x, g.reshape(1, 1, 1, -1).repeat(5 * c, 1, 1, 1), groups=5 * c)
+    x = F.conv2d(x, g.reshape(1, 1, -1, 1).repeat(5 * c, 1, 1, 1), groups=5 * c)
+    mu_a, mu_b, saa, sbb, sab = x.reshape(5, c, *x.shape[2:])
+    saa, sbb, sab = saa - mu_a * mu_a, sbb - mu_b * mu_b, sab - mu_a * mu_b
+    c1, c2 = 0.01 ** 2, 0.03 ** 2
+    m = ((2 * mu_a * mu_b + c1) * (2 * sab + c2)) / ((mu_a * mu_a + mu_b * mu_b + c1) * (saa + sbb + c2))
+    return m.mean()
+
+
+def photometric_loss(render: torch.Tensor, target: torch.Tensor, ssim_lambda: float = 0.2) -> torch.Tensor:
+    """``(1 - lambda) L1 + lambda (1 - SSIM)``, the 3DGS loss."""
+    l1 = (render - target).abs().mean()
+    if ssim_lambda <= 0:
+        return l1
+    return (1 - ssim_lambda) * l1 + ssim_lambda * (1 - ssim_torch(render, target))
+
+
+# ------------------------------------------------------------------------------------------- poses
+
+
+def so3_exp(w: torch.Tensor) -> torch.Tensor:
+    """Rodrigues: axis-angle ``(3,)`` to a rotation (smooth at zero)."""
+    theta2 = (w * w).sum()
+    theta = torch.sqrt(theta2 + 1e-24)
+    zero = torch.zeros((), dtype=w.dtype)
+    W = torch.stack([torch.stack([zero, -w[2], w[1]]), torch.stack([w[2], zero, -w[0]]),
+                     torch.stack([-w[1], w[0], zero])])
+    small = theta2 < 1e-8
+    a = torch.where(small, 1 - theta2 / 6, torch.sin(theta) / theta)
+    b = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / (theta2 + 1e-24))
+    return torch.eye(3, dtype=w.dtype) + a * W + b * (W @ W)
+
+
+def refine_c2w(c2w: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+    """``c2w @ [exp(delta[:3]) | delta[3:]]``: a small correction in the camera's own frame."""
+    upd = torch.eye(4, dtype=c2w.dtype)
+    upd = torch.cat([torch.cat([so3_exp(delta[:3]), delta[3:, None]], 1), upd[3:]], 0)
+    return c2w @ upd
+
+
+def viewmat_of(c2w: torch.Tensor) -> torch.Tensor:
+    """World-to-camera of a rigid camera-to-world (differentiable)."""
+    r, t = c2w[:3, :3], c2w[:3, 3]
+    top = torch.cat([r.T, (-r.T @ t)[:, None]], 1)
+    return torch.cat([top, torch.tensor([[0.0, 0.0, 0.0, 1.0]], dtype=c2w.dtype)], 0)
+
+
+# --------------------------------------------------------------------------------------- optimiser
+
+
+def make_optimizer(g: Gaussians, lrs: dict[str, float]) -> torch.optim.Adam:
+    groups = [{"params": [p], "lr": lrs[k], "name": k} for k, p in g.params().items() if k in lrs and p.numel()]
+    return torch.optim.Adam(groups, eps=1e-15)
+
+
+def _replace_params(g: Gaussians, opt: torch.optim.Adam, fn) -> None:
+    """Apply ``fn(name, tensor, is_state) -> tensor`` to every parameter and its Adam moments."""
+    for group in opt.param_groups:
+        old = group["params"][0]
+        name = group["name"]
+        state = opt.state.pop(old, None)
+        new = torch.nn.Parameter(fn(name, old.detach(), False), requires_grad=True)
+        group["params"][0] = new
+        if state:
+            for k in ("exp_avg", "exp_avg_sq"):
+                state[k] = fn(name, state[k], True)
+            opt.state[new] = state
+        setattr(g, name, new)
+    for name, t in g.params().items():
+        if not any(gr["name"] == name for gr in opt.param_groups):
+            setattr(g, name, fn(name, t.detach(), False))
+
+
+@dataclass
+class DensifyStrategy:
+    """3DGS adaptive density control, small: accumulate the screen-space gradient norm of each Gaussian's
+    mean (pixels, scaled by half the image size as gsplat does); every ``refine_every`` steps between
+    ``refine_start`` and ``refine_stop`` clone small and split large Gaussians whose mean norm exceeds
+    ``grow_grad2d``, prune those with opacity under ``prune_opa`` or too large, keep at most ``max_gaussians``;
+    reset opacities every ``reset_every`` steps."""
+
+    grow_grad2d: float = 0.0002
+    grow_scale3d: float = 0.01
+    prune_opa: float = 0.005
+    prune_scale3d: float = 0.1
+    refine_start: int = 100
+    refine_stop: int = 10_000
+    refine_every: int = 100
+    reset_every: int = 3000
+    max_gaussians: int = 200_000
+    _grad: torch.Tensor | None = field(default=None, repr=False)
+    _count: torch.Tensor | None = field(default=None, repr=False)
+
+    def step_post_backward(self, step: int, g: Gaussians, opt: torch.optim.Adam, info: dict, width: int,
+                           height: int, scene_scale: float, generator: torch.Generator) -> dict:
+        n = len(g)
+        if self._grad is None or len(self._grad) != n:
+            self._grad, self._count = torch.zeros(n), torch.zeros(n)
+        m2d = info.get("means2d")
+        if m2d is not None and m2d.grad is not None and step < self.refine_stop:
+            gr = m2d.grad.detach().clone()
+            gr[:, 0] *= width / 2
+            gr[:, 1] *= height / 2
+            ids = info["ids"]
+            self._grad.index_add_(0, ids, gr.norm(dim=-1))
+            self._count.index_add_(0, ids, torch.ones(len(ids)))
+        out = {}
+        if self.refine_start <= step < self.refine_stop and step % self.refine_every == 0 and step > 0:
+            out = self._refine(g, opt, scene_scale, generator)
+            self._grad = self._count = None
+        if self.reset_every and step % self.reset_every == 0 and 0 < step < self.refine_stop:
+            self._reset_opacity(g, opt)
+        return out
+
+    def _refine(self, g: Gaussians, opt: torch.optim.Adam, scene_scale: float, gen: torch.Generator) -> dict:
+        avg = self._grad / self._count.clamp_min(1)
+        high = avg > self.grow_grad2d
+        smax = torch.exp(g.scales.detach()).max(-1).values
+        small = smax <= self.grow_scale3d * scene_scale
+        room = max(0, self.max_gaussians - len(g))
+        clone = high & small
+        split = high & ~small
+        for mask in (clone, split):  # respect the budget: keep the strongest candidates
+            if int(mask.sum()) > room:
+                idx = torch.nonzero(mask).flatten()
+                keep = idx[torch.argsort(avg[idx], descending=True)[:room]]
+                mask.zero_()
+                mask[keep] = True
+            room -= int(mask.sum()) * (1 if mask is clone else 1)
+        n_clone, n_split = int(clone.sum()), int(split.sum())
+        if n_clone:
+            sel = torch.nonzero(clone).flatten()
+            _replace_params(g, opt, lambda k, t, st: torch.cat([t, torch.zeros_like(t[sel]) if st else t[sel]]))
+        if n_split:
+            sel = torch.nonzero(split).flatten()
+            from server.splat.rasterize import quat_to_rotmat
+
+            sc = torch.exp(g.scales.detach()[sel])
+            rot = quat_to_rotmat(g.quats.detach()[sel])
+            samples = (rot @ (torch.randn(2, len(sel), 3, generator=gen) * sc)[..., None]).squeeze(-1)
+
+            def grow(k: str, t: torch.Tensor, st: bool) -> torch.Tensor:
+                if st:
+                    return torch.cat([t, torch.zeros_like(t[sel])])
+                if k == "means":
+                    t = t.clone()
+                    new = t[sel] + samples[1]
+                    t[sel] = t[sel] + samples[0]
+                    return torch.cat([t, new])
+                if k == "scales":
+                    t = t.clone()
+                    t[sel] = torch.log(sc / 1.6)
+                    return torch.cat([t, t[sel]])
+                return torch.cat([t, t[sel]])
+
+            _replace_params(g, opt, grow)
+        opa = torch.sigmoid(g.opacities.detach())
+        prune = opa < self.prune_opa
+        prune |= torch.exp(g.scales.detach()).max(-1).values > self.prune_scale3d * scene_scale
+        n_prune = int(prune.sum())
+        if n_prune:
+            keep = torch.nonzero(~prune).flatten()
+            _replace_params(g, opt, lambda k, t, st: t[keep].clone())
+        return {"cloned": n_clone, "split": n_split, "pruned": n_prune, "gaussians": len(g)}
+
+    def _reset_opacity(self, g: Gaussians, opt: torch.optim.Adam) -> None:
+        cap = float(math.log(0.01 / 0.99))
+
+        def reset(k: str, t: torch.Tensor, st: bool) -> torch.Tensor:
+            if k != "opacities":
+                return t
+            return torch.zeros_like(t) if st else torch.clamp_max(t, cap)
+
+        _replace_params(g, opt, reset)
+
+
+# ------------------------------------------------------------------------------------------ training
+
+
+@dataclass
+class View:
+    """One posed image: OpenCV camera-to-world ``c2w`` (4x4 float64 tensor), intrinsics, target image."""
+
+    name: str
+    image: torch.Tensor  # (H, W, 3) float32
+    K: torch.Tensor  # (3, 3) float32
+    c2w: torch.Tensor  # (4, 4) float64
+    index: int = -1  # position in the dataset
+
+    @property
+    def width(self) -> int:
+        return int(self.image.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.image.shape[0])
+
+
+def render_view(g: Gaussians, view: View, c2w: torch.Tensor | None = None, degree: int | None = None,
+                background: torch.Tensor | None = None, backend: str = "auto"):
+    """Render ``g`` from ``view``'s camera (or ``c2w``); returns :class:`server.splat.rasterize.RenderResult`."""
+    m = viewmat_of((view.c2w if c2w is None else c2w).to(torch.float64)).to(torch.float32)
+    means, quats, scales, opac, sh = g.render_args(degree)
+    return rasterize(means, quats, scales, opac, sh, m, view.K, view.width, view.height,
+                     sh_degree=min(g.sh_degree, degree if degree is not None else g.sh_degree),
+                     background=background, backend=backend)
+
+
+def default_lrs(scene_scale: float) -> dict[str, float]:
+    """gsplat's defaults (means scaled by the scene radius)."""
+    return {"means": 1.6e-4 * scene_scale, "scales": 5e-3, "quats": 1e-3, "opacities": 5e-2, "sh0": 2.5e-3,
+            "shN": 2.5e-3 / 20}
+
+
+def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float], scene_scale: float,
+        seed: int = 0, ssim_lambda: float = 0.2, sh_degree: int | None = None, sh_every: int | None = None,
+        strategy: DensifyStrategy | None = None, refine_cameras: bool = False, camera_lr: float = 1e-4,
+        means_lr_final: float = 0.01, background: torch.Tensor | None = None, backend: str = "auto",
+        progress: bool = True) -> dict:
+    """Optimise ``g`` in place on ``views``; returns curves, timings and (when refined) the camera corrections."""
+    from tqdm import tqdm
+
+    torch.manual_seed(seed)
+    gen = torch.Generator().manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    g.requires_grad_(True)
+    for k in g.params():
+        setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().clone()))
+    opt = make_optimizer(g, lrs)
+    deltas = torch.zeros(len(views), 6, dtype=torch.float64, requires_grad=True)
+    cam_opt = torch.optim.Adam([deltas], lr=camera_lr) if refine_cameras else None
+    max_deg = g.sh_degree if sh_degree is None else min(sh_degree, g.sh_degree)
+    sh_every = sh_every or max(1, iterations // (max_deg + 1))
+    decay = means_lr_final ** (1.0 / max(1, iterations))
+    losses, t_render, events = [], 0.0, []
+    order: list[int] = []
+    t0 = time.perf_counter()
+    bar = tqdm(range(iterations), disable=not progress, desc="train", unit="it", dynamic_ncols=True)
+    for step in bar:
+        if not order:
+            order = list(rng.permutation(len(views)))
+        v = views[order.pop()]
+        deg = min(max_deg, step // sh_every)
+        c2w = refine_c2w(v.c2w, deltas[v_index(views, v)]) if refine_cameras else None
+        t1 = time.perf_counter()
+        res = render_view(g, v, c2w, deg, background, backend)
+        loss = photometric_loss(res.image, v.image, ssim_lambda)
+        opt.zero_grad(set_to_none=True)
+        if cam_opt:
+            cam_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        t_render += time.perf_counter() - t1
+        opt.step()
+        if cam_opt:
+            cam_opt.step()
+        for group in opt.param_groups:
+            if group["name"] == "means":
+                group["lr"] *= decay
+        if strategy is not None:
+            ev = strategy.step_post_backward(step + 1, g, opt, res.info, v.width, v.height, scene_scale, gen)
+            if ev:
+                events.append({"step": step + 1, **ev})
+        losses.append(float(loss.detach()))
+        if progress and step % 10 == 0:
+            bar.set_postfix(loss=f"{np.mean(losses[-10:]):.4f}", n=len(g))
+    bar.close()
+    seconds = time.perf_counter() - t0
+    g.requires_grad_(False)
+    for k in g.params():
+        setattr(g, k, getattr(g, k).detach())
+    return {"loss": losses, "seconds": seconds, "render_seconds": t_render,
+            "it_per_s": iterations / seconds if seconds > 0 else 0.0, "events": events,
+            "camera_deltas": deltas.detach().numpy().tolist() if refine_cameras else None}
+
+
+def v_index(views: list[View], v: View) -> int:
+    for i, w in enumerate(views):
+        if w is v:
+            return i
+    raise KeyError(v.name)
+
+
+def refine_pose(g: Gaussians, view: View, c2w: torch.Tensor, steps: int = 100, lr: float = 2e-3,
+                ssim_lambda: float = 0.2, degree: int | None = None, background: torch.Tensor | None = None,
+                backend: str = "auto") -> tuple[torch.Tensor, dict]:
+    """Test-time pose refinement with the Gaussians frozen (InstantSplat): Adam on an se(3) correction of
+    ``c2w`` minimising the photometric loss against ``view.image``; returns the refined pose and a note."""
+    gf = g.detach()
+    delta = torch.zeros(6, dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.Adam([delta], lr=lr)
+    first = last = None
+    best, best_loss = delta.detach().clone(), float("inf")
+    for _ in range(steps):
+        res = render_view(gf, view, refine_c2w(c2w, delta), degree, background, backend)
+        loss = photometric_loss(res.image, view.image, ssim_lambda)
+        lv = float(loss.detach())
+        first = lv if first is None else first
+        if lv < best_loss:
+            best, best_loss = delta.detach().clone(), lv
+        last = lv
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    out = refine_c2w(c2w, best).detach()
+    moved = (out[:3, 3] - c2w[:3, 3]).norm().item()
+    return out, {"steps": steps, "loss_before": first, "loss_after": min(best_loss, last or best_loss),
+                 "moved": moved}

@@ -1,0 +1,226 @@
+"""Global alignment (Eq. 10): known answers on synthetic pointmaps, priors, pair-graph errors, the output
+contract, and both routes on fox."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from server.align.api import (
+    align_dataset,
+    align_pointmaps,
+    check_pair_graph,
+    make_priors,
+    read_alignment,
+    write_alignment,
+)
+from server.align.global_align import AlignConfig, global_align, weighted_umeyama
+from server.views import View
+from shared.camera import Camera
+from shared.errors import InputError
+from shared.metrics import ate, umeyama_sim3
+from shared.pairs import PairSet, sliding_window_pairs
+from tests.synthetic_scene import exact_pointmaps, render, ring_cameras
+
+CAM = Camera(32, 24, 30.0, 30.0, 15.5, 11.5)
+CHECK = Path(__file__).resolve().parents[2] / "shared" / "checks" / "outputs.py"
+
+
+def _rand_rot(rng: np.random.Generator) -> np.ndarray:
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q * np.sign(np.linalg.det(q))
+
+
+def test_weighted_umeyama_against_references():
+    rng = np.random.default_rng(0)
+    src = rng.normal(size=(50, 3))
+    r, s, t = _rand_rot(rng), 2.5, rng.normal(size=3)
+    dst = s * src @ r.T + t + rng.normal(0, 0.01, (50, 3))
+    s1, r1, t1 = weighted_umeyama(src, dst, np.ones(50))
+    s2, r2, t2 = umeyama_sim3(src, dst)
+    assert abs(s1 - s2) < 1e-12 and np.abs(r1 - r2).max() < 1e-12 and np.abs(t1 - t2).max() < 1e-12
+    w = rng.integers(1, 4, 50)
+    s3, r3, t3 = weighted_umeyama(src, dst, w.astype(float))
+    s4, r4, t4 = umeyama_sim3(np.repeat(src, w, 0), np.repeat(dst, w, 0))  # brute force: duplicated points
+    assert abs(s3 - s4) < 1e-10 and np.abs(r3 - r4).max() < 1e-10 and np.abs(t3 - t4).max() < 1e-10
+
+
+def _pose_errors(est: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
+    m = ate(est, gt)
+    return m["ate"], m["rre_deg"]
+
+
+def test_eq10_recovers_random_poses_and_scales():
+    rng = np.random.default_rng(3)
+    gt = ring_cameras(8, seed=3)
+    pairs = sliding_window_pairs(8, 2) + [(0, 7)]
+    scales = np.exp(rng.normal(0, 0.7, len(pairs)))
+    pms = exact_pointmaps(CAM, gt, pairs, scales)
+    al = global_align(8, pms, [CAM] * 8, config=AlignConfig(stride=2), progress=False)
+    assert al.registered.all()
+    a, r = _pose_errors(al.c2w, gt)
+    assert a < 1e-3 and np.radians(r) < 1e-3
+    # the pair scales undo the random ones up to one global factor
+    prod = np.array([s for s, _, _ in al.sim3]) * scales
+    assert np.std(np.log(prod)) < 1e-3
+
+
+def _noisy(pms, rng, sigma=0.01, outliers=0.02):  # noqa: ANN001, ANN202
+    for p in pms:
+        for pts in (p.pts_i, p.pts_j):
+            pts *= 1 + rng.normal(0, sigma, pts.shape[:2])[..., None]
+            out = rng.random(pts.shape[:2]) < outliers
+            pts[out] *= 3.0
+    return pms
+
+
+def test_eq10_noisy_pointmaps_robust():
+    rng = np.random.default_rng(4)
+    gt = ring_cameras(8, seed=4)
+    pairs = sliding_window_pairs(8, 3)
+    pms = _noisy(exact_pointmaps(CAM, gt, pairs, np.exp(rng.normal(0, 0.5, len(pairs)))), rng)
+    for p in pms:  # drop the exact relative poses: the aligner finds them by PnP
+        p.T_ij = None
+    al = global_align(8, pms, [CAM] * 8, config=AlignConfig(stride=1), progress=False)
+    a, r = _pose_errors(al.c2w, gt)
+    assert a < 0.01 and r < 0.5
+    assert al.cost[-1] <= al.cost[0] * (1 + 1e-9)
+
+
+def test_closed_form_and_adam_agree():
+    """Reference beside fast: DUSt3R's Adam (300 steps, cosine, lr 0.01) and the closed-form sweeps reach the same
+    poses on a small noisy problem, and the closed form reaches an Eq. 10 cost no higher than Adam's."""
+    rng = np.random.default_rng(5)
+    gt = ring_cameras(4, seed=5)
+    pairs = sliding_window_pairs(4, 2)
+    cam = Camera(16, 12, 15.0, 15.0, 7.5, 5.5)
+    pms = _noisy(exact_pointmaps(cam, gt, pairs, np.exp(rng.normal(0, 0.3, len(pairs)))), rng, 0.01, 0.0)
+    closed = global_align(4, pms, [cam] * 4, config=AlignConfig(stride=1), progress=False)
+    adam = global_align(4, pms, [cam] * 4, config=AlignConfig(stride=1, solver="adam"), progress=False)
+    a1, _ = _pose_errors(closed.c2w, gt)
+    a2, _ = _pose_errors(adam.c2w, gt)
+    assert a1 < 0.01 and a2 < 0.01
+    c1 = ate(closed.c2w, adam.c2w)["ate"]
+    assert c1 < 0.01
+    assert closed.cost[-1] <= adam.cost[-1] * 1.05
+
+
+def test_priors_pull_a_perturbed_reconstruction_back():
+    import cv2
+
+    rng = np.random.default_rng(6)
+    gt = ring_cameras(10, arc=3.0, seed=6)
+    pms = exact_pointmaps(CAM, gt, sliding_window_pairs(10, 1))
+    # perturb: each pair's relative pose is off by ~2 deg (view j's points and pose rotate about camera i), so the
+    # chain drifts
+    for p in pms:
+        r = np.eye(4)
+        r[:3, :3] = cv2.Rodrigues(rng.normal(0, np.radians(2.0), 3))[0]
+        p.pts_j[:] = p.pts_j @ r[:3, :3].T
+        p.T_ij = r @ p.T_ij
+    cfg = AlignConfig(stride=1, prior_noise_pos=0.002, prior_drift_pos=0.0, prior_noise_rot_deg=0.2,
+                      prior_drift_rot_deg=0.0)
+    free = global_align(10, pms, [CAM] * 10, config=cfg, progress=False)
+    pri = make_priors(gt, cfg)
+    held = global_align(10, pms, [CAM] * 10, priors=pri, prior_weight=1.0, config=cfg, progress=False)
+    a_free, r_free = _pose_errors(free.c2w, gt)
+    a_held, r_held = _pose_errors(held.c2w, gt)
+    assert a_held < 0.5 * a_free and r_held < 0.5 * r_free
+    assert a_held < _pose_errors(pri, gt)[0]  # better than the priors alone
+    # with priors the reconstruction is in the priors' (metric) frame: no Sim(3) needed
+    assert np.abs(held.c2w[:, :3, 3] - gt[:, :3, 3]).max() < 0.1
+
+
+def test_priors_register_a_disconnected_graph():
+    gt = ring_cameras(6, seed=7)
+    pms = exact_pointmaps(CAM, gt, [(0, 1), (1, 2), (3, 4), (4, 5)])
+    free = global_align(6, pms, [CAM] * 6, config=AlignConfig(stride=2), progress=False)
+    assert free.registered.sum() == 3 and len(free.components) == 2
+    cfg = AlignConfig(stride=2, prior_noise_pos=0.001, prior_drift_pos=0.0, prior_noise_rot_deg=0.1,
+                      prior_drift_rot_deg=0.0)
+    held = global_align(6, pms, [CAM] * 6, priors=make_priors(gt, cfg), config=cfg, progress=False)
+    assert held.registered.all()
+    assert _pose_errors(held.c2w, gt)[0] < 0.01
+
+
+def test_make_priors_seeded():
+    gt = ring_cameras(20, seed=8)
+    a, b = make_priors(gt), make_priors(gt)
+    assert np.array_equal(a, b)
+    c = gt[:, :3, 3]
+    diag = np.linalg.norm(c.max(0) - c.min(0))
+    err = np.linalg.norm(a[:, :3, 3] - c, axis=1) / diag
+    assert 0 < err.mean() < 0.1
+    assert not np.array_equal(make_priors(gt, AlignConfig(prior_seed=1)), a)
+
+
+def test_pair_graph_errors():
+    with pytest.raises(InputError, match="pair graph is empty"):
+        check_pair_graph(PairSet(["a.png", "b.png"], []))
+    with pytest.raises(InputError, match=r"disconnected: 2 components \[a.png, b.png\]; \[c.png, d.png\]"):
+        check_pair_graph(PairSet(["a.png", "b.png", "c.png", "d.png"], [(0, 1), (2, 3)]))
+    gt = ring_cameras(4, seed=9)
+    views = [View(f"{k}.png", np.zeros((24, 32, 3), np.float32), CAM, None, gt[k]) for k in range(4)]
+    with pytest.raises(InputError, match="disconnected"):
+        align_pointmaps(views, exact_pointmaps(CAM, gt, [(0, 1), (2, 3)]), progress=False)
+    with pytest.raises(InputError, match="empty"):
+        align_pointmaps(views, [], progress=False)
+    bad = exact_pointmaps(CAM, gt, [(0, 1), (1, 2), (2, 3)])
+    bad[1].pts_j[3, 4, 1] = np.nan
+    with pytest.raises(InputError, match=r"pair \(1.png, 2.png\): pts_j contains NaN"):
+        align_pointmaps(views, bad, progress=False)
+    with pytest.raises(InputError, match="--poses 'maybe'"):
+        align_pointmaps(views, exact_pointmaps(CAM, gt, [(0, 1), (1, 2), (2, 3)]), poses="maybe", progress=False)
+
+
+def test_align_pointmaps_output_contract(tmp_path):
+    cam = Camera(48, 36, 45.0, 45.0, 23.5, 17.5)
+    gt = ring_cameras(5, seed=10)
+    views = [View(f"img/{k:04d}.png", render(cam, gt[k])[0], cam, None, gt[k]) for k in range(5)]
+    pms = exact_pointmaps(cam, gt, sliding_window_pairs(5, 2), np.linspace(0.5, 2.0, 7))
+    res = align_pointmaps(views, pms, "none", AlignConfig(stride=2, voxel=0.01), progress=False)
+    assert res.stats["n_registered"] == 5 and res.stats["ate"] < 1e-3
+    assert len(res.points) > 100 and res.colors.shape == res.points.shape
+    write_alignment(res, tmp_path)
+    out = subprocess.run([sys.executable, str(CHECK), "align", str(tmp_path)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout
+    back = read_alignment(tmp_path)
+    assert back.names == res.names
+    np.testing.assert_allclose(back.c2w, res.c2w, atol=1e-9)
+    assert back.cameras[0] == res.cameras[0]
+    np.testing.assert_allclose(back.points, res.points, atol=1e-4)
+    assert back.stats["route"] == "pointmaps"
+
+
+def test_sfm_route_on_fox(fox_dir, tmp_path):
+    from shared.datasets import open_dataset
+
+    ds = open_dataset(fox_dir)
+    names = ds.names[:24:3]
+    res = align_dataset(ds, PairSet(names, sliding_window_pairs(len(names), 3)), route="sfm", max_size=384,
+                        progress=False)
+    s = res.stats
+    assert s["n_registered"] == len(names) and s["ate"] < 0.01, s
+    assert len(res.points) > 1000
+    write_alignment(res, tmp_path)
+    assert subprocess.run([sys.executable, str(CHECK), "align", str(tmp_path)]).returncode == 0
+
+
+def test_cli_align_sfm(fox_dir, tmp_path):
+    from shared.datasets import open_dataset
+
+    names = open_dataset(fox_dir).names[:10:2]
+    PairSet(names, sliding_window_pairs(len(names), 2)).save(tmp_path / "pairs.json")
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "exploregs", "align", str(fox_dir), "--out", str(out), "--pairs",
+                        str(tmp_path / "pairs.json"), "--route", "sfm", "--max-size", "320", "--quiet"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert subprocess.run([sys.executable, str(CHECK), "align", str(out)]).returncode == 0
+    bad = subprocess.run([sys.executable, "-m", "exploregs", "align", str(fox_dir), "--out", str(out), "--pairs",
+                          str(tmp_path / "missing.json")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "missing.json" in bad.stderr

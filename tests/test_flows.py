@@ -1,0 +1,96 @@
+"""The pipeline end to end on a tiny RGB-D dataset: Prefect flow under its test harness, resume after an
+injected failure without recomputing finished tasks, the local engine, the report and the CLI's fast errors."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from exploregs.cli import main
+from flows.config import RunConfig
+from tests.synthetic import make_plane_dataset
+
+CHECK = Path(__file__).resolve().parents[2] / "shared" / "checks" / "outputs.py"
+
+
+@pytest.fixture(scope="module")
+def harness():
+    from prefect.testing.utilities import prefect_test_harness
+
+    with prefect_test_harness(server_startup_timeout=120):
+        yield
+
+
+@pytest.fixture(scope="module")
+def plane(tmp_path_factory) -> Path:
+    return make_plane_dataset(tmp_path_factory.mktemp("plane"), n=9, width=64, height=48)
+
+
+def tiny_config(dataset: Path, out: Path, **kw) -> RunConfig:
+    return RunConfig(dataset=str(dataset), out=str(out), strategy="swin-2", backend="depth", route="pointmaps",
+                     poses="given", max_size=None, iterations=40, test_every=4, **kw)
+
+
+def executions(cfg: RunConfig) -> list[str]:
+    log = Path(cfg.cache_dir) / "executions.log"
+    return log.read_text().split() if log.is_file() else []
+
+
+def check_outputs(out: Path) -> None:
+    if CHECK.is_file():
+        r = subprocess.run([sys.executable, str(CHECK), "run", str(out)], capture_output=True, text=True)
+        assert r.returncode == 0, r.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    for k in ("n_images", "n_keyframes", "n_pairs", "backend", "poses", "psnr", "ssim", "ate", "seconds"):
+        assert k in summary
+    assert summary["n_images"] == 9 and summary["psnr"] > 15
+    html = (out / "report.html").read_text()
+    assert not re.search(r"(src|href)\s*=\s*[\"']?https?:", html)
+    for ref in re.findall(r"(?:src|href)=\"([^\"]+)\"", html):
+        if not ref.startswith("data:"):
+            assert (out / ref).is_file(), f"report references missing {ref}"
+    assert html.count("<div class=pair>") == summary["test_images"] > 0
+
+
+def test_flow_end_to_end_and_resume(harness, plane, tmp_path):
+    from flows.pipeline import run_flow
+    from flows.stages import InjectedFailure
+
+    cfg = tiny_config(plane, tmp_path / "run", fail_stage="train")
+    with pytest.raises(InjectedFailure):
+        run_flow(cfg)
+    first = executions(cfg)
+    assert first.count("select") == 1 and first.count("align") == 1 and "train" in first
+    n_pm = first.count("pointmaps")
+    assert n_pm > 0
+    cfg.fail_stage = None
+    summary = run_flow(cfg)
+    resumed = executions(cfg)[len(first):]
+    # finished tasks came from the persisted cache: only train and eval ran again
+    assert "select" not in resumed and "pointmaps" not in resumed and "align" not in resumed, resumed
+    assert resumed.count("train") == 1 and resumed.count("eval") == 1
+    assert summary["ate"] is not None and summary["ate"] < 1e-3
+    check_outputs(tmp_path / "run")
+
+
+def test_local_engine_writes_the_same_contract(plane, tmp_path):
+    from flows.local import run_local
+
+    cfg = tiny_config(plane, tmp_path / "local", engine="local")
+    summary = run_local(cfg)
+    assert set(summary["seconds"]) >= {"select", "pointmaps", "align", "train", "eval", "total"}
+    check_outputs(tmp_path / "local")
+
+
+def test_run_fails_at_once_on_missing_or_empty_dataset(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
+    assert "nope" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["run", str(tmp_path / "empty"), "--out", str(tmp_path / "o")]) == 2
+    assert "empty" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "summary.json").exists()

@@ -1,0 +1,123 @@
+"""Pointmap backends on a synthetic two-view scene with known geometry, and their bad-input errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from server.pointmaps import PairPointmap, get_backend
+from server.pointmaps.stereo import StereoBackend, StereoConfig
+from server.views import View, load_views
+from shared.camera import Camera, invert_pose, look_at
+from shared.errors import InputError
+from tests.synthetic_scene import render
+
+CAM = Camera(320, 240, 260.0, 260.0, 159.5, 119.5)
+
+
+def _rot_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1, 1))))
+
+
+@pytest.fixture(scope="module")
+def two_views() -> list[View]:
+    poses = [look_at(np.array([4.0, 0.3, 0.8]), np.zeros(3)), look_at(np.array([3.9, 0.9, 0.9]), np.zeros(3))]
+    out = []
+    for k, m in enumerate(poses):
+        img, d = render(CAM, m)
+        out.append(View(f"v{k}.png", img, CAM, d, m))
+    return out
+
+
+def _truth(views: list[View]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t = invert_pose(views[0].c2w_gt) @ views[1].c2w_gt
+    gi = CAM.backproject(views[0].depth)
+    gj = CAM.backproject(views[1].depth) @ t[:3, :3].T + t[:3, 3]
+    return t, gi, gj
+
+
+def test_stereo_pointmaps_known_geometry(two_views):
+    """Stated error: relative pose within 0.1 deg; after the pair's unknown scale, median point error below 1%
+    of the depth and 90th percentile below 5%, on more than 35% of each view's pixels."""
+    pm = StereoBackend().infer(two_views[0], two_views[1], 0, 1)
+    t, gi, gj = _truth(two_views)
+    assert _rot_deg(pm.T_ij[:3, :3], t[:3, :3]) < 0.1
+    cos = t[:3, 3] @ pm.T_ij[:3, 3] / np.linalg.norm(t[:3, 3]) / np.linalg.norm(pm.T_ij[:3, 3])
+    assert cos > 0.9999
+    s = np.linalg.norm(t[:3, 3]) / np.linalg.norm(pm.T_ij[:3, 3])
+    for p, c, g in ((pm.pts_i, pm.conf_i, gi), (pm.pts_j, pm.conf_j, gj)):
+        m = c > 0
+        assert m.mean() > 0.35
+        err = np.linalg.norm(p[m] * s - g[m], axis=1) / g[m][:, 2]
+        assert np.median(err) < 0.01 and np.percentile(err, 90) < 0.05
+
+
+def test_stereo_failed_pair_has_zero_score(two_views):
+    flat = View("flat.png", np.full_like(two_views[1].image, 0.5), CAM, None, None)
+    pm = StereoBackend().infer(two_views[0], flat, 0, 1)
+    assert pm.score == 0 and not pm.conf_i.any() and pm.T_ij is None
+
+
+def test_depth_backend_known_geometry(two_views):
+    pm = get_backend("depth").infer(two_views[0], two_views[1], 0, 1)
+    t, gi, gj = _truth(two_views)
+    assert np.abs(pm.T_ij - t).max() < 2e-3
+    m = pm.conf_j > 0
+    assert m.mean() > 0.99
+    np.testing.assert_allclose(pm.pts_i[pm.conf_i > 0], gi[pm.conf_i > 0], atol=1e-9)
+    assert np.median(np.linalg.norm(pm.pts_j[m] - gj[m], axis=1)) < 5e-3
+
+
+def test_images_of_different_sizes(two_views):
+    small = View("small.png", two_views[1].image[:200], Camera(320, 200, 260, 260, 159.5, 99.5), None, None)
+    for be in ("stereo", "depth"):
+        with pytest.raises(InputError, match="'v0.png' and 'small.png' have images of different sizes"):
+            get_backend(be).infer(two_views[0], small, 0, 1)
+
+
+def test_depth_backend_needs_depth(two_views):
+    nodepth = View("nodepth.png", two_views[1].image, CAM, None, None)
+    with pytest.raises(InputError, match="nodepth.png.*no depth"):
+        get_backend("depth").infer(two_views[0], nodepth, 0, 1)
+
+
+def test_nan_in_pointmap():
+    z = np.zeros((4, 5, 3))
+    bad = z.copy()
+    bad[1, 2, 0] = np.nan
+    c = np.ones((4, 5))
+    with pytest.raises(InputError, match="pts_j contains NaN"):
+        PairPointmap(0, 1, z, bad, c, c).validate()
+    with pytest.raises(InputError, match="conf_i shape"):
+        PairPointmap(0, 1, z, z, np.ones((4, 4)), c).validate()
+
+
+def test_unknown_backend():
+    with pytest.raises(InputError, match="unknown pointmap backend 'magic'"):
+        get_backend("magic")
+
+
+def test_load_views_undistorts_fox(fox_dir):
+    from shared.datasets import open_dataset
+
+    ds = open_dataset(fox_dir)
+    v = load_views(ds, ds.names[:2], 256, progress=False)
+    assert v[0].image.shape == (256, 144, 3) and not v[0].camera.has_distortion
+    assert v[0].c2w_gt is not None and v[0].camera.width == 144
+    # undistortion moved pixels: the image differs from the raw resized one
+    assert np.abs(v[0].image - ds.image(0, 256)).mean() > 1e-3
+    with pytest.raises(InputError, match="no frame named 'nope.jpg'"):
+        load_views(ds, ["nope.jpg"], 256, progress=False)
+
+
+def test_stereo_on_fox_pair(fox_dir):
+    """Real data: relative rotation of a fox pair within 1 deg of the dataset's."""
+    from shared.datasets import open_dataset
+
+    ds = open_dataset(fox_dir)
+    v = load_views(ds, [ds.names[0], ds.names[7]], 512, progress=False)
+    pm = StereoBackend(StereoConfig()).infer(v[0], v[1], 0, 1)
+    t = invert_pose(v[0].c2w_gt) @ v[1].c2w_gt
+    assert pm.score > 100
+    assert _rot_deg(pm.T_ij[:3, :3], t[:3, :3]) < 1.0
+    assert (pm.conf_i > 0).mean() > 0.3

@@ -1,0 +1,154 @@
+"""The streaming Match Selector and ``exploregs select`` on real sequences, with ground truth on fox."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from edge.select import parse_strategy, select_pairs
+from edge.selector import Decision, MatchSelector, SelectorConfig
+from exploregs.cli import main
+from shared.covisibility import fundamental_from_poses, sift_features, sift_pair_strength
+from shared.datasets import open_dataset
+from shared.errors import InputError
+from shared.pairs import PairSet
+
+TUM_K = "535.4,539.2,320.1,247.6"
+CHECKS = Path(__file__).resolve().parents[2] / "shared" / "checks" / "outputs.py"
+
+
+@pytest.fixture(scope="module")
+def tum(tum_dir):
+    return open_dataset(tum_dir, TUM_K)
+
+
+def _state(s: MatchSelector) -> tuple:
+    return (list(s.keyframes), list(s.pairs), s.frames_seen, len(s._recent), s.keyframe_frames,
+            len(s._db), dict(s.mean_timings_ms()))
+
+
+def test_repeated_frame_is_discarded(tum) -> None:
+    s = MatchSelector()
+    img = tum.image(0, 640)
+    decisions = [s.add_frame(img, f"f{k}") for k in range(5)]
+    assert decisions[0].admitted and decisions[0].keyframe_index == 0
+    assert not any(d.admitted for d in decisions[1:])
+    assert s.keyframes == ["f0"] and s.pairs == []
+    assert all(d.eta_keyframe == pytest.approx(1.0) for d in decisions[1:])
+    assert set(decisions[0].timings_ms) >= {"fast", "brief", "bow", "total"}
+
+
+def test_bad_input_leaves_state_unchanged(tum) -> None:
+    s = MatchSelector()
+    for i in range(3):
+        s.add_frame(tum.image(i, 640), tum.names[i])
+    before = _state(s)
+    good = tum.image(3, 640)
+    nan = good.copy()
+    nan[5, 5, 1] = np.nan
+    bad = {
+        "empty": np.zeros((0, 0, 3), np.float32),
+        "one-pixel": np.zeros((1, 1, 3), np.float32),
+        "int32": (good * 255).astype(np.int32),
+        "gray": good[..., 0],
+        "rgba": np.dstack([good, good[..., :1]]),
+        "nan": nan,
+    }
+    for name, img in bad.items():
+        with pytest.raises(InputError, match=name):
+            s.add_frame(img, name)
+        assert _state(s) == before, name
+    d = s.add_frame((good * 255).astype(np.uint8), "ok")  # uint8 is accepted too
+    assert isinstance(d, Decision) and s.frames_seen == 4
+
+
+def test_tum_sequence_counts(tum) -> None:
+    s = MatchSelector()
+    for i in range(len(tum)):
+        d = s.add_frame(tum.image(i, 640), tum.names[i])
+        assert all(a < b == d.keyframe_index for a, b in d.pairs)  # new pairs end at the new keyframe
+    ps = s.pair_set()
+    assert isinstance(ps, PairSet) and ps.strategy == "bow" and ps.ms_per_frame > 0
+    assert 2 <= len(ps.keyframes) < len(tum)
+    assert len(ps.pairs) <= 3 * len(ps.keyframes) and ps.is_connected()
+    assert ps.keyframes == [tum.names[i] for i in ps.extra["keyframe_frames"]]
+    lit = MatchSelector(SelectorConfig(reading="literal"))
+    for i in range(len(tum)):
+        lit.add_frame(tum.image(i, 640), tum.names[i])
+    # the literal reading (raw thr_in on frame k-1) keeps far fewer keyframes on the same frames
+    assert len(lit.keyframes) < len(ps.keyframes)
+
+
+def test_fox_selected_pairs_are_covisible(fox_dir) -> None:
+    """Frames 0..35 of fox (one unbroken sweep): the selected pairs agree with the ground-truth poses."""
+    ds = open_dataset(fox_dir).subset(list(range(36)))
+    ps = select_pairs(ds, "bow", 640, progress=False)
+    assert ps.is_connected() and 4 <= len(ps.keyframes) < 36
+    assert len(ps.pairs) / len(ps.keyframes) <= 3
+    idx = [ds.names.index(n) for n in ps.keyframes]
+    feats = {i: sift_features(ds, i, 512) for i in set(idx)}
+    cams = {i: ds.camera(i, 512).undistorted() for i in set(idx)}
+    good = 0
+    for a, b in ps.pairs:
+        i, j = idx[a], idx[b]
+        f = fundamental_from_poses(cams[i], ds.frames[i].c2w, cams[j], ds.frames[j].c2w)
+        good += sift_pair_strength(*feats[i], *feats[j], f) >= 30
+    precision = good / len(ps.pairs)
+    print(f"fox 0..35: {len(ps.keyframes)} keyframes, {len(ps.pairs)} pairs, precision {precision:.3f}")
+    assert precision >= 0.95
+
+
+def test_strategies_and_errors(tum, tmp_path) -> None:
+    n = len(tum)
+    assert len(select_pairs(tum, "complete").pairs) == n * (n - 1) // 2
+    sw = select_pairs(tum, "swin-5")
+    assert len(sw.pairs) == sum(min(5, n - 1 - i) for i in range(n)) and sw.keyframes == tum.names
+    assert parse_strategy("SWIN-3") == ("swin", 3)
+    for bad in ("swin-0", "swin", "nope"):
+        with pytest.raises(InputError, match="strategy"):
+            parse_strategy(bad)
+    folder = tmp_path / "seq"
+    folder.mkdir()
+    for name in tum.names[:3]:
+        shutil.copy(tum.root / name, folder / Path(name).name)
+    ds = open_dataset(folder, TUM_K)
+    (folder / Path(tum.names[1]).name).unlink()
+    with pytest.raises(InputError, match=Path(tum.names[1]).name):
+        select_pairs(ds, "bow", progress=False)
+
+
+def test_cli_select_writes_pairs_json(tum_dir, tmp_path, capsys) -> None:
+    out = tmp_path / "sel"
+    assert main(["select", str(tum_dir), "--intrinsics", TUM_K, "--out", str(out), "--quiet"]) == 0
+    ps = PairSet.load(out)
+    assert ps.strategy == "bow" and ps.params["tau"] == 0.03 and ps.params["thr_in"] == 0.04
+    if CHECKS.is_file():
+        r = subprocess.run([sys.executable, str(CHECKS), "select", str(out)], capture_output=True, text=True)
+        assert r.returncode == 0, r.stdout + r.stderr
+    folder = tmp_path / "noint"
+    folder.mkdir()
+    shutil.copy(next(Path(tum_dir, "rgb").iterdir()), folder / "a.png")
+    assert main(["select", str(folder), "--out", str(tmp_path / "x")]) == 2
+    assert "intrinsics" in capsys.readouterr().err
+    assert main(["select", str(tum_dir), "--intrinsics", TUM_K, "--out", str(tmp_path / "y"),
+                 "--strategy", "swin-x"]) == 2
+
+
+def test_cli_vocab_train_is_deterministic(tum_dir, tmp_path) -> None:
+    from edge.vocabulary import Vocabulary
+
+    imgs = sorted(Path(tum_dir, "rgb").iterdir())[:2]
+    outs = []
+    for k in range(2):
+        p = tmp_path / f"v{k}.npz"
+        assert main(["vocab", "train", *map(str, imgs), "--out", str(p), "--k", "4", "--levels", "3",
+                     "--views", "1", "--quiet"]) == 0
+        outs.append(Vocabulary.load(p))
+    assert np.array_equal(outs[0].centers, outs[1].centers) and np.array_equal(outs[0].idf, outs[1].idf)
+    assert outs[0].meta["n_images"] == 4  # two images, each with one extra view
+    assert main(["vocab", "train", str(tmp_path / "none.png"), "--out", str(tmp_path / "z.npz")]) == 2

@@ -1,0 +1,79 @@
+"""A simulated flight of a few seconds through ``exploregs simulate``: frames, poses, pairs and mission on disk."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exploregs.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+CHECK = REPO.parent / "shared" / "checks" / "outputs.py"
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("flight")
+    rc = main(["simulate", "--world", "warehouse", "--out", str(out), "--max-time", "12", "--seed", "1", "--quiet"])
+    assert rc == 0
+    return out
+
+
+def test_flight_writes_a_mission_dataset(flight: Path):
+    m = json.loads((flight / "mission.json").read_text())
+    for k in ("coverage", "path_length_m", "flight_time_s", "n_frames", "n_keyframes", "collisions", "replan_ms_p95"):
+        assert k in m
+    assert m["collisions"] == 0
+    assert m["n_frames"] >= 20 and 0.05 < m["coverage"] <= 1.0
+    assert m["flight_time_s"] >= 12.0 - 1e-6
+    assert len(list((flight / "images").glob("*.png"))) == m["n_frames"]
+    assert len(list((flight / "depth").glob("*.png"))) == m["n_frames"]
+    assert (flight / "map.png").stat().st_size > 1000
+    if CHECK.exists():
+        r = subprocess.run([sys.executable, str(CHECK), "simulate", str(flight)], capture_output=True, text=True)
+        assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_dataset_poses_reproduce_the_images(flight: Path):
+    """Re-render at the pose read back from transforms.json: same image, same depth (pose convention round trip)."""
+    from edge.sim.camera import RGBDCamera
+    from edge.sim.world import load_world
+    from shared.datasets import read_transforms
+
+    ds = read_transforms(flight)
+    assert ds.has_poses and ds.has_depth
+    cam = RGBDCamera(load_world("warehouse"))
+    assert ds.camera(0) == cam.camera
+    for i in (0, len(ds) // 2, len(ds) - 1):
+        rgb, depth = cam.render(ds.frames[i].c2w)
+        img = ds.image(i)
+        assert np.abs(img - rgb).mean() < 0.01
+        d = ds.depth(i)
+        both = (d > 0) & (depth > 0)
+        assert both.mean() > 0.2
+        np.testing.assert_allclose(d[both], depth[both], atol=1.5e-3)  # 16-bit millimetres
+        # the camera looks level (world z up) and sits in the flight band
+        c2w = ds.frames[i].c2w
+        assert abs(c2w[2, 2]) < 1e-6 and c2w[2, 1] == pytest.approx(-1.0)
+        assert 0.0 <= c2w[2, 3] <= 2.6
+
+
+def test_pairs_name_recorded_frames(flight: Path):
+    from shared.datasets import read_transforms
+    from shared.pairs import PairSet
+
+    names = set(read_transforms(flight).names)
+    ps = PairSet.load(flight)
+    assert ps.keyframes and set(ps.keyframes) <= names
+    assert all(k.startswith("images/") for k in ps.keyframes)
+
+
+def test_bad_world_exits_2(tmp_path: Path, capsys):
+    assert main(["simulate", "--world", str(tmp_path / "none.world"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "none.world" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

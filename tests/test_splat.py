@@ -1,0 +1,250 @@
+"""Splat model, training, evaluation and export on synthetic scenes with known answers."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from server.splat.api import TrainConfig, prepare_scene, train_dataset
+from server.splat.export import load_ply, load_splat, save_ply, save_splat
+from server.splat.model import Gaussians, downsample, init_from_points
+from server.splat.rasterize import rasterize
+from server.splat.train import DensifyStrategy, View, fit, make_optimizer, refine_c2w, refine_pose, render_view
+from shared.camera import Camera, look_at
+from shared.datasets import open_dataset, write_points_ply, write_transforms
+from shared.errors import InputError
+from shared.images import save_image
+from shared.metrics import psnr
+
+torch.set_num_threads(2)
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _three_gaussians(dtype=torch.float32) -> Gaussians:
+    return Gaussians(
+        means=torch.tensor([[-0.5, -0.2, 3.0], [0.4, 0.1, 3.5], [0.0, 0.4, 2.8]], dtype=dtype),
+        scales=torch.log(torch.tensor([[0.3, 0.15, 0.2], [0.25, 0.35, 0.2], [0.4, 0.1, 0.2]], dtype=dtype)),
+        quats=torch.tensor([[1.0, 0.0, 0.0, 0.3], [0.9, 0.2, 0.0, -0.4], [1.0, 0.0, 0.3, 0.0]], dtype=dtype),
+        opacities=torch.tensor([2.0, 1.5, 1.0], dtype=dtype),
+        sh0=((torch.tensor([[0.9, 0.1, 0.1], [0.1, 0.8, 0.2], [0.1, 0.2, 0.9]], dtype=dtype) - 0.5)
+             / 0.28209479177387814)[:, None],
+        shN=torch.zeros(3, 0, 3, dtype=dtype))
+
+
+def test_three_gaussians_fit_target_image() -> None:
+    target_g = _three_gaussians()
+    K = torch.tensor([[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]])
+    view = View("t", torch.zeros(48, 64, 3), K, torch.eye(4, dtype=torch.float64))
+    with torch.no_grad():
+        target = render_view(target_g, view, background=torch.full((3,), 0.1)).image
+    view.image = target.contiguous()
+    g = _three_gaussians()
+    gen = torch.Generator().manual_seed(0)
+    g.means = g.means + 0.08 * torch.randn(3, 3, generator=gen)
+    g.scales = g.scales + 0.2 * torch.randn(3, 3, generator=gen)
+    g.sh0 = torch.zeros_like(g.sh0)
+    g.opacities = torch.zeros(3)
+    before = psnr(render_view(g, view, background=torch.full((3,), 0.1)).image.detach().numpy(), target.numpy())
+    lrs = {"means": 5e-3, "scales": 2e-2, "quats": 1e-2, "opacities": 5e-2, "sh0": 2e-2}
+    fit(g, [view], 400, lrs, 1.0, ssim_lambda=0.0, background=torch.full((3,), 0.1), backend="cpu",
+        progress=False, means_lr_final=0.1)
+    after = psnr(render_view(g, view, background=torch.full((3,), 0.1)).image.numpy(), target.numpy())
+    assert before < 25 and after > 35, (before, after)
+
+
+def test_ply_and_splat_round_trip(tmp_path: Path) -> None:
+    gen = torch.Generator().manual_seed(0)
+    n = 50
+    g = Gaussians(torch.randn(n, 3, generator=gen), torch.randn(n, 3, generator=gen) * 0.3 - 3,
+                  torch.randn(n, 4, generator=gen), torch.randn(n, generator=gen),
+                  torch.randn(n, 1, 3, generator=gen) * 0.5, torch.randn(n, 15, 3, generator=gen) * 0.1)
+    save_ply(g, tmp_path / "s.ply")
+    h = load_ply(tmp_path / "s.ply")
+    for k, v in g.params().items():
+        assert torch.equal(getattr(h, k), v), k
+    head = (tmp_path / "s.ply").read_bytes()[:3000].split(b"end_header")[0].decode()
+    props = [ln.split()[-1] for ln in head.splitlines() if ln.startswith("property")]
+    assert props[:9] == ["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2"]
+    assert props[9:54] == [f"f_rest_{i}" for i in range(45)] and props[-8:] == [
+        "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"]
+    # INRIA order: f_rest channel-major (all red, then green, then blue)
+    v = np.frombuffer((tmp_path / "s.ply").read_bytes()[len(head) + len("end_header\n"):], "<f4").reshape(n, -1)
+    assert v[7, 9 + 15] == pytest.approx(float(g.shN[7, 0, 1]))
+
+    save_splat(g, tmp_path / "s.splat")
+    s = load_splat(tmp_path / "s.splat")
+    assert (tmp_path / "s.splat").stat().st_size == 32 * n
+    order = np.argsort(-np.exp(g.scales.sum(1).numpy()) * torch.sigmoid(g.opacities).numpy(), kind="stable")
+    torch.testing.assert_close(s.means, g.means[order])
+    torch.testing.assert_close(s.scales, g.scales[order], rtol=1e-5, atol=1e-5)
+    qa = g.quats[order] / g.quats[order].norm(dim=1, keepdim=True)
+    qb = s.quats / s.quats.norm(dim=1, keepdim=True)
+    assert float((qa - qb).abs().max()) < 0.02
+    assert float((torch.sigmoid(s.opacities) - torch.sigmoid(g.opacities[order])).abs().max()) <= 0.5 / 255 + 1e-6
+    rgb = lambda x: np.clip(x[:, 0].numpy() * 0.28209479177387814 + 0.5, 0, 1)  # noqa: E731
+    assert np.abs(rgb(s.sh0) - rgb(g.sh0[order])).max() <= 0.5 / 255 + 1e-6
+
+
+def test_init_bad_input_is_named() -> None:
+    pts = np.random.default_rng(0).random((10, 3))
+    bad = pts.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(InputError, match="points.*NaN"):
+        init_from_points(bad)
+    with pytest.raises(InputError, match="empty"):
+        init_from_points(np.zeros((0, 3)))
+    with pytest.raises(InputError, match="colours"):
+        init_from_points(pts, np.ones((9, 3)))
+
+
+def test_init_scales_and_confidence_downsampling() -> None:
+    # a regular grid of spacing 0.1: nearest-neighbour scales are 0.1
+    ax = np.arange(10) * 0.1
+    pts = np.stack(np.meshgrid(ax, ax, ax), -1).reshape(-1, 3)
+    g = init_from_points(pts, np.full((len(pts), 3), 0.25), sh_degree=2)
+    assert len(g) == 1000 and g.shN.shape == (1000, 8, 3)
+    assert np.allclose(np.exp(g.scales.numpy()), 0.1, rtol=1e-4)
+    assert np.allclose(g.sh0[:, 0].numpy() * 0.28209479177387814 + 0.5, 0.25, atol=1e-6)
+    conf = np.zeros(len(pts))
+    conf[::2] = 1.0
+    keep = downsample(pts, 200, conf)
+    assert len(keep) == 200 and conf[keep].mean() > 0.8
+    spread = pts[keep].max(0) - pts[keep].min(0)
+    assert np.all(spread > 0.7)  # spread out over the cloud, not a corner
+
+
+def test_densify_strategy_grows_and_prunes() -> None:
+    g = init_from_points(np.random.default_rng(1).random((20, 3)) + [0, 0, 3], sh_degree=0)
+    g.opacities[:5] = -10.0  # nearly transparent: pruned
+    for k in g.params():
+        setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().clone()))
+    opt = make_optimizer(g, {"means": 1e-3, "scales": 1e-3, "quats": 1e-3, "opacities": 1e-3, "sh0": 1e-3})
+    st = DensifyStrategy(refine_start=1, refine_every=1, grow_grad2d=0.0, grow_scale3d=0.1, reset_every=0)
+    m2d = torch.ones(20, 2, requires_grad=True)
+    (m2d.sum() * 1e-3).backward()
+    ev = st.step_post_backward(1, g, opt, {"means2d": m2d, "ids": torch.arange(20)}, 64, 48, 1.0,
+                               torch.Generator().manual_seed(0))
+    assert ev["pruned"] >= 5 and ev["cloned"] + ev["split"] == 20
+    assert len(g) == 40 - ev["pruned"]
+    assert all(opt.state[p]["exp_avg"].shape == p.shape for grp in opt.param_groups for p in grp["params"])
+
+
+def _synthetic_dataset(root: Path, n_views: int = 12, size: tuple[int, int] = (64, 48)) -> tuple:
+    """A textured blob of Gaussians seen from a ring of cameras; images rendered with the reference rules."""
+    rng = np.random.default_rng(0)
+    n = 400
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    pts = d * 0.6 * (1 + 0.1 * rng.random((n, 1)))
+    cols = 0.5 + 0.4 * np.sign(np.sin(4 * pts))  # colour stripes
+    gt = init_from_points(pts, np.clip(cols, 0, 1), sh_degree=0, init_opacity=0.8)
+    w, h = size
+    cam = Camera(w, h, 55.0, 55.0, w / 2, h / 2)
+    poses = []
+    (root / "images").mkdir(parents=True)
+    names = []
+    for i in range(n_views):
+        a = 2 * np.pi * i / n_views
+        c2w = look_at(np.array([2.5 * np.cos(a), 2.5 * np.sin(a), 0.6 + 0.2 * np.sin(3 * a)]), np.zeros(3))
+        v = View(f"images/{i:03d}.png", torch.zeros(h, w, 3), torch.tensor(cam.K, dtype=torch.float32),
+                 torch.tensor(c2w))
+        with torch.no_grad():
+            img = render_view(gt, v, backend="cpu").image.clamp(0, 1).numpy()
+        save_image(root / v.name, img)
+        poses.append(c2w)
+        names.append(v.name)
+    write_transforms(root / "transforms.json", names, np.stack(poses), [cam] * n_views)
+    return pts, np.clip(cols, 0, 1), np.stack(poses), cam, names
+
+
+def _align_dir(d: Path, pts, cols, poses, cam, names, keep: list[int], sim=(1.0, np.eye(3), np.zeros(3)),
+               poses_kind: str = "given") -> Path:
+    s, r, t = sim
+    c2w = poses[keep].copy()
+    c2w[:, :3, :3] = r @ c2w[:, :3, :3]
+    c2w[:, :3, 3] = s * c2w[:, :3, 3] @ r.T + t
+    noisy = pts + np.random.default_rng(2).normal(scale=0.03, size=pts.shape)
+    write_points_ply(d / "points.ply", s * noisy @ r.T + t, cols)
+    write_transforms(d / "transforms.json", [names[i] for i in keep], c2w, [cam] * len(keep))
+    (d / "align.json").write_text(json.dumps({"poses": poses_kind}))
+    return d
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory: pytest.TempPathFactory):
+    root = tmp_path_factory.mktemp("synthetic")
+    return root, _synthetic_dataset(root / "data")
+
+
+def test_train_dataset_end_to_end(synthetic, tmp_path: Path) -> None:
+    root, (pts, cols, poses, cam, names) = synthetic
+    ds = open_dataset(root / "data")
+    train_ids = [i for i in range(len(names)) if i % 8]
+    align = _align_dir(tmp_path / "align", pts, cols, poses, cam, names, train_ids)
+    cfg = TrainConfig(iterations=150, max_size=None, sh_degree=0, max_gaussians=1000, refine_steps=0)
+    out = train_dataset(ds, align, tmp_path / "out", cfg, progress=False)
+    check = subprocess.run([sys.executable, str(REPO.parent / "shared" / "checks" / "outputs.py"), "train",
+                            str(tmp_path / "out")], capture_output=True, text=True)
+    if (REPO.parent / "shared" / "checks" / "outputs.py").is_file():
+        assert check.returncode == 0, check.stdout
+    assert out["test_images"] == [names[0], names[8]]
+    assert (tmp_path / "out" / "renders" / "test" / "000.png").is_file()
+    assert (tmp_path / "out" / "renders" / "gt" / "008.png").is_file()
+    assert out["registration"][names[0]].startswith("sim3 from ground truth")
+    assert out["psnr"] > 22, out["psnr"]
+    assert load_ply(tmp_path / "out" / "splat.ply").means.shape == (len(pts), 3)
+    # the same run again with the same seed gives the same numbers (repeatable)
+    again = train_dataset(ds, align, tmp_path / "out2", cfg, progress=False)
+    assert again["psnr"] == out["psnr"] and again["loss_curve"] == out["loss_curve"]
+
+
+def test_estimated_frame_is_registered_and_refined(synthetic, tmp_path: Path) -> None:
+    """Poses up to a similarity (scale 2, rotated, shifted): test views go through Sim(3) and pose refinement."""
+    root, (pts, cols, poses, cam, names) = synthetic
+    ds = open_dataset(root / "data")
+    train_ids = [i for i in range(len(names)) if i % 8]
+    ang = 0.7
+    r = np.array([[np.cos(ang), -np.sin(ang), 0], [np.sin(ang), np.cos(ang), 0], [0, 0, 1]])
+    align = _align_dir(tmp_path / "align", pts, cols, poses, cam, names, train_ids, (2.0, r, np.array([1.0, 2, 3])),
+                       poses_kind="none")
+    cfg = TrainConfig(iterations=150, max_size=None, sh_degree=0, max_gaussians=1000, refine_steps=30)
+    out = train_dataset(ds, align, tmp_path / "out", cfg, progress=False)
+    assert "test-time pose refinement" in out["registration"][names[8]]
+    assert out["pose_source"] == "estimated" and out["psnr"] > 22, out["psnr"]
+
+
+def test_pose_refinement_recovers_offset(synthetic) -> None:
+    root, (pts, cols, poses, cam, names) = synthetic
+    g = init_from_points(pts, cols, sh_degree=0, init_opacity=0.8)
+    ds = open_dataset(root / "data")
+    v = View(names[3], torch.from_numpy(ds.image(3)), torch.tensor(cam.K, dtype=torch.float32),
+             torch.tensor(poses[3]))
+    off = refine_c2w(v.c2w, torch.tensor([0.02, -0.03, 0.01, 0.05, -0.04, 0.03], dtype=torch.float64))
+    ref, note = refine_pose(g, v, off, steps=150, lr=3e-3)
+    err0 = float((off[:3, 3] - v.c2w[:3, 3]).norm())
+    err1 = float((ref[:3, 3] - v.c2w[:3, 3]).norm())
+    assert note["loss_after"] < note["loss_before"] and err1 < 0.5 * err0, (err0, err1)
+
+
+def test_camera_and_image_sizes_that_disagree(synthetic, tmp_path: Path) -> None:
+    root, (pts, cols, poses, cam, names) = synthetic
+    ds = open_dataset(root / "data")
+    wrong = Camera(64, 64, 55.0, 55.0, 32, 32)  # square camera for 64x48 images
+    align = _align_dir(tmp_path / "align", pts, cols, poses, wrong, names, [1, 2, 3])
+    with pytest.raises(InputError, match="aspect"):
+        prepare_scene(ds, align, TrainConfig(max_size=None))
+    with pytest.raises(InputError, match="points"):
+        prepare_scene(ds, tmp_path / "missing", TrainConfig())
+
+
+def test_rasterize_checks_colour_shape() -> None:
+    g = _three_gaussians()
+    m, q, s, o, sh = g.render_args()
+    with pytest.raises(InputError, match="SH colors"):
+        rasterize(m, q, s, o, sh, torch.eye(4), torch.eye(3), 8, 8, sh_degree=2)
