@@ -4,8 +4,9 @@ against SIFT ground truth) and TUM fr3 office (counts and timing only), plus the
 
     .venv/bin/python benchmarks/selector.py            # ~2 min the first time (fox ground truth is cached)
 
-Timings are single-threaded (OpenCV pinned to one thread) on frames already in memory; the machine may be
-shared, so the script also prints speed ratios measured side by side in this run.
+Timings are CPU time of one thread (OpenCV pinned to one thread, ``time.thread_time``) on frames already in
+memory, so a shared machine inflates them less than wall time; the script also prints speed ratios measured
+side by side in this run.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from shared.covisibility import evaluate_pairs, sift_covisibility  # noqa: E402
 from shared.datasets import open_dataset  # noqa: E402
 from shared.pairs import complete_pairs, sliding_window_pairs  # noqa: E402
 
+CLOCK = time.thread_time  # CPU time of this thread: what one core spends, whatever else runs on the machine
 VARIANTS = {
     "bow": SelectorConfig(),
     "bow-noverify": SelectorConfig(verify=False),
@@ -37,7 +39,7 @@ VARIANTS = {
 
 
 def run_selector(images: list[np.ndarray], names: list[str], cfg: SelectorConfig) -> MatchSelector:
-    s = MatchSelector(cfg)
+    s = MatchSelector(cfg, clock=CLOCK)
     for img, n in zip(images, names, strict=True):
         s.add_frame(img, n)
     return s

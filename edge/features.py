@@ -10,6 +10,7 @@ compared by Hamming distance.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,10 +51,11 @@ class Features:
 class FeatureExtractor:
     """FAST + BRIEF with reusable OpenCV objects; :meth:`extract` also reports its split timings in ms."""
 
-    def __init__(self, config: FeatureConfig | None = None):
+    def __init__(self, config: FeatureConfig | None = None, clock: Callable[[], float] = time.perf_counter):
         import cv2
 
         self.config = config or FeatureConfig()
+        self._clock = clock
         if not hasattr(cv2, "xfeatures2d"):
             raise RuntimeError("cv2.xfeatures2d is missing: install opencv-contrib-python-headless")
         self._fast = cv2.FastFeatureDetector_create(threshold=int(self.config.fast_threshold),
@@ -66,17 +68,17 @@ class FeatureExtractor:
 
     def extract(self, image: np.ndarray, name: str = "image") -> tuple[Features, dict[str, float]]:
         """FAST corners and BRIEF descriptors of an RGB frame; timings ``{"fast", "brief"}`` in ms."""
-        t0 = time.perf_counter()
+        t0 = self._clock()
         g = self.gray(image, name)
         kps = self._fast.detect(g, None)
         kps = _spread(kps, g.shape, self.config)
-        t1 = time.perf_counter()
+        t1 = self._clock()
         if kps:
             kps, desc = self._brief.compute(g, kps)
         if not kps or desc is None:
             desc = np.zeros((0, DESCRIPTOR_BYTES), np.uint8)
             kps = []
-        t2 = time.perf_counter()
+        t2 = self._clock()
         xy = np.array([k.pt for k in kps], np.float32).reshape(-1, 2)
         resp = np.array([k.response for k in kps], np.float32)
         return Features(xy, resp, np.ascontiguousarray(desc, dtype=np.uint8)), {
@@ -135,20 +137,11 @@ def _hamming_rows(a64: np.ndarray, b64: np.ndarray) -> np.ndarray:
     return x[:, 0].astype(np.int16) + x[:, 1] + x[:, 2] + x[:, 3]
 
 
-def _best_per(key: np.ndarray, other: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """Index (into the candidate list) of the nearest candidate for each distinct ``key`` (ties: lower other)."""
-    order = np.lexsort((other, dist, key))
-    k = key[order]
-    first = np.ones(len(k), bool)
-    first[1:] = k[1:] != k[:-1]
-    return order[first]
-
-
 def match_descriptors(da: np.ndarray, db: np.ndarray, ga: np.ndarray | None = None, gb: np.ndarray | None = None,
                       max_hamming: int = 64) -> np.ndarray:
     """Mutual nearest neighbours by Hamming distance (<= ``max_hamming``) between Nx32 uint8 descriptor sets,
     comparing only descriptors in the same group (``ga``/``gb``, e.g. vocabulary nodes: DBoW2's direct index);
-    no groups compares all. Returns Mx2 index pairs (into a, into b), ties to the lower index."""
+    no groups compares all. Returns Mx2 index pairs (into a, into b), sorted by a, ties to the lower index."""
     na, nb = len(da), len(db)
     ga = np.zeros(na, np.int64) if ga is None else np.asarray(ga, np.int64)
     gb = np.zeros(nb, np.int64) if gb is None else np.asarray(gb, np.int64)
@@ -166,13 +159,18 @@ def match_descriptors(da: np.ndarray, db: np.ndarray, ga: np.ndarray | None = No
     ia = np.repeat(np.arange(na), cnt)
     off = np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt)
     ib = ob[np.repeat(start, cnt) + off]
-    dist = _hamming_rows(a64[ia], b64[ib])
-    best_a = _best_per(ia, ib, dist)  # for each a: its nearest b
-    best_b = _best_per(ib, ia, dist)  # for each b: its nearest a
-    nn_of_b = np.full(nb, -1, np.int64)
-    nn_of_b[ib[best_b]] = ia[best_b]
-    keep = best_a[(nn_of_b[ib[best_a]] == ia[best_a]) & (dist[best_a] <= max_hamming)]
-    return np.stack([ia[keep], ib[keep]], axis=1)
+    dist = _hamming_rows(a64[ia], b64[ib]).astype(np.int64)
+    # nearest b of each a: candidates of one a are contiguous, so a segment minimum of (dist | b) packed
+    bb, ab = max(1, nb.bit_length()), max(1, na.bit_length())
+    has = np.flatnonzero(cnt)
+    seg = np.minimum.reduceat((dist << bb) | ib, (np.cumsum(cnt) - cnt)[has])
+    b_of_a, d_of_a = seg & ((1 << bb) - 1), seg >> bb
+    # nearest a of each b: an unbuffered minimum over (dist | a) packed
+    best_b = np.full(nb, np.iinfo(np.int64).max, np.int64)
+    np.minimum.at(best_b, ib, (dist << ab) | ia)
+    a_of_b = np.where(best_b == np.iinfo(np.int64).max, -1, best_b & ((1 << ab) - 1))
+    keep = (a_of_b[b_of_a] == has) & (d_of_a <= max_hamming)
+    return np.stack([has[keep], b_of_a[keep]], axis=1)
 
 
 def match_descriptors_reference(da: np.ndarray, db: np.ndarray, ga: np.ndarray | None = None,

@@ -57,7 +57,7 @@ def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None =
         sel.add_frame(img, names[i])
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(keyframes=len(sel.keyframes), pairs=len(sel.pairs))
+            bar.set_postfix(keyframes=len(sel.keyframes), pairs=len(sel.pairs), refresh=False)
     if bar is not None:
         bar.close()
     ps = sel.pair_set()

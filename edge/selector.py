@@ -4,32 +4,40 @@ Per frame k: FAST + BRIEF (:mod:`edge.features`), a BoW vector ``v_k`` (:mod:`ed
 
 - **reference (Eq. 3 normaliser)**: the most recent earlier frame ``k - dt`` with ``dt < T_max`` whose raw
   score ``s(v_{k-dt}, v_k) > tau``; ``eta(v_i, v_k) = s(v_i, v_k) / s(v_{k-dt}, v_k)``. Without such a
-  frame there is no normaliser (the frame is unlike its recent past).
+  frame there is no normaliser (the frame is unlike its recent past). Frames with fewer than
+  ``min_features`` descriptors (a blank wall) are skipped.
 - **admission (Eq. 5)** and **pairs**, in one of two readings (``SelectorConfig.reading``):
 
   ``"literal"``: the paper's numbers as written. Frame k is admitted when the raw score of frame k-1 with
   the last keyframe is below ``thr_in``; an admitted frame is paired with every earlier keyframe whose
-  ``eta > tau``. With the paper's tau = 0.03 and thr_in = 0.04 this collapses on real sequences: raw
-  scores of unrelated views of one scene are ~0.06-0.1 with this vocabulary, so ``s < thr_in`` hardly ever
-  holds (almost no keyframes) and ``eta > tau`` holds for every pair (all pairs).
+  ``eta > tau``. With the shipped vocabulary raw scores of unrelated views of one scene are ~0.02-0.04
+  and of neighbouring frames ~0.1-0.3, so ``s < thr_in = 0.04`` fires only once a view shares nothing with
+  the last keyframe (few keyframes, big gaps), and ``eta > tau = 0.03`` holds for nearly every pair
+  (on fox: 7 keyframes, precision 0.39).
 
-  ``"normalised"`` (the default, the reading chosen here): the keyframe test and the pair test are made
-  on eta, which is scale-free across vocabularies and scenes; the paper's tau and thr_in keep their raw-score
-  roles as floors (tau for the reference frame, thr_in as the least raw score of an emitted pair). When
-  ``eta(v_KF, v_k) < eta_in`` the view has drifted from the last keyframe, and frame **k-1** (Eq. 5 looks
-  at k-1: the last frame that still resembled the keyframe) is admitted, so consecutive keyframes always
-  overlap; when k-1 is itself the last keyframe (or ``admit="current"``), frame k is admitted. An admitted
-  keyframe is paired with the last keyframe and with up to ``max_pairs - 1`` more earlier keyframes whose
-  ``eta >= eta_pair`` (best first), found through the inverted index (:mod:`edge.database`).
+  ``"normalised"`` (the default, the reading chosen here): admission and pairing are decided on eta, which
+  is free of the vocabulary's and the scene's score scale; tau and thr_in keep raw-score roles (tau: least
+  score of a reference frame, as in the paper's criterion; thr_in: the raw floor of Eq. 5 and of a pair).
+  When frame k drifts from the last keyframe (``eta(v_KF, v_k) < eta_in``, or raw ``s(v_KF, v_k) < thr_in``,
+  or no reference), frame **k-1** is admitted (Eq. 5 looks at k-1: the last frame that still resembled the
+  keyframe), so consecutive keyframes overlap; when k-1 is the last keyframe (or ``admit="current"``),
+  frame k is. The decision for frame k then reports ``frame_index = k - 1``. A keyframe without a
+  reference forms no pair. Otherwise its candidates are the last keyframe and the earlier keyframes with
+  ``eta >= eta_pair`` from the inverted index (:mod:`edge.database`), best eta first. With ``verify`` (the
+  default) the first ``candidates`` of them that are not already ``eta >= eta_trust`` are checked
+  geometrically (BRIEF matches within vocabulary nodes, fundamental matrix by USAC, ``>= min_inliers``
+  inliers), and at most ``max_pairs`` survive (trusted first, then by inliers; the last keyframe kept
+  whenever it passed).
 
 Each :meth:`MatchSelector.add_frame` costs one feature extraction, one BoW transform and at most ``T_max``
-sparse scores, plus one inverted-index query when a keyframe is admitted.
+sparse scores; a new keyframe adds one inverted-index query and at most ``candidates`` geometric checks.
 """
 
 from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -56,10 +64,12 @@ class SelectorConfig:
     max_pairs: int = 3  # normalised: pairs formed by one new keyframe (the last keyframe included)
     admit: str = "previous"  # normalised: admit frame k-1 ("previous", Eq. 5) or frame k ("current")
     verify: bool = True  # normalised: keep a candidate pair only if BRIEF matches fit an epipolar geometry
+    eta_trust: float = 0.8  # normalised + verify: candidates this similar are kept without the geometric check
     candidates: int = 6  # normalised + verify: earlier keyframes checked per new keyframe (best eta first)
     min_inliers: int = 40  # normalised + verify: RANSAC fundamental-matrix inliers that make a pair real
     ransac_px: float = 2.0  # normalised + verify: inlier threshold in pixels (at the selector's image size)
     match_level: int = 2  # normalised + verify: BRIEF matches are sought among descriptors sharing this tree node
+    min_features: int = 30  # frames with fewer BRIEF descriptors are skipped (neither keyframe nor reference)
     fast_threshold: int = 20
     max_keypoints: int = 1000
 
@@ -72,7 +82,7 @@ class SelectorConfig:
             raise InputError(f"t_max must be at least 2 (dt < t_max), got {self.t_max}")
         if self.max_pairs < 1:
             raise InputError(f"max_pairs must be at least 1, got {self.max_pairs}")
-        for k in ("tau", "thr_in", "eta_in", "eta_pair"):
+        for k in ("tau", "thr_in", "eta_in", "eta_pair", "eta_trust"):
             v = getattr(self, k)
             if not np.isfinite(v) or v < 0:
                 raise InputError(f"{k} must be a finite non-negative number, got {v}")
@@ -114,10 +124,14 @@ class _Stats:
 class MatchSelector:
     """Streaming Match Selector (see the module docstring); one :meth:`add_frame` per camera frame."""
 
-    def __init__(self, config: SelectorConfig | None = None, vocabulary: Vocabulary | None = None):
+    def __init__(self, config: SelectorConfig | None = None, vocabulary: Vocabulary | None = None,
+                 clock: Callable[[], float] = time.perf_counter):
+        """``clock`` times the stages (wall time by default; ``time.thread_time`` gives CPU time on a shared
+        machine)."""
         self.config = config or SelectorConfig()
+        self._clock = clock
         self.vocabulary = vocabulary if vocabulary is not None else default_vocabulary()
-        self._fe = FeatureExtractor(self.config.features())
+        self._fe = FeatureExtractor(self.config.features(), clock)
         self._db = Database()
         self._recent: deque[_Recent] = deque(maxlen=self.config.t_max)
         self._kf_frames: list[int] = []
@@ -141,16 +155,16 @@ class MatchSelector:
     def add_frame(self, image: np.ndarray, name: str | None = None) -> Decision:
         """Process one HxWx3 RGB frame (uint8, or float in [0, 1]); :class:`InputError` leaves state as it was."""
         name = name if name is not None else f"frame_{self._n:06d}"
-        t0 = time.perf_counter()
+        t0 = self._clock()
         feats, tm = self._fe.extract(image, name)
-        t1 = time.perf_counter()
+        t1 = self._clock()
         words, groups = self.vocabulary.words_and_nodes(feats.descriptors, self.config.match_level)
         bow = self.vocabulary.bow_from_words(words)
-        tm["bow"] = (time.perf_counter() - t1) * 1e3
+        tm["bow"] = (self._clock() - t1) * 1e3
         d = self.add_bow(bow, name, feats, groups)
         tm["bow"] += d.timings_ms.get("bow", 0.0)
         tm["verify"] = d.timings_ms.get("verify", 0.0)
-        tm["total"] = (time.perf_counter() - t0) * 1e3
+        tm["total"] = (self._clock() - t0) * 1e3
         d.timings_ms = tm
         self._stats.n += 1
         for k in tm:
@@ -161,9 +175,13 @@ class MatchSelector:
                 groups: np.ndarray | None = None) -> Decision:
         """The selector's logic on a frame's BoW vector (:meth:`add_frame` after the features); without
         ``features`` no pair can be verified geometrically."""
-        t0 = time.perf_counter()
+        t0 = self._clock()
         cfg = self.config
         k = self._n
+        if not len(bow) or (features is not None and len(features) < cfg.min_features):
+            # a textureless frame (blank wall, blur, lens cap) says nothing: skip it, keep the state
+            self._n += 1
+            return Decision(k, False, None, [], {"bow": (self._clock() - t0) * 1e3, "verify": 0.0}, name, None)
         s_ref = None
         for r in reversed(self._recent):  # most recent first: dt = 1, 2, ... < t_max
             s = score(r.bow, bow)
@@ -191,9 +209,9 @@ class MatchSelector:
         t_verify = 0.0
         if admit is not None:
             kf_index = len(self.keyframes)
-            tv = time.perf_counter()
+            tv = self._clock()
             new_pairs = self._pairs_for(admit, kf_index)
-            t_verify = (time.perf_counter() - tv) * 1e3
+            t_verify = (self._clock() - tv) * 1e3
             self._db.add(admit.bow)
             self.keyframes.append(admit.name)
             self._kf_frames.append(admit.index)
@@ -204,7 +222,7 @@ class MatchSelector:
         self._n += 1
         ref = admit if admit is not None else cur
         return Decision(ref.index, admit is not None, kf_index, new_pairs,
-                        {"bow": (time.perf_counter() - t0) * 1e3 - t_verify, "verify": t_verify}, ref.name, eta_kf)
+                        {"bow": (self._clock() - t0) * 1e3 - t_verify, "verify": t_verify}, ref.name, eta_kf)
 
     def _pairs_for(self, f: _Recent, kf_index: int) -> list[tuple[int, int]]:
         cfg = self.config
@@ -223,10 +241,12 @@ class MatchSelector:
             i for i in order if eta[i] >= cfg.eta_pair and raw[i] > cfg.thr_in]
         if not cfg.verify or f.features is None:
             return sorted((i, kf_index) for i in cands[: cfg.max_pairs])
-        inl = {i: self._inliers((f.features, f.groups), self._kf_features[i]) for i in cands[: cfg.candidates]}
+        trusted = [i for i in cands[: cfg.candidates] if eta[i] >= cfg.eta_trust]
+        inl = {i: self._inliers((f.features, f.groups), self._kf_features[i])
+               for i in cands[: cfg.candidates] if i not in trusted}
         good = [i for i in inl if inl[i] >= cfg.min_inliers]
-        keep = sorted(good, key=lambda i: (-inl[i], i))[: cfg.max_pairs]
-        if last in good and last not in keep:  # the chain link keeps consecutive keyframes tied
+        keep = (trusted + sorted(good, key=lambda i: (-inl[i], i)))[: cfg.max_pairs]
+        if (last in trusted or last in good) and last not in keep:  # the chain link ties consecutive keyframes
             keep[-1] = last
         return sorted((i, kf_index) for i in keep)
 

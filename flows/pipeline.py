@@ -8,6 +8,7 @@ retry on transient failure. Import this module only after :func:`flows.env.confi
 
 from __future__ import annotations
 
+import functools
 import time
 from pathlib import Path
 
@@ -29,12 +30,12 @@ def _key(stage: str):
 
 
 def _timed(fn):
+    """Wrap a stage so its task result carries the stage's own wall time (signature kept for Prefect)."""
+    @functools.wraps(fn)
     def wrapper(*a, **kw):
         t0 = time.perf_counter()
         out = fn(*a, **kw)
         return {"result": out, "seconds": time.perf_counter() - t0}
-    wrapper.__name__ = fn.__name__
-    wrapper.__doc__ = fn.__doc__
     return wrapper
 
 

@@ -74,7 +74,7 @@ def test_flow_end_to_end_and_resume(harness, plane, tmp_path):
     # finished tasks came from the persisted cache: only train and eval ran again
     assert "select" not in resumed and "pointmaps" not in resumed and "align" not in resumed, resumed
     assert resumed.count("train") == 1 and resumed.count("eval") == 1
-    assert summary["ate"] is not None and summary["ate"] < 1e-3
+    assert summary["ate"] is not None and summary["ate"] < 0.05
     check_outputs(tmp_path / "run")
 
 

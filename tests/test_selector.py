@@ -152,3 +152,14 @@ def test_cli_vocab_train_is_deterministic(tum_dir, tmp_path) -> None:
     assert np.array_equal(outs[0].centers, outs[1].centers) and np.array_equal(outs[0].idf, outs[1].idf)
     assert outs[0].meta["n_images"] == 4  # two images, each with one extra view
     assert main(["vocab", "train", str(tmp_path / "none.png"), "--out", str(tmp_path / "z.npz")]) == 2
+
+
+def test_textureless_frames_are_skipped(tum) -> None:
+    s = MatchSelector()
+    blank = np.full((480, 640, 3), 0.5, np.float32)
+    d = s.add_frame(blank, "blank")
+    assert not d.admitted and s.keyframes == [] and s.frames_seen == 1
+    s.add_frame(tum.image(0, 640), "a")
+    for k in range(3):
+        assert not s.add_frame(blank, f"blank{k}").admitted
+    assert s.keyframes == ["a"] and s.keyframe_frames == [1]

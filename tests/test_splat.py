@@ -128,6 +128,9 @@ def test_densify_strategy_grows_and_prunes() -> None:
     st = DensifyStrategy(refine_start=1, refine_every=1, grow_grad2d=0.0, grow_scale3d=0.1, reset_every=0)
     m2d = torch.ones(20, 2, requires_grad=True)
     (m2d.sum() * 1e-3).backward()
+    for t in g.params().values():
+        t.grad = torch.ones_like(t)
+    opt.step()  # Adam moments exist and must follow the new rows
     ev = st.step_post_backward(1, g, opt, {"means2d": m2d, "ids": torch.arange(20)}, 64, 48, 1.0,
                                torch.Generator().manual_seed(0))
     assert ev["pruned"] >= 5 and ev["cloned"] + ev["split"] == 20

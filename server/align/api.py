@@ -226,7 +226,7 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
         prior_std = diag * (0.001 if poses == "given" else max(cfg.prior_noise_pos, 1e-4) * 2)
     t0 = time.perf_counter()
     sr = run_sfm(views, pairs, mapper, priors, prior_std, progress=progress, max_features=cfg.sfm_max_features,
-                 first_octave=cfg.sfm_first_octave)
+                 first_octave=cfg.sfm_first_octave, bridge=cfg.sfm_bridge)
     c2w, reg = sr.c2w, sr.registered.copy()
     if priors is not None:
         # the reconstruction is in the priors' frame (pose-prior BA); views it could not register keep the prior
@@ -263,6 +263,7 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
              "n_pairs": len(pairs), "n_pairs_dense": len(pms), **_metrics(c2w, views, reg),
              "seconds": t_sfm + t_dense + t_fuse, "route": "sfm", "backend": "pycolmap+stereo", "poses": poses,
              "mapper": mapper, "n_points": len(pts), "n_sparse_points": len(sr.points),
+             "n_bridge_pairs": sr.n_bridge_pairs,
              "seconds_detail": {**sr.seconds, "dense": t_dense, "fusion": t_fuse}}
     if priors is not None:
         stats["prior_metrics"] = _metrics(priors, views, np.ones(len(views), bool))

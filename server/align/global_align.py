@@ -46,6 +46,7 @@ class AlignConfig:
     adam_lr: float = 0.01
     stride: int = 8  # pixel subsampling of the pointmaps inside the aligner
     robust: bool = True  # IRLS for the non-squared norm of Eq. 10 (False: squared norm)
+    cam_weight: float = 0.0  # camera centres as extra pointmap points (the pair's relative pose enters Eq. 10)
     prior_weight: float = 0.05  # share of a pair's confidence mass given to each prior pseudo-point
     prior_rot_share: float = 0.1  # weight of the prior's axis points relative to its centre points
     given_weight: float = 50.0  # the same for --poses given (trusted poses)
@@ -62,6 +63,7 @@ class AlignConfig:
     max_points: int = 400_000
     sfm_max_features: int = 4096  # route sfm: SIFT features per image
     sfm_first_octave: int = 0  # route sfm: 0 = no upsampling (COLMAP's default -1 is ~3x slower; fox ATE 0.07->0.12%)
+    sfm_bridge: int = 5  # route sfm: retrieval pairs per unregistered view, then map again (0: off)
     dense_pairs: str = "per-view"  # route sfm: dense stereo on each view's best pair ("per-view") or on "all" pairs
 
 
@@ -202,6 +204,8 @@ class _Problem:
             ws = [c[2] for c in cs]
             c2w[v, :3, :3] = _rot_mean([c[0] for c in cs], ws)
             c2w[v, :3, 3] = sum(w * c[1] for c, w in zip(cs, ws, strict=True)) / sum(ws)
+            if self.cfg.cam_weight > 0 and self.chi_w[v][-1] > 0:
+                c2w[v, :3, 3] = self.chi[v][-1]  # the camera-centre point of chi (Eq. 10 with camera points)
             reg[v] = True
         return c2w, reg
 
@@ -464,8 +468,14 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
             dropped.append(p)
             continue
         xi, xj, ci, cj = _subsample(p, cfg.stride)
-        e = _Edge(p.i, p.j, xi, xj, ci, cj, np.asarray(t_ij, np.float64), p.weight)
-        e.weight_mass = float(ci.sum() + cj.sum())
+        t_ij = np.asarray(t_ij, np.float64)
+        mass = float(ci.sum() + cj.sum())
+        # the cameras' centres as one more point of each view's pointmap (weight cam_weight x the pair's mass / 2)
+        wc = cfg.cam_weight * mass / 2
+        xi, ci = np.vstack([xi, np.zeros((1, 3))]), np.append(ci, wc)
+        xj, cj = np.vstack([xj, t_ij[None, :3, 3]]), np.append(cj, wc)
+        e = _Edge(p.i, p.j, xi, xj, ci, cj, t_ij, p.weight)
+        e.weight_mass = mass
         edges.append(e)
         used.append(p)
     comps = pair_components(n_views, [(e.i, e.j) for e in edges])
@@ -473,7 +483,7 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         keep = set(comps[0]) if edges else set()
         sel = [k for k, e in enumerate(edges) if e.i in keep]
         edges, used = [edges[k] for k in sel], [used[k] for k in sel]
-    sizes = [len(cameras[v].pixel_rays()[::cfg.stride, ::cfg.stride].reshape(-1, 3)) for v in range(n_views)]
+    sizes = [len(cameras[v].pixel_rays()[::cfg.stride, ::cfg.stride].reshape(-1, 3)) + 1 for v in range(n_views)]
     pw = cfg.prior_weight if prior_weight is None else prior_weight
     prob = _Problem(n_views, edges, sizes, priors, pw, cfg)
     for comp in comps:

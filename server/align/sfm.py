@@ -28,6 +28,37 @@ class SfmResult:
     tracks: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]  # pair -> pixels in i, pixels in j
     seconds: dict = field(default_factory=dict)  # features, matching, mapping
     n_models: int = 0
+    n_bridge_pairs: int = 0
+
+
+def bridge_pairs(views: list[View], pairs: list[tuple[int, int]], unreg: list[int], k: int) -> list[tuple[int, int]]:
+    """Retrieval pairs for views the mapper could not register: each one with its ``k`` most similar other
+    views by a global thumbnail descriptor (32x32 grey, zero-mean, unit-norm; cosine), skipping known pairs."""
+    import cv2
+
+    from shared.images import to_gray_u8
+
+    desc = []
+    for v in views:
+        t = cv2.resize(to_gray_u8(v.image), (32, 32), interpolation=cv2.INTER_AREA).astype(np.float64).ravel()
+        t -= t.mean()
+        desc.append(t / (np.linalg.norm(t) or 1.0))
+    d = np.array(desc)
+    sim = d @ d.T
+    have = {tuple(sorted(q)) for q in pairs}
+    out: set[tuple[int, int]] = set()
+    for u in unreg:
+        order = [int(x) for x in np.argsort(-sim[u]) if int(x) != u]
+        added = 0
+        for x in order:
+            q = (min(u, x), max(u, x))
+            if q in have or q in out:
+                continue
+            out.add(q)
+            added += 1
+            if added >= k:
+                break
+    return sorted(out)
 
 
 def _log(msg: str, progress: bool) -> None:
@@ -38,10 +69,12 @@ def _log(msg: str, progress: bool) -> None:
 def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str = "incremental",
             priors: np.ndarray | None = None, prior_std: float | None = None, num_threads: int = -1,
             progress: bool = True, workdir: str | Path | None = None, verbose: bool = False,
-            max_features: int = 4096, first_octave: int = -1) -> SfmResult:
+            max_features: int = 4096, first_octave: int = -1, bridge: int = 0) -> SfmResult:
     """Poses of ``views`` with pycolmap. ``pairs=None`` matches exhaustively (the classic peer). SIFT keeps at
     most ``max_features`` per image, from octave ``first_octave`` (-1 upsamples the image first, COLMAP's default).
-    ``priors`` (N,4,4) c2w add position priors with standard deviation ``prior_std`` (world units)."""
+    ``priors`` (N,4,4) c2w add position priors with standard deviation ``prior_std`` (world units).
+    ``bridge > 0``: views left unregistered are matched with their ``bridge`` most similar views (retrieval by
+    thumbnails, :func:`bridge_pairs`) and the mapping runs once more."""
     import pycolmap
 
     pycolmap.logging.minloglevel = 0 if verbose else 2
@@ -94,36 +127,57 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
     t0 = time.perf_counter()
     mopt = pycolmap.FeatureMatchingOptions()
     mopt.num_threads = num_threads
+
+    def match(pp: list[tuple[int, int]], tag: str) -> None:
+        lst = root / f"pairs_{tag}.txt"
+        lst.write_text("".join(f"{names[i]} {names[j]}\n" for i, j in pp))
+        popt = pycolmap.ImportedPairingOptions()
+        popt.match_list_path = str(lst)
+        pycolmap.match_image_pairs(db_path, matching_options=mopt, pairing_options=popt, device=pycolmap.Device.cpu)
+
     if pairs is None:
         pycolmap.match_exhaustive(db_path, matching_options=mopt, device=pycolmap.Device.cpu)
     else:
-        lst = root / "pairs.txt"
-        lst.write_text("".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
-        popt = pycolmap.ImportedPairingOptions()
-        popt.match_list_path = str(lst)
-        pycolmap.match_image_pairs(db_path, matching_options=mopt, pairing_options=popt,
-                                   device=pycolmap.Device.cpu)
+        match(pairs, "selected")
     sec["matching"] = time.perf_counter() - t0
     _log(f"matching {sec['matching']:.2f}s ({'exhaustive' if pairs is None else f'{len(pairs)} pairs'})", progress)
     t0 = time.perf_counter()
     out = root / "sparse"
     out.mkdir(exist_ok=True)
-    if mapper == "incremental":
-        opt = pycolmap.IncrementalPipelineOptions()
-        opt.ba_refine_focal_length = False
-        opt.ba_refine_principal_point = False
-        opt.ba_refine_extra_params = False
-        opt.num_threads = num_threads
-        if priors is not None:
-            opt.use_prior_position = True
-            opt.use_robust_loss_on_prior_position = True
-        recs = pycolmap.incremental_mapping(db_path, img_dir, out, opt)
-    else:
+
+    def mapping() -> dict:
+        if mapper == "incremental":
+            opt = pycolmap.IncrementalPipelineOptions()
+            opt.ba_refine_focal_length = False
+            opt.ba_refine_principal_point = False
+            opt.ba_refine_extra_params = False
+            opt.num_threads = num_threads
+            if priors is not None:
+                opt.use_prior_position = True
+                opt.use_robust_loss_on_prior_position = True
+            return pycolmap.incremental_mapping(db_path, img_dir, out, opt)
         opt = pycolmap.GlobalPipelineOptions()
         opt.num_threads = num_threads
-        recs = pycolmap.global_mapping(db_path, img_dir, out, opt)
+        return pycolmap.global_mapping(db_path, img_dir, out, opt)
+
+    recs = mapping()
     sec["mapping"] = time.perf_counter() - t0
     _log(f"mapping {sec['mapping']:.2f}s, {len(recs)} model(s)", progress)
+    n_bridge = 0
+    if bridge > 0 and pairs is not None:
+        best = max(recs.values(), key=lambda r: r.num_reg_images()) if recs else None
+        reg_names = {im.name for im in best.images.values() if im.has_pose} if best is not None else set()
+        unreg = [k for k, nm in enumerate(names) if nm not in reg_names]
+        if unreg and len(unreg) < len(names):
+            extra = bridge_pairs(views, pairs, unreg, bridge)
+            n_bridge = len(extra)
+            t0 = time.perf_counter()
+            match(extra, "bridge")
+            sec["matching"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            recs = mapping()
+            sec["mapping"] += time.perf_counter() - t0
+            _log(f"bridged {len(unreg)} unregistered view(s) with {n_bridge} retrieval pairs", progress)
     n = len(views)
     c2w = np.tile(np.eye(4), (n, 1, 1))
     reg = np.zeros(n, bool)
@@ -160,4 +214,4 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
     if tmp is not None:
         tmp.cleanup()
     tr_np = {k: (np.array(a), np.array(b)) for k, (a, b) in tracks.items()}
-    return SfmResult(c2w, reg, pts, cols, tr_np, sec, len(recs))
+    return SfmResult(c2w, reg, pts, cols, tr_np, sec, len(recs), n_bridge)

@@ -29,6 +29,7 @@ class StereoConfig:
     block: int = 5  # SGBM block size
     lr_tol: float = 1.5  # left-right consistency tolerance in disparity pixels
     disp_margin: float = 0.15  # widen the sparse disparity range by this share on both sides
+    dense_scale: float = 0.5  # SGBM at this share of the size (synthetic median error 0.36% -> 0.67%)
     sparse_conf: float = 1.0  # confidence of the triangulated inlier matches (dense ones are <= 1)
     disp_ref: float = 30.0  # > 0: confidence times min(1, |d| / disp_ref)^2 (depth noise grows as 1/d^2)
 
@@ -146,6 +147,44 @@ def _sparse_pointmap(m: Matches, cam_i: Camera, cam_j: Camera, shape: tuple[int,
     return pts_i, pts_j, ci, cj
 
 
+def _disparities(li: np.ndarray, rj: np.ndarray, lo: float, hi: float, cfg: StereoConfig
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Left and right SGBM disparities (NaN = invalid) of rectified images, searched in ``[lo, hi]``; computed at
+    ``cfg.dense_scale`` of the size and brought back (nearest, disparities rescaled)."""
+    import cv2
+
+    h, w = li.shape[:2]
+    k = float(cfg.dense_scale)
+    if k < 1.0:
+        size = (max(16, round(w * k)), max(16, round(h * k)))
+        li = cv2.resize(li, size, interpolation=cv2.INTER_AREA)
+        rj = cv2.resize(rj, size, interpolation=cv2.INTER_AREA)
+        lo, hi = lo * k, hi * k
+    ws = li.shape[1]
+    min_d = int(np.floor(lo))
+    num_d = int(np.ceil((hi - min_d) / 16.0) * 16)
+    num_d = int(min(max(num_d, 16), 16 * ((ws // 2) // 16)))
+    b = cfg.block
+    while num_d >= 16 and ws - (min_d + num_d) <= b // 2 + 1:
+        num_d -= 16
+    if num_d < 16:
+        return None
+    sgbm = cv2.StereoSGBM_create(minDisparity=min_d, numDisparities=num_d, blockSize=b, P1=8 * b * b,
+                                 P2=32 * b * b, disp12MaxDiff=-1, uniquenessRatio=10, speckleWindowSize=100,
+                                 speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    dl = sgbm.compute(li, rj).astype(np.float32) / 16.0
+    # right disparity by flipping both images (d keeps its sign, see the module docs)
+    dr = np.fliplr(sgbm.compute(np.ascontiguousarray(np.fliplr(rj)), np.ascontiguousarray(np.fliplr(li)))
+                   ).astype(np.float32) / 16.0
+    invalid = min_d - 1
+    dl[dl <= invalid + 0.5] = np.nan
+    dr[dr <= invalid + 0.5] = np.nan
+    if k < 1.0:
+        dl = cv2.resize(dl, (w, h), interpolation=cv2.INTER_NEAREST) / k
+        dr = cv2.resize(dr, (w, h), interpolation=cv2.INTER_NEAREST) / k
+    return dl, dr
+
+
 def stereo_pointmaps(img_i: np.ndarray, img_j: np.ndarray, cam_i: Camera, cam_j: Camera, R: np.ndarray,
                      t: np.ndarray, cfg: StereoConfig | None = None, sparse: tuple | None = None):
     """Dense pointmaps of both views in view i's frame, given the relative pose ``x_j = R x_i + t``.
@@ -177,24 +216,10 @@ def stereo_pointmaps(img_i: np.ndarray, img_j: np.ndarray, cam_i: Camera, cam_j:
     lo, hi = np.percentile(d, 1), np.percentile(d, 99)
     span = max(hi - lo, 8.0)
     lo, hi = lo - cfg.disp_margin * span, hi + cfg.disp_margin * span
-    min_d = int(np.floor(lo))
-    num_d = int(np.ceil((hi - min_d) / 16.0) * 16)
-    num_d = int(min(max(num_d, 16), 16 * ((w // 2) // 16)))
-    b = cfg.block
-    while num_d >= 16 and w - (min_d + num_d) <= b // 2 + 1:
-        num_d -= 16
-    if num_d < 16:
+    disp = _disparities(li, rj, lo, hi, cfg)
+    if disp is None:
         return None
-    sgbm = cv2.StereoSGBM_create(minDisparity=min_d, numDisparities=num_d, blockSize=b, P1=8 * b * b,
-                                 P2=32 * b * b, disp12MaxDiff=-1, uniquenessRatio=10, speckleWindowSize=100,
-                                 speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM)
-    dl = sgbm.compute(li, rj).astype(np.float32) / 16.0
-    # right disparity by flipping both images (d keeps its sign, see the module docs)
-    dr = np.fliplr(sgbm.compute(np.ascontiguousarray(np.fliplr(rj)), np.ascontiguousarray(np.fliplr(li)))
-                   ).astype(np.float32) / 16.0
-    invalid = min_d - 1
-    dl[dl <= invalid + 0.5] = np.nan
-    dr[dr <= invalid + 0.5] = np.nan
+    dl, dr = disp
     xs = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
     ys = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
     # left-right consistency in the rectified frames
