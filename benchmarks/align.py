@@ -26,6 +26,7 @@ from server.align.api import AlignConfig, align_dataset  # noqa: E402
 from server.align.sfm import run_sfm  # noqa: E402
 from server.views import load_views  # noqa: E402
 from shared.datasets import open_dataset  # noqa: E402
+from shared.errors import InputError  # noqa: E402
 from shared.metrics import ate  # noqa: E402
 from shared.pairs import PairSet, sliding_window_pairs  # noqa: E402
 
@@ -46,10 +47,14 @@ def peer(ds, names: list[str], max_size: int) -> dict:  # noqa: ANN001
             "registered": int(reg.sum()), "views": n, "ate": a, "pairs": n * (n - 1) // 2}
 
 
-def ours(ds, pairs: PairSet, route: str, poses: str, max_size: int, label: str) -> dict:  # noqa: ANN001
+def ours(ds, pairs: PairSet, route: str, poses: str, max_size: int, label: str) -> dict | None:  # noqa: ANN001
     t0 = time.perf_counter()
-    r = align_dataset(ds, pairs, route=route, backend="stereo", poses=poses, max_size=max_size,
-                      config=AlignConfig(), progress=False)
+    try:
+        r = align_dataset(ds, pairs, route=route, backend="stereo", poses=poses, max_size=max_size,
+                          config=AlignConfig(), progress=False)
+    except InputError as e:
+        print(f"{label:<34} {len(pairs.keyframes):>3} failed: {e}", flush=True)
+        return None
     total = time.perf_counter() - t0
     s, d = r.stats, r.stats["seconds_detail"]
     if route == "sfm":
@@ -95,7 +100,9 @@ def main() -> int:
     print(head)
     rows = []
 
-    def emit(r: dict, frames: int) -> None:
+    def emit(r: dict | None, frames: int) -> None:
+        if r is None:
+            return
         r["frames"] = frames
         rows.append(r)
         print(fmt(r), flush=True)

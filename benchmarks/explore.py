@@ -72,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         out[k] = {key: s[key] for key in ("coverage", "flight_time_s", "path_length_m", "n_frames", "collisions",
                                           "coverage_per_min", "replan_ms_p95", "ended")}
         out[k]["t90_s"] = t90
+        if s.get("collision_reports"):
+            print(f"  {'':14}collisions: {s['collision_reports']}")
 
     print("\nsame time budget (each sweep's flight time)")
     sweeps = [k for k in runs if k != "explore"]

@@ -12,6 +12,7 @@ side by side in this run.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from dataclasses import replace
@@ -64,7 +65,8 @@ def row(label: str, names: list[str], kf: list[str], pairs: list[tuple[int, int]
 def bench(label: str, ds, cov, max_size: int, repeats: int) -> None:
     images = [ds.image(i, max_size) for i in range(len(ds))]
     h, w = images[0].shape[:2]
-    print(f"\n{label}: {len(ds)} frames at {w}x{h}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\n{label}: {len(ds)} frames at {w}x{h} (load average {load:.1f} on {os.cpu_count()} CPUs)")
     names = ds.names
     for v, cfg in VARIANTS.items():
         best = None
@@ -93,19 +95,21 @@ def ratios(ds, max_size: int) -> None:
     fast, ref = (t1 - t0) / 20, t2 - t1
     print(f"\nBoW transform, 200 descriptors: vectorised {fast * 1e3:.2f} ms vs reference {ref * 1e3:.1f} ms "
           f"-> {ref / fast:.0f}x")
-    db = Database()
     vecs = [voc.transform(fe.extract(ds.image(i, max_size))[0].descriptors) for i in range(len(ds))]
-    for v in vecs:
-        db.add(v)
-    t0 = time.perf_counter()
-    for v in vecs:
-        db.scores(v)
-    t1 = time.perf_counter()
-    for v in vecs:
-        db.scores_reference(v)
-    t2 = time.perf_counter()
-    print(f"database query over {len(db)} entries: inverted index {(t1 - t0) / len(vecs) * 1e3:.2f} ms vs "
-          f"brute force {(t2 - t1) / len(vecs) * 1e3:.2f} ms -> {(t2 - t1) / (t1 - t0):.1f}x")
+    for copies in (1, 30):  # a long flight's keyframe database: the real vectors, repeated
+        db = Database()
+        for _ in range(copies):
+            for v in vecs:
+                db.add(v)
+        t0 = time.perf_counter()
+        for v in vecs:
+            db.scores(v)
+        t1 = time.perf_counter()
+        for v in vecs:
+            db.scores_reference(v)
+        t2 = time.perf_counter()
+        print(f"database query over {len(db)} entries: inverted index {(t1 - t0) / len(vecs) * 1e3:.2f} ms vs "
+              f"brute force {(t2 - t1) / len(vecs) * 1e3:.2f} ms -> {(t2 - t1) / (t1 - t0):.1f}x")
 
 
 def main() -> int:
@@ -114,6 +118,7 @@ def main() -> int:
     ap.add_argument("--max-size", type=int, default=640)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--cache", default=str(REPO / "out" / "cache"), help="ground-truth cache folder")
+    ap.add_argument("--sim", default=None, help="also a simulated flight (exploregs simulate --out DIR): depth truth")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     data = Path(args.data)
@@ -126,6 +131,12 @@ def main() -> int:
           1)
     tum = open_dataset(data / "tum_fr3_office_seq", "535.4,539.2,320.1,247.6")
     bench("tum_fr3_office_seq (no poses: counts and timing)", tum, None, args.max_size, args.repeats)
+    if args.sim:
+        from shared.covisibility import depth_covisibility
+
+        sim = open_dataset(args.sim)
+        sim_cov = depth_covisibility(sim, max_size=160, cache_dir=args.cache)
+        bench(f"simulated flight {args.sim} (depth truth: share >= 0.3)", sim, sim_cov, args.max_size, 1)
     ratios(tum, args.max_size)
     print("\npaper (20 images): complete 380 ordered pairs, swin 100, selector < 60")
     cfg = replace(SelectorConfig())

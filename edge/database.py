@@ -16,7 +16,7 @@ class Database:
     """Entries are added in order and keep their index (``0, 1, ...``)."""
 
     def __init__(self) -> None:
-        self._postings: dict[int, tuple[list[int], list[float]]] = {}
+        self._postings: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # word -> (entries, weights)
         self._vectors: list[BowVector] = []
 
     def __len__(self) -> int:
@@ -29,26 +29,29 @@ class Database:
         """Store ``v``; returns its entry index."""
         e = len(self._vectors)
         for w, x in zip(v.ids.tolist(), v.weights.tolist(), strict=True):
-            ent, val = self._postings.setdefault(w, ([], []))
-            ent.append(e)
-            val.append(x)
+            p = self._postings.get(w)
+            if p is None:
+                self._postings[w] = (np.array([e], np.int64), np.array([x]))
+            else:
+                self._postings[w] = (np.append(p[0], e), np.append(p[1], x))
         self._vectors.append(v)
         return e
 
     def scores(self, v: BowVector) -> np.ndarray:
         """Eq. 4 score of ``v`` against every entry (zeros for entries without a common word)."""
-        ents: list[int] = []
-        vals: list[float] = []
-        xs: list[float] = []
+        ents, vals, xs, lens = [], [], [], []
+        get = self._postings.get
         for w, x in zip(v.ids.tolist(), v.weights.tolist(), strict=True):
-            p = self._postings.get(w)
+            p = get(w)
             if p is not None:
-                ents.extend(p[0])
-                vals.extend(p[1])
-                xs.extend([x] * len(p[0]))
+                ents.append(p[0])
+                vals.append(p[1])
+                xs.append(x)
+                lens.append(len(p[0]))
         if not ents:
             return np.zeros(len(self._vectors))
-        return np.bincount(ents, weights=np.minimum(vals, xs), minlength=len(self._vectors))
+        mins = np.minimum(np.concatenate(vals), np.repeat(xs, lens))
+        return np.bincount(np.concatenate(ents), weights=mins, minlength=len(self._vectors))
 
     def scores_reference(self, v: BowVector) -> np.ndarray:
         """Brute-force twin of :meth:`scores`: Eq. 4 against each stored vector in turn."""

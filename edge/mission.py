@@ -156,7 +156,7 @@ class Mission:
         self.curve: list[tuple[float, float]] = []
         self.t = 0.0
         self.next_frame = 0.0
-        self.collision_log: list[str] = []
+        self.fail_log: list[str] = []
 
     # ------------------------------------------------------------------ plumbing
     def _connect(self) -> None:
@@ -207,11 +207,12 @@ class Mission:
         while self.t < t_end and not done():
             self._tick(pos, np.zeros(3), yaw)
 
-    def _follow(self, traj: BSpline, t0: float, t_end: float | None = None, check=None) -> bool:
+    def _follow(self, traj: BSpline, t0: float, t_end: float | None = None, check=None,
+                until_max_time: bool = True) -> bool:
         """Fly ``traj`` (started at mission time ``t0``); False when ``check`` asked to stop early."""
         end = t0 + traj.duration if t_end is None else t_end
         next_check = self.t + self.config.replan_check
-        while self.t < end - 1e-9 and self.t < self.config.max_time:
+        while self.t < end - 1e-9 and (self.t < self.config.max_time or not until_max_time):
             q = traj.evaluate(self.t + self.config.control_dt - t0)
             dq = traj.evaluate(self.t + self.config.control_dt - t0, 1)
             self._tick(q[:3], dq[:3], float(q[3]))
@@ -248,6 +249,7 @@ class Mission:
             plan = self.planner.replan(s.position, s.yaw, vel)
             if plan is None:
                 # nothing reachable: look around once more before giving up
+                self.fail_log.append(f"t={self.t:.1f} {self.planner.fail_reason}")
                 fails += 1
                 if fails > 2:
                     return "no reachable frontier"
@@ -317,6 +319,27 @@ class Mission:
             bar.update(self.t, cov=f"{self.coverage.coverage:.3f}", frames=len(self.names))
         return "sweep done"
 
+    def _return_home(self) -> None:
+        """Fly back over the take-off spot (a column known free down to the floor) before landing."""
+        home = self.start + np.array([0.0, 0.0, self.state.position[2]])
+        trav = self.planner.trav
+        if trav is None or np.linalg.norm(self.state.position[:2] - home[:2]) < 0.3:
+            return
+        graph = GridGraph(trav, self.planner.map.voxel)
+        a = nearest_free(trav, self.planner.cell_of(self.state.position), 6)
+        b = nearest_free(trav, self.planner.cell_of(home), 6)
+        if a is None or b is None:
+            return
+        _, pred = graph.dijkstra([graph.node(a)])
+        cells = graph.path(pred[0], graph.node(a), graph.node(b))
+        if not cells:
+            return
+        xy = np.array([self.planner.cell_center(q) for q in shortcut(trav, cells)])
+        xy[-1] = home[:2]
+        way = np.vstack([self.state.position[None], np.column_stack([xy, np.full(len(xy), home[2])])])
+        self._follow(plan_trajectory(way, self.state.yaw, self.state.yaw, self.config.planner.limits), self.t,
+                     until_max_time=False)
+
     def _land(self) -> None:
         self.link.land()
         pos = self.state.position.copy()
@@ -333,18 +356,24 @@ class Mission:
             t_takeoff = 0.0
             ended = self._explore(bar) if c.mode == "explore" else self._sweep(bar)
             t_flight = self.t - t_takeoff
+            coverage = self.coverage.coverage  # the job's; frames on the way home are kept but not counted
+            if c.mode == "explore":
+                self._return_home()
+            t_return = self.t - t_takeoff - t_flight
             self._land()
         finally:
             bar.close()
             self.link.close()
             self.vehicle.close()
+        self.curve = [q for q in self.curve if q[0] <= t_flight + 1e-9]
         track = np.array(self.track) if self.track else np.zeros((0, 3))
         ms = np.array(self.planner.replan_ms) if self.planner.replan_ms else np.zeros(1)
         summary = {
-            "coverage": round(self.coverage.coverage, 4),
+            "coverage": round(coverage, 4),
             "path_length_m": round(float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum()) if len(track) > 1
                                    else 0.0, 3),
             "flight_time_s": round(t_flight, 2),
+            "return_time_s": round(t_return, 2),
             "n_frames": len(self.names),
             "n_keyframes": len(self.selector.keyframes) if self.selector is not None else 0,
             "collisions": int(self.vehicle.collisions),
@@ -355,8 +384,9 @@ class Mission:
             "replan_ms_all": [round(float(x), 2) for x in self.planner.replan_ms],
             "replan_stage_ms": {k: round(float(np.mean([st.get(k, 0.0) for st in self.planner.stage_ms])), 2)
                                 for k in (self.planner.stage_ms[0] if self.planner.stage_ms else {})},
-            "coverage_per_min": round(self.coverage.coverage / max(t_flight / 60.0, 1e-9), 4),
+            "coverage_per_min": round(coverage / max(t_flight / 60.0, 1e-9), 4),
             "ended": ended,
+            "replan_failures": self.fail_log,
             "mode": c.mode,
             "world": str(self.world.path),
             "seed": c.seed,

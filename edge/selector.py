@@ -24,10 +24,12 @@ Per frame k: FAST + BRIEF (:mod:`edge.features`), a BoW vector ``v_k`` (:mod:`ed
   frame k is. The decision for frame k then reports ``frame_index = k - 1``. A keyframe without a
   reference forms no pair. Otherwise its candidates are the last keyframe and the earlier keyframes with
   ``eta >= eta_pair`` from the inverted index (:mod:`edge.database`), best eta first. With ``verify`` (the
-  default) the first ``candidates`` of them that are not already ``eta >= eta_trust`` are checked
-  geometrically (BRIEF matches within vocabulary nodes, fundamental matrix by USAC, ``>= min_inliers``
-  inliers), and at most ``max_pairs`` survive (trusted first, then by inliers; the last keyframe kept
-  whenever it passed).
+  default) the last keyframe is always a candidate (without a normaliser the others are the best raw
+  scores), and the first ``candidates`` of them are checked geometrically (BRIEF matches within vocabulary
+  nodes, fundamental matrix by USAC, ``>= min_inliers`` inliers) unless trusted: ``eta >= eta_trust``, or
+  the last keyframe at most ``chain_gap`` stream frames back (neighbouring frames of a continuous flight
+  overlap; this keeps the graph connected through fast turns). At most ``max_pairs`` survive (trusted
+  first, then by inliers; the last keyframe kept whenever it passed).
 
 Each :meth:`MatchSelector.add_frame` costs one feature extraction, one BoW transform and at most ``T_max``
 sparse scores; a new keyframe adds one inverted-index query and at most ``candidates`` geometric checks.
@@ -65,6 +67,7 @@ class SelectorConfig:
     admit: str = "previous"  # normalised: admit frame k-1 ("previous", Eq. 5) or frame k ("current")
     verify: bool = True  # normalised: keep a candidate pair only if BRIEF matches fit an epipolar geometry
     eta_trust: float = 0.8  # normalised + verify: candidates this similar are kept without the geometric check
+    chain_gap: int = 2  # normalised + verify: the last keyframe at most this many frames back is kept unchecked
     candidates: int = 6  # normalised + verify: earlier keyframes checked per new keyframe (best eta first)
     min_inliers: int = 40  # normalised + verify: RANSAC fundamental-matrix inliers that make a pair real
     ransac_px: float = 2.0  # normalised + verify: inlier threshold in pixels (at the selector's image size)
@@ -99,7 +102,7 @@ class Decision:
     admitted: bool  # became a keyframe
     keyframe_index: int | None  # its index among keyframes when admitted
     pairs: list[tuple[int, int]]  # new pairs (keyframe indices, i < j) formed by this frame
-    timings_ms: dict[str, float]  # fast, brief, bow, total
+    timings_ms: dict[str, float]  # fast, brief, bow, verify (geometric checks), total
     name: str = ""  # name of the frame ``frame_index`` refers to
     eta_keyframe: float | None = None  # eta of the current frame against the last keyframe (None: no reference)
 
@@ -232,19 +235,33 @@ class MatchSelector:
         if cfg.reading == "literal":
             eta = raw / (f.s_ref if f.s_ref else 1.0)
             return [(int(i), kf_index) for i in np.flatnonzero(eta > cfg.tau)]
-        if not f.s_ref:  # no normaliser: the frame is unlike its recent past, no pair can be trusted
-            return []
-        eta = raw / f.s_ref
         last = kf_index - 1
-        order = [int(i) for i in np.lexsort((np.arange(len(eta)), -eta)) if i != last]
-        cands = ([last] if raw[last] > cfg.thr_in else []) + [
-            i for i in order if eta[i] >= cfg.eta_pair and raw[i] > cfg.thr_in]
-        if not cfg.verify or f.features is None:
+        eta = raw / f.s_ref if f.s_ref else None
+        verify = cfg.verify and f.features is not None
+        if not verify:
+            if eta is None:  # no normaliser: the frame is unlike its recent past, no pair can be trusted
+                return []
+            order = [int(i) for i in np.lexsort((np.arange(len(eta)), -eta)) if i != last]
+            cands = ([last] if raw[last] > cfg.thr_in else []) + [
+                i for i in order if eta[i] >= cfg.eta_pair and raw[i] > cfg.thr_in]
             return sorted((i, kf_index) for i in cands[: cfg.max_pairs])
-        trusted = [i for i in cands[: cfg.candidates] if eta[i] >= cfg.eta_trust]
-        inl = {i: self._inliers((f.features, f.groups), self._kf_features[i])
-               for i in cands[: cfg.candidates] if i not in trusted}
-        good = [i for i in inl if inl[i] >= cfg.min_inliers]
+        # with the geometric check the last keyframe is always a candidate; without a normaliser the others
+        # are the best raw scores, and none is trusted unchecked
+        key = raw if eta is None else eta
+        order = [int(i) for i in np.lexsort((np.arange(len(key)), -key)) if i != last]
+        cands = [last] + [i for i in order if raw[i] > cfg.thr_in and (eta is None or eta[i] >= cfg.eta_pair)]
+        eta = np.zeros_like(raw) if eta is None else eta
+        trusted = [i for i in cands[: cfg.candidates] if eta[i] >= cfg.eta_trust
+                   or (i == last and f.index - self._kf_frames[last] <= cfg.chain_gap)]
+        inl: dict[int, int] = {}
+        good: list[int] = []
+        for i in cands[: cfg.candidates]:  # best eta first; stop once max_pairs pairs are certain
+            if len(trusted) + len(good) >= cfg.max_pairs and (last in trusted or last in good):
+                break
+            if i not in trusted:
+                inl[i] = self._inliers((f.features, f.groups), self._kf_features[i])
+                if inl[i] >= cfg.min_inliers:
+                    good.append(i)
         keep = (trusted + sorted(good, key=lambda i: (-inl[i], i)))[: cfg.max_pairs]
         if (last in trusted or last in good) and last not in keep:  # the chain link ties consecutive keyframes
             keep[-1] = last
@@ -287,7 +304,7 @@ def epipolar_inliers(a: Features, b: Features, ransac_px: float = 2.0, max_hammi
         return 0
     pa = a.xy[m[:, 0]].astype(np.float64)
     pb = b.xy[m[:, 1]].astype(np.float64)
-    f, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_FAST, ransac_px, 0.99, 1000)
+    f, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_FAST, ransac_px, 0.99, 300)
     if f is None or mask is None:
         return 0
     return int(mask.sum())

@@ -118,6 +118,13 @@ class Vocabulary:
         self._ch = np.where(self._has, fc[:, None] + j[None, :], 0).astype(np.int32)
         self._leaf = nc == 0
         self._pen = np.where(self._has, 0, 1024).astype(np.int16)  # absent children never win
+        # per inner node, its children's centres side by side: one contiguous gather per descriptor and level
+        inner = np.flatnonzero(~self._leaf)
+        self._row = np.full(m, -1, np.int64)
+        self._row[inner] = np.arange(len(inner))
+        self._cc = np.ascontiguousarray(self._c64[self._ch[inner]])  # (inner, k, 4) uint64
+        self._chi = self._ch[inner]
+        self._peni = self._pen[inner]
 
     def children(self, node: int) -> range:
         """Child node ids of ``node`` (empty at a leaf)."""
@@ -145,11 +152,10 @@ class Vocabulary:
             act = np.flatnonzero(~self._leaf[node])
             if not len(act):
                 break
-            na = node[act]
-            ch = self._ch[na]  # (n, k)
-            x = np.bitwise_count(d64[act, None, :] ^ self._c64[ch])  # (n, k, 4) popcounts of 64-bit words
-            dist = x[..., 0].astype(np.int16) + x[..., 1] + x[..., 2] + x[..., 3] + self._pen[na]
-            node[act] = ch[np.arange(len(act)), dist.argmin(1)]
+            r = self._row[node[act]]
+            x = np.bitwise_count(d64[act, None, :] ^ self._cc[r])  # (n, k, 4) popcounts of 64-bit words
+            dist = x[..., 0].astype(np.int16) + x[..., 1] + x[..., 2] + x[..., 3] + self._peni[r]
+            node[act] = self._chi[r, dist.argmin(1)]
             if depth + 1 == level:
                 at_level = node.copy()
         return self.word_of_node[node], (node.copy() if at_level is None else at_level)

@@ -224,3 +224,49 @@ def test_cli_align_sfm(fox_dir, tmp_path):
     bad = subprocess.run([sys.executable, "-m", "exploregs", "align", str(fox_dir), "--out", str(out), "--pairs",
                           str(tmp_path / "missing.json")], capture_output=True, text=True)
     assert bad.returncode == 2 and "missing.json" in bad.stderr
+
+
+def test_sfm_priors_register_low_overlap_fox(fox_dir):
+    """Every 10th fox frame (7 views, low overlap) with noisy drifting priors: every view constrained by the
+    images (not just placed at its prior) and the ATE well under the priors' own."""
+    from shared.datasets import open_dataset
+
+    ds = open_dataset(fox_dir).subset(list(range(0, 67, 10)))
+    res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)), route="sfm", poses="prior",
+                        progress=False)
+    s = res.stats
+    assert s["n_registered_sfm"] == 7 and s["n_registered"] == 7, s
+    assert s["ate"] < 0.01 and s["ate"] < 0.5 * s["prior_metrics"]["ate"], s
+
+
+def test_bridge_pairs_and_retrieval():
+    from server.align.sfm import bridge_pairs, retrieval_similarity
+
+    rng = np.random.default_rng(0)
+    base = rng.normal(size=(400, 128)).astype(np.float32)
+    other = rng.normal(size=(400, 128)).astype(np.float32)
+    noisy = base + rng.normal(0, 0.05, base.shape).astype(np.float32)
+    sim = retrieval_similarity([base, other, noisy, other + 1], [0], n_top=300)
+    assert sim[0, 2] > 250 and sim[0, 1] < 30 and sim[0, 0] == 0
+    assert bridge_pairs(sim, [0], [(0, 3)], 2) == [(0, 1), (0, 2)]
+
+
+def test_fusion_cleans_the_cloud():
+    from server.align.fusion import clean_cloud, fuse_pointmaps
+    from server.pointmaps.base import PairPointmap
+
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-1, 1, (5000, 3))
+    pts = np.vstack([pts, [[50.0, 50.0, 50.0]]])  # one far outlier
+    p, c, conf = clean_cloud(pts, np.full(pts.shape, 0.5), np.ones(len(pts)), voxel=0.02, neighbors=20)
+    assert np.abs(p).max() < 2 and len(p) < len(pts) and np.allclose(c, 0.5) and np.allclose(conf, 1.0)
+    # confidence threshold: only the confident half of a pointmap survives, transformed by its pair's Sim(3)
+    x = np.stack(np.meshgrid(np.linspace(-1, 1, 20), np.linspace(-1, 1, 20), indexing="ij") + [np.full((20, 20),
+                 3.0)], -1)
+    cf = np.zeros((20, 20))
+    cf[:10] = 1.0
+    pm = PairPointmap(0, 1, x, x.copy(), cf, np.zeros((20, 20)))
+    img = np.full((20, 20, 3), 0.25, np.float32)
+    out, col, _ = fuse_pointmaps([img, img], [pm], [(2.0, np.eye(3), np.array([0.0, 0.0, 1.0]))], 0.5, 0.0, 1, 0,
+                                 progress=False)
+    assert len(out) == 100 and np.allclose(out[:, 2], 7.0) and np.allclose(col, 0.25)

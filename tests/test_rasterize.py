@@ -127,3 +127,29 @@ def test_bad_inputs_are_named() -> None:
         rasterize(params[0], params[1][:3], *params[2:], view, K, w, h, backend="cpu")
     with pytest.raises(InputError, match="backend"):
         rasterize(*params, view, K, w, h, backend="vulkan")
+
+
+def test_fused_projection_matches_torch_projection() -> None:
+    from server.splat.projection import project_fused
+
+    params, view, K, w, h = _scene(30, torch.float64, seed=4)
+    means, quats, scales = params[:3]
+    means = (means.detach() * torch.tensor([3.0, 3.0, 1.0])).requires_grad_()  # some off-screen: clamped J
+    gm = torch.randn(30, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    gc = torch.randn(30, 3, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
+    outs, grads = [], []
+    for fused in (False, True):
+        ins = [t.detach().clone().requires_grad_() for t in (means, quats, scales, view)]
+        if fused:
+            m2d, con, dep, valid = project_fused(*ins, K, w, h)
+        else:
+            m2d, con, dep, _, valid = project(*ins, K, w, h)
+        ((m2d * gm)[valid].sum() + (con * gc)[valid].sum()).backward()
+        outs.append((m2d[valid].detach(), con[valid].detach(), dep.detach(), valid))
+        grads.append([t.grad for t in ins])
+    assert bool((outs[0][3] == outs[1][3]).all()) and 5 < int(outs[0][3].sum()) < 30
+    for a, b in zip(outs[0][:3], outs[1][:3], strict=True):
+        torch.testing.assert_close(b, a, rtol=1e-9, atol=1e-9)
+    for name, a, b in zip(["means", "quats", "scales", "viewmat"], *grads, strict=True):
+        assert float(a.abs().max()) > 0, name
+        torch.testing.assert_close(b, a, rtol=1e-7, atol=1e-9, msg=name)

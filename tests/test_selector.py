@@ -72,6 +72,9 @@ def test_tum_sequence_counts(tum) -> None:
     for i in range(len(tum)):
         d = s.add_frame(tum.image(i, 640), tum.names[i])
         assert all(a < b == d.keyframe_index for a, b in d.pairs)  # new pairs end at the new keyframe
+        assert d.frame_index in (i, i - 1) and d.name == tum.names[d.frame_index]  # Eq. 5 may admit k-1
+        if d.admitted:
+            assert s.keyframes[d.keyframe_index] == d.name
     ps = s.pair_set()
     assert isinstance(ps, PairSet) and ps.strategy == "bow" and ps.ms_per_frame > 0
     assert 2 <= len(ps.keyframes) < len(tum)
@@ -163,3 +166,16 @@ def test_textureless_frames_are_skipped(tum) -> None:
     for k in range(3):
         assert not s.add_frame(blank, f"blank{k}").admitted
     assert s.keyframes == ["a"] and s.keyframe_frames == [1]
+
+
+@pytest.mark.slow
+def test_fox_targets_against_full_ground_truth(fox_dir) -> None:
+    """The issue's targets on all 67 fox frames (SIFT ground truth for all 2211 pairs: about a minute)."""
+    from shared.covisibility import evaluate_pairs, sift_covisibility
+
+    ds = open_dataset(fox_dir)
+    cov = sift_covisibility(ds, progress=False)
+    ps = select_pairs(ds, "bow", 640, progress=False)
+    m = evaluate_pairs(ps.keyframes, ps.pairs, cov)
+    assert m["precision"] >= 0.95 and m["neighbour_recall"] >= 0.9
+    assert m["connected"] and m["pairs_per_keyframe"] <= 3

@@ -166,9 +166,9 @@ def _synthetic_dataset(root: Path, n_views: int = 12, size: tuple[int, int] = (6
     return pts, np.clip(cols, 0, 1), np.stack(poses), cam, names
 
 
-def _align_dir(d: Path, pts, cols, poses, cam, names, keep: list[int], sim=(1.0, np.eye(3), np.zeros(3)),
+def _align_dir(d: Path, pts, cols, poses, cam, names, keep: list[int], sim=None,
                poses_kind: str = "given") -> Path:
-    s, r, t = sim
+    s, r, t = sim if sim is not None else (1.0, np.eye(3), np.zeros(3))
     c2w = poses[keep].copy()
     c2w[:, :3, :3] = r @ c2w[:, :3, :3]
     c2w[:, :3, 3] = s * c2w[:, :3, 3] @ r.T + t

@@ -32,10 +32,12 @@ class PlannerConfig:
     limits: TrajectoryLimits = field(default_factory=TrajectoryLimits)
     max_viewpoints: int = 16
     tsp_time_ms: int = 10
+    tsp_guided: bool = False  # greedy descent: deterministic and ~2 ms; guided local search runs to the limit
+    cluster_block: float = 2.0
     exhausted_radius: float = 0.8
     min_cluster: int = 10
     reuse_radius: float = 0.3
-    view_budget_ms: float = 25.0
+    max_new_views: int = 6  # bounds the replan time; deterministic, unlike a time budget
 
 
 @dataclass
@@ -59,6 +61,7 @@ class ExplorationPlanner:
         self.rng = np.random.default_rng(seed)
         self.replan_ms: list[float] = []
         self.stage_ms: list[dict[str, float]] = []
+        self.fail_reason = ""
         self.exhausted: list[np.ndarray] = []
         self._vp_cache: dict[bytes, tuple[np.ndarray, int, Viewpoint | None]] = {}
         self.clusters: list[FrontierCluster] = []
@@ -82,27 +85,41 @@ class ExplorationPlanner:
     def cell_center(self, ij: tuple[int, int]) -> np.ndarray:
         return self.map.lo[:2] + (np.asarray(ij, dtype=np.float64) + 0.5) * self.map.voxel
 
-    def frontier_state(self, state: np.ndarray) -> np.ndarray:
-        """The map as frontier detection sees it: gaps between sparse rays filled (:func:`fill_holes`)."""
-        return fill_holes(state)
-
-    def frontier_clusters(self, fstate: np.ndarray) -> list[FrontierCluster]:
-        """Frontier clusters below the highest altitude the level camera can observe from the band."""
-        mask = frontier_mask(fstate)
+    @property
+    def k_top(self) -> int:
+        """Voxel layers that can hold a useful frontier: up to the highest altitude the level camera sees well
+        from the band (``z_hi + max_range * sin(margin * vfov / 2)``)."""
         v = self.config.view
         z_top = self.config.band.z_hi + v.max_range * np.sin(v.fov_margin * v.vfov / 2)
-        k_top = int(np.ceil((z_top - self.map.lo[2]) / self.map.voxel))
-        mask[:, :, max(k_top, 0):] = False
-        return cluster_frontiers(mask, self.map.lo, self.map.voxel, self.config.min_cluster)
+        return int(np.clip(np.ceil((z_top - self.map.lo[2]) / self.map.voxel), 1, self.map.shape[2]))
+
+    def frontier_state(self, state: np.ndarray) -> np.ndarray:
+        """The map as frontier detection sees it: gaps between sparse rays filled (:func:`fill_holes`) below
+        :attr:`k_top`."""
+        k = self.k_top
+        f = state.copy()
+        f[:, :, :k] = fill_holes(state[:, :, :k + 1])[:, :, :k]
+        return f
+
+    def frontier_mask(self, fstate: np.ndarray) -> np.ndarray:
+        """Frontier voxels of the layers below :attr:`k_top` (shape ``(nx, ny, k_top)``)."""
+        k = self.k_top
+        return frontier_mask(fstate[:, :, :k + 1])[:, :, :k]
+
+    def frontier_clusters(self, fstate: np.ndarray) -> list[FrontierCluster]:
+        """Frontier clusters below :attr:`k_top`."""
+        return cluster_frontiers(self.frontier_mask(fstate), self.map.lo, self.map.voxel, self.config.min_cluster,
+                                 self.config.cluster_block)
 
     # ------------------------------------------------------------------ planning
     def _viewpoints(self, clusters: list[FrontierCluster], state: np.ndarray, trav: np.ndarray,
                     position: np.ndarray) -> list[Viewpoint]:
         """One viewpoint per cluster. A cluster seen before (same voxels, or a mean within ``reuse_radius``
         and a size within 25 %) keeps its viewpoint while that stays traversable; new ones are evaluated
-        nearest first within ``view_budget_ms`` (the rest wait for the next replan)."""
+        nearest first, at most ``max_new_views`` per replan (the rest wait for the next one) - unless no viewpoint has
+        been found yet: then evaluation goes on, so an empty result really means no frontier is reachable."""
         cfg = self.config
-        t0 = time.perf_counter()
+        n_new = 0
         old = self._vp_cache
         old_means = np.array([m for m, _, _ in old.values()]) if old else np.zeros((0, 3))
         old_items = list(old.values())
@@ -124,8 +141,9 @@ class ExplorationPlanner:
             if found and vp is not None and not trav[self.cell_of(vp.position)]:
                 found = False
             if not found:
-                if (time.perf_counter() - t0) * 1000 > cfg.view_budget_ms:
-                    continue
+                if n_new >= cfg.max_new_views and vps:
+                    continue  # over budget: later clusters wait (but never leave the tour empty)
+                n_new += 1
                 vp = best_viewpoint(c, int(k), state, self.map, trav, cfg.band, cfg.view, self.rng)
             cache[c.key] = (c.mean, c.size, vp)
             if vp is not None:
@@ -158,6 +176,7 @@ class ExplorationPlanner:
         lap("frontiers")
         if snapped is None:
             self.replan_ms.append((time.perf_counter() - t_start) * 1000)
+            self.fail_reason = "vehicle not on a traversable column"
             return None
         vps = self._viewpoints(clusters, fstate, trav, np.asarray(position, dtype=np.float64))
         lap("viewpoints")
@@ -183,7 +202,8 @@ class ExplorationPlanner:
                 dis = np.sqrt(dis ** 2 + (zs[:, None] - zs[None, :]) ** 2)
                 dis[~np.isfinite(dis)] = 1e4
                 yaws = np.array([yaw] + [v.yaw for v in vps])
-                order = solve_atsp(cost_matrix(dis, yaws, cfg.limits.v_max, cfg.limits.yaw_max), cfg.tsp_time_ms)
+                order = solve_atsp(cost_matrix(dis, yaws, cfg.limits.v_max, cfg.limits.yaw_max), cfg.tsp_time_ms,
+                                   guided=cfg.tsp_guided)
                 lap("tour")
                 p0 = pall[:1]
                 tour = [vps[i - 1] for i in order[1:]]
@@ -198,6 +218,8 @@ class ExplorationPlanner:
                 traj = plan_trajectory(way, yaw, target.yaw, cfg.limits, velocity)
                 plan = Plan(traj, target, tour, way, 0.0)
                 lap("trajectory")
+        if plan is None:
+            self.fail_reason = f"no reachable viewpoint ({len(clusters)} clusters, {len(vps)} viewpoints)"
         ms = (time.perf_counter() - t_start) * 1000
         self.stage_ms.append(stages)
         self.replan_ms.append(ms)
@@ -222,5 +244,5 @@ class ExplorationPlanner:
         if not (0 <= plan.target.cluster < len(self.clusters)):
             return False
         vox = self.clusters[plan.target.cluster].voxels
-        still = frontier_mask(self.frontier_state(state))[tuple(vox.T)].mean()
+        still = self.frontier_mask(self.frontier_state(state))[tuple(vox.T)].mean()
         return bool(still > 0.3)

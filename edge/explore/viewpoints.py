@@ -32,8 +32,8 @@ class ViewpointConfig:
     fov_margin: float = 0.85
     min_range: float = 0.4
     max_range: float = 6.0
-    max_points: int = 24
-    max_candidates: int = 24
+    max_points: int = 16
+    max_candidates: int = 16
     min_utility: float = 6.0
 
 

@@ -67,14 +67,15 @@ def resolve_pairs(dataset: Dataset, pairs: PairSet | None) -> tuple[PairSet, str
     return PairSet(list(dataset.names), sliding_window_pairs(n, 5), "swin-5", {"k": 5}), "swin-5 (no pairs given)"
 
 
-def check_pair_graph(pairs: PairSet) -> None:
-    """An empty or disconnected pair graph is an InputError naming its components."""
+def check_pair_graph(pairs: PairSet, allow_disconnected: bool = False) -> None:
+    """An empty or disconnected pair graph is an InputError naming its components (a disconnected one is allowed
+    with pose priors, which place every component)."""
     if len(pairs.keyframes) < 2:
         raise InputError(f"pair graph: need at least 2 keyframes, got {len(pairs.keyframes)}")
     if not pairs.pairs:
         raise InputError(f"pair graph is empty: {len(pairs.keyframes)} keyframes and no pairs")
     comps = pairs.components()
-    if len(comps) > 1:
+    if len(comps) > 1 and not allow_disconnected:
         def show(c: list[int]) -> str:
             names = [pairs.keyframes[k] for k in c]
             return "[" + ", ".join(names[:4]) + (f", ... ({len(c)} views)" if len(c) > 4 else "") + "]"
@@ -148,7 +149,7 @@ def align_pointmaps(views: list[View], pointmaps: list[PairPointmap], poses: str
             if pts.shape[:2] != v.image.shape[:2]:
                 raise InputError(f"pointmap of view {v.name!r} is {pts.shape[:2]} but its image is "
                                  f"{v.image.shape[:2]}")
-    check_pair_graph(PairSet([v.name for v in views], [(p.i, p.j) for p in pointmaps]))
+    check_pair_graph(PairSet([v.name for v in views], [(p.i, p.j) for p in pointmaps]), poses != "none")
     priors, pw = _priors_for(views, poses, cfg)
     al = global_align(len(views), pointmaps, [v.camera for v in views], priors, pw, cfg, progress)
     t_align = time.perf_counter() - t0
@@ -197,8 +198,8 @@ def _dense_pairs(pairs: list[tuple[int, int]], sr, c2w: np.ndarray, mode: str) -
     if mode != "per-view":
         raise InputError(f"dense_pairs {mode!r}: expected per-view or all")
     depth = 1.0
-    if len(sr.points):
-        cen = np.array([c2w[k][:3, 3] for k in range(len(c2w)) if sr.registered[k]])
+    cen = np.array([c2w[k][:3, 3] for k in range(len(c2w)) if sr.registered[k]]).reshape(-1, 3)
+    if len(sr.points) and len(cen):
         depth = float(np.median(np.linalg.norm(sr.points[:, None, :] - cen[None, :min(len(cen), 8)], axis=2)))
     best: dict[int, tuple[int, tuple[int, int]]] = {}
     for i, j in ok:
@@ -225,13 +226,22 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
         diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
         prior_std = diag * (0.001 if poses == "given" else max(cfg.prior_noise_pos, 1e-4) * 2)
     t0 = time.perf_counter()
-    sr = run_sfm(views, pairs, mapper, priors, prior_std, progress=progress, max_features=cfg.sfm_max_features,
-                 first_octave=cfg.sfm_first_octave, bridge=cfg.sfm_bridge)
+    fo = cfg.sfm_first_octave if cfg.sfm_first_octave is not None else (-1 if priors is not None else 0)
+
+    def sfm(first_octave: int):  # noqa: ANN202
+        return run_sfm(views, pairs, mapper, priors, prior_std, progress=progress, max_features=cfg.sfm_max_features,
+                       first_octave=first_octave, bridge=cfg.sfm_bridge, prior_mode=cfg.sfm_prior_mode)
+
+    sr = sfm(fo)
+    retried = False
+    if cfg.sfm_first_octave is None and fo == 0 and sr.registered.sum() < 0.5 * len(views):
+        sr, retried = sfm(-1), True  # too few registered: again with the upsampled octave (more features)
     c2w, reg = sr.c2w, sr.registered.copy()
     if priors is not None:
         # the reconstruction is in the priors' frame (pose-prior BA); views it could not register keep the prior
         for k in np.nonzero(~reg)[0]:
-            c2w[k] = priors[k]
+            if np.allclose(c2w[k], np.eye(4)):  # not posed at all (mapper mode): keep the prior
+                c2w[k] = priors[k]
         reg[:] = True
     t_sfm = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -263,7 +273,7 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
              "n_pairs": len(pairs), "n_pairs_dense": len(pms), **_metrics(c2w, views, reg),
              "seconds": t_sfm + t_dense + t_fuse, "route": "sfm", "backend": "pycolmap+stereo", "poses": poses,
              "mapper": mapper, "n_points": len(pts), "n_sparse_points": len(sr.points),
-             "n_bridge_pairs": sr.n_bridge_pairs,
+             "n_bridge_pairs": sr.n_bridge_pairs, "sfm_first_octave": -1 if retried else fo,
              "seconds_detail": {**sr.seconds, "dense": t_dense, "fusion": t_fuse}}
     if priors is not None:
         stats["prior_metrics"] = _metrics(priors, views, np.ones(len(views), bool))
@@ -285,7 +295,7 @@ def align_dataset(dataset: Dataset, pairs: PairSet | None = None, route: str = "
         raise InputError(f"--poses {poses!r}: expected one of {', '.join(POSES)}")
     t_all = time.perf_counter()
     ps, source = resolve_pairs(dataset, pairs)
-    check_pair_graph(ps)
+    check_pair_graph(ps, poses != "none")
     views = load_views(dataset, ps.keyframes, max_size, progress)
     t_load = time.perf_counter() - t_all
     if route == "sfm":

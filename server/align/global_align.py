@@ -6,6 +6,11 @@ over one world pointmap ``chi^v`` per view, one rigid pose ``P_e`` and one scale
 scale gauge fixed by ``prod_e s_e = 1`` (no priors) or by the priors. Camera poses follow from the pairs:
 camera i of pair e sits at ``P_e``; camera j at ``P_e`` composed with the pair's ``T_ij`` (scaled by ``s_e``).
 
+Reading choice: each view's pointmap gets one extra point, its camera centre (0 in frame i; ``T_ij``'s
+translation for view j), weighted ``cam_weight`` x half the pair's confidence mass, and the camera centres are
+read from ``chi``. So the pair's relative pose enters Eq. 10 and the centres agree across pairs. Measured on fox
+(20 frames, stereo backend): literal Eq. 10 ATE 4.5%, with camera points 0.31% (``cam_weight`` 0 vs 1).
+
 Initialisation: a maximum spanning tree over the pair scores, walking outward from the best pair and fitting
 each new pair's Sim(3) to the world pointmap of the view it shares (weighted Umeyama), as DUSt3R's "mst" init.
 
@@ -46,8 +51,8 @@ class AlignConfig:
     adam_lr: float = 0.01
     stride: int = 8  # pixel subsampling of the pointmaps inside the aligner
     robust: bool = True  # IRLS for the non-squared norm of Eq. 10 (False: squared norm)
-    cam_weight: float = 0.0  # camera centres as extra pointmap points (the pair's relative pose enters Eq. 10)
-    prior_weight: float = 0.05  # share of a pair's confidence mass given to each prior pseudo-point
+    cam_weight: float = 1.0  # camera centres as extra pointmap points (the pair's relative pose enters Eq. 10)
+    prior_weight: float = 1.0  # prior pseudo-points get this share of a pair's (IRLS-weighted) point mass
     prior_rot_share: float = 0.1  # weight of the prior's axis points relative to its centre points
     given_weight: float = 50.0  # the same for --poses given (trusted poses)
     prior_noise_pos: float = 0.005  # --poses prior: white noise on camera centres, share of the bbox diagonal
@@ -62,8 +67,11 @@ class AlignConfig:
     outlier_std: float = 2.0
     max_points: int = 400_000
     sfm_max_features: int = 4096  # route sfm: SIFT features per image
-    sfm_first_octave: int = 0  # route sfm: 0 = no upsampling (COLMAP's default -1 is ~3x slower; fox ATE 0.07->0.12%)
+    # route sfm: SIFT's first octave; -1 (COLMAP's default) upsamples first: ~3x slower, more features. None: -1 with
+    # priors (fox every 10th + priors: ATE 0.59% -> 0.16%), else 0, again at -1 if under half the views register
+    sfm_first_octave: int | None = None
     sfm_bridge: int = 5  # route sfm: retrieval pairs per unregistered view, then map again (0: off)
+    sfm_prior_mode: str = "triangulate"  # route sfm with priors: triangulate at the priors + pose-prior BA | mapper
     dense_pairs: str = "per-view"  # route sfm: dense stereo on each view's best pair ("per-view") or on "all" pairs
 
 

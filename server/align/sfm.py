@@ -31,26 +31,35 @@ class SfmResult:
     n_bridge_pairs: int = 0
 
 
-def bridge_pairs(views: list[View], pairs: list[tuple[int, int]], unreg: list[int], k: int) -> list[tuple[int, int]]:
-    """Retrieval pairs for views the mapper could not register: each one with its ``k`` most similar other
-    views by a global thumbnail descriptor (32x32 grey, zero-mean, unit-norm; cosine), skipping known pairs."""
+def retrieval_similarity(descriptors: list[np.ndarray], queries: list[int], n_top: int = 300,
+                         ratio: float = 0.8) -> np.ndarray:
+    """(len(queries), N) similarity: ratio-test SIFT matches between each query's first ``n_top`` descriptors and
+    every view's (COLMAP stores features strongest first). Cheap, and far more telling than a thumbnail."""
     import cv2
 
-    from shared.images import to_gray_u8
+    d = [np.asarray(x[:n_top], np.float32) for x in descriptors]
+    bf = cv2.BFMatcher(cv2.NORM_L2)
+    sim = np.zeros((len(queries), len(d)))
+    for a, u in enumerate(queries):
+        for x in range(len(d)):
+            if x == u or len(d[u]) < 2 or len(d[x]) < 2:
+                continue
+            knn = bf.knnMatch(d[u], d[x], k=2)
+            sim[a, x] = sum(1 for m in knn if len(m) == 2 and m[0].distance < ratio * m[1].distance)
+    return sim
 
-    desc = []
-    for v in views:
-        t = cv2.resize(to_gray_u8(v.image), (32, 32), interpolation=cv2.INTER_AREA).astype(np.float64).ravel()
-        t -= t.mean()
-        desc.append(t / (np.linalg.norm(t) or 1.0))
-    d = np.array(desc)
-    sim = d @ d.T
+
+def bridge_pairs(sim: np.ndarray, queries: list[int], pairs: list[tuple[int, int]], k: int
+                 ) -> list[tuple[int, int]]:
+    """Retrieval pairs for views the mapper could not register: each query with its ``k`` most similar other
+    views (rows of ``sim``), skipping pairs already matched."""
     have = {tuple(sorted(q)) for q in pairs}
     out: set[tuple[int, int]] = set()
-    for u in unreg:
-        order = [int(x) for x in np.argsort(-sim[u]) if int(x) != u]
+    for a, u in enumerate(queries):
         added = 0
-        for x in order:
+        for x in (int(x) for x in np.argsort(-sim[a], kind="stable")):
+            if x == u:
+                continue
             q = (min(u, x), max(u, x))
             if q in have or q in out:
                 continue
@@ -66,15 +75,70 @@ def _log(msg: str, progress: bool) -> None:
         print(f"[sfm] {msg}", file=sys.stderr, flush=True)
 
 
+def _prior_reconstruction(db_path: Path, img_dir: Path, out: Path, names: list[str], priors: np.ndarray,
+                          prior_std: float, rounds: int = 3, num_threads: int = -1):  # noqa: ANN202
+    """Pose-prior route: every image at its prior pose, points triangulated from the matches, then bundle
+    adjustment with the position priors (pycolmap's pose-prior BA; intrinsics fixed), ``rounds`` times."""
+    import pycolmap
+
+    from shared.camera import c2w_to_colmap
+
+    db = pycolmap.Database.open(db_path)
+    rec = pycolmap.Reconstruction()
+    for cam in db.read_all_cameras():
+        rec.add_camera_with_trivial_rig(cam)
+    pose_priors = []
+    for im in db.read_all_images():
+        k = names.index(im.name)
+        kp = np.asarray(db.read_keypoints(im.image_id), np.float64)[:, :2]
+        q, t = c2w_to_colmap(priors[k])
+        r = pycolmap.Rigid3d(pycolmap.Rotation3d(np.array([q[1], q[2], q[3], q[0]])), t.reshape(3, 1))
+        img = pycolmap.Image(name=im.name, keypoints=kp, camera_id=im.camera_id, image_id=im.image_id)
+        rec.add_image_with_trivial_frame(img, r)
+        pose_priors.append(pycolmap.PosePrior(position=np.asarray(priors[k][:3, 3], np.float64),
+                                              position_covariance=np.eye(3) * prior_std ** 2,
+                                              coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN,
+                                              corr_data_id=rec.images[im.image_id].data_id))
+    db.close()
+    for rnd in range(rounds):
+        # first round loose (the priors are off by a few pixels), then COLMAP's thresholds; two-view tracks count
+        # (low overlap leaves few longer ones)
+        loose = 3.0 if rnd == 0 else 1.0
+        opt = pycolmap.IncrementalPipelineOptions()
+        opt.num_threads = num_threads
+        opt.triangulation.ignore_two_view_tracks = False
+        opt.triangulation.create_max_angle_error = 2.0 * loose
+        opt.triangulation.continue_max_angle_error = 2.0 * loose
+        opt.triangulation.merge_max_reproj_error = 4.0 * loose
+        opt.triangulation.complete_max_reproj_error = 4.0 * loose
+        opt.mapper.filter_max_reproj_error = 4.0 * loose
+        rec = pycolmap.triangulate_points(rec, db_path, img_dir, out, clear_points=True, options=opt)
+        ba = pycolmap.BundleAdjustmentOptions()
+        ba.refine_focal_length = False
+        ba.refine_principal_point = False
+        ba.refine_extra_params = False
+        cfg = pycolmap.BundleAdjustmentConfig()
+        for iid in rec.reg_image_ids():
+            cfg.add_image(iid)
+        for cid in rec.cameras:
+            cfg.set_constant_cam_intrinsics(cid)
+        pycolmap.create_pose_prior_bundle_adjuster(ba, pycolmap.PosePriorBundleAdjustmentOptions(), cfg,
+                                                   pose_priors, rec).solve()
+    return rec
+
+
 def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str = "incremental",
             priors: np.ndarray | None = None, prior_std: float | None = None, num_threads: int = -1,
             progress: bool = True, workdir: str | Path | None = None, verbose: bool = False,
-            max_features: int = 4096, first_octave: int = -1, bridge: int = 0) -> SfmResult:
+            max_features: int = 4096, first_octave: int = -1, bridge: int = 0,
+            prior_mode: str = "triangulate", min_obs: int = 20) -> SfmResult:
     """Poses of ``views`` with pycolmap. ``pairs=None`` matches exhaustively (the classic peer). SIFT keeps at
     most ``max_features`` per image, from octave ``first_octave`` (-1 upsamples the image first, COLMAP's default).
     ``priors`` (N,4,4) c2w add position priors with standard deviation ``prior_std`` (world units).
     ``bridge > 0``: views left unregistered are matched with their ``bridge`` most similar views (retrieval by
-    thumbnails, :func:`bridge_pairs`) and the mapping runs once more."""
+    quick SIFT matching, :func:`retrieval_similarity`) and the mapping runs once more. With priors, ``prior_mode`` is
+    ``triangulate`` (start every image at its prior, triangulate, pose-prior BA) or ``mapper`` (incremental
+    mapping with position priors, which still needs an initial pair with enough overlap)."""
     import pycolmap
 
     pycolmap.logging.minloglevel = 0 if verbose else 2
@@ -160,16 +224,24 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
         opt.num_threads = num_threads
         return pycolmap.global_mapping(db_path, img_dir, out, opt)
 
-    recs = mapping()
+    if priors is not None and prior_mode == "triangulate":
+        recs = {0: _prior_reconstruction(db_path, img_dir, out, names, priors, float(prior_std or 1.0),
+                                         num_threads=num_threads)}
+    else:
+        recs = mapping()
     sec["mapping"] = time.perf_counter() - t0
     _log(f"mapping {sec['mapping']:.2f}s, {len(recs)} model(s)", progress)
     n_bridge = 0
-    if bridge > 0 and pairs is not None:
+    if bridge > 0 and pairs is not None and not (priors is not None and prior_mode == "triangulate"):
         best = max(recs.values(), key=lambda r: r.num_reg_images()) if recs else None
         reg_names = {im.name for im in best.images.values() if im.has_pose} if best is not None else set()
         unreg = [k for k, nm in enumerate(names) if nm not in reg_names]
         if unreg and len(unreg) < len(names):
-            extra = bridge_pairs(views, pairs, unreg, bridge)
+            db = pycolmap.Database.open(db_path)
+            by_name = {im.name: im.image_id for im in db.read_all_images()}
+            desc = [np.asarray(db.read_descriptors(by_name[nm]).data) for nm in names]
+            db.close()
+            extra = bridge_pairs(retrieval_similarity(desc, unreg), unreg, pairs, bridge)
             n_bridge = len(extra)
             t0 = time.perf_counter()
             match(extra, "bridge")
@@ -193,7 +265,8 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
             m = im.cam_from_world().matrix() if callable(im.cam_from_world) else im.cam_from_world.matrix()
             q = pycolmap.Rotation3d(m[:3, :3]).quat  # xyzw
             c2w[k] = colmap_to_c2w(np.array([q[3], q[0], q[1], q[2]]), m[:3, 3])
-            reg[k] = True
+            # with the prior route every image has a pose; count it registered when images constrain it
+            reg[k] = not (priors is not None and prior_mode == "triangulate") or im.num_points3D >= min_obs
             for p2 in im.points2D:
                 if p2.has_point3D():
                     obs.setdefault(int(p2.point3D_id), {})[k] = np.asarray(p2.xy, np.float64)

@@ -126,10 +126,14 @@ def _sample(img: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 
 def _rect_coords(cam: Camera, rect_r: np.ndarray, proj: np.ndarray) -> np.ndarray:
-    """Rectified pixel coordinates of every original pixel (HxWx2)."""
-    rays = cam.pixel_rays().reshape(-1, 3)
-    q = (proj[:, :3] @ rect_r @ rays.T).T
-    return (q[:, :2] / q[:, 2:3]).reshape(cam.height, cam.width, 2)
+    """Rectified pixel coordinates of every original pixel (HxWx2 float32): the homography P R K^-1."""
+    hm = (proj[:, :3] @ rect_r @ np.linalg.inv(cam.K)).astype(np.float32)
+    u = np.arange(cam.width, dtype=np.float32)[None, :]
+    v = np.arange(cam.height, dtype=np.float32)[:, None]
+    den = hm[2, 0] * u + hm[2, 1] * v + hm[2, 2]
+    x = (hm[0, 0] * u + hm[0, 1] * v + hm[0, 2]) / den
+    y = (hm[1, 0] * u + hm[1, 1] * v + hm[1, 2]) / den
+    return np.stack([x, y], -1)
 
 
 def _sparse_pointmap(m: Matches, cam_i: Camera, cam_j: Camera, shape: tuple[int, int]):
@@ -167,15 +171,18 @@ def _disparities(li: np.ndarray, rj: np.ndarray, lo: float, hi: float, cfg: Ster
     b = cfg.block
     while num_d >= 16 and ws - (min_d + num_d) <= b // 2 + 1:
         num_d -= 16
-    if num_d < 16:
+    if num_d < 16 or min_d <= -ws or min_d >= ws:
         return None
     sgbm = cv2.StereoSGBM_create(minDisparity=min_d, numDisparities=num_d, blockSize=b, P1=8 * b * b,
                                  P2=32 * b * b, disp12MaxDiff=-1, uniquenessRatio=10, speckleWindowSize=100,
                                  speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    dl = sgbm.compute(li, rj).astype(np.float32) / 16.0
-    # right disparity by flipping both images (d keeps its sign, see the module docs)
-    dr = np.fliplr(sgbm.compute(np.ascontiguousarray(np.fliplr(rj)), np.ascontiguousarray(np.fliplr(li)))
-                   ).astype(np.float32) / 16.0
+    try:
+        dl = sgbm.compute(li, rj).astype(np.float32) / 16.0
+        # right disparity by flipping both images (d keeps its sign, see the module docs)
+        dr = np.fliplr(sgbm.compute(np.ascontiguousarray(np.fliplr(rj)), np.ascontiguousarray(np.fliplr(li)))
+                       ).astype(np.float32) / 16.0
+    except cv2.error:  # OpenCV rejects some search ranges on small images: the pair stays sparse
+        return None
     invalid = min_d - 1
     dl[dl <= invalid + 0.5] = np.nan
     dr[dr <= invalid + 0.5] = np.nan
@@ -237,15 +244,15 @@ def stereo_pointmaps(img_i: np.ndarray, img_j: np.ndarray, cam_i: Camera, cam_j:
         cc = _sample(cons, rc) * _sample(tex, rc)
         if cfg.disp_ref > 0:
             cc = cc * np.clip(np.abs(dd) / cfg.disp_ref, 0, 1) ** 2
-        z = -tx * f / dd
-        x_rect = (rc[..., 0] - cx) * z / f - (tx if right else 0.0)
-        y_rect = (rc[..., 1] - cy) * z / f
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.float32(-tx * f) / dd
+        x_rect = (rc[..., 0] - np.float32(cx)) * z / np.float32(f) - np.float32(tx if right else 0.0)
+        y_rect = (rc[..., 1] - np.float32(cy)) * z / np.float32(f)
         pr = np.stack([x_rect, y_rect, z], -1)
-        pts = pr @ r1  # rectified-left frame -> view i frame (R1 maps view i to rectified)
-        ok = np.isfinite(pts).all(-1) & (z > 0) & np.isfinite(cc)
-        conf = np.where(ok, np.nan_to_num(cc), 0.0)
-        conf[conf < 0.05] = 0.0
-        pts[conf == 0] = 0.0
+        pts = pr @ r1.astype(np.float32)  # rectified-left frame -> view i frame (R1 maps view i to rectified)
+        ok = np.isfinite(pts).all(-1) & (z > 0) & np.isfinite(cc) & (cc >= 0.05)
+        conf = np.where(ok, cc, np.float32(0.0)).astype(np.float32)
+        pts[~ok] = 0.0
         out.append((pts, conf))
     return out[0][0], out[1][0], out[0][1], out[1][1], True
 

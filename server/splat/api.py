@@ -34,7 +34,7 @@ __all__ = ["TrainConfig", "SplatScene", "TrainOutcome", "prepare_scene", "train"
 class TrainConfig:
     """Settings of a training run (defaults chosen by measurement on fox, see benchmarks/splat.py)."""
 
-    iterations: int = 1000
+    iterations: int = 300
     test_every: int = 8
     sh_degree: int = 1
     seed: int = 0

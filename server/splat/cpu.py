@@ -3,8 +3,10 @@
 The image is cut into 16x16 tiles. Each Gaussian is binned into the tiles its *exact* footprint touches:
 the box of the ellipse ``sigma <= ln(255 o)`` (outside it ``alpha < 1/255`` and the Gaussian is skipped
 anyway), so the result equals dense per-pixel compositing (:mod:`server.splat.reference`). Tiles are the
-parallel unit (``numba.prange``); inside a tile Gaussians are visited front to back and only the pixels of
-their box are touched. The backward pass walks each tile back to front, recovering the transmittance by
+parallel unit (``numba.prange``); inside a tile Gaussians are visited front to back and only the rows of
+their box are touched, each row one branch-free 16-lane loop that LLVM turns into SIMD code (``exp`` is a
+polynomial, :func:`_exp_neg`, since a libm call would stop the vectoriser; measured 3-4x faster than the
+scalar loop with per-pixel branches that this replaced). The backward pass walks each tile back to front, recovering the transmittance by
 division (as 3DGS does), writes one gradient row per (tile, Gaussian) instance, and a serial pass sums the
 rows per Gaussian. Memory is linear in the number of instances (about the Gaussian count times the tiles
 each covers). The kernels are compiled for float32 and float64 alike; tests run them in float64 against
@@ -36,21 +38,6 @@ def set_threads(n: int | None = None) -> int:
     n = max(1, min(int(n), nb.config.NUMBA_NUM_THREADS))
     nb.set_num_threads(n)
     return n
-
-
-EXP_STEP = 64
-EXP_TABLE = np.exp(-np.arange(6 * EXP_STEP + 2) / EXP_STEP)
-
-
-@nb.njit(cache=True, inline="always")
-def _exp_neg(etab, sigma):
-    """``exp(-sigma)`` for ``0 <= sigma <= 6``: table at 1/64 steps times a 4th-order Taylor term (relative
-    error < 1e-11), several times faster than libm's exp in these loops."""
-    u = sigma * EXP_STEP
-    k = int(u)
-    r = (u - k) * (etab[0] / EXP_STEP)
-    one = etab[0]
-    return etab[k] * (one - r * (one - r * (one / 2 - r * (one / 6 - r * (one / 24)))))
 
 
 @nb.njit(cache=True)
@@ -104,147 +91,187 @@ def _bin(means2d, conics, opac, order, width, height, tile):
     return box, inst, starts
 
 
-@nb.njit(parallel=True, cache=True)
-def _forward(etab, means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, img, tfinal, last):
-    tw = (width + tile - 1) // tile
-    th = (height + tile - 1) // tile
-    nch = colors.shape[1]
+_F32 = np.float32
+
+
+@nb.njit(cache=True, inline="always", fastmath=True)
+def _exp_neg(s, one):
+    """``exp(-s)`` for ``0 <= s <= 6`` without a libm call, so the pixel loops vectorise: ``exp(-s/8)^8`` with a
+    degree-9 Taylor polynomial (relative error below 2e-7 on that range; the same function in both passes)."""
+    u = s * (one * _F32(0.125))
+    q = one * _F32(1.0 / 362880.0)
+    q = one * _F32(1.0 / 40320.0) - u * q
+    q = one * _F32(1.0 / 5040.0) - u * q
+    q = one * _F32(1.0 / 720.0) - u * q
+    q = one * _F32(1.0 / 120.0) - u * q
+    q = one * _F32(1.0 / 24.0) - u * q
+    q = one * _F32(1.0 / 6.0) - u * q
+    q = one * _F32(0.5) - u * q
+    q = one - u * q
+    q = one - u * q
+    q = q * q
+    q = q * q
+    return q * q
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True)
+def _forward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, height, img, tfinal, last):
+    """Front to back per 16x16 tile; each row of a Gaussian's box is one branch-free 16-lane loop (SIMD)."""
+    tw = (width + TILE - 1) // TILE
+    th = (height + TILE - 1) // TILE
+    dt = colors.dtype
     for t in nb.prange(tw * th):
-        px0 = (t % tw) * tile
-        py0 = (t // tw) * tile
-        px1 = min(px0 + tile, width)
-        py1 = min(py0 + tile, height)
-        w = px1 - px0
-        npx = w * (py1 - py0)
-        T = np.ones(npx, colors.dtype)
-        acc = np.zeros((npx, nch), colors.dtype)
-        lastk = np.zeros(npx, np.int64)
-        done = np.zeros(npx, np.bool_)
+        px0 = (t % tw) * TILE
+        py0 = (t // tw) * TILE
+        zero = colors[0, 0] * _F32(0.0)  # the kernel dtype (an int literal would promote float32 to float64)
+        one, half = zero + _F32(1.0), zero + _F32(0.5)
+        amax, tmin, smax = zero + _F32(_ALPHA_MAX), zero + _F32(_T_MIN), zero + _F32(6.0)
+        T = np.ones((TILE, TILE), dt)  # negative once the pixel has stopped (its magnitude is kept)
+        cr_ = np.zeros((TILE, TILE), dt)
+        cg_ = np.zeros((TILE, TILE), dt)
+        cb_ = np.zeros((TILE, TILE), dt)
+        lastk = np.zeros((TILE, TILE), np.int64)
+        xs = np.empty(TILE, dt)  # pixel centres, in the kernel's dtype (int + float32 would promote to float64)
+        ys = np.empty(TILE, dt)
+        for lx in range(TILE):
+            xs[lx] = px0 + lx + half
+            ys[lx] = py0 + lx + half
         ndone = 0
-        zero = colors[0, 0] * 0
-        half, one = zero + np.float32(0.5), zero + np.float32(1.0)
-        amax, tmin = zero + np.float32(_ALPHA_MAX), zero + np.float32(_T_MIN)
         for k in range(starts[t], starts[t + 1]):
             g = inst[k]
-            bx0, bx1 = max(box[g, 0], px0), min(box[g, 1], px1 - 1)
-            by0, by1 = max(box[g, 2], py0), min(box[g, 3], py1 - 1)
-            mx, my = means2d[g, 0] - half, means2d[g, 1] - half
+            by0, by1 = max(box[g, 2], py0), min(box[g, 3], py0 + TILE - 1)
+            mx, my = means2d[g, 0], means2d[g, 1]
             a, b, c, o = half * conics[g, 0], conics[g, 1], half * conics[g, 2], opac[g]
-            lo = math.log(o * 255)  # alpha >= 1/255  <=>  sigma <= lo
+            cr, cg, cb = colors[g, 0], colors[g, 1], colors[g, 2]
+            lo = logo[g]  # alpha >= 1/255  <=>  sigma <= ln(255 o)
+            kk = k + 1
             for y in range(by0, by1 + 1):
-                dy = my - y
+                ly = y - py0
+                dy = my - ys[ly]
                 cy2 = c * dy * dy
                 bdy = b * dy
-                for x in range(bx0, bx1 + 1):
-                    p = (y - py0) * w + (x - px0)
-                    if done[p]:
-                        continue
-                    dx = mx - x
+                Tr, rr, gr, br, lr = T[ly], cr_[ly], cg_[ly], cb_[ly], lastk[ly]
+                nd = 0
+                for lx in range(TILE):
+                    dx = mx - xs[lx]
                     sigma = (a * dx + bdy) * dx + cy2
-                    if sigma > lo or sigma < zero:
-                        continue
-                    al = min(amax, o * _exp_neg(etab, sigma))
-                    nt = T[p] * (one - al)
-                    if nt < tmin:
-                        done[p] = True
-                        ndone += 1
-                        continue
-                    wt = al * T[p]
-                    for ch in range(nch):
-                        acc[p, ch] += wt * colors[g, ch]
-                    T[p] = nt
-                    lastk[p] = k + 1
-            if ndone == npx:
+                    tp = Tr[lx]
+                    al = min(amax, o * _exp_neg(min(max(sigma, zero), smax), one))
+                    nt = tp * (one - al)
+                    live = (sigma <= lo) & (tp > zero)
+                    use = live & (nt >= tmin)
+                    stop = live & (nt < tmin)
+                    wt = al * tp if use else zero
+                    rr[lx] += wt * cr
+                    gr[lx] += wt * cg
+                    br[lx] += wt * cb
+                    Tr[lx] = nt if use else (-tp if stop else tp)
+                    lr[lx] = kk if use else lr[lx]
+                    nd += 1 if stop else 0
+                ndone += nd
+            if ndone == TILE * TILE:
                 break
-        for y in range(py0, py1):
-            for x in range(px0, px1):
-                p = (y - py0) * w + (x - px0)
-                for ch in range(nch):
-                    img[y, x, ch] = acc[p, ch] + T[p] * bg[ch]
-                tfinal[y, x] = T[p]
-                last[y, x] = lastk[p]
+        for ly in range(min(TILE, height - py0)):
+            for lx in range(min(TILE, width - px0)):
+                y, x = py0 + ly, px0 + lx
+                tt = abs(T[ly, lx])
+                img[y, x, 0] = cr_[ly, lx] + tt * bg[0]
+                img[y, x, 1] = cg_[ly, lx] + tt * bg[1]
+                img[y, x, 2] = cb_[ly, lx] + tt * bg[2]
+                tfinal[y, x] = tt
+                last[y, x] = lastk[ly, lx]
 
 
-@nb.njit(parallel=True, cache=True)
-def _backward(etab, means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, tfinal, last,
-              g_img, g_alpha, ginst):
-    """Per-instance gradients ``ginst[k] = (d mx, d my, d a, d b, d c, d o, d colour...)``."""
-    tw = (width + tile - 1) // tile
-    th = (height + tile - 1) // tile
-    nch = colors.shape[1]
+@nb.njit(parallel=True, cache=True, fastmath=True)
+def _backward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, height, tfinal, last, g_img, g_alpha,
+              ginst):
+    """Back to front per tile (16-lane rows as in :func:`_forward`); writes
+    ``ginst[k] = (d mx, d my, d a, d b, d c, d o, d r, d g, d b)`` for every instance ``k``."""
+    tw = (width + TILE - 1) // TILE
+    th = (height + TILE - 1) // TILE
+    dt = colors.dtype
     for t in nb.prange(tw * th):
-        px0 = (t % tw) * tile
-        py0 = (t // tw) * tile
-        px1 = min(px0 + tile, width)
-        py1 = min(py0 + tile, height)
-        w = px1 - px0
-        npx = w * (py1 - py0)
-        T = np.empty(npx, colors.dtype)
-        R = np.empty((npx, nch), colors.dtype)
-        lastk = np.empty(npx, np.int64)
+        px0 = (t % tw) * TILE
+        py0 = (t // tw) * TILE
+        zero = colors[0, 0] * _F32(0.0)  # the kernel dtype (an int literal would promote float32 to float64)
+        one, half = zero + _F32(1.0), zero + _F32(0.5)
+        amax, smax = zero + _F32(_ALPHA_MAX), zero + _F32(6.0)
+        T = np.zeros((TILE, TILE), dt)
+        Rr = np.zeros((TILE, TILE), dt)
+        Rg = np.zeros((TILE, TILE), dt)
+        Rb = np.zeros((TILE, TILE), dt)
+        Gr = np.zeros((TILE, TILE), dt)
+        Gg = np.zeros((TILE, TILE), dt)
+        Gb = np.zeros((TILE, TILE), dt)
+        Ga = np.zeros((TILE, TILE), dt)  # d loss / d alpha_out * T_final
+        lastk = np.zeros((TILE, TILE), np.int64)
+        xs = np.empty(TILE, dt)  # pixel centres, in the kernel's dtype (int + float32 would promote to float64)
+        ys = np.empty(TILE, dt)
+        for lx in range(TILE):
+            xs[lx] = px0 + lx + half
+            ys[lx] = py0 + lx + half
         kmax = starts[t]
-        for y in range(py0, py1):
-            for x in range(px0, px1):
-                p = (y - py0) * w + (x - px0)
-                T[p] = tfinal[y, x]
-                lastk[p] = last[y, x]
+        for ly in range(min(TILE, height - py0)):
+            for lx in range(min(TILE, width - px0)):
+                y, x = py0 + ly, px0 + lx
+                T[ly, lx] = tfinal[y, x]
+                lastk[ly, lx] = last[y, x]
                 kmax = max(kmax, last[y, x])
-                for ch in range(nch):
-                    R[p, ch] = bg[ch]
-        gc_ = np.zeros(nch, colors.dtype)
-        zero = colors[0, 0] * 0
-        half, amax = zero + np.float32(0.5), zero + np.float32(_ALPHA_MAX)
+                Rr[ly, lx], Rg[ly, lx], Rb[ly, lx] = bg[0], bg[1], bg[2]
+                Gr[ly, lx], Gg[ly, lx], Gb[ly, lx] = g_img[y, x, 0], g_img[y, x, 1], g_img[y, x, 2]
+                Ga[ly, lx] = g_alpha[y, x] * tfinal[y, x]
         for k in range(kmax - 1, starts[t] - 1, -1):
             g = inst[k]
-            bx0, bx1 = max(box[g, 0], px0), min(box[g, 1], px1 - 1)
-            by0, by1 = max(box[g, 2], py0), min(box[g, 3], py1 - 1)
-            mx, my = means2d[g, 0] - half, means2d[g, 1] - half
+            by0, by1 = max(box[g, 2], py0), min(box[g, 3], py0 + TILE - 1)
+            mx, my = means2d[g, 0], means2d[g, 1]
             a, b, c, o = conics[g, 0], conics[g, 1], conics[g, 2], opac[g]
             ha, hc = half * a, half * c
-            lo = math.log(o * 255)
-            gmx = gmy = ga = gb = gcc = go = zero
-            for ch in range(nch):
-                gc_[ch] = 0.0
+            cr, cg, cb = colors[g, 0], colors[g, 1], colors[g, 2]
+            lo = logo[g]
+            sdx = sdy = sxx = sxy = syy = go = dr = dg = db = zero
             for y in range(by0, by1 + 1):
-                dy = my - y
+                ly = y - py0
+                dy = my - ys[ly]
                 cy2 = hc * dy * dy
                 bdy = b * dy
-                for x in range(bx0, bx1 + 1):
-                    p = (y - py0) * w + (x - px0)
-                    if k >= lastk[p]:
-                        continue
-                    dx = mx - x
+                Tr, rr, rg, rb, lr = T[ly], Rr[ly], Rg[ly], Rb[ly], lastk[ly]
+                gr, gg, gb, gar = Gr[ly], Gg[ly], Gb[ly], Ga[ly]
+                for lx in range(TILE):
+                    dx = mx - xs[lx]
                     sigma = (ha * dx + bdy) * dx + cy2
-                    if sigma > lo or sigma < zero:
-                        continue
-                    G = _exp_neg(etab, sigma)
+                    act = (sigma <= lo) & (k < lr[lx])
+                    G = _exp_neg(min(max(sigma, zero), smax), one)
                     al_raw = o * G
                     al = min(amax, al_raw)
-                    Tp = T[p] / (1 - al)
-                    dal = g_alpha[y, x] * tfinal[y, x] / (1 - al)
-                    for ch in range(nch):
-                        gpix = g_img[y, x, ch]
-                        gc_[ch] += al * Tp * gpix
-                        dal += Tp * (colors[g, ch] - R[p, ch]) * gpix
-                        R[p, ch] = al * colors[g, ch] + (1 - al) * R[p, ch]
-                    T[p] = Tp
-                    if al_raw > amax:
-                        continue
-                    go += G * dal
-                    dsig = -al * dal
-                    gmx += dsig * (a * dx + b * dy)
-                    gmy += dsig * (b * dx + c * dy)
-                    ga += dsig * 0.5 * dx * dx
-                    gb += dsig * dx * dy
-                    gcc += dsig * 0.5 * dy * dy
-            ginst[k, 0] = gmx
-            ginst[k, 1] = gmy
-            ginst[k, 2] = ga
-            ginst[k, 3] = gb
-            ginst[k, 4] = gcc
+                    inv = one / (one - al)
+                    tp = Tr[lx] * inv
+                    w = al * tp
+                    dal = tp * ((cr - rr[lx]) * gr[lx] + (cg - rg[lx]) * gg[lx] + (cb - rb[lx]) * gb[lx]) \
+                        + gar[lx] * inv
+                    dr += w * gr[lx] if act else zero
+                    dg += w * gg[lx] if act else zero
+                    db += w * gb[lx] if act else zero
+                    rr[lx] = al * cr + (one - al) * rr[lx] if act else rr[lx]
+                    rg[lx] = al * cg + (one - al) * rg[lx] if act else rg[lx]
+                    rb[lx] = al * cb + (one - al) * rb[lx] if act else rb[lx]
+                    Tr[lx] = tp if act else Tr[lx]
+                    shp = act & (al_raw <= amax)
+                    go += G * dal if shp else zero
+                    dsig = -al * dal if shp else zero
+                    sdx += dsig * dx
+                    sdy += dsig * dy
+                    sxx += dsig * dx * dx
+                    sxy += dsig * dx * dy
+                    syy += dsig * dy * dy
+            ginst[k, 0] = a * sdx + b * sdy
+            ginst[k, 1] = b * sdx + c * sdy
+            ginst[k, 2] = half * sxx
+            ginst[k, 3] = sxy
+            ginst[k, 4] = half * syy
             ginst[k, 5] = go
-            for ch in range(nch):
-                ginst[k, 6 + ch] = gc_[ch]
+            ginst[k, 6] = dr
+            ginst[k, 7] = dg
+            ginst[k, 8] = db
 
 
 @nb.njit(cache=True)
@@ -255,28 +282,32 @@ def _scatter(inst, ginst, out):
             out[g, j] += ginst[k, j]
 
 
+def _logo(opac: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore"):
+        return np.log(255 * np.maximum(opac, 0)).astype(opac.dtype)
+
+
 def forward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, colors: np.ndarray,
-               depths: np.ndarray, bg: np.ndarray, width: int, height: int, tile: int = TILE) -> tuple:
-    """Forward pass on numpy arrays; returns ``(image, alpha, state)`` where state feeds :func:`backward_np`."""
+               depths: np.ndarray, bg: np.ndarray, width: int, height: int) -> tuple:
+    """Forward pass on numpy arrays (RGB); returns ``(image, alpha, state)``, state feeding :func:`backward_np`."""
     dt = colors.dtype
     order = np.argsort(depths, kind="stable")
-    box, inst, starts = _bin(means2d, conics, opac, order, width, height, tile)
-    img = np.empty((height, width, colors.shape[1]), dt)
+    box, inst, starts = _bin(means2d, conics, opac, order, width, height, TILE)
+    img = np.empty((height, width, 3), dt)
     tfinal = np.empty((height, width), dt)
     last = np.empty((height, width), np.int64)
-    _forward(EXP_TABLE.astype(dt), means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, img, tfinal, last)
+    _forward(means2d, conics, opac, _logo(opac), colors, bg, box, inst, starts, width, height, img, tfinal, last)
     return img, 1 - tfinal, (box, inst, starts, tfinal, last)
 
 
 def backward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, colors: np.ndarray, bg: np.ndarray,
-                width: int, height: int, state: tuple, g_img: np.ndarray, g_alpha: np.ndarray,
-                tile: int = TILE) -> np.ndarray:
-    """Gradients ``(N, 6 + C)``: means2d (2), conics (3), opacity (1), colours (C)."""
+                width: int, height: int, state: tuple, g_img: np.ndarray, g_alpha: np.ndarray) -> np.ndarray:
+    """Gradients ``(N, 9)``: means2d (2), conics (3), opacity (1), colours (3)."""
     box, inst, starts, tfinal, last = state
-    ginst = np.zeros((inst.shape[0], 6 + colors.shape[1]), colors.dtype)
-    _backward(EXP_TABLE.astype(colors.dtype), means2d, conics, opac, colors, bg, box, inst, starts, width, height, tile, tfinal, last,
-              g_img, g_alpha, ginst)
-    out = np.zeros((means2d.shape[0], ginst.shape[1]), colors.dtype)
+    ginst = np.zeros((inst.shape[0], 9), colors.dtype)
+    _backward(means2d, conics, opac, _logo(opac), colors, bg, box, inst, starts, width, height, tfinal, last, g_img, g_alpha,
+              ginst)
+    out = np.zeros((means2d.shape[0], 9), colors.dtype)
     _scatter(inst, ginst, out)
     return out
 
@@ -313,7 +344,12 @@ class _Rasterize2D(torch.autograd.Function):
 
 def rasterize_2d(means2d: torch.Tensor, conics: torch.Tensor, opacities: torch.Tensor, colors: torch.Tensor,
                  depths: torch.Tensor, bg: torch.Tensor, width: int, height: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Composite projected Gaussians: ``(H, W, C)`` image and ``(H, W)`` alpha, differentiable."""
+    """Composite projected Gaussians: ``(H, W, C)`` image and ``(H, W)`` alpha, differentiable. The kernels are
+    written for RGB; other channel counts go to the plain torch implementation."""
+    if colors.shape[1] != 3:
+        from server.splat.torch_backend import rasterize_2d as torch_rasterize_2d
+
+        return torch_rasterize_2d(means2d, conics, opacities, colors, depths, bg, width, height)
     if means2d.shape[0] == 0:
         img = bg.reshape(1, 1, -1).expand(height, width, -1) + 0 * colors.sum()
         return img.contiguous(), torch.zeros(height, width, dtype=colors.dtype)

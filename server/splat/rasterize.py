@@ -21,7 +21,6 @@ float64, :mod:`server.splat.reference`), ``"gsplat"`` (CUDA only, :mod:`server.s
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import torch
@@ -183,9 +182,15 @@ def pick_backend(backend: str) -> str:
 
 def prepare(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, opacities: torch.Tensor,
             colors: torch.Tensor, viewmat: torch.Tensor, K: torch.Tensor, width: int, height: int,
-            sh_degree: int | None = None) -> Projected:
-    """Project and colour the Gaussians, keeping only the visible ones (differentiable)."""
-    means2d, conics, depths, _, valid = project(means, quats, scales, viewmat, K, width, height)
+            sh_degree: int | None = None, fused: bool = False) -> Projected:
+    """Project and colour the Gaussians, keeping only the visible ones (differentiable). ``fused`` uses the
+    numba projection (:mod:`server.splat.projection`) instead of torch ops."""
+    if fused:
+        from server.splat.projection import project_fused
+
+        means2d, conics, depths, valid = project_fused(means, quats, scales, viewmat, K, width, height)
+    else:
+        means2d, conics, depths, _, valid = project(means, quats, scales, viewmat, K, width, height)
     ids = torch.nonzero(valid).flatten()
     m = means.index_select(0, ids)
     if sh_degree is None:
@@ -214,7 +219,7 @@ def rasterize(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, op
 
         img, alpha = ref_render(means, quats, scales, opacities, colors, viewmat, K, width, height, sh_degree, bg)
         return RenderResult(img, alpha, {"backend": "reference"})
-    p = prepare(means, quats, scales, opacities, colors, viewmat, K, width, height, sh_degree)
+    p = prepare(means, quats, scales, opacities, colors, viewmat, K, width, height, sh_degree, fused=name == "cpu")
     if p.means2d.requires_grad:
         p.means2d.retain_grad()
     if name == "cpu":
@@ -225,6 +230,3 @@ def rasterize(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, op
                               width, height)
     return RenderResult(img, alpha, {"backend": name, "means2d": p.means2d, "ids": p.ids})
 
-
-def fov_tile_count(width: int, height: int, tile: int = 16) -> int:
-    return math.ceil(width / tile) * math.ceil(height / tile)

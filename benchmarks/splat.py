@@ -1,0 +1,178 @@
+"""Splat rasterizer and training benchmark.
+
+    .venv/bin/python benchmarks/splat.py                      # speed + memory table, then fox PSNR default vs 5x
+    .venv/bin/python benchmarks/splat.py --no-fox             # speed + memory only
+    .venv/bin/python benchmarks/splat.py --counts 50000 --reps 5
+
+Speed: 320x240, a synthetic "room" (points on the inside of a box seen from within, isotropic scales from the
+3-nearest-neighbour distance as the trainer initialises them, opacity 0.5), for 10k, 50k and 200k Gaussians.
+Each (backend, count) runs in its own subprocess so its peak resident memory is its own; the table gives the
+forward (projection + compositing) and backward (loss gradient to every parameter) times apart, it/s of the
+pair, and the peak RSS above the process's state before rendering. Backends side by side in the same run:
+``cpu`` (numba tiles, the default) and ``torch`` (plain vectorised torch + autograd). Machine load changes
+absolute numbers a lot: compare the ratio column, measured in the same run.
+
+Fox: ALIGN_DIR from the ground-truth poses (SIFT matches triangulated, :mod:`server.splat.scenes`), then
+``exploregs train`` defaults and the same with 5x the iterations; held-out PSNR/SSIM of both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+def room(n: int, seed: int = 0):
+    """Points on the inner walls of a box in front of a camera at the origin, with init-style scales."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array([-2.0, -1.5, 0.5]), np.array([2.0, 1.5, 6.0])
+    face = rng.integers(0, 5, n)  # back wall, left, right, floor, ceiling
+    p = lo + rng.random((n, 3)) * (hi - lo)
+    p[face == 0, 2] = hi[2]
+    p[face == 1, 0] = lo[0]
+    p[face == 2, 0] = hi[0]
+    p[face == 3, 1] = hi[1]
+    p[face == 4, 1] = lo[1]
+    d, _ = cKDTree(p).query(p, k=4)
+    s = np.sqrt((d[:, 1:] ** 2).mean(1))
+    return p, s, rng.random((n, 3))
+
+
+def speed_case(backend: str, n: int, reps: int, width: int = 320, height: int = 240) -> dict:
+    import numpy as np
+    import torch
+
+    from server.splat.cpu import set_threads
+    from server.splat.rasterize import rasterize
+
+    torch.set_num_threads(2)
+    set_threads(2)
+    pts, s, cols = room(n)
+    means = torch.tensor(pts, dtype=torch.float32)
+    scales = torch.tensor(np.repeat(s[:, None], 3, 1), dtype=torch.float32)
+    quats = torch.tensor(np.tile([1.0, 0, 0, 0], (n, 1)), dtype=torch.float32)
+    opac = torch.full((n,), 0.5)
+    colors = torch.tensor(cols, dtype=torch.float32)
+    K = torch.tensor([[0.9 * width, 0, width / 2], [0, 0.9 * width, height / 2], [0, 0, 1]])
+    view = torch.eye(4)
+    params = [t.requires_grad_() for t in (means, quats, scales, opac, colors)]
+    target = torch.rand(height, width, 3, generator=torch.Generator().manual_seed(0))
+    # warm-up (numba loads or compiles its kernels here)
+    r = rasterize(*params, view, K, width, height, backend=backend)
+    (r.image - target).abs().mean().backward()
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    fwd, bwd = [], []
+    for _ in range(reps):
+        for p in params:
+            p.grad = None
+        t0 = time.perf_counter()
+        r = rasterize(*params, view, K, width, height, backend=backend)
+        loss = (r.image - target).abs().mean()
+        t1 = time.perf_counter()
+        loss.backward()
+        t2 = time.perf_counter()
+        fwd.append(t1 - t0)
+        bwd.append(t2 - t1)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    f, b = float(np.median(fwd)), float(np.median(bwd))
+    return {"backend": backend, "gaussians": n, "fwd_ms": 1e3 * f, "bwd_ms": 1e3 * b, "it_per_s": 1 / (f + b),
+            "peak_extra_mib": (peak - base) / 1024, "coverage": float(r.alpha.mean())}
+
+
+def run_speed(counts: list[int], reps: int, backends: list[str]) -> list[dict]:
+    rows = []
+    for n in counts:
+        for be in backends:
+            if be == "torch" and n > 50_000 and "--all" not in sys.argv:
+                rows.append({"backend": be, "gaussians": n, "skipped": "plain torch at this size takes minutes "
+                             "(pass --all to run it)"})
+                continue
+            out = subprocess.run([sys.executable, __file__, "--case", be, str(n), str(reps)], capture_output=True,
+                                 text=True, cwd=REPO)
+            if out.returncode != 0:
+                rows.append({"backend": be, "gaussians": n, "error": out.stderr.strip().splitlines()[-1:]})
+                continue
+            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+            print(json.dumps(rows[-1]), file=sys.stderr)
+    return rows
+
+
+def print_speed(rows: list[dict]) -> None:
+    print(f"\nrasterizer at 320x240, 2 threads (median of reps; load avg {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores)")
+    print(f"{'gaussians':>9} {'backend':>7} {'fwd ms':>8} {'bwd ms':>8} {'it/s':>6} {'peak MiB':>9} {'speed-up':>9}")
+    by = {(r["backend"], r["gaussians"]): r for r in rows}
+    for r in rows:
+        if "fwd_ms" not in r:
+            print(f"{r['gaussians']:>9} {r['backend']:>7}   {r.get('skipped') or r.get('error')}")
+            continue
+        ref = by.get(("torch", r["gaussians"]))
+        ratio = f"{r['it_per_s'] / ref['it_per_s']:.1f}x" if ref and "it_per_s" in ref and r["backend"] != "torch" \
+            else ""
+        print(f"{r['gaussians']:>9} {r['backend']:>7} {r['fwd_ms']:>8.1f} {r['bwd_ms']:>8.1f} {r['it_per_s']:>6.2f} "
+              f"{r['peak_extra_mib']:>9.1f} {ratio:>9}")
+
+
+def run_fox(iterations: int | None, work: Path) -> None:
+    from server.splat.api import TrainConfig, train_dataset
+    from server.splat.scenes import make_align_dir
+    from shared.datasets import open_dataset
+
+    fox = REPO.parent / "shared" / "data" / "fox"
+    if not fox.is_dir():
+        print("fox data not present: skipped")
+        return
+    ds = open_dataset(fox)
+    align = work / "fox_align"
+    if not (align / "align.json").is_file():
+        make_align_dir(ds, align)
+    base = TrainConfig()
+    n = iterations or base.iterations
+    res = {}
+    for mult in (1, 5):
+        cfg = TrainConfig(iterations=n * mult)
+        out = train_dataset(ds, align, work / f"fox_{mult}x", cfg, progress=True)
+        res[mult] = out
+        print(f"fox {n * mult} iterations: PSNR {out['psnr']:.2f} dB, SSIM {out['ssim']:.3f}, "
+              f"{out['gaussians']} Gaussians, {out['it_per_s']:.2f} it/s, {out['seconds']:.0f} s "
+              f"({out['resolution']})", flush=True)
+    d = res[5]["psnr"] - res[1]["psnr"]
+    print(f"fox held-out PSNR: default ({n}) {res[1]['psnr']:.2f} dB vs 5x ({5 * n}) {res[5]['psnr']:.2f} dB: "
+          f"gap {d:.2f} dB ({'within' if d <= 0.5 else 'over'} the 0.5 dB target)")
+
+
+def main() -> int:
+    if len(sys.argv) >= 2 and sys.argv[1] == "--case":
+        print(json.dumps(speed_case(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))))
+        return 0
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--counts", type=int, nargs="+", default=[10_000, 50_000, 200_000])
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--backends", nargs="+", default=["cpu", "torch"])
+    ap.add_argument("--all", action="store_true", help="also run plain torch above 50k Gaussians")
+    ap.add_argument("--no-fox", action="store_true")
+    ap.add_argument("--no-speed", action="store_true")
+    ap.add_argument("--fox-iterations", type=int, help="default: TrainConfig().iterations")
+    ap.add_argument("--work", type=Path, default=Path("/tmp/exploregs_splat_bench"))
+    args = ap.parse_args()
+    if not args.no_speed:
+        print_speed(run_speed(args.counts, args.reps, args.backends))
+    if not args.no_fox:
+        run_fox(args.fox_iterations, args.work)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
