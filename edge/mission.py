@@ -247,11 +247,17 @@ class Mission:
             s = self.state
             vel = s.velocity if plan is not None else None
             plan = self.planner.replan(s.position, s.yaw, vel)
+            if plan is None and self.planner.stranded:
+                # the map now says the vehicle's own column is not safe: go back the way it came
+                self.fail_log.append(f"t={self.t:.1f} {self.planner.fail_reason}: retracing")
+                fails += 1
+                if fails <= 4 and self._retrace():
+                    continue
             if plan is None:
                 # nothing reachable: look around once more before giving up
                 self.fail_log.append(f"t={self.t:.1f} {self.planner.fail_reason}")
                 fails += 1
-                if fails > 2:
+                if fails > 3:
                     return "no reachable frontier"
                 yaw0 = s.yaw
                 self._follow(plan_trajectory(s.position[None], yaw0, yaw0 + np.pi, c.planner.limits), self.t)
@@ -319,6 +325,27 @@ class Mission:
             bar.update(self.t, cov=f"{self.coverage.coverage:.3f}", frames=len(self.names))
         return "sweep done"
 
+    def _retrace(self) -> bool:
+        """Fly back along the recorded track to the latest point over a traversable column (the track is where
+        the vehicle has safely been). False when no such point exists."""
+        trav = self.planner.trav
+        if trav is None or not self.track:
+            return False
+        pts = np.array(self.track)
+        ok = np.array([trav[self.planner.cell_of(p)] for p in pts[::-1]])
+        ok[:3] = False  # at least a few steps back
+        if not ok.any():
+            return False
+        k = len(pts) - 1 - int(np.argmax(ok))
+        back = pts[k:][::-1]
+        keep = [0]
+        for i in range(1, len(back)):  # thin the track to ~0.3 m spacing
+            if np.linalg.norm(back[i] - back[keep[-1]]) >= 0.3 or i == len(back) - 1:
+                keep.append(i)
+        way = np.vstack([self.state.position[None], back[keep]])
+        self._follow(plan_trajectory(way, self.state.yaw, self.state.yaw, self.config.planner.limits), self.t)
+        return True
+
     def _return_home(self) -> None:
         """Fly back over the take-off spot (a column known free down to the floor) before landing."""
         home = self.start + np.array([0.0, 0.0, self.state.position[2]])
@@ -326,8 +353,10 @@ class Mission:
         if trav is None or np.linalg.norm(self.state.position[:2] - home[:2]) < 0.3:
             return
         graph = GridGraph(trav, self.planner.map.voxel)
-        a = nearest_free(trav, self.planner.cell_of(self.state.position), 6)
-        b = nearest_free(trav, self.planner.cell_of(home), 6)
+        a = nearest_free(trav, self.planner.cell_of(self.state.position), 2)
+        if a is None and self._retrace():
+            a = nearest_free(trav, self.planner.cell_of(self.state.position), 2)
+        b = nearest_free(trav, self.planner.cell_of(home), 2)
         if a is None or b is None:
             return
         _, pred = graph.dijkstra([graph.node(a)])

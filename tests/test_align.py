@@ -261,12 +261,12 @@ def test_fusion_cleans_the_cloud():
     p, c, conf = clean_cloud(pts, np.full(pts.shape, 0.5), np.ones(len(pts)), voxel=0.02, neighbors=20)
     assert np.abs(p).max() < 2 and len(p) < len(pts) and np.allclose(c, 0.5) and np.allclose(conf, 1.0)
     # confidence threshold: only the confident half of a pointmap survives, transformed by its pair's Sim(3)
-    x = np.stack(np.meshgrid(np.linspace(-1, 1, 20), np.linspace(-1, 1, 20), indexing="ij") + [np.full((20, 20),
-                 3.0)], -1)
+    gx, gy = np.meshgrid(np.linspace(-1, 1, 20), np.linspace(-1, 1, 20), indexing="ij")
+    x = np.stack([gx, gy, np.full((20, 20), 3.0)], -1)
     cf = np.zeros((20, 20))
     cf[:10] = 1.0
     pm = PairPointmap(0, 1, x, x.copy(), cf, np.zeros((20, 20)))
     img = np.full((20, 20, 3), 0.25, np.float32)
     out, col, _ = fuse_pointmaps([img, img], [pm], [(2.0, np.eye(3), np.array([0.0, 0.0, 1.0]))], 0.5, 0.0, 1, 0,
                                  progress=False)
-    assert len(out) == 100 and np.allclose(out[:, 2], 7.0) and np.allclose(col, 0.25)
+    assert len(out) == 200 and np.allclose(out[:, 2], 7.0) and np.allclose(col, 0.25)

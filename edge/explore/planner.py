@@ -62,6 +62,7 @@ class ExplorationPlanner:
         self.replan_ms: list[float] = []
         self.stage_ms: list[dict[str, float]] = []
         self.fail_reason = ""
+        self.stranded = False
         self.exhausted: list[np.ndarray] = []
         self._vp_cache: dict[bytes, tuple[np.ndarray, int, Viewpoint | None]] = {}
         self.clusters: list[FrontierCluster] = []
@@ -168,7 +169,8 @@ class ExplorationPlanner:
         trav = traversable_grid(state, self.map, cfg.band)
         lap("grid")
         start_cell = self.cell_of(position)
-        snapped = nearest_free(trav, start_cell, max_r=6)
+        snapped = nearest_free(trav, start_cell, max_r=2)  # the first leg to it is not checked: keep it short
+        self.stranded = False
         self.trav = trav
         fstate = self.frontier_state(state)
         clusters = self.frontier_clusters(fstate)
@@ -177,6 +179,7 @@ class ExplorationPlanner:
         if snapped is None:
             self.replan_ms.append((time.perf_counter() - t_start) * 1000)
             self.fail_reason = "vehicle not on a traversable column"
+            self.stranded = True
             return None
         vps = self._viewpoints(clusters, fstate, trav, np.asarray(position, dtype=np.float64))
         lap("viewpoints")

@@ -82,7 +82,9 @@ def solve_atsp(cost: np.ndarray, time_limit_ms: int = 30, guided: bool = True) -
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
     if guided:  # runs to the time limit; greedy descent stops at the first local optimum
         params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
-    params.time_limit.FromMilliseconds(int(time_limit_ms))
+    # greedy descent ends at its local optimum by itself; its limit is only a guard (so that a loaded machine
+    # does not cut it short and make tours depend on timing)
+    params.time_limit.FromMilliseconds(int(time_limit_ms if guided else max(time_limit_ms, 250)))
     sol = routing.SolveWithParameters(params)
     if sol is None:
         return list(range(n))

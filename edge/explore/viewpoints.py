@@ -34,7 +34,7 @@ class ViewpointConfig:
     max_range: float = 6.0
     max_points: int = 16
     max_candidates: int = 16
-    min_utility: float = 6.0
+    min_utility: float = 40.0
 
 
 @dataclass

@@ -12,7 +12,10 @@ read from ``chi``. So the pair's relative pose enters Eq. 10 and the centres agr
 (20 frames, stereo backend): literal Eq. 10 ATE 4.5%, with camera points 0.31% (``cam_weight`` 0 vs 1).
 
 Initialisation: a maximum spanning tree over the pair scores, walking outward from the best pair and fitting
-each new pair's Sim(3) to the world pointmap of the view it shares (weighted Umeyama), as DUSt3R's "mst" init.
+each new pair's Sim(3) to the world pointmap of the view it shares, as DUSt3R's "mst" init; by default the
+rotations are chained from the pairs' ``T_ij`` and only scale and translation are fitted (fox 40 frames: rotation
+error 20 deg -> 0.7 deg; ``init_rotations="points"`` is the literal weighted-Umeyama fit). Before that, pairs
+whose rotation breaks most of their triangles (``R_ab R_bc`` vs ``R_ac`` > 5 deg) are dropped.
 
 Solvers:
 - ``closed`` (default, fast): block coordinate descent with closed-form blocks. For fixed pair transforms the
@@ -51,6 +54,8 @@ class AlignConfig:
     adam_lr: float = 0.01
     stride: int = 8  # pixel subsampling of the pointmaps inside the aligner
     robust: bool = True  # IRLS for the non-squared norm of Eq. 10 (False: squared norm)
+    cycle_check_deg: float = 5.0  # drop pairs whose rotation breaks most of their triangles by more (0: off)
+    init_rotations: str = "pairs"  # spanning-tree init: rotations chained from T_ij ("pairs") or fitted ("points")
     cam_weight: float = 1.0  # camera centres as extra pointmap points (the pair's relative pose enters Eq. 10)
     prior_weight: float = 1.0  # prior pseudo-points get this share of a pair's (IRLS-weighted) point mass
     prior_rot_share: float = 0.1  # weight of the prior's axis points relative to its centre points
@@ -112,6 +117,20 @@ def weighted_umeyama(src: np.ndarray, dst: np.ndarray, w: np.ndarray, scale: boo
     return s, r, mu_d - s * r @ mu_s
 
 
+def fixed_rotation_fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray, r: np.ndarray) -> tuple[float, np.ndarray]:
+    """``s, t`` minimising ``sum w ||dst - (s R src + t)||^2`` for a given rotation ``R``."""
+    ws = float(w.sum())
+    if ws <= 0:
+        return 1.0, np.zeros(3)
+    y = src @ r.T
+    my, md = (w[:, None] * y).sum(0) / ws, (w[:, None] * dst).sum(0) / ws
+    yc = y - my
+    den = float((w * (yc * yc).sum(1)).sum())
+    s = float((w * (yc * (dst - md)).sum(1)).sum() / den) if den > 0 else 1.0
+    s = s if s > 0 else 1.0
+    return s, md - s * my
+
+
 def _apply(s: float, r: np.ndarray, t: np.ndarray, x: np.ndarray) -> np.ndarray:
     return s * x @ r.T + t
 
@@ -140,6 +159,27 @@ def pnp_pose(pts_j: np.ndarray, conf_j: np.ndarray, cam_j: Camera, stride: int =
     t_ji[:3, :3] = cv2.Rodrigues(rvec)[0]
     t_ji[:3, 3] = tvec.ravel()
     return np.linalg.inv(t_ji)
+
+
+def rotation_cycle_outliers(pairs: dict[tuple[int, int], np.ndarray], max_deg: float = 5.0,
+                            max_bad_share: float = 0.5) -> set[tuple[int, int]]:
+    """Pairs whose relative rotation breaks most of the triangles it is in (``R_ab R_bc`` vs ``R_ac`` off by more
+    than ``max_deg``); ``pairs`` maps ``(i, j)``, ``i < j``, to the pose of camera j in camera i's frame."""
+    adj: dict[int, set[int]] = {}
+    for i, j in pairs:
+        adj.setdefault(i, set()).add(j)
+        adj.setdefault(j, set()).add(i)
+    tri = {q: [0, 0] for q in pairs}
+    for a, b in pairs:
+        for c in adj[a] & adj[b]:
+            if c <= b:
+                continue
+            r = pairs[(a, b)][:3, :3] @ pairs[(b, c)][:3, :3]
+            err = np.degrees(np.arccos(np.clip((np.trace(pairs[(a, c)][:3, :3].T @ r) - 1) / 2, -1, 1)))
+            for q in ((a, b), (b, c), (a, c)):
+                tri[q][0] += 1
+                tri[q][1] += err > max_deg
+    return {q for q, (n, bad) in tri.items() if n >= 2 and bad > max_bad_share * n}
 
 
 def pair_components(n: int, pairs: list[tuple[int, int]]) -> list[list[int]]:
@@ -312,6 +352,10 @@ def _mst_init(prob: _Problem, comp: list[int]) -> None:
 
     place(e0.i, e0.xi, e0.ci, e0)
     place(e0.j, e0.xj, e0.cj, e0)
+    # camera rotations chained along the tree from the pairs' relative poses (the pointmaps then give scale and
+    # translation only): two-view rotations are far more accurate than a Procrustes fit of noisy dense points
+    rot = {e0.i: np.eye(3), e0.j: e0.t_ij[:3, :3].copy()}
+    chain = prob.cfg.init_rotations == "pairs"
     done.add(best)
     heap = [(-prob.edges[k].weight, k) for v in (e0.i, e0.j) for k in by_view[v] if k != best]
     heapq.heapify(heap)
@@ -326,7 +370,12 @@ def _mst_init(prob: _Problem, comp: list[int]) -> None:
         known, new = (e.i, e.j) if e.i in placed else (e.j, e.i)
         xk, ck = (e.xi, e.ci) if known == e.i else (e.xj, e.cj)
         w = ck * (prob.chi_w[known] > 0)
-        e.s, e.r, e.t = weighted_umeyama(xk, prob.chi[known], w)
+        if chain:
+            e.r = rot[known] if known == e.i else rot[known] @ e.t_ij[:3, :3].T
+            e.s, e.t = fixed_rotation_fit(xk, prob.chi[known], w, e.r)
+        else:
+            e.s, e.r, e.t = weighted_umeyama(xk, prob.chi[known], w)
+        rot[new] = e.r if new == e.i else e.r @ e.t_ij[:3, :3]
         xn, cn = (e.xj, e.cj) if new == e.j else (e.xi, e.ci)
         place(new, xn, cn, e)
         for k2 in by_view[new]:
@@ -341,7 +390,11 @@ def _mst_init(prob: _Problem, comp: list[int]) -> None:
         src = np.vstack([e.xi[mi], e.xj[mj]])
         dst = np.vstack([prob.chi[e.i][mi], prob.chi[e.j][mj]])
         w = np.concatenate([e.ci[mi], e.cj[mj]])
-        e.s, e.r, e.t = weighted_umeyama(src, dst, w)
+        if chain:
+            e.r = rot[e.i]
+            e.s, e.t = fixed_rotation_fit(src, dst, w, e.r)
+        else:
+            e.s, e.r, e.t = weighted_umeyama(src, dst, w)
 
 
 def _gauge_to_priors(prob: _Problem, comp: list[int]) -> None:
@@ -486,6 +539,12 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         e.weight_mass = mass
         edges.append(e)
         used.append(p)
+    if cfg.cycle_check_deg > 0:
+        bad = rotation_cycle_outliers({(e.i, e.j): e.t_ij for e in edges}, cfg.cycle_check_deg)
+        if bad:
+            keep_k = [k for k, e in enumerate(edges) if (e.i, e.j) not in bad]
+            dropped += [used[k] for k in range(len(edges)) if k not in set(keep_k)]
+            edges, used = [edges[k] for k in keep_k], [used[k] for k in keep_k]
     comps = pair_components(n_views, [(e.i, e.j) for e in edges])
     if priors is None:
         keep = set(comps[0]) if edges else set()

@@ -46,6 +46,27 @@ class PairPointmap:
                 raise InputError(f"{tag}: T_ij must be a finite 4x4 matrix")
         return self
 
+    def save(self, path) -> None:  # noqa: ANN001 - str | Path
+        """Write to ``.npz`` (float32 maps; ``T_ij`` and ``score`` kept, NaN when absent)."""
+        np.savez(path, i=self.i, j=self.j, pts_i=self.pts_i.astype(np.float32),
+                 pts_j=self.pts_j.astype(np.float32), conf_i=self.conf_i.astype(np.float32),
+                 conf_j=self.conf_j.astype(np.float32),
+                 T_ij=np.full((4, 4), np.nan) if self.T_ij is None else np.asarray(self.T_ij, np.float64),
+                 score=np.nan if self.score is None else float(self.score))
+
+    @classmethod
+    def load(cls, path) -> PairPointmap:  # noqa: ANN001
+        """Read what :meth:`save` wrote (InputError naming the file when it is not such a file)."""
+        try:
+            z = np.load(path)
+            t = z["T_ij"] if "T_ij" in z else np.full((4, 4), np.nan)
+            sc = float(z["score"]) if "score" in z else float("nan")
+            pm = cls(int(z["i"]), int(z["j"]), z["pts_i"], z["pts_j"], z["conf_i"], z["conf_j"],
+                     None if np.isnan(t).any() else t, None if np.isnan(sc) else sc)
+        except (OSError, KeyError, ValueError) as e:
+            raise InputError(f"{path}: not a pointmap file ({e})") from e
+        return pm.validate(str(path))
+
     @property
     def weight(self) -> float:
         return float(self.score) if self.score is not None else float(self.conf_i.sum() + self.conf_j.sum())

@@ -6,11 +6,11 @@ anyway), so the result equals dense per-pixel compositing (:mod:`server.splat.re
 parallel unit (``numba.prange``); inside a tile Gaussians are visited front to back and only the rows of
 their box are touched, each row one branch-free 16-lane loop that LLVM turns into SIMD code (``exp`` is a
 polynomial, :func:`_exp_neg`, since a libm call would stop the vectoriser; measured 3-4x faster than the
-scalar loop with per-pixel branches that this replaced). The backward pass walks each tile back to front, recovering the transmittance by
-division (as 3DGS does), writes one gradient row per (tile, Gaussian) instance, and a serial pass sums the
-rows per Gaussian. Memory is linear in the number of instances (about the Gaussian count times the tiles
-each covers). The kernels are compiled for float32 and float64 alike; tests run them in float64 against
-the reference.
+scalar loop with per-pixel branches that this replaced). The backward pass walks each tile back to front,
+recovering the transmittance by division (as 3DGS does), writes one gradient row per (tile, Gaussian)
+instance, and a serial pass sums the rows per Gaussian. Memory is linear in the number of instances (about
+the Gaussian count times the tiles each covers). The kernels are compiled for float32 and float64 alike;
+tests run them in float64 against the reference.
 
 Derivatives: ``dC/dc_i = alpha_i T_i``, ``dC/dalpha_i = T_i (c_i - R_i)`` with ``R_i`` the colour behind
 ``i`` (background included) normalised by ``T_{i+1}``, ``d(1 - T_N)/dalpha_i = T_N / (1 - alpha_i)``; where
@@ -305,8 +305,8 @@ def backward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, color
     """Gradients ``(N, 9)``: means2d (2), conics (3), opacity (1), colours (3)."""
     box, inst, starts, tfinal, last = state
     ginst = np.zeros((inst.shape[0], 9), colors.dtype)
-    _backward(means2d, conics, opac, _logo(opac), colors, bg, box, inst, starts, width, height, tfinal, last, g_img, g_alpha,
-              ginst)
+    _backward(means2d, conics, opac, _logo(opac), colors, bg, box, inst, starts, width, height, tfinal, last, g_img,
+              g_alpha, ginst)
     out = np.zeros((means2d.shape[0], 9), colors.dtype)
     _scatter(inst, ginst, out)
     return out

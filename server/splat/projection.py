@@ -144,7 +144,6 @@ def _project_bwd(means, quats, scales, view, intr, width, height, eps2d, ids, g_
         u12 = t10 * S02 + t11 * S12 + t12 * S22
         C00 = u00 * t00 + u01 * t01 + u02 * t02
         C01 = u00 * t10 + u01 * t11 + u02 * t12
-        C10 = u10 * t00 + u11 * t01 + u12 * t02
         C11 = u10 * t10 + u11 * t11 + u12 * t12
         ca, cb, cc = C00 + eps2d, C01, C11 + eps2d
         det = ca * cc - cb * cb
@@ -181,9 +180,7 @@ def _project_bwd(means, quats, scales, view, intr, width, height, eps2d, ids, g_
         dt11 = 2.0 * (v10 * S01 + v11 * S11 + v12 * S21)
         dt12 = 2.0 * (v10 * S02 + v11 * S12 + v12 * S22)
         dj00 = dt00 * w00 + dt01 * w01 + dt02 * w02
-        dj01 = dt00 * w10 + dt01 * w11 + dt02 * w12
         dj02 = dt00 * w20 + dt01 * w21 + dt02 * w22
-        dj10 = dt10 * w00 + dt11 * w01 + dt12 * w02
         dj11 = dt10 * w10 + dt11 * w11 + dt12 * w12
         dj12 = dt10 * w20 + dt11 * w21 + dt12 * w22
         dw00 = j00 * dt00
