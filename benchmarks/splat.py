@@ -8,9 +8,11 @@ Speed: 320x240, a synthetic "room" (points on the inside of a box seen from with
 3-nearest-neighbour distance as the trainer initialises them, opacity 0.5), for 10k, 50k and 200k Gaussians.
 Each (backend, count) runs in its own subprocess so its peak resident memory is its own; the table gives the
 forward (projection + compositing) and backward (loss gradient to every parameter) times apart, it/s of the
-pair, and the peak RSS above the process's state before rendering. Backends side by side in the same run:
-``cpu`` (numba tiles, the default) and ``torch`` (plain vectorised torch + autograd). Machine load changes
-absolute numbers a lot: compare the ratio column, measured in the same run.
+pair, and the peak resident memory of one forward + backward above the state before it (Linux ``clear_refs``
+resets the high-water mark after a tiny warm-up that loads the kernels), with a straight-line fit over the
+counts. Backends side by side in the same run: ``cpu`` (numba tiles, the default) and ``torch`` (plain
+vectorised torch + autograd). Machine load changes absolute numbers a lot: compare the ratio column, measured in
+the same run.
 
 Fox: ALIGN_DIR from the ground-truth poses (SIFT matches triangulated, :mod:`server.splat.scenes`), then
 ``exploregs train`` defaults and the same with 5x the iterations; held-out PSNR/SSIM of both.
@@ -19,9 +21,9 @@ Fox: ALIGN_DIR from the ground-truth poses (SIFT matches triangulated, :mod:`ser
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -50,15 +52,32 @@ def room(n: int, seed: int = 0):
     return p, s, rng.random((n, 3))
 
 
-def speed_case(backend: str, n: int, reps: int, width: int = 320, height: int = 240) -> dict:
+def _vm(key: str) -> int:
+    """A ``/proc/self/status`` memory figure in KiB (VmRSS, VmHWM)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(key + ":"):
+            return int(line.split()[1])
+    raise KeyError(key)
+
+
+def _reset_peak() -> int:
+    """Reset the peak resident size (Linux ``clear_refs`` 5) and return the current one (KiB)."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        pass
+    return _vm("VmRSS")
+
+
+def speed_case(backend: str, n: int, reps: int, threads: int = 2, width: int = 320, height: int = 240) -> dict:
     import numpy as np
     import torch
 
     from server.splat.cpu import set_threads
     from server.splat.rasterize import rasterize
 
-    torch.set_num_threads(2)
-    set_threads(2)
+    torch.set_num_threads(threads)
+    set_threads(threads)
     pts, s, cols = room(n)
     means = torch.tensor(pts, dtype=torch.float32)
     scales = torch.tensor(np.repeat(s[:, None], 3, 1), dtype=torch.float32)
@@ -69,10 +88,19 @@ def speed_case(backend: str, n: int, reps: int, width: int = 320, height: int = 
     view = torch.eye(4)
     params = [t.requires_grad_() for t in (means, quats, scales, opac, colors)]
     target = torch.rand(height, width, 3, generator=torch.Generator().manual_seed(0))
-    # warm-up (numba loads or compiles its kernels here)
+    # warm-up on a tiny subset, so numba loads (or compiles) its kernels before memory is measured
+    m = 200
+    r = rasterize(*[p[:m] for p in params], view, K, width, height, backend=backend)
+    (r.image - target).abs().mean().backward()
+    for p in params:
+        p.grad = None
+    gc.collect()
+    base = _reset_peak()
+    # one full iteration: its peak resident memory above the state before it
     r = rasterize(*params, view, K, width, height, backend=backend)
     (r.image - target).abs().mean().backward()
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = _vm("VmHWM")
+    del r
     fwd, bwd = [], []
     for _ in range(reps):
         for p in params:
@@ -85,13 +113,12 @@ def speed_case(backend: str, n: int, reps: int, width: int = 320, height: int = 
         t2 = time.perf_counter()
         fwd.append(t1 - t0)
         bwd.append(t2 - t1)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     f, b = float(np.median(fwd)), float(np.median(bwd))
     return {"backend": backend, "gaussians": n, "fwd_ms": 1e3 * f, "bwd_ms": 1e3 * b, "it_per_s": 1 / (f + b),
             "peak_extra_mib": (peak - base) / 1024, "coverage": float(r.alpha.mean())}
 
 
-def run_speed(counts: list[int], reps: int, backends: list[str]) -> list[dict]:
+def run_speed(counts: list[int], reps: int, backends: list[str], threads: int = 2) -> list[dict]:
     rows = []
     for n in counts:
         for be in backends:
@@ -99,8 +126,8 @@ def run_speed(counts: list[int], reps: int, backends: list[str]) -> list[dict]:
                 rows.append({"backend": be, "gaussians": n, "skipped": "plain torch at this size takes minutes "
                              "(pass --all to run it)"})
                 continue
-            out = subprocess.run([sys.executable, __file__, "--case", be, str(n), str(reps)], capture_output=True,
-                                 text=True, cwd=REPO)
+            cmd = [sys.executable, __file__, "--case", be, str(n), str(reps), str(threads)]
+            out = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
             if out.returncode != 0:
                 rows.append({"backend": be, "gaussians": n, "error": out.stderr.strip().splitlines()[-1:]})
                 continue
@@ -109,10 +136,11 @@ def run_speed(counts: list[int], reps: int, backends: list[str]) -> list[dict]:
     return rows
 
 
-def print_speed(rows: list[dict]) -> None:
-    print(f"\nrasterizer at 320x240, 2 threads (median of reps; load avg {os.getloadavg()[0]:.1f} on "
-          f"{os.cpu_count()} cores)")
-    print(f"{'gaussians':>9} {'backend':>7} {'fwd ms':>8} {'bwd ms':>8} {'it/s':>6} {'peak MiB':>9} {'speed-up':>9}")
+def print_speed(rows: list[dict], threads: int = 2) -> None:
+    print(f"\nrasterizer at 320x240, {threads} threads (median of reps; load avg {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores; peak MiB: resident memory of one forward+backward above the state before it)")
+    print(f"{'gaussians':>9} {'backend':>7} {'fwd ms':>8} {'bwd ms':>8} {'it/s':>6} {'peak MiB':>9} {'KiB/Gauss':>9} "
+          f"{'speed-up':>9}")
     by = {(r["backend"], r["gaussians"]): r for r in rows}
     for r in rows:
         if "fwd_ms" not in r:
@@ -122,7 +150,18 @@ def print_speed(rows: list[dict]) -> None:
         ratio = f"{r['it_per_s'] / ref['it_per_s']:.1f}x" if ref and "it_per_s" in ref and r["backend"] != "torch" \
             else ""
         print(f"{r['gaussians']:>9} {r['backend']:>7} {r['fwd_ms']:>8.1f} {r['bwd_ms']:>8.1f} {r['it_per_s']:>6.2f} "
-              f"{r['peak_extra_mib']:>9.1f} {ratio:>9}")
+              f"{r['peak_extra_mib']:>9.1f} {1024 * r['peak_extra_mib'] / r['gaussians']:>9.2f} {ratio:>9}")
+    for be in sorted({r["backend"] for r in rows}):
+        pts = sorted((r["gaussians"], r["peak_extra_mib"]) for r in rows if r["backend"] == be and "fwd_ms" in r)
+        if len(pts) < 3:
+            continue
+        import numpy as np
+
+        n, m = np.array(pts, float).T
+        slope, icpt = np.polyfit(n, m, 1)
+        worst = float(np.max(np.abs(slope * n + icpt - m)) / m.max())
+        print(f"memory {be}: {1024 * slope:.2f} KiB per Gaussian + {icpt:.1f} MiB; largest deviation from the line "
+              f"{100 * worst:.1f}% of the peak ({'linear' if worst < 0.1 else 'not linear'} within 10%)")
 
 
 def run_fox(iterations: int | None, work: Path) -> None:
@@ -155,12 +194,13 @@ def run_fox(iterations: int | None, work: Path) -> None:
 
 def main() -> int:
     if len(sys.argv) >= 2 and sys.argv[1] == "--case":
-        print(json.dumps(speed_case(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))))
+        print(json.dumps(speed_case(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]))))
         return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--counts", type=int, nargs="+", default=[10_000, 50_000, 200_000])
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--backends", nargs="+", default=["cpu", "torch"])
+    ap.add_argument("--threads", type=int, default=2, help="torch and numba threads (default 2)")
     ap.add_argument("--all", action="store_true", help="also run plain torch above 50k Gaussians")
     ap.add_argument("--no-fox", action="store_true")
     ap.add_argument("--no-speed", action="store_true")
@@ -168,7 +208,7 @@ def main() -> int:
     ap.add_argument("--work", type=Path, default=Path("/tmp/exploregs_splat_bench"))
     args = ap.parse_args()
     if not args.no_speed:
-        print_speed(run_speed(args.counts, args.reps, args.backends))
+        print_speed(run_speed(args.counts, args.reps, args.backends, args.threads), args.threads)
     if not args.no_fox:
         run_fox(args.fox_iterations, args.work)
     return 0

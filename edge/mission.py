@@ -46,7 +46,7 @@ class MissionConfig:
     start: tuple[float, float] | None = None  # (x, y); None: the reachable cell nearest the world's centre
     takeoff_altitude: float = 1.6
     control_dt: float = 0.1
-    frame_period: float = 0.5
+    frame_period: float = 0.25  # at 0.5 s neighbouring frames overlap too little (benchmarks/explore.py --pairs)
     replan_check: float = 1.0
     handover: float = 0.5  # replan this long before a trajectory ends
     record_above: float = 0.5  # metres above the floor before frames are recorded
@@ -237,6 +237,8 @@ class Mission:
             rate = 0.9 * c.planner.limits.yaw_max
             n = int(np.ceil(2 * np.pi / (rate * c.control_dt)))
             for k in range(1, n + 1):
+                if self.t >= c.max_time:  # --max-time bounds the look-around too
+                    break
                 self._tick(target, np.zeros(3), yaw0 + k * rate * c.control_dt)
 
     def _explore(self, bar: _Progress) -> str:

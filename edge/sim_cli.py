@@ -20,7 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (start yaw, sampling)")
     p.add_argument("--mode", choices=("explore", "sweep"), default="explore",
                    help="frontier exploration (default) or the lawn-mower baseline")
-    p.add_argument("--frame-period", type=float, default=0.5, help="simulated seconds between recorded frames")
+    p.add_argument("--frame-period", type=float, default=0.25,
+                   help="simulated seconds between recorded frames (0.25; 0.5 gives fewer, less overlapping keyframes)")
     p.add_argument("--noise", action="store_true", help="add RealSense-D455-like depth noise")
     p.add_argument("--no-selector", action="store_true", help="skip the Match Selector (pairs.json = sequence)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -28,4 +28,5 @@ def configure_prefect(cache_dir: Path) -> dict[str, str]:
         if k in ("PREFECT_HOME", "PREFECT_LOGGING_LEVEL") and os.environ.get(k):
             continue
         os.environ[k] = v
+    Path(os.environ.get("PREFECT_HOME", cache_dir / "prefect-home")).mkdir(parents=True, exist_ok=True)
     return env

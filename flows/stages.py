@@ -199,8 +199,7 @@ def pointmap(cfg: RunConfig, i: int, j: int) -> str:
     pm = get_backend(backend).infer(vi, vj, i, j)
     out = pointmap_path(cfg, ps.keyframes[i], ps.keyframes[j])
     out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(out, i=i, j=j, pts_i=pm.pts_i.astype(np.float32), pts_j=pm.pts_j.astype(np.float32),
-             conf_i=pm.conf_i.astype(np.float32), conf_j=pm.conf_j.astype(np.float32))
+    pm.save(out)  # keeps the backend's relative pose and pair score, which the aligner needs
     return str(out)
 
 
@@ -221,10 +220,7 @@ def align(cfg: RunConfig, pointmap_files: list[str] | None) -> dict:
         from server.views import load_views
 
         views = load_views(ds, ps.keyframes, cfg.max_size, progress=False)
-        pms = []
-        for f in pointmap_files or []:
-            z = np.load(f)
-            pms.append(PairPointmap(int(z["i"]), int(z["j"]), z["pts_i"], z["pts_j"], z["conf_i"], z["conf_j"]))
+        pms = [PairPointmap.load(f) for f in pointmap_files or []]
         result = align_pointmaps(views, pms, poses=cfg.poses, progress=True)
         result.stats.update({"route": route, "backend": backend})
     else:
@@ -300,6 +296,8 @@ def _train_summary(outcome) -> dict:
     for k in ("iterations", "seconds", "gaussians", "it_per_s", "history"):
         if hasattr(outcome, k):
             out[k] = getattr(outcome, k)
+    if "gaussians" in out and not isinstance(out["gaussians"], int):
+        out["gaussians"] = len(out["gaussians"])  # TrainOutcome.gaussians is the model: store its count
     return out
 
 

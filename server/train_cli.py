@@ -25,7 +25,8 @@ def _train(args: argparse.Namespace) -> int:
         cfg.background = (1.0, 1.0, 1.0)
     ds = open_dataset(args.dataset, args.intrinsics)
     out = train_dataset(ds, args.points, args.out, cfg, progress=not args.quiet)
-    keys = ("psnr", "ssim", "iterations", "seconds", "gaussians", "it_per_s", "backend", "resolution")
+    keys = ("psnr", "ssim", "iterations", "seconds", "gaussians", "it_per_s", "backend", "resolution",
+            "test_view_registration")
     print(json.dumps({k: out.get(k) for k in keys}))
     print(f"wrote {args.out}/splat.ply, splat.splat, renders/, train.json", file=sys.stderr)
     return 0

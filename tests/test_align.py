@@ -147,6 +147,31 @@ def test_priors_register_a_disconnected_graph():
     assert _pose_errors(held.c2w, gt)[0] < 0.01
 
 
+def test_priors_gate_an_aliased_pair():
+    """A self-consistent but wrong metric pair (view j's points and pose shifted 'one shelf bay' along x) is dropped
+    with priors, not averaged in; without the gate it drags the views off."""
+    gt = ring_cameras(8, seed=11)
+    pairs = sliding_window_pairs(8, 2)
+    pms = exact_pointmaps(CAM, gt, pairs)
+    for p in pms:
+        p.metric = True
+    k = pairs.index((2, 4))
+    shift = np.array([1.5, 0.0, 0.0])  # in camera 2's frame, ~25% of the ring's extent
+    pms[k].pts_j[:] = pms[k].pts_j + shift
+    pms[k].T_ij = pms[k].T_ij.copy()
+    pms[k].T_ij[:3, 3] += shift
+    cfg = AlignConfig(stride=2, prior_noise_pos=0.001, prior_drift_pos=0.0, prior_noise_rot_deg=0.1,
+                      prior_drift_rot_deg=0.0)
+    pri = make_priors(gt, cfg)
+    held = global_align(8, pms, [CAM] * 8, priors=pri, config=cfg, progress=False)
+    assert (2, 4) in held.dropped and len(held.dropped) == 1
+    loose = global_align(8, pms, [CAM] * 8, priors=pri, config=AlignConfig(**{**cfg.__dict__, "prior_gate": False}),
+                         progress=False)
+    assert (2, 4) not in loose.dropped
+    assert _pose_errors(held.c2w, gt)[0] < 0.5 * _pose_errors(loose.c2w, gt)[0]
+    assert _pose_errors(held.c2w, gt)[0] < 0.005
+
+
 def test_make_priors_seeded():
     gt = ring_cameras(20, seed=8)
     a, b = make_priors(gt), make_priors(gt)
@@ -240,7 +265,7 @@ def test_sfm_priors_register_low_overlap_fox(fox_dir):
 
 
 def test_bridge_pairs_and_retrieval():
-    from server.align.sfm import bridge_pairs, retrieval_similarity
+    from server.align.sfm import bridge_pairs, retrieval_similarity, retrieval_similarity_reference
 
     rng = np.random.default_rng(0)
     base = rng.normal(size=(400, 128)).astype(np.float32)
@@ -249,6 +274,17 @@ def test_bridge_pairs_and_retrieval():
     sim = retrieval_similarity([base, other, noisy, other + 1], [0], n_top=300)
     assert sim[0, 2] > 250 and sim[0, 1] < 30 and sim[0, 0] == 0
     assert bridge_pairs(sim, [0], [(0, 3)], 2) == [(0, 1), (0, 2)]
+    # the one-product-per-query form against OpenCV's brute-force matcher, on descriptors with near-duplicates
+    descs = [base, other, noisy, other + 1, base[:1], np.zeros((0, 128), np.float32),
+             np.vstack([noisy[:150], other[:150]]),
+             np.roll(base, -100, 0) + rng.normal(0, 0.2, base.shape).astype(np.float32)]
+    q = [0, 2, 4, 6]
+    fast = retrieval_similarity(descs, q, n_top=200)
+    np.testing.assert_array_equal(fast, retrieval_similarity_reference(descs, q, n_top=200))
+    assert fast[0, 2] > 150 and fast[0, 6] > 100 and fast[1, 7] > 50
+    only = retrieval_similarity(descs, q, n_top=200, candidates=[2, 7])
+    np.testing.assert_array_equal(only[:, [2, 7]], fast[:, [2, 7]])
+    assert not only[:, [0, 1, 3, 4, 5, 6]].any()
 
 
 def test_fusion_cleans_the_cloud():

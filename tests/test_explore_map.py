@@ -109,6 +109,55 @@ def test_no_return_clears_to_max_range():
     assert st[tuple(omap.index(np.array([[4.0, 0.0, 0.0]]))[0])] == UNKNOWN
 
 
+def _forward_cam() -> tuple[Camera, np.ndarray]:
+    """A 40x30 camera at the origin looking along +x (OpenCV: z forward = world x, x right = -y, y down = -z)."""
+    c2w = np.eye(4)
+    c2w[:3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], float)
+    return Camera(40, 30, 20.0, 20.0, 19.5, 14.5), c2w
+
+
+def test_sticky_occupied_survives_grazing_rays():
+    """A voxel seen once as a surface is not erased by later rays that pass through it to a farther surface."""
+    cam, c2w = _forward_cam()
+    out = {}
+    for sticky in (True, False):
+        omap = OccupancyMap(np.array([-1.0, -2.0, -2.0]), np.array([5.0, 2.0, 2.0]),
+                            MapConfig(voxel=0.2, stride=1, sticky=sticky))
+        omap.integrate_depth(np.full((30, 40), 2.1), cam, c2w)  # a surface at x = 2.1 ...
+        v = tuple(omap.index(np.array([[2.1, 0.0, 0.0]]))[0])
+        assert omap.state()[v] == OCCUPIED
+        for _ in range(3):  # ... then rays through it to x = 4.1 (as if it were a grazed box top)
+            omap.integrate_depth(np.full((30, 40), 4.1), cam, c2w)
+        out[sticky] = omap.state()[v]
+    assert out[True] == OCCUPIED and out[False] == FREE
+
+
+def test_dense_hits_map_a_thin_rod_between_sparse_rays():
+    cam, c2w = _forward_cam()
+    depth = np.full((30, 40), 3.05)
+    depth[:, 20] = 1.5  # a rod one pixel wide, between the stride-4 rays (columns 2, 6, ..., 18, 22, ...)
+    got = {}
+    for hit_stride in (1, 4):
+        omap = OccupancyMap(np.array([-1.0, -2.0, -2.0]), np.array([5.0, 2.0, 2.0]),
+                            MapConfig(voxel=0.2, stride=4, hit_stride=hit_stride))
+        omap.integrate_depth(depth, cam, c2w)
+        rod = cam.backproject(depth)[15, 20] @ c2w[:3, :3].T
+        got[hit_stride] = omap.state()[tuple(omap.index(rod[None])[0])]
+    assert got[1] == OCCUPIED and got[4] != OCCUPIED
+
+
+def test_clear_sphere_frees_only_unobserved_voxels():
+    omap = OccupancyMap(np.zeros(3), np.full(3, 2.0), MapConfig(voxel=0.2))
+    centre = np.array([1.0, 1.0, 1.0])
+    wall = omap.index(np.array([[1.1, 1.1, 1.1]]))[0]
+    omap.update(np.array([0.05, 1.1, 1.1]), omap.center(wall[None]), np.array([True]))  # a surface 0.17 m away
+    omap.clear_sphere(centre, 0.5)
+    st = omap.state()
+    assert st[tuple(wall)] == OCCUPIED  # evidence kept: the vehicle must not creep into what it has seen
+    assert st[tuple(omap.index(np.array([[0.9, 0.9, 0.9]]))[0])] == FREE  # unseen space it stands in is free
+    assert st[tuple(omap.index(np.array([[1.9, 1.9, 1.9]]))[0])] == UNKNOWN  # beyond the radius
+
+
 # ------------------------------------------------------------------------------ paths and grid
 
 

@@ -127,13 +127,13 @@ def test_pointmap_file_round_trip(tmp_path, two_views):
     pm = get_backend("depth").infer(two_views[0], two_views[1], 0, 1)
     pm.save(tmp_path / "p.npz")
     back = PairPointmap.load(tmp_path / "p.npz")
-    assert (back.i, back.j, back.score) == (0, 1, pm.score)
+    assert (back.i, back.j, back.score, back.metric) == (0, 1, pm.score, True)
     np.testing.assert_allclose(back.T_ij, pm.T_ij)
     np.testing.assert_allclose(back.pts_j, pm.pts_j, rtol=1e-6, atol=1e-6)
     z = np.zeros((2, 2, 3))
     PairPointmap(0, 1, z, z, np.zeros((2, 2)), np.zeros((2, 2))).save(tmp_path / "q.npz")
     q = PairPointmap.load(tmp_path / "q.npz")
-    assert q.T_ij is None and q.score is None
+    assert q.T_ij is None and q.score is None and not q.metric
     (tmp_path / "bad.npz").write_bytes(b"junk")
     with pytest.raises(InputError, match="bad.npz"):
         PairPointmap.load(tmp_path / "bad.npz")

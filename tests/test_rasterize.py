@@ -153,3 +153,15 @@ def test_fused_projection_matches_torch_projection() -> None:
     for name, a, b in zip(["means", "quats", "scales", "viewmat"], *grads, strict=True):
         assert float(a.abs().max()) > 0, name
         torch.testing.assert_close(b, a, rtol=1e-7, atol=1e-9, msg=name)
+
+
+def test_gsplat_backend_is_guarded() -> None:
+    """Without CUDA (or gsplat) ``auto`` falls back to the CPU kernels and ``gsplat`` says what it needs."""
+    from server.splat.rasterize import pick_backend
+
+    params, view, K, w, h = _scene(3, torch.float32)
+    if torch.cuda.is_available():
+        pytest.skip("CUDA present: the guard is not reachable")
+    assert pick_backend("auto") == "cpu"
+    with pytest.raises(InputError, match="gsplat"):
+        rasterize(*params, view, K, w, h, backend="gsplat")

@@ -200,6 +200,8 @@ def test_train_dataset_end_to_end(synthetic, tmp_path: Path) -> None:
     assert (tmp_path / "out" / "renders" / "test" / "000.png").is_file()
     assert (tmp_path / "out" / "renders" / "gt" / "008.png").is_file()
     assert out["registration"][names[0]].startswith("sim3 from ground truth")
+    assert out["test_view_registration"].startswith("poses were given") and "no test-time pose refinement" in \
+        out["test_view_registration"]
     assert out["psnr"] > 22, out["psnr"]
     assert load_ply(tmp_path / "out" / "splat.ply").means.shape == (len(pts), 3)
     # the same run again with the same seed gives the same numbers (repeatable)
@@ -219,6 +221,9 @@ def test_estimated_frame_is_registered_and_refined(synthetic, tmp_path: Path) ->
     cfg = TrainConfig(iterations=150, max_size=None, sh_degree=0, max_gaussians=1000, refine_steps=30)
     out = train_dataset(ds, align, tmp_path / "out", cfg, progress=False)
     assert "test-time pose refinement" in out["registration"][names[8]]
+    said = out["test_view_registration"]
+    assert said.startswith("poses were estimated") and "Sim(3)" in said and "2 by" in said, said
+    assert "test-time pose refinement with the Gaussians frozen (30 Adam steps" in said, said
     assert out["pose_source"] == "estimated" and out["psnr"] > 22, out["psnr"]
 
 
@@ -244,6 +249,20 @@ def test_camera_and_image_sizes_that_disagree(synthetic, tmp_path: Path) -> None
         prepare_scene(ds, align, TrainConfig(max_size=None))
     with pytest.raises(InputError, match="points"):
         prepare_scene(ds, tmp_path / "missing", TrainConfig())
+
+
+def test_bad_cloud_in_align_dir_is_named(synthetic, tmp_path: Path) -> None:
+    root, (pts, cols, poses, cam, names) = synthetic
+    ds = open_dataset(root / "data")
+    align = _align_dir(tmp_path / "align", pts, cols, poses, cam, names, [1, 2, 3])
+    bad = pts.copy()
+    bad[5, 2] = np.nan
+    write_points_ply(align / "points.ply", bad, cols)
+    with pytest.raises(InputError, match=r"points\.ply: 1 of 400 points contain NaN"):
+        prepare_scene(ds, align, TrainConfig(max_size=None))
+    write_points_ply(align / "points.ply", pts[:0], cols[:0])
+    with pytest.raises(InputError, match=r"points\.ply: the point cloud is empty"):
+        prepare_scene(ds, align, TrainConfig(max_size=None))
 
 
 def test_rasterize_checks_colour_shape() -> None:

@@ -5,6 +5,12 @@ each voxel at most once per image, hits winning over misses. A pixel with no ret
 clears the ray up to ``max_range``. Rays are taken every ``stride`` pixels; the march steps half a voxel.
 States: :data:`UNKNOWN` (never observed), :data:`FREE` (log-odds < ``free_below``), :data:`OCCUPIED`
 (log-odds > ``occupied_above``); between the two thresholds a voxel counts as unknown.
+
+``sticky`` (default): once OCCUPIED, a voxel ignores misses. The world is static, and at 0.2 m voxels the
+rays that graze past a box top or a face near a voxel boundary outnumber the ones that end on it: without this,
+low clutter in the flight band was erased and flown into. Surface points are also taken from every
+``hit_stride``-th pixel within ``hit_range`` (marked occupied only, not marched), so that thin rods such as a
+pallet jack's handle, which fall between the sparse rays, are mapped.
 """
 
 from __future__ import annotations
@@ -32,6 +38,9 @@ class MapConfig:
     free_below: float = -0.3
     max_range: float = 8.0
     stride: int = 4
+    sticky: bool = True  # an OCCUPIED voxel ignores later misses (see the module docstring)
+    hit_stride: int = 1  # pixels whose surface point is marked occupied (rays are marched every ``stride``)
+    hit_range: float = 4.0  # ... within this z-depth
 
 
 class OccupancyMap:
@@ -75,8 +84,10 @@ class OccupancyMap:
     def _linear(self, idx: np.ndarray) -> np.ndarray:
         return np.ravel_multi_index(idx.T, self.shape)
 
-    def update(self, origin: np.ndarray, endpoints: np.ndarray, hit: np.ndarray) -> None:
-        """Integrate rays from ``origin`` to Nx3 ``endpoints``; ``hit[i]`` says whether ray i ends on a surface."""
+    def update(self, origin: np.ndarray, endpoints: np.ndarray, hit: np.ndarray,
+               extra_hits: np.ndarray | None = None) -> None:
+        """Integrate rays from ``origin`` to Nx3 ``endpoints``; ``hit[i]`` says whether ray i ends on a surface.
+        ``extra_hits`` (Mx3) are further surface points of the same image (marked occupied, not marched)."""
         origin = np.asarray(origin, dtype=np.float64)
         endpoints = np.asarray(endpoints, dtype=np.float64)
         if not (np.all(np.isfinite(origin)) and np.all(np.isfinite(endpoints))):
@@ -100,12 +111,17 @@ class OccupancyMap:
         if len(free_idx):
             free_mask[self._linear(free_idx)] = True
         hit_mask = np.zeros(n, bool)
-        hit_idx = self.index(endpoints[hit])
+        hit_pts = endpoints[hit]
+        if extra_hits is not None and len(extra_hits):
+            hit_pts = np.concatenate([hit_pts, np.asarray(extra_hits, dtype=np.float64).reshape(-1, 3)])
+        hit_idx = self.index(hit_pts)
         hit_idx = hit_idx[self.inside(hit_idx)]
         if len(hit_idx):
             hit_mask[self._linear(hit_idx)] = True
         free_mask &= ~hit_mask
         lo = self.logodds.reshape(-1)
+        if c.sticky:  # a static world: rays grazing past a surface must not erase it
+            free_mask &= lo <= c.occupied_above
         obs = self.observed.reshape(-1)
         lo[free_mask] = np.maximum(lo[free_mask] + c.l_miss, c.l_min)
         lo[hit_mask] = np.minimum(lo[hit_mask] + c.l_hit, c.l_max)
@@ -126,17 +142,28 @@ class OccupancyMap:
         rng = z * norm
         hit = (z > 0) & (rng <= self.config.max_range)
         dist = np.where(hit, rng, self.config.max_range)
-        dirs_w = (rays / norm[:, None]) @ m[:3, :3].T
-        self.update(m[:3, 3], m[:3, 3] + dirs_w * dist[:, None], hit)
+        dirs_w = np.einsum("nj,ij->ni", rays / norm[:, None], m[:3, :3])  # not BLAS: see edge.sim.camera.render
+        extra = None
+        if self.config.hit_stride < s:  # surfaces from denser pixels (thin rods fall between sparse rays)
+            h = self.config.hit_stride
+            zd = d[::h, ::h]
+            ok = np.isfinite(zd) & (zd > 0) & (zd <= self.config.hit_range)
+            pc = camera.pixel_rays()[::h, ::h][ok] * zd[ok][:, None]
+            extra = np.einsum("nj,ij->ni", pc, m[:3, :3]) + m[:3, 3]
+        self.update(m[:3, 3], m[:3, 3] + dirs_w * dist[:, None], hit, extra)
 
     def clear_sphere(self, center: np.ndarray, radius: float) -> None:
-        """Mark voxels within ``radius`` of ``center`` free (the vehicle has been there)."""
+        """Mark the never-observed voxels within ``radius`` of ``center`` free (the vehicle has been there).
+
+        Observed voxels keep their evidence: clearing an OCCUPIED voxel near the vehicle would let the planner
+        creep towards a surface (each approach clears more of it) until it touches it."""
         c = np.asarray(center, dtype=np.float64)
         r = int(np.ceil(radius / self.voxel))
         base = self.index(c[None])[0]
         g = np.stack(np.meshgrid(*[np.arange(-r, r + 1)] * 3, indexing="ij"), -1).reshape(-1, 3) + base
         g = g[self.inside(g)]
         g = g[np.linalg.norm(self.center(g) - c, axis=1) <= radius]
+        g = g[~self.observed[tuple(g.T)]]
         if len(g):
             ii = tuple(g.T)
             self.logodds[ii] = np.minimum(self.logodds[ii], self.config.free_below - 0.1)

@@ -38,6 +38,7 @@ class PlannerConfig:
     min_cluster: int = 10
     reuse_radius: float = 0.3
     max_new_views: int = 6  # bounds the replan time; deterministic, unlike a time budget
+    clear_radius: float = 0.5  # never-observed voxels this close to the vehicle are free (it is there)
 
 
 @dataclass
@@ -77,7 +78,7 @@ class ExplorationPlanner:
     def integrate(self, depth: np.ndarray, c2w: np.ndarray, vehicle_position: np.ndarray | None = None) -> None:
         self.map.integrate_depth(depth, self.camera, c2w)
         if vehicle_position is not None:
-            self.map.clear_sphere(vehicle_position, 0.5)
+            self.map.clear_sphere(vehicle_position, self.config.clear_radius)
 
     def cell_of(self, p: np.ndarray) -> tuple[int, int]:
         ij = np.floor((np.asarray(p)[:2] - self.map.lo[:2]) / self.map.voxel).astype(int)

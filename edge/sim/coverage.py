@@ -119,7 +119,7 @@ class CoverageModel:
     def observe(self, depth: np.ndarray, c2w: np.ndarray) -> None:
         """Mark the samples visible in one frame (noise-free z-depth, 0 = no return)."""
         w2c = invert_pose(check_pose(c2w, "frame pose"))
-        pc = self.points @ w2c[:3, :3].T + w2c[:3, 3]
+        pc = np.einsum("nj,ij->ni", self.points, w2c[:3, :3]) + w2c[:3, 3]  # not BLAS: see camera.render
         uv, z = self.camera.project(pc)
         cfg = self.cam.config
         u = np.floor(uv[:, 0] + 0.5).astype(np.int64)

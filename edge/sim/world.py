@@ -154,6 +154,8 @@ def resolve_uri(uri: str, search: list[Path], base: Path | None = None) -> Path:
 def _load_texture(path: str) -> np.ndarray | None:
     import cv2
 
+    if not Path(path).is_file():  # the caller warns (cv2 would print its own warning too)
+        return None
     img = cv2.imread(path, cv2.IMREAD_COLOR)
     if img is None:
         return None

@@ -213,6 +213,10 @@ def _dense_pairs(pairs: list[tuple[int, int]], sr, c2w: np.ndarray, mode: str) -
     return sorted({q for _, q in best.values()})
 
 
+def _rot_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2, -1, 1))))
+
+
 def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg: AlignConfig, progress: bool,
                mapper: str = "incremental") -> AlignResult:
     from server.align.fusion import fuse_pointmaps
@@ -220,7 +224,7 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
     from server.pointmaps.stereo import StereoConfig, stereo_pointmaps
 
     priors, _ = _priors_for(views, poses, cfg)
-    prior_std = None
+    prior_std, n_reset = None, 0
     if priors is not None:
         c = priors[:, :3, 3]
         diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
@@ -243,6 +247,15 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
             if np.allclose(c2w[k], np.eye(4)):  # not posed at all (mapper mode): keep the prior
                 c2w[k] = priors[k]
         reg[:] = True
+        # a view the images turned away from its prior by more than the priors' tolerance (aliased matches on
+        # repeated structure) keeps the prior's rotation (the same gate as the pointmaps route's prior_gate; its
+        # centre is held by the position priors already). Simulated warehouse, --poses prior: ~40 of 96 views,
+        # mean rotation error 14.9 -> 2.8 deg, ATE 1.25% -> 1.43% (BA runs differ; the priors alone 1.44%)
+        tol = cfg.prior_gate_deg + 3 * (np.sqrt(2) * cfg.prior_noise_rot_deg + cfg.prior_drift_rot_deg)
+        off = [k for k in range(len(views)) if _rot_deg(c2w[k], priors[k]) > tol]
+        for k in off:
+            c2w[k][:3, :3] = priors[k][:3, :3]
+        n_reset = len(off)
     t_sfm = time.perf_counter() - t0
     t0 = time.perf_counter()
     scfg = StereoConfig()
@@ -273,7 +286,8 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
              "n_pairs": len(pairs), "n_pairs_dense": len(pms), **_metrics(c2w, views, reg),
              "seconds": t_sfm + t_dense + t_fuse, "route": "sfm", "backend": "pycolmap+stereo", "poses": poses,
              "mapper": mapper, "n_points": len(pts), "n_sparse_points": len(sr.points),
-             "n_bridge_pairs": sr.n_bridge_pairs, "sfm_first_octave": -1 if retried else fo,
+             "n_bridge_pairs": sr.n_bridge_pairs, "n_reset_to_prior": n_reset,
+             "sfm_first_octave": -1 if retried else fo,
              "seconds_detail": {**sr.seconds, "dense": t_dense, "fusion": t_fuse}}
     if priors is not None:
         stats["prior_metrics"] = _metrics(priors, views, np.ones(len(views), bool))

@@ -25,7 +25,9 @@ Solvers:
 - ``adam`` (the reference design, slow): DUSt3R's optimiser, Adam with a cosine schedule (300 steps, lr 0.01)
   over all variables at once, in torch, started from the same spanning-tree init.
 
-Odometry priors enter as extra weighted correspondences in each pair's fit (camera centres and axis points of
+With priors, pairs whose relative pose contradicts them are dropped first (:func:`prior_gate`; simulated
+warehouse, depth backend: repeated shelf bays gave 11 of 84 posed pairs a ~1.8 m error that no two-view check
+sees). Odometry priors enter as extra weighted correspondences in each pair's fit (camera centres and axis points of
 the prior poses), the "prior term in Eq. 10"; with priors every view with a prior is registered, also one whose
 pairs all failed (it then keeps its prior pose).
 """
@@ -55,6 +57,11 @@ class AlignConfig:
     stride: int = 8  # pixel subsampling of the pointmaps inside the aligner
     robust: bool = True  # IRLS for the non-squared norm of Eq. 10 (False: squared norm)
     cycle_check_deg: float = 5.0  # drop pairs whose rotation breaks most of their triangles by more (0: off)
+    prior_gate: bool = True  # with priors: drop pairs whose relative pose contradicts the priors' (see prior_gate)
+    prior_gate_deg: float = 5.0  # ... rotation off by more than this plus 3x the priors' rotation noise and drift
+    prior_gate_share: float = 0.02  # ... (metric pairs) translation off by more than this share of the priors'
+    #                                   centre bbox diagonal plus 3x their position noise and drift; (scale-free
+    #                                   pairs) direction off by more than 30 deg where the prior baseline is that long
     init_rotations: str = "pairs"  # spanning-tree init: rotations chained from T_ij ("pairs") or fitted ("points")
     cam_weight: float = 1.0  # camera centres as extra pointmap points (the pair's relative pose enters Eq. 10)
     prior_weight: float = 1.0  # prior pseudo-points get this share of a pair's (IRLS-weighted) point mass
@@ -180,6 +187,37 @@ def rotation_cycle_outliers(pairs: dict[tuple[int, int], np.ndarray], max_deg: f
                 tri[q][0] += 1
                 tri[q][1] += err > max_deg
     return {q for q, (n, bad) in tri.items() if n >= 2 and bad > max_bad_share * n}
+
+
+def prior_gate(pairs: dict[tuple[int, int], tuple[np.ndarray, bool]], priors: np.ndarray, cfg: AlignConfig
+               ) -> set[tuple[int, int]]:
+    """Pairs whose relative pose contradicts the pose priors (``pairs`` maps ``(i, j)`` to ``(T_ij, metric)``).
+
+    Repeated structure (a warehouse's identical shelf bays) gives pairs whose matches are self-consistent, so
+    two-view checks pass, but that place the two cameras a bay apart: only an outside reference (odometry) tells.
+    Rotation: off by more than ``prior_gate_deg`` + 3 x (prior rotation noise + drift). Translation of metric
+    pairs: off by more than ``prior_gate_share`` + 3 x (noise + drift) shares of the prior centres' bbox diagonal.
+    Scale-free pairs: direction off by more than 30 deg where the prior baseline exceeds that tolerance."""
+    c = priors[:, :3, 3]
+    diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
+    tol_m = diag * (cfg.prior_gate_share + 3 * (np.sqrt(2) * cfg.prior_noise_pos + cfg.prior_drift_pos))
+    tol_deg = cfg.prior_gate_deg + 3 * (np.sqrt(2) * cfg.prior_noise_rot_deg + cfg.prior_drift_rot_deg)
+    bad = set()
+    for (i, j), (t_ij, metric) in pairs.items():
+        rel = np.linalg.inv(priors[i]) @ priors[j]
+        r = np.degrees(np.arccos(np.clip((np.trace(rel[:3, :3].T @ t_ij[:3, :3]) - 1) / 2, -1, 1)))
+        if r > tol_deg:
+            bad.add((i, j))
+            continue
+        dp, de = rel[:3, 3], t_ij[:3, 3]
+        if metric:
+            if np.linalg.norm(dp - de) > tol_m:
+                bad.add((i, j))
+        elif np.linalg.norm(dp) > tol_m and np.linalg.norm(de) > 0:
+            cos = float(dp @ de / (np.linalg.norm(dp) * np.linalg.norm(de)))
+            if cos < np.cos(np.radians(30.0)):
+                bad.add((i, j))
+    return bad
 
 
 def pair_components(n: int, pairs: list[tuple[int, int]]) -> list[list[int]]:
@@ -541,6 +579,13 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         used.append(p)
     if cfg.cycle_check_deg > 0:
         bad = rotation_cycle_outliers({(e.i, e.j): e.t_ij for e in edges}, cfg.cycle_check_deg)
+        if bad:
+            keep_k = [k for k, e in enumerate(edges) if (e.i, e.j) not in bad]
+            dropped += [used[k] for k in range(len(edges)) if k not in set(keep_k)]
+            edges, used = [edges[k] for k in keep_k], [used[k] for k in keep_k]
+    if priors is not None and cfg.prior_gate:
+        bad = prior_gate({(e.i, e.j): (e.t_ij, bool(p.metric)) for e, p in zip(edges, used, strict=True)}, priors,
+                         cfg)
         if bad:
             keep_k = [k for k, e in enumerate(edges) if (e.i, e.j) not in bad]
             dropped += [used[k] for k in range(len(edges)) if k not in set(keep_k)]

@@ -32,9 +32,40 @@ class SfmResult:
 
 
 def retrieval_similarity(descriptors: list[np.ndarray], queries: list[int], n_top: int = 300,
-                         ratio: float = 0.8) -> np.ndarray:
+                         ratio: float = 0.8, candidates: list[int] | None = None) -> np.ndarray:
     """(len(queries), N) similarity: ratio-test SIFT matches between each query's first ``n_top`` descriptors and
-    every view's (COLMAP stores features strongest first). Cheap, and far more telling than a thumbnail."""
+    every view's (COLMAP stores features strongest first), or only the ``candidates``' (0 elsewhere). Cheap, and
+    far more telling than a thumbnail.
+
+    One matrix product per query against all views' descriptors at once (squared L2 distances, the two nearest
+    per view); :func:`retrieval_similarity_reference` is the obvious twin with OpenCV's brute-force matcher
+    (fox, 30 queries x 67 views: 11.6 s there)."""
+    d = [np.asarray(x[:n_top], np.float32) for x in descriptors]
+    sizes = np.array([len(x) for x in d])
+    sim = np.zeros((len(queries), len(d)))
+    ok = [x for x in (range(len(d)) if candidates is None else sorted(set(candidates))) if sizes[x] >= 2]
+    if not ok:
+        return sim
+    bank = np.vstack([d[x] for x in ok])
+    bank_sq = (bank * bank).sum(1)
+    offs = np.concatenate([[0], np.cumsum(sizes[ok])])
+    r2 = ratio * ratio
+    for a, u in enumerate(queries):
+        if sizes[u] < 2:
+            continue
+        q = d[u]
+        d2 = np.maximum((q * q).sum(1)[:, None] + bank_sq[None, :] - 2.0 * (q @ bank.T), 0.0)
+        for k, x in enumerate(ok):
+            if x == u:
+                continue
+            two = np.partition(d2[:, offs[k]:offs[k + 1]], 1, axis=1)[:, :2]
+            sim[a, x] = int(np.count_nonzero(two[:, 0] < r2 * two[:, 1]))
+    return sim
+
+
+def retrieval_similarity_reference(descriptors: list[np.ndarray], queries: list[int], n_top: int = 300,
+                                   ratio: float = 0.8) -> np.ndarray:
+    """:func:`retrieval_similarity` with OpenCV's brute-force k-NN matcher, pair by pair (slow, obvious)."""
     import cv2
 
     d = [np.asarray(x[:n_top], np.float32) for x in descriptors]
@@ -241,7 +272,9 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
             by_name = {im.name: im.image_id for im in db.read_all_images()}
             desc = [np.asarray(db.read_descriptors(by_name[nm]).data) for nm in names]
             db.close()
-            extra = bridge_pairs(retrieval_similarity(desc, unreg), unreg, pairs, bridge)
+            # only the registered views are candidates: a bridge between two unregistered views joins nothing
+            sim = retrieval_similarity(desc, unreg, candidates=[k for k in range(len(names)) if k not in unreg])
+            extra = bridge_pairs(sim, unreg, pairs, bridge)
             n_bridge = len(extra)
             t0 = time.perf_counter()
             match(extra, "bridge")

@@ -25,6 +25,7 @@ class PairPointmap:
     conf_j: np.ndarray  # HjxWj, >= 0
     T_ij: np.ndarray | None = None
     score: float | None = None  # pair quality for the spanning tree (default: summed confidence)
+    metric: bool = False  # T_ij and the points are in metres (depth backend), not up to scale
 
     def validate(self, name: str | None = None) -> PairPointmap:
         """Raise InputError naming the pair when shapes disagree or values are not finite."""
@@ -52,7 +53,7 @@ class PairPointmap:
                  pts_j=self.pts_j.astype(np.float32), conf_i=self.conf_i.astype(np.float32),
                  conf_j=self.conf_j.astype(np.float32),
                  T_ij=np.full((4, 4), np.nan) if self.T_ij is None else np.asarray(self.T_ij, np.float64),
-                 score=np.nan if self.score is None else float(self.score))
+                 score=np.nan if self.score is None else float(self.score), metric=bool(self.metric))
 
     @classmethod
     def load(cls, path) -> PairPointmap:  # noqa: ANN001
@@ -62,7 +63,8 @@ class PairPointmap:
             t = z["T_ij"] if "T_ij" in z else np.full((4, 4), np.nan)
             sc = float(z["score"]) if "score" in z else float("nan")
             pm = cls(int(z["i"]), int(z["j"]), z["pts_i"], z["pts_j"], z["conf_i"], z["conf_j"],
-                     None if np.isnan(t).any() else t, None if np.isnan(sc) else sc)
+                     None if np.isnan(t).any() else t, None if np.isnan(sc) else sc,
+                     bool(z["metric"]) if "metric" in z else False)
         except (OSError, KeyError, ValueError) as e:
             raise InputError(f"{path}: not a pointmap file ({e})") from e
         return pm.validate(str(path))

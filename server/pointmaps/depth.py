@@ -1,6 +1,11 @@
 """RGB-D pointmaps: each view's depth back-projected; the pair's relative pose from SIFT matches lifted to 3D
-by view i's depth and PnP (RANSAC) in view j. Metric units, so Eq. 10 pair scales come out near 1.
-Confidence: 1 where depth is valid, 0 elsewhere (times the pair's inlier share)."""
+by one view's depth and PnP (RANSAC) in the other, both ways, keeping the way with more inliers. Metric units,
+so Eq. 10 pair scales come out near 1. Confidence: 1 where depth is valid, 0 elsewhere.
+
+Settings measured on a simulated warehouse flight (``exploregs simulate --world warehouse --max-time 60``, 96
+keyframes, 149 selector pairs, 320x240, depth invalid beyond 8 m so far walls give no 3-D points): i->j only,
+30 inliers, SIFT contrast 0.04 posed 44 pairs; both ways, 20 inliers, contrast 0.02 pose 84, median rotation error
+0.49 deg against the simulator's poses (0.41 before)."""
 
 from __future__ import annotations
 
@@ -12,9 +17,34 @@ from shared.errors import InputError
 from shared.images import to_gray_u8
 
 
-def relative_pose_rgbd(vi, vj, feats: tuple, min_inliers: int = 30, ratio: float = 0.8,  # noqa: ANN001
+def _pnp_from_depth(va, vb, a: np.ndarray, b: np.ndarray, px: float) -> tuple[np.ndarray | None, int]:  # noqa: ANN001
+    """Pose of camera b in camera a's frame from pixels ``a`` lifted by view a's depth and seen at ``b``."""
+    import cv2
+
+    ua = np.clip(np.round(a).astype(int), 0, [va.camera.width - 1, va.camera.height - 1])
+    z = va.depth[ua[:, 1], ua[:, 0]] if len(a) else np.zeros(0)
+    ok = z > 0
+    if ok.sum() < 6:
+        return None, int(ok.sum())
+    rays = np.c_[(a[ok, 0] - va.camera.cx) / va.camera.fx, (a[ok, 1] - va.camera.cy) / va.camera.fy,
+                 np.ones(ok.sum())]
+    x = rays * z[ok, None]
+    found, rvec, tvec, inl = cv2.solvePnPRansac(x, b[ok], vb.camera.K, None, reprojectionError=px,
+                                                iterationsCount=200, flags=cv2.SOLVEPNP_EPNP)
+    if not found or inl is None or len(inl) < 6:
+        return None, 0 if inl is None else len(inl)
+    inl = inl.ravel()
+    rvec, tvec = cv2.solvePnPRefineLM(x[inl], b[ok][inl], vb.camera.K, None, rvec, tvec)
+    t_ba = np.eye(4)
+    t_ba[:3, :3] = cv2.Rodrigues(rvec)[0]
+    t_ba[:3, 3] = tvec.ravel()
+    return np.linalg.inv(t_ba), len(inl)
+
+
+def relative_pose_rgbd(vi, vj, feats: tuple, min_inliers: int = 20, ratio: float = 0.8,  # noqa: ANN001
                        px: float = 2.0) -> tuple[np.ndarray | None, int]:
-    """Pose of camera j in camera i's frame (4x4) from matches, view i's depth and PnP; (None, n) on failure."""
+    """Pose of camera j in camera i's frame (4x4) from matches and PnP, with view i's depth (i -> j) and with
+    view j's depth (j -> i), whichever has more inliers; (None, n) when fewer than ``min_inliers``."""
     import cv2
 
     (pi, di), (pj, dj) = feats
@@ -24,24 +54,15 @@ def relative_pose_rgbd(vi, vj, feats: tuple, min_inliers: int = 30, ratio: float
     good = [m[0] for m in knn if len(m) == 2 and m[0].distance < ratio * m[1].distance]
     a = pi[[m.queryIdx for m in good]].reshape(-1, 2)
     b = pj[[m.trainIdx for m in good]].reshape(-1, 2)
-    ua = np.clip(np.round(a).astype(int), 0, [vi.camera.width - 1, vi.camera.height - 1])
-    z = vi.depth[ua[:, 1], ua[:, 0]] if len(a) else np.zeros(0)
-    ok = z > 0
-    if ok.sum() < min_inliers:
-        return None, int(ok.sum())
-    rays = np.c_[(a[ok, 0] - vi.camera.cx) / vi.camera.fx, (a[ok, 1] - vi.camera.cy) / vi.camera.fy,
-                 np.ones(ok.sum())]
-    x = rays * z[ok, None]
-    found, rvec, tvec, inl = cv2.solvePnPRansac(x, b[ok], vj.camera.K, None, reprojectionError=px,
-                                                iterationsCount=200, flags=cv2.SOLVEPNP_EPNP)
-    if not found or inl is None or len(inl) < min_inliers:
-        return None, 0 if inl is None else len(inl)
-    inl = inl.ravel()
-    rvec, tvec = cv2.solvePnPRefineLM(x[inl], b[ok][inl], vj.camera.K, None, rvec, tvec)
-    t_ji = np.eye(4)
-    t_ji[:3, :3] = cv2.Rodrigues(rvec)[0]
-    t_ji[:3, 3] = tvec.ravel()
-    return np.linalg.inv(t_ji), len(inl)
+    if len(a) < min_inliers:
+        return None, len(a)
+    t_ij, n = _pnp_from_depth(vi, vj, a, b, px)
+    t_ji, n_back = _pnp_from_depth(vj, vi, b, a, px)
+    if t_ji is not None and n_back > n:
+        t_ij, n = np.linalg.inv(t_ji), n_back
+    if t_ij is None or n < min_inliers:
+        return None, n
+    return t_ij, n
 
 
 class DepthBackend(PointmapBackend):
@@ -49,15 +70,52 @@ class DepthBackend(PointmapBackend):
 
     name = "depth"
 
-    def __init__(self, n_features: int = 3000, min_inliers: int = 30) -> None:
+    def __init__(self, n_features: int = 3000, min_inliers: int = 20, contrast: float = 0.02, icp: bool = True,
+                 icp_voxel: float = 0.02, min_fitness: float = 0.2) -> None:
         self.n_features = n_features
         self.min_inliers = min_inliers
+        self.contrast = contrast  # SIFT contrast threshold (OpenCV's default 0.04 finds too few on renders)
+        self.icp = icp  # refine the PnP pose by point-to-plane ICP on the two depth clouds
+        self.icp_voxel = icp_voxel  # ICP voxel as a share of view i's median depth
+        self.min_fitness = min_fitness  # ICP overlap below this drops the pair
         self._feat: dict[int, tuple] = {}
+        self._clouds: dict[tuple[int, float], object] = {}
 
     def _features(self, v, idx: int) -> tuple:  # noqa: ANN001
         if idx not in self._feat:
-            self._feat[idx] = _sift(to_gray_u8(v.image), self.n_features)
+            self._feat[idx] = _sift(to_gray_u8(v.image), self.n_features, self.contrast)
         return self._feat[idx]
+
+    def _cloud(self, v, idx: int, voxel: float):  # noqa: ANN001, ANN202
+        import open3d as o3d
+
+        key = (idx, round(voxel, 4))
+        if key not in self._clouds:
+            pts = v.camera.backproject(v.depth)[v.depth > 0]
+            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64))).voxel_down_sample(voxel)
+            pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel, max_nn=20))
+            self._clouds[key] = pc
+        return self._clouds[key]
+
+    def refine(self, vi, vj, i: int, j: int, t_ij: np.ndarray) -> tuple[np.ndarray, float]:  # noqa: ANN001
+        """Point-to-plane ICP (Tukey loss, coarse then fine) of view j's depth cloud onto view i's, from
+        ``t_ij``; returns (pose of j in i, share of j's points with a partner). On a 30 s warehouse flight it
+        took the median translation error of PnP from 16 mm to 1.3 mm for ~0.15 s per pair."""
+        from open3d.pipelines import registration as reg
+
+        z = vi.depth[vi.depth > 0]
+        voxel = self.icp_voxel * float(np.median(z)) if z.size else 0.05
+        ci, cj = self._cloud(vi, i, voxel), self._cloud(vj, j, voxel)
+        if len(ci.points) < 10 or len(cj.points) < 10:
+            return t_ij, 0.0
+        nrm = np.asarray(ci.normals)
+        if np.linalg.eigvalsh(nrm.T @ nrm / len(nrm))[0] < 0.02:
+            return t_ij, 1.0  # (near-)planar scene: point-to-plane ICP would slide along it; keep PnP's pose
+        r = reg.registration_icp(cj, ci, 3 * voxel, t_ij, reg.TransformationEstimationPointToPlane(
+            reg.TukeyLoss(k=voxel)), reg.ICPConvergenceCriteria(max_iteration=20))
+        r = reg.registration_icp(cj, ci, voxel, r.transformation, reg.TransformationEstimationPointToPlane(
+            reg.TukeyLoss(k=voxel / 2)), reg.ICPConvergenceCriteria(max_iteration=20))
+        return np.asarray(r.transformation), float(r.fitness)
 
     def infer(self, vi, vj, i: int, j: int) -> PairPointmap:  # noqa: ANN001
         check_pair_views(vi, vj)
@@ -69,6 +127,10 @@ class DepthBackend(PointmapBackend):
                                  f"{v.image.shape[:2]}")
         t_ij, n_in = relative_pose_rgbd(vi, vj, (self._features(vi, i), self._features(vj, j)), self.min_inliers)
         h, w = vi.image.shape[:2]
+        if t_ij is not None and self.icp:
+            t_ij, fitness = self.refine(vi, vj, i, j, t_ij)
+            if fitness < self.min_fitness:
+                t_ij = None
         if t_ij is None:
             z, zc = np.zeros((h, w, 3)), np.zeros((h, w))
             return PairPointmap(i, j, z, z.copy(), zc, zc.copy(), None, 0.0)
@@ -79,4 +141,4 @@ class DepthBackend(PointmapBackend):
         cj = (vj.depth > 0).astype(np.float64)
         pi[ci == 0] = 0.0
         pj[cj == 0] = 0.0
-        return PairPointmap(i, j, pi, pj, ci, cj, t_ij, float(n_in)).validate()
+        return PairPointmap(i, j, pi, pj, ci, cj, t_ij, float(n_in), metric=True).validate()

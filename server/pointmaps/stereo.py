@@ -45,10 +45,10 @@ class Matches:
     n_raw: int
 
 
-def _sift(gray: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _sift(gray: np.ndarray, n: int, contrast: float = 0.04) -> tuple[np.ndarray, np.ndarray]:
     import cv2
 
-    sift = cv2.SIFT_create(nfeatures=n)
+    sift = cv2.SIFT_create(nfeatures=n, contrastThreshold=contrast)
     kp, des = sift.detectAndCompute(gray, None)
     pts = np.array([k.pt for k in kp], np.float64).reshape(-1, 2)
     return pts, (des if des is not None else np.zeros((0, 128), np.float32))

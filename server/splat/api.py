@@ -11,6 +11,7 @@ the densification thresholds scale with the camera spread (the 3DGS "scene exten
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -103,6 +104,11 @@ def _read_align(align_dir: Path) -> tuple[list[str], np.ndarray, list[Camera], n
     cols = (np.stack([v["red"], v["green"], v["blue"]], 1).astype(np.float64) / 255.0
             if {"red", "green", "blue"} <= set(fields) else np.full((len(pts), 3), 0.5))
     conf = np.asarray(v["confidence"], np.float64) if "confidence" in fields else None
+    if len(pts) == 0:
+        raise InputError(f"{d / 'points.ply'}: the point cloud is empty (nothing to initialise the Gaussians)")
+    bad = int((~np.isfinite(pts)).any(1).sum())
+    if bad:
+        raise InputError(f"{d / 'points.ply'}: {bad} of {len(pts)} points contain NaN or infinite coordinates")
     return names, ds.poses(), [f.camera for f in ds.frames], pts, cols, conf, meta
 
 
@@ -200,15 +206,45 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True) -> Trai
     return TrainOutcome(g, config.iterations, res["seconds"], res["it_per_s"], res, n0, backend)
 
 
-def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: TrainConfig) -> dict:
-    """Score the held-out views; writes ``renders/test/<name>.png`` and ``renders/gt/<name>.png``."""
+def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: TrainConfig,
+             progress: bool = True) -> dict:
+    """Score the held-out views; writes ``renders/test/<name>.png`` and ``renders/gt/<name>.png``; says on stderr
+    (with ``progress``) and in ``test_view_registration`` how the test views were placed."""
     _set_threads(config)
     bg = torch.tensor(config.background, dtype=torch.float32)
     res = evaluate_views(outcome.gaussians, scene.test_views, Path(out_dir), scene.test_refine, config.refine_steps,
                          bg, outcome.backend)
+    summary = registration_summary(scene, config)
+    if progress:
+        print(f"evaluate: {summary}", file=sys.stderr, flush=True)
     return {"psnr": res["psnr"], "ssim": res["ssim"], "test_images": [v.name for v in scene.test_views],
-            "renders": [stem_png(v.name) for v in scene.test_views], "registration": scene.notes["registration"],
-            "per_view": res["per_view"], "lpips": "not computed (needs network weights that cannot be fetched)"}
+            "renders": [stem_png(v.name) for v in scene.test_views], "test_view_registration": summary,
+            "registration": scene.notes["registration"], "per_view": res["per_view"],
+            "lpips": "not computed (needs network weights that cannot be fetched)"}
+
+
+def registration_summary(scene: SplatScene, config: TrainConfig) -> str:
+    """One plain sentence: where the test views' poses came from and whether they were refined."""
+    plain = {"aligned": "the alignment's pose (the aligner saw the image, the splat trainer did not)",
+             "sim3 from ground truth": "a Sim(3) fit (Umeyama) from ground truth to the training cameras, the "
+                                       "ground-truth test pose mapped through it"}
+    counts: dict[str, int] = {}
+    for note in scene.notes["registration"].values():
+        base = note.split(" + ")[0]
+        counts[plain.get(base, base)] = counts.get(plain.get(base, base), 0) + 1
+    n = len(scene.test_views)
+    if scene.notes["pose_source"] == "estimated":
+        text = f"poses were estimated ({scene.notes['poses']}), so the {n} test views were registered first: "
+    else:
+        text = f"poses were given (the dataset's own); the {n} test views are placed by: "
+    text += "; ".join(f"{k} by {how}" for how, k in counts.items())
+    refined = sum(scene.test_refine) if config.refine_steps > 0 else 0
+    if refined:
+        text += (f"; then test-time pose refinement with the Gaussians frozen ({config.refine_steps} Adam steps on "
+                 f"an se(3) correction, as InstantSplat) on {refined} of them")
+    else:
+        text += "; no test-time pose refinement"
+    return text
 
 
 def export(outcome: TrainOutcome, out_dir: Path) -> None:
@@ -234,14 +270,15 @@ def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: Trai
     scene = prepare_scene(dataset, Path(align_dir), config)
     outcome = train(scene, config, progress)
     t_train = time.perf_counter()
-    ev = evaluate(scene, outcome, Path(out_dir), config)
+    ev = evaluate(scene, outcome, Path(out_dir), config, progress)
     export(outcome, Path(out_dir))
     out = {"psnr": ev["psnr"], "ssim": ev["ssim"], "iterations": outcome.iterations,
            "seconds": round(outcome.seconds, 3), "gaussians": len(outcome.gaussians),
            "it_per_s": round(outcome.it_per_s, 3), "test_images": ev["test_images"],
            "initial_gaussians": outcome.initial_gaussians, "backend": outcome.backend,
            "resolution": scene.notes["resolution"], "train_views": scene.notes["train_views"],
-           "pose_source": scene.notes["pose_source"], "registration": ev["registration"],
+           "pose_source": scene.notes["pose_source"], "test_view_registration": ev["test_view_registration"],
+           "registration": ev["registration"],
            "per_view": ev["per_view"], "lpips": ev["lpips"], "eval_seconds": round(time.perf_counter() - t_train, 3),
            "total_seconds": round(time.perf_counter() - t0, 3), "loss_curve": _thin(outcome.curves["loss"]),
            "densify_events": outcome.curves["events"], "config": asdict(config)}
