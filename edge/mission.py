@@ -36,6 +36,7 @@ from edge.sim.coverage import CoverageConfig, CoverageModel
 from edge.sim.vehicle import SimVehicle, VehicleConfig
 from edge.sim.world import World, load_world
 from shared.errors import InputError
+from shared.pairs import PairSet
 
 
 @dataclass
@@ -436,7 +437,7 @@ class Mission:
     # ------------------------------------------------------------------ outputs
     def _write(self, summary: dict, track: np.ndarray) -> None:
         from shared.datasets import write_transforms
-        from shared.pairs import PairSet, sliding_window_pairs
+        from shared.pairs import sliding_window_pairs
 
         out = self.out
         out.mkdir(parents=True, exist_ok=True)
@@ -446,9 +447,12 @@ class Mission:
                                 "world": str(self.world.path)},
                          depth_names=self.depth_names)
         if self.selector is not None:
-            ps = self.selector.pair_set()
+            ps = bridge_components(self.selector.pair_set())
         else:
             ps = PairSet(list(self.names), sliding_window_pairs(len(self.names), 2), "sequential", {})
+        summary["n_pairs"] = len(ps.pairs)
+        summary["pairs_per_keyframe"] = round(len(ps.pairs) / max(len(ps.keyframes), 1), 3)
+        summary["bridged_pairs"] = len(ps.extra.get("bridged_pairs", []))
         ps.save(out / "pairs.json")
         (out / "mission.json").write_text(json.dumps(summary, indent=2))
         self._write_map(out / "map.png", track)
@@ -486,6 +490,37 @@ class Mission:
         cv2.putText(img, f"coverage {self.coverage.coverage:.2f}", (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                     (0, 0, 0), 1)
         cv2.imwrite(str(path), img)
+
+
+def bridge_components(ps: PairSet) -> PairSet:
+    """Join a fragmented pair graph along the flight: consecutive keyframes (flight order) that lie in different
+    components are paired, which adds exactly ``components - 1`` pairs (listed in ``extra["bridged_pairs"]``).
+
+    The selector forms no pair for a keyframe without a reference (a blank wall, a fast turn), and alignment
+    needs one connected graph; consecutive keyframes of a continuous flight overlap (median depth overlap
+    0.71 at the 0.25 s frame period, ``benchmarks/explore.py --pairs``)."""
+    n = len(ps.keyframes)
+    parent = list(range(n))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for i, j in ps.pairs:
+        parent[find(i)] = find(j)
+    added = []
+    for i in range(n - 1):
+        a, b = find(i), find(i + 1)
+        if a != b:
+            parent[a] = b
+            added.append((i, i + 1))
+    if not added:
+        return ps
+    extra = dict(ps.extra)
+    extra["bridged_pairs"] = [list(q) for q in added]
+    return PairSet(list(ps.keyframes), list(ps.pairs) + added, ps.strategy, ps.params, ps.ms_per_frame, extra)
 
 
 def run_mission(config: MissionConfig, out_dir: str | Path | None = None, progress: bool = True) -> MissionResult:

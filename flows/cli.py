@@ -37,9 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("dataset")
     _add_run_args(r)
     r.set_defaults(func=_run)
-    d = sub.add_parser("demo", help="`run` on the built-in dataset")
+    d = sub.add_parser("demo", help="`run` on the built-in dataset (a simulated mission: --poses prior)")
     _add_run_args(d)
-    d.set_defaults(func=_demo, dataset=None)
+    # the built-in dataset is a drone mission: its odometry enters the alignment as weighted priors, as it would
+    # on a real flight (``--poses none`` ignores it except for the metrics)
+    d.set_defaults(func=_demo, dataset=None, poses="prior")
     rp = sub.add_parser("reprocess", help="reconstruct the stored missions that have no current results")
     rp.add_argument("store", help="folder of mission datasets")
     rp.add_argument("--results", required=True, help="folder of results, one sub-folder per mission")

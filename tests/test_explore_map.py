@@ -8,7 +8,7 @@ import pytest
 from edge.explore.frontiers import cluster_frontiers, fill_holes, frontier_mask, frontier_mask_reference
 from edge.explore.occupancy import FREE, OCCUPIED, UNKNOWN, MapConfig, OccupancyMap
 from edge.explore.paths import BandConfig, GridGraph, segment_clear, shortcut, traversable_grid
-from edge.explore.viewpoints import ViewpointConfig, best_viewpoint, visible_counts
+from edge.explore.viewpoints import ViewpointConfig, best_viewpoint, known_free_at, visible_counts
 from shared.camera import Camera
 from shared.errors import InputError
 
@@ -241,3 +241,22 @@ def test_viewpoint_looks_at_cluster_and_occlusion_counts():
     st2[22, :, :] = OCCUPIED
     n_blocked = visible_counts(cand, yaw, tgt, st2, omap, cfg)[0]
     assert n_open > 0 and n_blocked == 0
+
+
+def test_viewpoints_only_in_voxels_seen_free():
+    """A traversable column may hold unseen voxels low in the band: no viewpoint is placed in them."""
+    omap = OccupancyMap(np.zeros(3), np.array([8.0, 8.0, 3.0]), MapConfig(voxel=0.2))
+    st = np.full(omap.shape, FREE, np.int8)
+    st[30:, :, :] = UNKNOWN
+    st[:, :, 4:7] = UNKNOWN  # z 0.8-1.4 never seen anywhere (still >= 60 % of the band known: traversable)
+    band = BandConfig(z_lo=1.0, z_hi=2.5)
+    trav = traversable_grid(st, omap, band)
+    assert trav[10, 10]
+    cand = np.array([[2.1, 2.1, 1.0], [2.1, 2.1, 2.0]])
+    np.testing.assert_array_equal(known_free_at(cand, st == FREE, omap), [False, True])
+    cl = cluster_frontiers(frontier_mask(st) & (np.arange(omap.shape[0]) >= 28)[:, None, None],
+                           omap.lo, omap.voxel, min_size=8, block=8.0)
+    c = max(cl, key=lambda q: q.size)
+    for seed in range(6):  # without the check, seeds 2-5 pick the 1.0 m layer
+        vp = best_viewpoint(c, 0, st, omap, trav, band, ViewpointConfig(), np.random.default_rng(seed), st == FREE)
+        assert vp is not None and vp.position[2] > 1.5  # never at the 1.0 m layer, which nobody has seen

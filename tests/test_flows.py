@@ -85,6 +85,11 @@ def test_local_engine_writes_the_same_contract(plane, tmp_path):
     summary = run_local(cfg)
     assert set(summary["seconds"]) >= {"select", "pointmaps", "align", "train", "eval", "total"}
     check_outputs(tmp_path / "local")
+    # the pair files between the pointmap and align tasks keep the backend's relative pose and score
+    from server.pointmaps.base import PairPointmap
+
+    pms = [PairPointmap.load(f) for f in sorted((cfg.cache_dir / "pointmaps").glob("*.npz"))]
+    assert pms and any(p.T_ij is not None and p.score for p in pms)
 
 
 def test_run_fails_at_once_on_missing_or_empty_dataset(tmp_path, capsys):

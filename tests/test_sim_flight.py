@@ -73,6 +73,28 @@ def test_pairs_name_recorded_frames(flight: Path):
     assert all(k.startswith("images/") for k in ps.keyframes)
 
 
+def test_pairs_graph_is_connected(flight: Path):
+    from shared.pairs import PairSet
+
+    ps = PairSet.load(flight)
+    assert ps.is_connected()
+    m = json.loads((flight / "mission.json").read_text())
+    assert m["n_pairs"] == len(ps.pairs) and m["bridged_pairs"] == len(ps.extra.get("bridged_pairs", []))
+
+
+def test_bridge_components_joins_along_the_flight():
+    from edge.mission import bridge_components
+    from shared.pairs import PairSet
+
+    ps = PairSet([f"k{i}" for i in range(6)], [(0, 1), (2, 3), (0, 3)], "bow", {})
+    assert len(ps.components()) == 3  # {0, 1, 2, 3}, {4}, {5}
+    out = bridge_components(ps)
+    assert out.is_connected() and out.extra["bridged_pairs"] == [[3, 4], [4, 5]]
+    assert set(ps.pairs) < set(out.pairs) and len(out.pairs) == len(ps.pairs) + 2
+    joined = PairSet(["a", "b", "c"], [(0, 1), (1, 2)], "bow", {})
+    assert bridge_components(joined) is joined  # already connected: unchanged
+
+
 def test_bad_world_exits_2(tmp_path: Path, capsys):
     assert main(["simulate", "--world", str(tmp_path / "none.world"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "none.world" in capsys.readouterr().err

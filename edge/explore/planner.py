@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from edge.explore.frontiers import FrontierCluster, cluster_frontiers, fill_holes, frontier_mask
-from edge.explore.occupancy import MapConfig, OccupancyMap
+from edge.explore.occupancy import FREE, MapConfig, OccupancyMap
 from edge.explore.paths import BandConfig, GridGraph, nearest_free, shortcut, traversable_grid
 from edge.explore.tour import cost_matrix, eq1_cost, solve_atsp
 from edge.explore.trajectory import BSpline, TrajectoryLimits, plan_trajectory
-from edge.explore.viewpoints import Viewpoint, ViewpointConfig, best_viewpoint
+from edge.explore.viewpoints import Viewpoint, ViewpointConfig, best_viewpoint, known_free_at
 from shared.camera import Camera
 
 
@@ -115,7 +115,7 @@ class ExplorationPlanner:
 
     # ------------------------------------------------------------------ planning
     def _viewpoints(self, clusters: list[FrontierCluster], state: np.ndarray, trav: np.ndarray,
-                    position: np.ndarray) -> list[Viewpoint]:
+                    position: np.ndarray, free: np.ndarray | None = None) -> list[Viewpoint]:
         """One viewpoint per cluster. A cluster seen before (same voxels, or a mean within ``reuse_radius``
         and a size within 25 %) keeps its viewpoint while that stays traversable; new ones are evaluated
         nearest first, at most ``max_new_views`` per replan (the rest wait for the next one) - unless no viewpoint has
@@ -140,13 +140,14 @@ class ExplorationPlanner:
                 j = int(np.argmin(d))
                 if d[j] < cfg.reuse_radius and 0.8 <= c.size / max(old_items[j][1], 1) <= 1.25:
                     found, vp = True, old_items[j][2]
-            if found and vp is not None and not trav[self.cell_of(vp.position)]:
+            if found and vp is not None and (not trav[self.cell_of(vp.position)] or (
+                    free is not None and not known_free_at(vp.position[None], free, self.map)[0])):
                 found = False
             if not found:
                 if n_new >= cfg.max_new_views and vps:
                     continue  # over budget: later clusters wait (but never leave the tour empty)
                 n_new += 1
-                vp = best_viewpoint(c, int(k), state, self.map, trav, cfg.band, cfg.view, self.rng)
+                vp = best_viewpoint(c, int(k), state, self.map, trav, cfg.band, cfg.view, self.rng, free)
             cache[c.key] = (c.mean, c.size, vp)
             if vp is not None:
                 vp = Viewpoint(vp.position, vp.yaw, vp.utility, int(k))
@@ -182,7 +183,7 @@ class ExplorationPlanner:
             self.fail_reason = "vehicle not on a traversable column"
             self.stranded = True
             return None
-        vps = self._viewpoints(clusters, fstate, trav, np.asarray(position, dtype=np.float64))
+        vps = self._viewpoints(clusters, fstate, trav, np.asarray(position, dtype=np.float64), state == FREE)
         lap("viewpoints")
         plan = None
         if vps:

@@ -107,14 +107,31 @@ def candidate_positions(cluster: FrontierCluster, band: BandConfig, cfg: Viewpoi
     return pos
 
 
+def known_free_at(cands: np.ndarray, free: np.ndarray, omap: OccupancyMap) -> np.ndarray:
+    """(C,) whether each candidate's voxel and the voxels right above and below it are in ``free``."""
+    idx = omap.index(cands)
+    ok = omap.inside(idx)
+    for dk in (-1, 0, 1):
+        q = idx + np.array([0, 0, dk])
+        q[:, 2] = np.clip(q[:, 2], 0, omap.shape[2] - 1)
+        ok[ok] &= free[tuple(q[ok].T)]
+    return ok
+
+
 def best_viewpoint(cluster: FrontierCluster, index: int, state: np.ndarray, omap: OccupancyMap,
                    trav: np.ndarray, band: BandConfig, cfg: ViewpointConfig,
-                   rng: np.random.Generator) -> Viewpoint | None:
-    """The highest-utility traversable candidate for ``cluster``, or None when none sees enough of it."""
+                   rng: np.random.Generator, free: np.ndarray | None = None) -> Viewpoint | None:
+    """The highest-utility traversable candidate for ``cluster``, or None when none sees enough of it.
+
+    With ``free`` (a boolean voxel grid, the map's observed FREE voxels) a candidate must also stand in
+    voxels seen free: a traversable column may still hold unseen voxels low in the band (a level camera does
+    not see the floor near it), and a viewpoint there can sit inside a box that was never looked at."""
     cands = candidate_positions(cluster, band, cfg)
     ij = np.floor((cands[:, :2] - omap.lo[:2]) / omap.voxel).astype(np.int64)
     ok = np.all((ij >= 0) & (ij < trav.shape), axis=1)
     ok[ok] = trav[ij[ok, 0], ij[ok, 1]]
+    if free is not None:
+        ok[ok] = known_free_at(cands[ok], free, omap)
     cands = cands[ok]
     if len(cands) == 0:
         return None

@@ -54,7 +54,10 @@ class AlignConfig:
     tol: float = 1e-6  # relative cost change to stop
     adam_steps: int = 300
     adam_lr: float = 0.01
-    stride: int = 8  # pixel subsampling of the pointmaps inside the aligner
+    # pixel subsampling of the pointmaps inside the aligner; None: 8 when every pair is metric (depth), else 4.
+    # Scale-free stereo pointmaps converge only at fine strides (fox, stereo, ATE at stride 8/6/5/4/2: 40 frames
+    # swin-5 8.1/-/0.80/0.41/0.41%, selector pairs 3.5/8.8/-/1.1/- (stride 3: 0.95%)) for 2.5-4x the align time
+    stride: int | None = None
     robust: bool = True  # IRLS for the non-squared norm of Eq. 10 (False: squared norm)
     cycle_check_deg: float = 5.0  # drop pairs whose rotation breaks most of their triangles by more (0: off)
     prior_gate: bool = True  # with priors: drop pairs whose relative pose contradicts the priors' (see prior_gate)
@@ -559,6 +562,7 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         if not (0 <= p.i < n_views and 0 <= p.j < n_views):
             raise InputError(f"pointmap pair ({p.i}, {p.j}) is out of range for {n_views} views")
         (valid if p.weight > 0 and p.conf_i.any() and p.conf_j.any() else dropped).append(p)
+    stride = cfg.stride or (8 if valid and all(p.metric for p in valid) else 4)
     edges: list[_Edge] = []
     used: list[PairPointmap] = []
     for p in valid:
@@ -566,7 +570,7 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         if t_ij is None:
             dropped.append(p)
             continue
-        xi, xj, ci, cj = _subsample(p, cfg.stride)
+        xi, xj, ci, cj = _subsample(p, stride)
         t_ij = np.asarray(t_ij, np.float64)
         mass = float(ci.sum() + cj.sum())
         # the cameras' centres as one more point of each view's pointmap (weight cam_weight x the pair's mass / 2)
@@ -595,7 +599,7 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         keep = set(comps[0]) if edges else set()
         sel = [k for k, e in enumerate(edges) if e.i in keep]
         edges, used = [edges[k] for k in sel], [used[k] for k in sel]
-    sizes = [len(cameras[v].pixel_rays()[::cfg.stride, ::cfg.stride].reshape(-1, 3)) + 1 for v in range(n_views)]
+    sizes = [len(cameras[v].pixel_rays()[::stride, ::stride].reshape(-1, 3)) + 1 for v in range(n_views)]
     pw = cfg.prior_weight if prior_weight is None else prior_weight
     prob = _Problem(n_views, edges, sizes, priors, pw, cfg)
     for comp in comps:

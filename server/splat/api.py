@@ -236,7 +236,7 @@ def registration_summary(scene: SplatScene, config: TrainConfig) -> str:
     if scene.notes["pose_source"] == "estimated":
         text = f"poses were estimated ({scene.notes['poses']}), so the {n} test views were registered first: "
     else:
-        text = f"poses were given (the dataset's own); the {n} test views are placed by: "
+        text = f"poses were given (the dataset's own); the {n} test views were placed: "
     text += "; ".join(f"{k} by {how}" for how, k in counts.items())
     refined = sum(scene.test_refine) if config.refine_steps > 0 else 0
     if refined:
