@@ -10,11 +10,13 @@ DEFAULT_DATA = Path(__file__).resolve().parents[1] / "exploregs" / "data"
 
 
 def default_dataset() -> Path:
-    """The dataset that ships in the package: a simulated warehouse flight when present, else the TUM subset."""
-    for name in ("warehouse_flight", "tum_office"):
-        if (DEFAULT_DATA / name).is_dir():
-            return DEFAULT_DATA / name
-    raise FileNotFoundError(f"no built-in dataset under {DEFAULT_DATA}")
+    """The dataset that ships in the package: a simulated warehouse flight (MIT-0, ``infra/make_demo_flight.py``)."""
+    path = DEFAULT_DATA / "warehouse_flight"
+    if not (path / "transforms.json").is_file():
+        from shared.errors import InputError
+
+        raise InputError(f"the built-in dataset is missing: {path} (make it with infra/make_demo_flight.py)")
+    return path
 
 
 def _add_run_args(p: argparse.ArgumentParser) -> None:
@@ -28,6 +30,9 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=None)
     p.add_argument("--test-every", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--views", default="keyframes", choices=["keyframes", "all"],
+                   help="keyframes: reconstruct and train on the selector's keyframes; all: also pose every other "
+                        "frame by pairing it with its neighbouring keyframes (more training views, linear extra pairs)")
     p.add_argument("--engine", default="prefect", choices=["prefect", "local"],
                    help="prefect: flows (ephemeral unless PREFECT_API_URL is set); local: one process, no Prefect")
 
@@ -75,7 +80,8 @@ def _config(args: argparse.Namespace):
 
     return RunConfig(dataset=str(args.dataset), out=args.out, intrinsics=args.intrinsics, strategy=args.strategy,
                      route=args.route, backend=args.backend, poses=args.poses, max_size=args.max_size,
-                     iterations=args.iterations, test_every=args.test_every, seed=args.seed, engine=args.engine)
+                     iterations=args.iterations, test_every=args.test_every, seed=args.seed, engine=args.engine,
+                     views=args.views)
 
 
 def _run(args: argparse.Namespace) -> int:

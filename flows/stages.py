@@ -136,7 +136,12 @@ def select(cfg: RunConfig) -> dict:
         from edge.select import select_pairs
 
         ps = select_pairs(ds.subset(train), cfg.strategy, max_size=640, progress=True)
-    if ds.has_poses:
+    if cfg.views == "all":
+        # every frame gets a pose from the alignment: the training frames the selector skipped (for the splats)
+        # and the test views (registered like the peer's SfM does), each paired with its neighbouring keyframes
+        ps, bridged = _attach_test_views(ds, ps, list(range(len(ds))))
+        note = (note or cfg.strategy) + "; all frames attached to their neighbouring keyframes"
+    elif ds.has_poses:
         ps, bridged = bridge_components(ps)
     else:
         ps, bridged = _attach_test_views(ds, ps, test)
@@ -150,8 +155,9 @@ def select(cfg: RunConfig) -> dict:
 
 
 def _attach_test_views(ds: Dataset, ps: PairSet, test: list[int]) -> tuple[PairSet, int]:
-    """Without ground-truth poses the test views must be registered by the alignment: pair each with the
-    keyframes just before and after it in flight order. Their pixels never reach the trainer."""
+    """Give the frames ``test`` poses from the alignment: pair each (unless it is a keyframe already) with the
+    keyframes just before and after it in flight order. Used for the test views when there are no ground-truth
+    poses (their pixels never reach the trainer) and for every frame with ``views="all"``."""
     if not test:
         return bridge_components(ps)
     order = {f.name: k for k, f in enumerate(ds.frames)}

@@ -32,8 +32,9 @@ def plane(tmp_path_factory) -> Path:
 
 
 def tiny_config(dataset: Path, out: Path, **kw) -> RunConfig:
-    return RunConfig(dataset=str(dataset), out=str(out), strategy="swin-2", backend="depth", route="pointmaps",
-                     poses="given", max_size=None, iterations=40, test_every=4, **kw)
+    opts = {"strategy": "swin-2", "backend": "depth", "route": "pointmaps", "poses": "given", "max_size": None,
+            "iterations": 40, "test_every": 4, **kw}
+    return RunConfig(dataset=str(dataset), out=str(out), **opts)
 
 
 def executions(cfg: RunConfig) -> list[str]:
@@ -99,3 +100,20 @@ def test_run_fails_at_once_on_missing_or_empty_dataset(tmp_path, capsys):
     assert main(["run", str(tmp_path / "empty"), "--out", str(tmp_path / "o")]) == 2
     assert "empty" in capsys.readouterr().err
     assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_views_all_poses_every_frame_through_the_alignment(plane, tmp_path):
+    from flows import stages
+    from shared.datasets import open_dataset
+    from shared.pairs import PairSet
+
+    cfg = tiny_config(plane, tmp_path / "all", strategy="swin-1", views="all")
+    keyframes_only = tiny_config(plane, tmp_path / "kf", strategy="swin-1")
+    names = [f.name for f in open_dataset(plane).frames]
+    stages.select(keyframes_only)
+    kf = PairSet.load(keyframes_only.out_dir / "pairs.json")
+    assert set(kf.keyframes) < set(names)  # the test views are left out ...
+    stages.select(cfg)
+    ps = PairSet.load(cfg.out_dir / "pairs.json")
+    assert ps.keyframes == names and ps.is_connected()  # ... and with views="all" every frame is in the graph
+    assert all(i < j for i, j in ps.pairs) and len(set(ps.pairs)) == len(ps.pairs)
