@@ -31,6 +31,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from shared.runtime import passive_openmp  # noqa: E402
+
+passive_openmp()  # before torch loads (see shared/runtime.py)
+
 import numpy as np  # noqa: E402
 
 from flows.config import RunConfig  # noqa: E402

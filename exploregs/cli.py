@@ -11,6 +11,9 @@ import importlib
 import sys
 
 from shared.errors import InputError
+from shared.runtime import passive_openmp
+
+passive_openmp()  # before any subcommand loads torch
 
 AREAS = ("shared.cli", "edge.cli", "server.cli", "flows.cli")
 

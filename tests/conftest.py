@@ -7,6 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from shared.runtime import passive_openmp
+
+passive_openmp()
+
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
 
