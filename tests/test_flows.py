@@ -117,3 +117,29 @@ def test_views_all_poses_every_frame_through_the_alignment(plane, tmp_path):
     ps = PairSet.load(cfg.out_dir / "pairs.json")
     assert ps.keyframes == names and ps.is_connected()  # ... and with views="all" every frame is in the graph
     assert all(i < j for i, j in ps.pairs) and len(set(ps.pairs)) == len(ps.pairs)
+
+
+def test_reprocessing_runs_only_stale_missions(harness, plane, tmp_path):
+    import os
+    import shutil
+
+    from flows.deployments import reprocess_missions, stale_missions
+    from shared.errors import InputError
+
+    store, results = tmp_path / "store", tmp_path / "results"
+    for name in ("m1", "m2"):
+        shutil.copytree(plane, store / name)
+    (store / "notes").mkdir()  # not a mission: no transforms.json, no images/
+    assert [m.name for m in stale_missions(store, results)] == ["m1", "m2"]
+    (results / "m1").mkdir(parents=True)
+    (results / "m1" / "summary.json").write_text("{}")
+    assert [m.name for m in stale_missions(store, results)] == ["m2"]
+    newer = (results / "m1" / "summary.json").stat().st_mtime + 10
+    os.utime(store / "m1" / "transforms.json", (newer, newer))  # new input data: m1 is stale again
+    assert [m.name for m in stale_missions(store, results)] == ["m1", "m2"]
+    os.utime(store / "m1" / "transforms.json", (newer - 20, newer - 20))
+    done = reprocess_missions(str(store), str(results), tiny_config(plane, ""))
+    assert list(done) == ["m2"] and done["m2"] > 15
+    assert (results / "m2" / "summary.json").is_file() and stale_missions(store, results) == []
+    with pytest.raises(InputError, match="nope"):
+        stale_missions(tmp_path / "nope", results)
