@@ -36,7 +36,7 @@ from edge.sim.coverage import CoverageConfig, CoverageModel
 from edge.sim.vehicle import SimVehicle, VehicleConfig
 from edge.sim.world import World, load_world
 from shared.errors import InputError
-from shared.pairs import PairSet
+from shared.pairs import PairSet, bridge_components
 
 
 @dataclass
@@ -490,37 +490,6 @@ class Mission:
         cv2.putText(img, f"coverage {self.coverage.coverage:.2f}", (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                     (0, 0, 0), 1)
         cv2.imwrite(str(path), img)
-
-
-def bridge_components(ps: PairSet) -> PairSet:
-    """Join a fragmented pair graph along the flight: consecutive keyframes (flight order) that lie in different
-    components are paired, which adds exactly ``components - 1`` pairs (listed in ``extra["bridged_pairs"]``).
-
-    The selector forms no pair for a keyframe without a reference (a blank wall, a fast turn), and alignment
-    needs one connected graph; consecutive keyframes of a continuous flight overlap (median depth overlap
-    0.71 at the 0.25 s frame period, ``benchmarks/explore.py --pairs``)."""
-    n = len(ps.keyframes)
-    parent = list(range(n))
-
-    def find(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for i, j in ps.pairs:
-        parent[find(i)] = find(j)
-    added = []
-    for i in range(n - 1):
-        a, b = find(i), find(i + 1)
-        if a != b:
-            parent[a] = b
-            added.append((i, i + 1))
-    if not added:
-        return ps
-    extra = dict(ps.extra)
-    extra["bridged_pairs"] = [list(q) for q in added]
-    return PairSet(list(ps.keyframes), list(ps.pairs) + added, ps.strategy, ps.params, ps.ms_per_frame, extra)
 
 
 def run_mission(config: MissionConfig, out_dir: str | Path | None = None, progress: bool = True) -> MissionResult:

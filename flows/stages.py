@@ -18,7 +18,7 @@ import numpy as np
 from flows.config import RunConfig
 from shared.datasets import Dataset, open_dataset
 from shared.errors import InputError
-from shared.pairs import PairSet
+from shared.pairs import PairSet, bridge_components
 
 STAGES = ("select", "pointmaps", "align", "train", "eval", "report")
 
@@ -90,28 +90,10 @@ def split_views(ds: Dataset, test_every: int) -> tuple[list[int], list[int]]:
 # ------------------------------------------------------------------------------------------- select
 
 
-def bridge_components(ps: PairSet) -> tuple[PairSet, int]:
-    """Join a disconnected pair graph by pairing consecutive keyframes across components; returns added count."""
-    comps = ps.components()
-    if len(comps) <= 1:
-        return ps, 0
-    comp_of = {k: c for c, comp in enumerate(comps) for k in comp}
-    added = []
-    merged = set(range(len(comps)))
-    parent = {c: c for c in merged}
-
-    def find(c: int) -> int:
-        while parent[c] != c:
-            c = parent[c]
-        return c
-
-    for k in range(len(ps.keyframes) - 1):
-        a, b = find(comp_of[k]), find(comp_of[k + 1])
-        if a != b:
-            parent[b] = a
-            added.append((k, k + 1))
-    out = PairSet(ps.keyframes, ps.pairs + added, ps.strategy, ps.params, ps.ms_per_frame, dict(ps.extra))
-    return out, len(added)
+def _bridge(ps: PairSet) -> tuple[PairSet, int]:
+    """:func:`shared.pairs.bridge_components` and the number of pairs it added."""
+    out = bridge_components(ps)
+    return out, len(out.pairs) - len(ps.pairs)
 
 
 def select(cfg: RunConfig) -> dict:
@@ -142,11 +124,10 @@ def select(cfg: RunConfig) -> dict:
         ps, bridged = _attach_test_views(ds, ps, list(range(len(ds))))
         note = (note or cfg.strategy) + "; all frames attached to their neighbouring keyframes"
     elif ds.has_poses:
-        ps, bridged = bridge_components(ps)
+        ps, bridged = _bridge(ps)
     else:
         ps, bridged = _attach_test_views(ds, ps, test)
     ps.extra["test_views"] = test_names
-    ps.extra["bridged_pairs"] = bridged
     ps.save(cfg.out_dir / "pairs.json")
     log(f"select: {len(ds)} images -> {len(ps.keyframes)} keyframes, {len(ps.pairs)} pairs "
         f"({note or cfg.strategy}; {len(test)} held out for evaluation)")
@@ -159,7 +140,7 @@ def _attach_test_views(ds: Dataset, ps: PairSet, test: list[int]) -> tuple[PairS
     keyframes just before and after it in flight order. Used for the test views when there are no ground-truth
     poses (their pixels never reach the trainer) and for every frame with ``views="all"``."""
     if not test:
-        return bridge_components(ps)
+        return _bridge(ps)
     order = {f.name: k for k, f in enumerate(ds.frames)}
     kf = list(ps.keyframes)
     pairs = list(ps.pairs)
@@ -181,7 +162,7 @@ def _attach_test_views(ds: Dataset, ps: PairSet, test: list[int]) -> tuple[PairS
     out = PairSet([kf[k] for k in new_order], [(remap[i], remap[j]) for i, j in pairs], ps.strategy, ps.params,
                   ps.ms_per_frame, dict(ps.extra))
     out.extra["registered_test_views"] = True
-    return bridge_components(out)
+    return _bridge(out)
 
 
 # ---------------------------------------------------------------------------------------- pointmaps

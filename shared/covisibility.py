@@ -32,6 +32,7 @@ import numpy as np
 
 from shared.camera import Camera, invert_pose
 from shared.errors import InputError
+from shared.pairs import pair_components
 
 _MEMO: dict[str, Covisibility] = {}
 
@@ -278,18 +279,7 @@ def evaluate_pairs(keyframes: list[str], pairs: list[tuple[int, int]], cov: Covi
         cand = [j for j in np.argsort(-s[k], kind="stable") if j != k and vis[k, j]][:top]
         if cand:
             recalls.append(sum(j in adj[k] for j in cand) / len(cand))
-    # connectivity by union-find
-    parent = list(range(n))
-
-    def find(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for i, j in pairs:
-        parent[find(i)] = find(j)
-    comps = len({find(a) for a in range(n)})
+    comps = len(pair_components(n, pairs))
     return {
         "keyframes": n,
         "pairs": len(pairs),

@@ -10,6 +10,24 @@ from pathlib import Path
 from shared.errors import InputError
 
 
+def pair_components(n: int, pairs: list[tuple[int, int]]) -> list[list[int]]:
+    """Connected components of a pair graph over ``n`` views (largest first)."""
+    parent = list(range(n))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for i, j in pairs:
+        parent[find(i)] = find(j)
+    comps: dict[int, list[int]] = {}
+    for v in range(n):
+        comps.setdefault(find(v), []).append(v)
+    return sorted(comps.values(), key=lambda c: (-len(c), c[0]))
+
+
 @dataclass
 class PairSet:
     """Keyframes (image names, flight order) and unordered pairs ``(i, j)``, ``i < j``, indices into them."""
@@ -45,23 +63,7 @@ class PairSet:
 
     def components(self) -> list[list[int]]:
         """Connected components of the pair graph over all keyframes (largest first)."""
-        adj = self.adjacency()
-        seen: set[int] = set()
-        comps = []
-        for s in range(len(self.keyframes)):
-            if s in seen:
-                continue
-            stack, comp = [s], []
-            seen.add(s)
-            while stack:
-                u = stack.pop()
-                comp.append(u)
-                for v in adj[u]:
-                    if v not in seen:
-                        seen.add(v)
-                        stack.append(v)
-            comps.append(sorted(comp))
-        return sorted(comps, key=len, reverse=True)
+        return pair_components(len(self.keyframes), self.pairs)
 
     def is_connected(self) -> bool:
         return len(self.keyframes) <= 1 or len(self.components()) == 1
@@ -107,3 +109,36 @@ def complete_pairs(n: int) -> list[tuple[int, int]]:
 def sliding_window_pairs(n: int, k: int) -> list[tuple[int, int]]:
     """Each view paired with its next ``k`` views in sequence order."""
     return [(i, j) for i in range(n) for j in range(i + 1, min(n, i + k + 1))]
+
+
+def bridge_components(ps: PairSet) -> PairSet:
+    """Join a fragmented pair graph along the flight: consecutive keyframes (flight order) that lie in different
+    components are paired, which adds exactly ``components - 1`` pairs (listed in ``extra["bridged_pairs"]``);
+    a connected graph is returned as it is.
+
+    The selector forms no pair for a keyframe without a reference (a blank wall, a fast turn), and alignment
+    needs one connected graph; consecutive keyframes of a continuous flight overlap (median depth overlap
+    0.71 at the 0.25 s frame period, ``benchmarks/explore.py --pairs``). Used onboard (the mission's pairs.json)
+    and by the server's select stage."""
+    n = len(ps.keyframes)
+    parent = list(range(n))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for i, j in ps.pairs:
+        parent[find(i)] = find(j)
+    added = []
+    for i in range(n - 1):
+        a, b = find(i), find(i + 1)
+        if a != b:
+            parent[a] = b
+            added.append((i, i + 1))
+    if not added:
+        return ps
+    extra = dict(ps.extra)
+    extra["bridged_pairs"] = [list(q) for q in added]
+    return PairSet(list(ps.keyframes), list(ps.pairs) + added, ps.strategy, ps.params, ps.ms_per_frame, extra)

@@ -83,8 +83,7 @@ def test_pairs_graph_is_connected(flight: Path):
 
 
 def test_bridge_components_joins_along_the_flight():
-    from edge.mission import bridge_components
-    from shared.pairs import PairSet
+    from shared.pairs import PairSet, bridge_components
 
     ps = PairSet([f"k{i}" for i in range(6)], [(0, 1), (2, 3), (0, 3)], "bow", {})
     assert len(ps.components()) == 3  # {0, 1, 2, 3}, {4}, {5}

@@ -43,6 +43,7 @@ import numpy as np
 from server.pointmaps.base import PairPointmap
 from shared.camera import Camera
 from shared.errors import InputError
+from shared.pairs import pair_components
 
 
 @dataclass
@@ -221,24 +222,6 @@ def prior_gate(pairs: dict[tuple[int, int], tuple[np.ndarray, bool]], priors: np
             if cos < np.cos(np.radians(30.0)):
                 bad.add((i, j))
     return bad
-
-
-def pair_components(n: int, pairs: list[tuple[int, int]]) -> list[list[int]]:
-    """Connected components of a pair graph over ``n`` views (largest first)."""
-    parent = list(range(n))
-
-    def find(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for i, j in pairs:
-        parent[find(i)] = find(j)
-    comps: dict[int, list[int]] = {}
-    for v in range(n):
-        comps.setdefault(find(v), []).append(v)
-    return sorted(comps.values(), key=lambda c: (-len(c), c[0]))
 
 
 # ------------------------------------------------------------------------------------------ the problem
