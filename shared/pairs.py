@@ -10,21 +10,36 @@ from pathlib import Path
 from shared.errors import InputError
 
 
-def pair_components(n: int, pairs: list[tuple[int, int]]) -> list[list[int]]:
-    """Connected components of a pair graph over ``n`` views (largest first)."""
-    parent = list(range(n))
+class _DisjointSets:
+    """Union-find over ``0..n-1`` (path halving), started from the edges ``pairs``."""
 
-    def find(a: int) -> int:
+    def __init__(self, n: int, pairs: list[tuple[int, int]] = ()) -> None:
+        self.parent = list(range(n))
+        for i, j in pairs:
+            self.union(i, j)
+
+    def find(self, a: int) -> int:
+        parent = self.parent
         while parent[a] != a:
             parent[a] = parent[parent[a]]
             a = parent[a]
         return a
 
-    for i, j in pairs:
-        parent[find(i)] = find(j)
+    def union(self, a: int, b: int) -> bool:
+        """Join the sets of ``a`` and ``b``; False when they were one already."""
+        ra, rb = self.find(a), self.find(b)
+        if ra == rb:
+            return False
+        self.parent[ra] = rb
+        return True
+
+
+def pair_components(n: int, pairs: list[tuple[int, int]]) -> list[list[int]]:
+    """Connected components of a pair graph over ``n`` views (largest first)."""
+    sets = _DisjointSets(n, pairs)
     comps: dict[int, list[int]] = {}
     for v in range(n):
-        comps.setdefault(find(v), []).append(v)
+        comps.setdefault(sets.find(v), []).append(v)
     return sorted(comps.values(), key=lambda c: (-len(c), c[0]))
 
 
@@ -121,22 +136,8 @@ def bridge_components(ps: PairSet) -> PairSet:
     0.71 at the 0.25 s frame period, ``benchmarks/explore.py --pairs``). Used onboard (the mission's pairs.json)
     and by the server's select stage."""
     n = len(ps.keyframes)
-    parent = list(range(n))
-
-    def find(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    for i, j in ps.pairs:
-        parent[find(i)] = find(j)
-    added = []
-    for i in range(n - 1):
-        a, b = find(i), find(i + 1)
-        if a != b:
-            parent[a] = b
-            added.append((i, i + 1))
+    sets = _DisjointSets(n, ps.pairs)
+    added = [(i, i + 1) for i in range(n - 1) if sets.union(i, i + 1)]
     if not added:
         return ps
     extra = dict(ps.extra)
