@@ -1,11 +1,12 @@
 """The exploration planner: map -> frontiers -> viewpoints -> ATSP tour -> B-spline to the first viewpoint.
 
-Each :meth:`ExplorationPlanner.replan` rebuilds the frontier clusters from the current map (viewpoints are
-cached per cluster: a cluster whose voxels did not change keeps its viewpoint), runs Dijkstra on the
-traversability grid from the vehicle and from every viewpoint (``dis`` of Eq. 1, plus the altitude change),
-solves the open ATSP from the vehicle, and fits a B-spline along the shortcut grid path to the first viewpoint
-of the tour. Exploration ends when no viewpoint is reachable. A cluster whose viewpoint was reached but that
-is still a frontier afterwards (it cannot be seen from the band) is marked exhausted and not targeted again.
+Each :meth:`ExplorationPlanner.replan` rebuilds the frontier clusters from the current map, gives each a
+viewpoint on a traversable column that a path from the vehicle reaches (viewpoints are cached per cluster: a
+cluster whose voxels did not change keeps its viewpoint), runs Dijkstra on the traversability grid from the
+vehicle and from every viewpoint (``dis`` of Eq. 1, plus the altitude change), solves the open ATSP from the
+vehicle, and fits a B-spline along the shortcut grid path to the first viewpoint of the tour. Exploration ends
+when no viewpoint is reachable. A cluster whose viewpoint was reached but that is still a frontier afterwards
+(it cannot be seen from the band) is marked exhausted and not targeted again.
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ class ExplorationPlanner:
         self._vp_cache: dict[bytes, tuple[np.ndarray, int, Viewpoint | None]] = {}
         self.clusters: list[FrontierCluster] = []
         self.trav: np.ndarray | None = None
+        self.reach_grid: np.ndarray | None = None  # traversable columns connected to the vehicle (last replan)
         self.last_plan: Plan | None = None
         # import the solvers now, not inside the first timed replan
         import ortools.constraint_solver.pywrapcp  # noqa: F401
@@ -119,7 +121,11 @@ class ExplorationPlanner:
         """One viewpoint per cluster. A cluster seen before (same voxels, or a mean within ``reuse_radius``
         and a size within 25 %) keeps its viewpoint while that stays traversable; new ones are evaluated
         nearest first, at most ``max_new_views`` per replan (the rest wait for the next one) - unless no viewpoint has
-        been found yet: then evaluation goes on, so an empty result really means no frontier is reachable."""
+        been found yet: then evaluation goes on, so an empty result really means no frontier is reachable.
+        ``trav`` must hold only columns the vehicle can reach (:meth:`replan` passes :attr:`reach_grid`):
+        otherwise a viewpoint in a part of the grid cut off from the vehicle counts as found, ends the
+        evaluation of the clusters after it, and is then dropped by Dijkstra, which leaves the tour empty while
+        reachable frontiers remain (seed 2 of the warehouse stopped at 0.89 coverage this way)."""
         cfg = self.config
         n_new = 0
         old = self._vp_cache
@@ -183,12 +189,16 @@ class ExplorationPlanner:
             self.fail_reason = "vehicle not on a traversable column"
             self.stranded = True
             return None
-        vps = self._viewpoints(clusters, fstate, trav, np.asarray(position, dtype=np.float64), state == FREE)
+        # viewpoints only on columns reachable from the vehicle: a viewpoint in another component of the grid
+        # would count as "found", stop the evaluation of further clusters, and then be dropped by Dijkstra
+        graph = GridGraph(trav, self.map.voxel)
+        src = graph.node(snapped)
+        reach_grid = np.isfinite(graph.dijkstra([src])[0][0]).reshape(trav.shape)
+        self.reach_grid = reach_grid
+        vps = self._viewpoints(clusters, fstate, reach_grid, np.asarray(position, dtype=np.float64), state == FREE)
         lap("viewpoints")
         plan = None
         if vps:
-            graph = GridGraph(trav, self.map.voxel)
-            src = graph.node(snapped)
             # the cheapest viewpoints by Eq. 1 with straight-line distance (a lower bound) go into the tour
             yaws0 = np.array([v.yaw for v in vps])
             straight = np.array([np.linalg.norm(v.position - position) for v in vps])
