@@ -1,16 +1,16 @@
 """End-to-end benchmark (issue 5): the whole chain on fox against the classic peer, in one run.
 
     .venv/bin/python benchmarks/end_to_end.py [--dataset ../shared/data/fox] [--max-size 512] [--iterations N]
-                                              [--out out/bench_e2e] [--only a,a2,b,c] [--json FILE]
+                                              [--out out/bench_e2e] [--only a,kf,b,c] [--json FILE]
 
 Three rows, each trained and evaluated by the same trainer on the same held-out views (every 8th frame,
 never trained on; views whose pose the geometry did not estimate are placed by a Sim(3) fit to the ground
 truth, the evaluation then refines each test pose with the splats frozen, as InstantSplat does):
 
-(a) ours: the Match Selector's keyframes and pairs + the default route (``exploregs run``, local engine);
-(a2) the same, plus every other frame posed by pairing it with its neighbouring keyframes (``--views all``), so
-    the trainer sees as many views as the peer's;
-(b) the complete pair graph over the same training frames + the same route;
+(a) ours, ``exploregs run``'s defaults (local engine): the Match Selector's keyframes and pairs, every other frame
+    posed by pairing it with its neighbouring keyframes (``--views all``), so the trainer sees the peer's views;
+(kf) the same on the keyframes alone (``--views keyframes``: the edge's minimal set; fewer training views);
+(b) the complete pair graph over the training frames + the same route (the test views attached as in (a));
 (c) the peer: pycolmap run the classic way (COLMAP's SIFT, exhaustive matching over every frame, incremental
     mapping), its sparse points initialising the same trainer (as 3DGS initialises from COLMAP).
 
@@ -45,7 +45,7 @@ FOX = REPO.parent / "shared" / "data" / "fox"
 
 
 def ours(dataset: Path, out: Path, strategy: str, max_size: int, iterations: int | None,
-         views: str = "keyframes") -> dict:
+         views: str = "all") -> dict:
     cfg = RunConfig(dataset=str(dataset), out=str(out), strategy=strategy, max_size=max_size,
                     iterations=iterations, engine="local", views=views)
     t0 = time.perf_counter()
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-size", type=int, default=512)
     ap.add_argument("--iterations", type=int, default=None, help="trainer iterations (default: the trainer's)")
     ap.add_argument("--out", type=Path, default=REPO / "out" / "bench_e2e")
-    ap.add_argument("--only", default="a,a2,b,c")
+    ap.add_argument("--only", default="a,kf,b,c")
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
     if not a.dataset.is_dir():
@@ -121,9 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     todo = set(a.only.split(","))
     if "a" in todo:
         rows["(a) selector + default route"] = ours(a.dataset, a.out / "a_bow", "bow", a.max_size, a.iterations)
-    if "a2" in todo:
-        rows["(a2) selector + all frames attached"] = ours(a.dataset, a.out / "a2_all", "bow", a.max_size,
-                                                          a.iterations, views="all")
+    if "kf" in todo:
+        rows["(kf) selector, keyframes alone"] = ours(a.dataset, a.out / "kf_bow", "bow", a.max_size, a.iterations,
+                                                     views="keyframes")
     if "b" in todo:
         rows["(b) complete graph + route"] = ours(a.dataset, a.out / "b_complete", "complete", a.max_size,
                                                   a.iterations)

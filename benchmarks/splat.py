@@ -170,7 +170,7 @@ def print_speed(rows: list[dict], threads: int = 2) -> None:
               f"{100 * worst:.1f}% of the peak ({'linear' if worst < 0.1 else 'not linear'} within 10%)")
 
 
-def run_fox(iterations: int | None, work: Path, lr_scale: float = 1.0) -> None:
+def run_fox(iterations: int | None, work: Path, lr_scale: float | None = None) -> None:
     from server.splat.api import TrainConfig, train_dataset
     from server.splat.scenes import make_align_dir
     from shared.datasets import open_dataset
@@ -187,7 +187,7 @@ def run_fox(iterations: int | None, work: Path, lr_scale: float = 1.0) -> None:
     n = iterations or base.iterations
     res = {}
     for mult in (1, 5):
-        cfg = TrainConfig(iterations=n * mult, lr_scale=lr_scale)
+        cfg = TrainConfig(iterations=n * mult, **({} if lr_scale is None else {"lr_scale": lr_scale}))
         out = train_dataset(ds, align, work / f"fox_{mult}x", cfg, progress=True)
         res[mult] = out
         print(f"fox {n * mult} iterations: PSNR {out['psnr']:.2f} dB, SSIM {out['ssim']:.3f}, "
@@ -211,7 +211,8 @@ def main() -> int:
     ap.add_argument("--no-fox", action="store_true")
     ap.add_argument("--no-speed", action="store_true")
     ap.add_argument("--fox-iterations", type=int, help="default: TrainConfig().iterations")
-    ap.add_argument("--lr-scale", type=float, default=1.0, help="fox runs: TrainConfig.lr_scale (tuning)")
+    ap.add_argument("--lr-scale", type=float, default=None, help="fox runs: TrainConfig.lr_scale (default: the "
+                    "trainer's own)")
     ap.add_argument("--work", type=Path, default=Path("/tmp/exploregs_splat_bench"))
     args = ap.parse_args()
     if not args.no_speed:

@@ -30,9 +30,10 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=None)
     p.add_argument("--test-every", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--views", default="keyframes", choices=["keyframes", "all"],
-                   help="keyframes: reconstruct and train on the selector's keyframes; all: also pose every other "
-                        "frame by pairing it with its neighbouring keyframes (more training views, linear extra pairs)")
+    p.add_argument("--views", default="all", choices=["all", "keyframes"],
+                   help="all (default): the selector's keyframes and pairs, plus every other frame posed by pairing "
+                        "it with its neighbouring keyframes (every frame trains the splats; linear extra pairs); "
+                        "keyframes: reconstruct and train on the keyframes only (the edge's minimal set)")
     p.add_argument("--engine", default="prefect", choices=["prefect", "local"],
                    help="prefect: flows (ephemeral unless PREFECT_API_URL is set); local: one process, no Prefect")
 

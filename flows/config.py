@@ -22,7 +22,7 @@ class RunConfig:
     test_every: int = 8
     seed: int = 0
     engine: str = "prefect"
-    views: str = "keyframes"  # keyframes: the selector's only; all: every frame attached to its keyframes
+    views: str = "all"  # all: every frame attached to its neighbouring keyframes; keyframes: the selector's only
     fail_stage: str | None = field(default=None, repr=False)  # testing: raise inside this stage once
 
     @property

@@ -1,14 +1,33 @@
 """Prefect's environment for a run: quiet, offline and on loopback unless a server is configured.
 
-Must run before ``prefect`` is imported. With ``PREFECT_API_URL`` set, flows run against that server and
-show up in its UI; without it Prefect runs ephemeral (a temporary API on 127.0.0.1), with its home and
-result storage under the run's cache folder, analytics off. Onboard with no network this still works.
+Must run before ``prefect`` is imported. With ``PREFECT_API_URL`` set (in the environment, or in the active
+Prefect profile by ``prefect config set PREFECT_API_URL=...``), flows run against that server and show up in
+its UI, and the user's ``PREFECT_HOME`` is left alone; without it Prefect runs ephemeral (a temporary API on
+127.0.0.1), with its home and result storage under the run's cache folder, analytics off. Onboard with no
+network this still works.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+
+
+def profile_api_url() -> str | None:
+    """``PREFECT_API_URL`` of the active Prefect profile (``prefect config set``), read without importing prefect."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10: no TOML reader in the standard library
+        return None
+    home = Path(os.environ.get("PREFECT_HOME") or Path.home() / ".prefect").expanduser()
+    path = Path(os.environ.get("PREFECT_PROFILES_PATH") or home / "profiles.toml").expanduser()
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    name = os.environ.get("PREFECT_PROFILE") or data.get("active") or "ephemeral"
+    url = data.get("profiles", {}).get(name, {}).get("PREFECT_API_URL")
+    return str(url) if url else None
 
 
 def configure_prefect(cache_dir: Path) -> dict[str, str]:
@@ -23,10 +42,15 @@ def configure_prefect(cache_dir: Path) -> dict[str, str]:
         "PREFECT_SERVER_API_HOST": "127.0.0.1",
     }
     if not os.environ.get("PREFECT_API_URL"):
-        env["PREFECT_HOME"] = os.environ.get("PREFECT_HOME") or str(cache_dir / "prefect-home")
+        url = profile_api_url()
+        if url:  # a server from the user's profile: keep their home (where the profile lives), name it explicitly
+            env["PREFECT_API_URL"] = url
+        else:
+            env["PREFECT_HOME"] = os.environ.get("PREFECT_HOME") or str(cache_dir / "prefect-home")
     for k, v in env.items():
         if k in ("PREFECT_HOME", "PREFECT_LOGGING_LEVEL") and os.environ.get(k):
             continue
         os.environ[k] = v
-    Path(os.environ.get("PREFECT_HOME", cache_dir / "prefect-home")).mkdir(parents=True, exist_ok=True)
+    if "PREFECT_HOME" in env:
+        Path(os.environ["PREFECT_HOME"]).mkdir(parents=True, exist_ok=True)
     return env

@@ -4,6 +4,7 @@ injected failure without recomputing finished tasks, the local engine, the repor
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -108,7 +109,7 @@ def test_views_all_poses_every_frame_through_the_alignment(plane, tmp_path):
     from shared.pairs import PairSet
 
     cfg = tiny_config(plane, tmp_path / "all", strategy="swin-1", views="all")
-    keyframes_only = tiny_config(plane, tmp_path / "kf", strategy="swin-1")
+    keyframes_only = tiny_config(plane, tmp_path / "kf", strategy="swin-1", views="keyframes")
     names = [f.name for f in open_dataset(plane).frames]
     stages.select(keyframes_only)
     kf = PairSet.load(keyframes_only.out_dir / "pairs.json")
@@ -143,3 +144,138 @@ def test_reprocessing_runs_only_stale_missions(harness, plane, tmp_path):
     assert (results / "m2" / "summary.json").is_file() and stale_missions(store, results) == []
     with pytest.raises(InputError, match="nope"):
         stale_missions(tmp_path / "nope", results)
+
+
+def test_profile_api_url_and_a_configured_server_keeps_the_users_home(tmp_path, monkeypatch):
+    from flows.env import configure_prefect, profile_api_url
+
+    for k in ("PREFECT_SERVER_ANALYTICS_ENABLED", "DO_NOT_TRACK", "PREFECT_LOCAL_STORAGE_PATH",
+              "PREFECT_RESULTS_PERSIST_BY_DEFAULT", "PREFECT_LOGGING_LEVEL", "PREFECT_SERVER_API_HOST"):
+        monkeypatch.setenv(k, os.environ.get(k, ""))  # configure_prefect writes them: restore after the test
+    for k in ("PREFECT_API_URL", "PREFECT_PROFILE", "PREFECT_PROFILES_PATH"):
+        monkeypatch.delenv(k, raising=False)
+    home = tmp_path / "home"
+    monkeypatch.setenv("PREFECT_HOME", str(home))
+    assert profile_api_url() is None
+    home.mkdir()
+    (home / "profiles.toml").write_text('active = "srv"\n[profiles.srv]\nPREFECT_API_URL = "http://127.0.0.1:1/api"\n'
+                                        '[profiles.other]\n')
+    assert profile_api_url() == "http://127.0.0.1:1/api"
+    monkeypatch.setenv("PREFECT_PROFILE", "other")
+    assert profile_api_url() is None
+    monkeypatch.delenv("PREFECT_PROFILE")
+    configure_prefect(tmp_path / "c1")  # the profile's server: its home (where the profile lives) is kept
+    assert os.environ["PREFECT_API_URL"] == "http://127.0.0.1:1/api" and os.environ["PREFECT_HOME"] == str(home)
+    assert not (tmp_path / "c1" / "prefect-home").exists()
+    monkeypatch.setenv("PREFECT_API_URL", "http://127.0.0.1:2/api")
+    monkeypatch.delenv("PREFECT_HOME")
+    configure_prefect(tmp_path / "c2")  # a server in the environment: no home of ours either
+    assert os.environ["PREFECT_API_URL"] == "http://127.0.0.1:2/api" and "PREFECT_HOME" not in os.environ
+    assert not (tmp_path / "c2" / "prefect-home").exists()
+
+
+def _post(url: str, body: dict | None = None):
+    import urllib.request
+
+    req = urllib.request.Request(url, data=json.dumps(body or {}).encode(), method="POST",
+                                 headers={"Content-Type": "application/json"})
+    with urllib.request.urlopen(req, timeout=10) as r:
+        return json.loads(r.read())
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def prefect_server(tmp_path):
+    """A real Prefect server on a free loopback port (home under tmp_path, analytics off); yields its API URL."""
+    import time
+    import urllib.request
+
+    port = _free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    env.update(PREFECT_HOME=str(tmp_path / "server-home"), PREFECT_SERVER_ANALYTICS_ENABLED="false", DO_NOT_TRACK="1")
+    log = open(tmp_path / "server.log", "wb")
+    proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1",
+                             "--port", str(port)], env=env, stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    api = f"http://127.0.0.1:{port}/api"
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            try:
+                with urllib.request.urlopen(f"{api}/health", timeout=2) as r:
+                    if r.status == 200:
+                        break
+            except OSError:
+                pass
+            if proc.poll() is not None or time.monotonic() > deadline:
+                pytest.skip(f"the Prefect server did not come up on 127.0.0.1:{port} within 90 s "
+                            f"(exit code {proc.poll()}); see {tmp_path / 'server.log'}")
+            time.sleep(0.5)
+        yield api
+    finally:
+        _stop(proc)
+        log.close()
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    import signal
+
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+
+
+@pytest.mark.slow
+def test_runs_and_deployment_are_recorded_on_a_prefect_server(prefect_server, plane, tmp_path):
+    import time
+
+    api = prefect_server
+    base = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    base.update(HOME=str(tmp_path / "home"), PREFECT_LOGGING_LEVEL="WARNING")
+    args = ["--strategy", "swin-2", "--backend", "depth", "--route", "pointmaps", "--poses", "given",
+            "--iterations", "40", "--test-every", "4"]
+    # the server in the environment, then in the user's profile (`prefect config set PREFECT_API_URL=...`)
+    for k, env in enumerate([dict(base, PREFECT_API_URL=api), dict(base)]):
+        if k == 1:
+            (tmp_path / "home" / ".prefect").mkdir(parents=True)
+            (tmp_path / "home" / ".prefect" / "profiles.toml").write_text(
+                f'active = "srv"\n[profiles.srv]\nPREFECT_API_URL = "{api}"\n')
+        r = subprocess.run([sys.executable, "-m", "exploregs", "run", str(plane), "--out", str(tmp_path / f"r{k}"),
+                            *args], env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-3000:]
+    flows = {f["id"]: f["name"] for f in _post(f"{api}/flows/filter")}
+    runs = [fr for fr in _post(f"{api}/flow_runs/filter") if flows[fr["flow_id"]] == "exploregs-reconstruct"]
+    assert len(runs) == 2 and all(fr["state"]["type"] == "COMPLETED" for fr in runs), runs
+    n_pairs = len(json.loads((tmp_path / "r0" / "pairs.json").read_text())["pairs"])
+    for fr in runs:
+        tasks = _post(f"{api}/task_runs/filter", {"flow_runs": {"id": {"any_": [fr["id"]]}}})
+        names = sorted(t["name"].rsplit("-", 1)[0] for t in tasks)
+        assert names == sorted(["select", "align", "train", "evaluate"] + ["pointmap"] * n_pairs), names
+        assert all(t["state"]["type"] == "COMPLETED" for t in tasks)
+    # the scheduled reprocessing registers its deployment, with its cron schedule
+    (tmp_path / "store").mkdir()
+    serve = subprocess.Popen([sys.executable, "-m", "exploregs", "reprocess", str(tmp_path / "store"), "--results",
+                              str(tmp_path / "results"), "--serve", "--cron", "30 2 * * *"],
+                             env=dict(base, PREFECT_API_URL=api), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline, deps = time.monotonic() + 60, []
+        while not deps and time.monotonic() < deadline and serve.poll() is None:
+            time.sleep(1)
+            deps = _post(f"{api}/deployments/filter")
+    finally:
+        _stop(serve)
+    assert [d["name"] for d in deps] == ["reprocess-missions"], deps
+    assert [s["schedule"].get("cron") for s in deps[0]["schedules"]] == ["30 2 * * *"]
+    assert deps[0]["parameters"]["store"] == str(tmp_path / "store")

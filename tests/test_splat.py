@@ -15,7 +15,16 @@ from server.splat.api import TrainConfig, prepare_scene, train_dataset
 from server.splat.export import load_ply, load_splat, save_ply, save_splat
 from server.splat.model import Gaussians, downsample, init_from_points
 from server.splat.rasterize import rasterize
-from server.splat.train import DensifyStrategy, View, fit, make_optimizer, refine_c2w, refine_pose, render_view
+from server.splat.train import (
+    DensifyStrategy,
+    View,
+    downscaled,
+    fit,
+    make_optimizer,
+    refine_c2w,
+    refine_pose,
+    render_view,
+)
 from shared.camera import Camera, look_at
 from shared.datasets import open_dataset, write_points_ply, write_transforms
 from shared.errors import InputError
@@ -227,17 +236,29 @@ def test_estimated_frame_is_registered_and_refined(synthetic, tmp_path: Path) ->
     assert out["pose_source"] == "estimated" and out["psnr"] > 22, out["psnr"]
 
 
-def test_pose_refinement_recovers_offset(synthetic) -> None:
+@pytest.mark.parametrize("coarse_factor", [1, 2])
+def test_pose_refinement_recovers_offset(synthetic, coarse_factor: int) -> None:
     root, (pts, cols, poses, cam, names) = synthetic
     g = init_from_points(pts, cols, sh_degree=0, init_opacity=0.8)
     ds = open_dataset(root / "data")
     v = View(names[3], torch.from_numpy(ds.image(3)), torch.tensor(cam.K, dtype=torch.float32),
              torch.tensor(poses[3]))
     off = refine_c2w(v.c2w, torch.tensor([0.02, -0.03, 0.01, 0.05, -0.04, 0.03], dtype=torch.float64))
-    ref, note = refine_pose(g, v, off, steps=150, lr=3e-3)
+    ref, note = refine_pose(g, v, off, steps=150, lr=3e-3, coarse_factor=coarse_factor)
+    assert note["coarse_steps"] == (90 if coarse_factor == 2 else 0)
     err0 = float((off[:3, 3] - v.c2w[:3, 3]).norm())
     err1 = float((ref[:3, 3] - v.c2w[:3, 3]).norm())
     assert note["loss_after"] < note["loss_before"] and err1 < 0.5 * err0, (err0, err1)
+
+
+def test_downscaled_view_matches_camera_scaling() -> None:
+    cam = Camera(64, 48, 50.0, 52.0, 31.0, 23.5)
+    img = torch.rand(48, 64, 3)
+    v = View("a.png", img, torch.tensor(cam.K, dtype=torch.float32), torch.eye(4, dtype=torch.float64))
+    d = downscaled(v, 2)
+    assert (d.width, d.height) == (32, 24)
+    assert torch.allclose(d.K, torch.tensor(cam.scaled_to(32, 24).K, dtype=torch.float32))
+    assert torch.allclose(d.image[0, 0], img[:2, :2].reshape(-1, 3).mean(0))
 
 
 def test_camera_and_image_sizes_that_disagree(synthetic, tmp_path: Path) -> None:

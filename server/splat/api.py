@@ -47,7 +47,10 @@ class TrainConfig:
     test_pose_refinement: str = "auto"  # auto (where poses were estimated) | on | off
     refine_steps: int = 60
     ssim_lambda: float = 0.2
-    lr_scale: float = 1.0
+    lr_scale: float = 1.0  # every learning rate times this (gsplat's defaults at 1.0, see train.default_lrs)
+    means_lr_scale: float = 1.0  # the means' learning rate times this, on top of lr_scale
+    lr_final: float = 1.0  # every learning rate but the means' decays to this fraction of its start
+    means_lr_final: float = 0.01  # the means' learning rate decays to this fraction of its start
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
     threads: int | None = None
     init_opacity: float = 0.1
@@ -196,12 +199,14 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True) -> Trai
     g = init_from_points(scene.points, scene.colors, scene.confidence, config.max_gaussians, config.sh_degree,
                          config.init_opacity, config.seed)
     n0 = len(g)
-    lrs = {k: v * config.lr_scale for k, v in default_lrs(scene.scene_scale).items()}
+    lrs = {k: v * config.lr_scale * (config.means_lr_scale if k == "means" else 1.0)
+           for k, v in default_lrs(scene.scene_scale).items()}
     strategy = DensifyStrategy(max_gaussians=max(config.max_gaussians, n0), refine_stop=config.iterations // 2,
                                reset_every=0) if config.densify else None
     bg = torch.tensor(config.background, dtype=torch.float32)
     res = fit(g, scene.train_views, config.iterations, lrs, scene.scene_scale, seed=config.seed,
-              ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy,
+              ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
+              means_lr_final=config.means_lr_final,
               refine_cameras=config.refine_cameras, background=bg, backend=backend, progress=progress)
     return TrainOutcome(g, config.iterations, res["seconds"], res["it_per_s"], res, n0, backend)
 

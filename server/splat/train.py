@@ -247,9 +247,12 @@ def default_lrs(scene_scale: float) -> dict[str, float]:
 def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float], scene_scale: float,
         seed: int = 0, ssim_lambda: float = 0.2, sh_degree: int | None = None, sh_every: int | None = None,
         strategy: DensifyStrategy | None = None, refine_cameras: bool = False, camera_lr: float = 1e-4,
-        means_lr_final: float = 0.01, background: torch.Tensor | None = None, backend: str = "auto",
-        progress: bool = True) -> dict:
-    """Optimise ``g`` in place on ``views``; returns curves, timings and (when refined) the camera corrections."""
+        means_lr_final: float = 0.01, lr_final: float = 1.0, background: torch.Tensor | None = None,
+        backend: str = "auto", progress: bool = True) -> dict:
+    """Optimise ``g`` in place on ``views``; returns curves, timings and (when refined) the camera corrections.
+
+    Learning rates decay exponentially over the run: the means' to ``means_lr_final`` of their start (as 3DGS),
+    every other group's to ``lr_final`` of its start (1.0: constant, as 3DGS)."""
     from tqdm import tqdm
 
     torch.manual_seed(seed)
@@ -264,6 +267,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     max_deg = g.sh_degree if sh_degree is None else min(sh_degree, g.sh_degree)
     sh_every = sh_every or max(1, iterations // (max_deg + 1))
     decay = means_lr_final ** (1.0 / max(1, iterations))
+    decay_rest = lr_final ** (1.0 / max(1, iterations))
     losses, t_render, events = [], 0.0, []
     order: list[int] = []
     t0 = time.perf_counter()
@@ -286,8 +290,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         if cam_opt:
             cam_opt.step()
         for group in opt.param_groups:
-            if group["name"] == "means":
-                group["lr"] *= decay
+            group["lr"] *= decay if group["name"] == "means" else decay_rest
         if strategy is not None:
             ev = strategy.step_post_backward(step + 1, g, opt, res.info, v.width, v.height, scene_scale, gen)
             if ev:
@@ -312,28 +315,54 @@ def v_index(views: list[View], v: View) -> int:
     raise KeyError(v.name)
 
 
+def downscaled(view: View, factor: int) -> View:
+    """``view`` box-filtered by an integer ``factor``, its intrinsics scaled the way
+    :meth:`shared.camera.Camera.scaled_to` scales them (pixel-edge origin: ``fx, cx`` times ``w' / w``)."""
+    if factor <= 1:
+        return view
+    h, w = view.height // factor, view.width // factor
+    img = F.avg_pool2d(view.image[: h * factor, : w * factor].permute(2, 0, 1)[None], factor)[0].permute(1, 2, 0)
+    s = torch.tensor([w / view.width, h / view.height, 1.0], dtype=view.K.dtype)
+    return View(view.name, img.contiguous(), view.K * s[:, None], view.c2w, view.index)
+
+
 def refine_pose(g: Gaussians, view: View, c2w: torch.Tensor, steps: int = 100, lr: float = 2e-3,
                 ssim_lambda: float = 0.2, degree: int | None = None, background: torch.Tensor | None = None,
-                backend: str = "auto") -> tuple[torch.Tensor, dict]:
+                backend: str = "auto", coarse_factor: int = 2, coarse_fraction: float = 0.6
+                ) -> tuple[torch.Tensor, dict]:
     """Test-time pose refinement with the Gaussians frozen (InstantSplat): Adam on an se(3) correction of
-    ``c2w`` minimising the photometric loss against ``view.image``; returns the refined pose and a note."""
+    ``c2w`` minimising the photometric loss against ``view.image``; returns the refined pose and a note.
+
+    Coarse to fine: the first ``coarse_fraction`` of the steps run on the image box-filtered by
+    ``coarse_factor`` (cheaper, and a wider basin), the rest at full resolution, where the best step is kept."""
     gf = g.detach()
     delta = torch.zeros(6, dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([delta], lr=lr)
+    small = min(view.width, view.height) < 16 * coarse_factor
+    n_coarse = 0 if coarse_factor <= 1 or small else int(steps * coarse_fraction)
+    stages = [(downscaled(view, coarse_factor), n_coarse), (view, max(1, steps - n_coarse))]
     first = last = None
     best, best_loss = delta.detach().clone(), float("inf")
-    for _ in range(steps):
-        res = render_view(gf, view, refine_c2w(c2w, delta), degree, background, backend)
-        loss = photometric_loss(res.image, view.image, ssim_lambda)
-        lv = float(loss.detach())
-        first = lv if first is None else first
-        if lv < best_loss:
-            best, best_loss = delta.detach().clone(), lv
-        last = lv
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+    for target, n in stages:
+        fine = target is view
+        for _ in range(n):
+            res = render_view(gf, target, refine_c2w(c2w, delta), degree, background, backend)
+            loss = photometric_loss(res.image, target.image, ssim_lambda)
+            lv = float(loss.detach())
+            if fine:
+                first = lv if first is None else first
+                if lv < best_loss:
+                    best, best_loss = delta.detach().clone(), lv
+                last = lv
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+    with torch.no_grad():  # the loss of the starting pose at full resolution, for the note
+        before = float(photometric_loss(render_view(gf, view, c2w, degree, background, backend).image, view.image,
+                                        ssim_lambda))
+    if before <= best_loss:
+        best, best_loss = torch.zeros(6, dtype=torch.float64), before
     out = refine_c2w(c2w, best).detach()
     moved = (out[:3, 3] - c2w[:3, 3]).norm().item()
-    return out, {"steps": steps, "loss_before": first, "loss_after": min(best_loss, last or best_loss),
-                 "moved": moved}
+    return out, {"steps": steps, "coarse_steps": n_coarse, "loss_before": before,
+                 "loss_after": min(best_loss, last if last is not None else best_loss), "moved": moved}
