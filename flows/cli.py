@@ -55,6 +55,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp.add_argument("--cron", default="0 3 * * *")
     rp.add_argument("--iterations", type=int, default=None)
     rp.add_argument("--max-size", type=int, default=512)
+    rp.add_argument("--strategy", default="bow", help="pair selection: bow | complete | swin-K")
+    rp.add_argument("--backend", default="auto", help="auto | stereo | depth | onnx:MODEL.onnx")
+    rp.add_argument("--poses", default="none", choices=["given", "prior", "none"],
+                    help="prior: the missions' odometry enters the alignment as weighted priors (as `demo`)")
+    rp.add_argument("--views", default="all", choices=["all", "keyframes"])
     rp.set_defaults(func=_reprocess)
 
 
@@ -108,7 +113,8 @@ def _reprocess(args: argparse.Namespace) -> int:
     configure_prefect(Path(args.results) / ".cache")
     from flows.deployments import reprocess_missions, serve_reprocessing
 
-    template = RunConfig(dataset="", out="", iterations=args.iterations, max_size=args.max_size)
+    template = RunConfig(dataset="", out="", iterations=args.iterations, max_size=args.max_size,
+                         strategy=args.strategy, backend=args.backend, poses=args.poses, views=args.views)
     if args.serve:
         if not os.environ.get("PREFECT_API_URL"):
             print("--serve needs a Prefect server: set PREFECT_API_URL (e.g. http://127.0.0.1:4200/api)")

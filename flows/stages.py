@@ -118,6 +118,10 @@ def select(cfg: RunConfig) -> dict:
         from edge.select import select_pairs
 
         ps = select_pairs(ds.subset(train), cfg.strategy, max_size=640, progress=True)
+    if len(ps.keyframes) < 2:
+        raise InputError(f"dataset {cfg.dataset}: the {cfg.strategy!r} pair selection kept {len(ps.keyframes)} "
+                         f"keyframe(s) of {len(train)} training images, a reconstruction needs at least 2 (images "
+                         "too small or without texture for FAST corners? try --strategy swin-2)")
     if cfg.views == "all":
         # every frame gets a pose from the alignment: the training frames the selector skipped (for the splats)
         # and the test views (registered like the peer's SfM does), each paired with its neighbouring keyframes

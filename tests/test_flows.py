@@ -279,3 +279,27 @@ def test_runs_and_deployment_are_recorded_on_a_prefect_server(prefect_server, pl
     assert [d["name"] for d in deps] == ["reprocess-missions"], deps
     assert [s["schedule"].get("cron") for s in deps[0]["schedules"]] == ["30 2 * * *"]
     assert deps[0]["parameters"]["store"] == str(tmp_path / "store")
+
+
+def test_selection_without_keyframes_fails_at_select(plane, tmp_path):
+    from flows import stages
+    from shared.errors import InputError
+
+    cfg = tiny_config(plane, tmp_path / "bow", strategy="bow")  # 64x48 images: too small for FAST corners
+    with pytest.raises(InputError, match="keyframe") as e:
+        stages.select(cfg)
+    assert str(plane) in str(e.value)
+
+
+def test_reprocess_passes_its_options_to_every_run(tmp_path, monkeypatch):
+    import flows.deployments
+    import flows.env
+
+    seen = {}
+    monkeypatch.setattr(flows.env, "configure_prefect", lambda cache: {})
+    monkeypatch.setattr(flows.deployments, "reprocess_missions",
+                        lambda store, results, template: seen.setdefault("template", template) and [])
+    assert main(["reprocess", str(tmp_path / "store"), "--results", str(tmp_path / "res"), "--strategy", "swin-3",
+                 "--poses", "prior", "--views", "keyframes", "--backend", "depth", "--iterations", "7"]) == 0
+    t = seen["template"]
+    assert (t.strategy, t.poses, t.views, t.backend, t.iterations) == ("swin-3", "prior", "keyframes", "depth", 7)

@@ -33,9 +33,11 @@ __all__ = ["TrainConfig", "SplatScene", "TrainOutcome", "prepare_scene", "train"
 
 @dataclass
 class TrainConfig:
-    """Settings of a training run (defaults chosen by measurement on fox, see benchmarks/splat.py)."""
+    """Settings of a training run (defaults chosen by measurement on fox, see benchmarks/splat.py): 400
+    iterations with gsplat's learning rates x5 (the means' x10, decaying to a tenth instead of a hundredth) end
+    within 0.4 dB of a 5x run; gsplat's own rates at 300 iterations ended 1.4 dB short (README, "Splats")."""
 
-    iterations: int = 300
+    iterations: int = 400
     test_every: int = 8
     sh_degree: int = 1
     seed: int = 0
@@ -47,10 +49,10 @@ class TrainConfig:
     test_pose_refinement: str = "auto"  # auto (where poses were estimated) | on | off
     refine_steps: int = 60
     ssim_lambda: float = 0.2
-    lr_scale: float = 1.0  # every learning rate times this (gsplat's defaults at 1.0, see train.default_lrs)
-    means_lr_scale: float = 1.0  # the means' learning rate times this, on top of lr_scale
+    lr_scale: float = 5.0  # every learning rate times this (gsplat's defaults at 1.0, see train.default_lrs)
+    means_lr_scale: float = 2.0  # the means' learning rate times this, on top of lr_scale
     lr_final: float = 1.0  # every learning rate but the means' decays to this fraction of its start
-    means_lr_final: float = 0.01  # the means' learning rate decays to this fraction of its start
+    means_lr_final: float = 0.1  # the means' learning rate decays to this fraction of its start
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
     threads: int | None = None
     init_opacity: float = 0.1
