@@ -51,7 +51,8 @@ def ours(dataset: Path, out: Path, strategy: str, max_size: int, iterations: int
     t0 = time.perf_counter()
     s = run_local(cfg)
     sec = s["seconds"]
-    return {"n_keyframes": s["n_keyframes"], "n_pairs": s["n_pairs"], "registered": s.get("n_registered"),
+    return {"n_keyframes": s["n_keyframes"], "n_views": s["n_views"], "n_pairs": s["n_pairs"],
+            "registered": s.get("n_registered"),
             "ate": s.get("ate"), "psnr": s.get("psnr"), "ssim": s.get("ssim"),
             "geometry": sec["select"] + sec["pointmaps"] + sec["align"], "train": sec["train"], "eval": sec["eval"],
             "total": time.perf_counter() - t0, "stages": sec}
@@ -93,7 +94,7 @@ def peer(dataset: Path, out: Path, max_size: int, iterations: int | None) -> dic
     export(outcome, out)
     t_eval = time.perf_counter() - t0
     n = len(names)
-    return {"n_keyframes": n, "n_pairs": n * (n - 1) // 2, "registered": int(reg.sum()), "ate": a,
+    return {"n_keyframes": n, "n_views": n, "n_pairs": n * (n - 1) // 2, "registered": int(reg.sum()), "ate": a,
             "psnr": m.get("psnr"), "ssim": m.get("ssim"), "geometry": t_sfm, "train": t_train, "eval": t_eval,
             "total": time.perf_counter() - t_all,
             "stages": {"features": r.seconds.get("features"), "matching": r.seconds.get("matching"),
@@ -130,11 +131,12 @@ def main(argv: list[str] | None = None) -> int:
     if "c" in todo:
         rows["(c) pycolmap exhaustive + trainer"] = peer(a.dataset, a.out / "c_peer", a.max_size, a.iterations)
     print(f"\nend to end on {a.dataset.name}, max side {a.max_size} px, 2-core CPU, local engine")
-    print(f"{'method':<36} {'kf':>4} {'pairs':>6} {'reg':>4} {'ATE %':>6} {'geom s':>7} {'train s':>7} "
+    print(f"{'method':<36} {'kf':>4} {'views':>5} {'pairs':>6} {'reg':>4} {'ATE %':>6} {'geom s':>7} {'train s':>7} "
           f"{'eval s':>7} {'total s':>7} {'PSNR':>6} {'SSIM':>6}")
     for k, r in rows.items():
         ate_pct = None if r["ate"] is None else 100 * r["ate"]
-        print(f"{k:<36} {r['n_keyframes']:>4} {r['n_pairs']:>6} {_f(r['registered'], 'd'):>4} {_f(ate_pct, '.2f'):>6} "
+        print(f"{k:<36} {r['n_keyframes']:>4} {r['n_views']:>5} {r['n_pairs']:>6} {_f(r['registered'], 'd'):>4} "
+              f"{_f(ate_pct, '.2f'):>6} "
               f"{r['geometry']:>7.1f} {r['train']:>7.1f} {r['eval']:>7.1f} {r['total']:>7.1f} "
               f"{_f(r['psnr'], '.2f'):>6} {_f(r['ssim'], '.3f'):>6}")
     ref = rows.get("(c) pycolmap exhaustive + trainer")

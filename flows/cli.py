@@ -92,8 +92,8 @@ def _config(args: argparse.Namespace):
 
 def _run(args: argparse.Namespace) -> int:
     s = run(_config(args))
-    print(f"done: PSNR {s.get('psnr')} dB, {s['n_keyframes']} keyframes, {s['n_pairs']} pairs, "
-          f"{s['seconds']['total']:.0f} s")
+    print(f"done: PSNR {s.get('psnr')} dB, {s['n_keyframes']} keyframes, {s['n_views']} views, "
+          f"{s['n_pairs']} pairs, {s['seconds']['total']:.0f} s")
     print(f"report: {Path(args.out).resolve() / 'report.html'}")
     return 0
 

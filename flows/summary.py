@@ -19,7 +19,8 @@ def finish_run(cfg: RunConfig, ds: Dataset, sel: dict, al: dict, ev: dict, secon
     summary = {
         "dataset": str(cfg.dataset),
         "n_images": sel["n_images"],
-        "n_keyframes": sel["n_keyframes"],
+        "n_keyframes": sel["n_keyframes"],  # the selector's
+        "n_views": sel.get("n_views", sel["n_keyframes"]),  # views in the pair graph (all frames with --views all)
         "n_pairs": sel["n_pairs"],
         "route": route,
         "backend": backend,

@@ -48,7 +48,7 @@ def check_outputs(out: Path) -> None:
         r = subprocess.run([sys.executable, str(CHECK), "run", str(out)], capture_output=True, text=True)
         assert r.returncode == 0, r.stdout
     summary = json.loads((out / "summary.json").read_text())
-    for k in ("n_images", "n_keyframes", "n_pairs", "backend", "poses", "psnr", "ssim", "ate", "seconds"):
+    for k in ("n_images", "n_keyframes", "n_views", "n_pairs", "backend", "poses", "psnr", "ssim", "ate", "seconds"):
         assert k in summary
     assert summary["n_images"] == 9 and summary["psnr"] > 15
     html = (out / "report.html").read_text()
@@ -114,9 +114,10 @@ def test_views_all_poses_every_frame_through_the_alignment(plane, tmp_path):
     stages.select(keyframes_only)
     kf = PairSet.load(keyframes_only.out_dir / "pairs.json")
     assert set(kf.keyframes) < set(names)  # the test views are left out ...
-    stages.select(cfg)
+    sel = stages.select(cfg)
     ps = PairSet.load(cfg.out_dir / "pairs.json")
     assert ps.keyframes == names and ps.is_connected()  # ... and with views="all" every frame is in the graph
+    assert (sel["n_keyframes"], sel["n_views"]) == (len(kf.keyframes), len(names))  # the selector's count stays
     assert all(i < j for i, j in ps.pairs) and len(set(ps.pairs)) == len(ps.pairs)
 
 
