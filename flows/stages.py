@@ -220,6 +220,11 @@ def align(cfg: RunConfig, pointmap_files: list[str] | None) -> dict:
     else:
         result = align_dataset(ds, ps, route=route, backend=backend, poses=cfg.poses, max_size=cfg.max_size,
                                progress=True)
+    if len(result.names) < 2 or len(result.points) == 0:
+        raise InputError(f"dataset {cfg.dataset}: the alignment ({route}, {backend}) registered {len(result.names)} "
+                         f"of {len(ps.keyframes)} views and {len(result.points)} points; a splat needs at least 2 "
+                         "posed views and a cloud (images too small or too few overlapping pairs? try a larger "
+                         "--max-size or --strategy swin-2)")
     write_alignment(result, cfg.out_dir)
     stats = dict(result.stats)
     stats["wall_seconds"] = time.perf_counter() - t0

@@ -304,3 +304,19 @@ def test_reprocess_passes_its_options_to_every_run(tmp_path, monkeypatch):
                  "--poses", "prior", "--views", "keyframes", "--backend", "depth", "--iterations", "7"]) == 0
     t = seen["template"]
     assert (t.strategy, t.poses, t.views, t.backend, t.iterations) == ("swin-3", "prior", "keyframes", "depth", 7)
+
+
+def test_alignment_with_too_few_views_fails_at_align(plane, tmp_path, monkeypatch):
+    import numpy as np
+
+    import server.align.api as align_api
+    from flows import stages
+    from shared.errors import InputError
+
+    cfg = tiny_config(plane, tmp_path / "one", route="sfm", backend="stereo", poses="none")
+    stages.select(cfg)
+    one = align_api.AlignResult(["f.png"], np.eye(4)[None], [], np.zeros((0, 3)), np.zeros((0, 3)), None, {})
+    monkeypatch.setattr(align_api, "align_dataset", lambda *a, **k: one)
+    with pytest.raises(InputError, match="registered 1 of"):
+        stages.align(cfg, None)
+    assert not (cfg.out_dir / "points.ply").exists()
