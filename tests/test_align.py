@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,10 +23,10 @@ from shared.camera import Camera
 from shared.errors import InputError
 from shared.metrics import ate, umeyama_sim3
 from shared.pairs import PairSet, sliding_window_pairs
+from tests.contract import check_contract
 from tests.synthetic_scene import exact_pointmaps, render, ring_cameras
 
 CAM = Camera(32, 24, 30.0, 30.0, 15.5, 11.5)
-CHECK = Path(__file__).resolve().parents[2] / "shared" / "checks" / "outputs.py"
 
 
 def _rand_rot(rng: np.random.Generator) -> np.ndarray:
@@ -211,8 +210,7 @@ def test_align_pointmaps_output_contract(tmp_path):
     assert res.stats["n_registered"] == 5 and res.stats["ate"] < 1e-3
     assert len(res.points) > 100 and res.colors.shape == res.points.shape
     write_alignment(res, tmp_path)
-    out = subprocess.run([sys.executable, str(CHECK), "align", str(tmp_path)], capture_output=True, text=True)
-    assert out.returncode == 0, out.stdout
+    check_contract("align", tmp_path)
     back = read_alignment(tmp_path)
     assert back.names == res.names
     np.testing.assert_allclose(back.c2w, res.c2w, atol=1e-9)
@@ -232,7 +230,7 @@ def test_sfm_route_on_fox(fox_dir, tmp_path):
     assert s["n_registered"] == len(names) and s["ate"] < 0.01, s
     assert len(res.points) > 1000
     write_alignment(res, tmp_path)
-    assert subprocess.run([sys.executable, str(CHECK), "align", str(tmp_path)]).returncode == 0
+    check_contract("align", tmp_path)
 
 
 def test_cli_align_sfm(fox_dir, tmp_path):
@@ -245,7 +243,7 @@ def test_cli_align_sfm(fox_dir, tmp_path):
                         str(tmp_path / "pairs.json"), "--route", "sfm", "--max-size", "320", "--quiet"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert subprocess.run([sys.executable, str(CHECK), "align", str(out)]).returncode == 0
+    check_contract("align", out)
     bad = subprocess.run([sys.executable, "-m", "exploregs", "align", str(fox_dir), "--out", str(out), "--pairs",
                           str(tmp_path / "missing.json")], capture_output=True, text=True)
     assert bad.returncode == 2 and "missing.json" in bad.stderr

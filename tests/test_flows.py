@@ -14,9 +14,8 @@ import pytest
 
 from exploregs.cli import main
 from flows.config import RunConfig
+from tests.contract import check_contract
 from tests.synthetic import make_plane_dataset
-
-CHECK = Path(__file__).resolve().parents[2] / "shared" / "checks" / "outputs.py"
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +43,7 @@ def executions(cfg: RunConfig) -> list[str]:
 
 
 def check_outputs(out: Path) -> None:
-    if CHECK.is_file():
-        r = subprocess.run([sys.executable, str(CHECK), "run", str(out)], capture_output=True, text=True)
-        assert r.returncode == 0, r.stdout
+    check_contract("run", out)
     summary = json.loads((out / "summary.json").read_text())
     for k in ("n_images", "n_keyframes", "n_views", "n_pairs", "backend", "poses", "psnr", "ssim", "ate", "seconds"):
         assert k in summary

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +15,9 @@ from shared.covisibility import fundamental_from_poses, sift_features, sift_pair
 from shared.datasets import open_dataset
 from shared.errors import InputError
 from shared.pairs import PairSet
+from tests.contract import check_contract
 
 TUM_K = "535.4,539.2,320.1,247.6"
-CHECKS = Path(__file__).resolve().parents[2] / "shared" / "checks" / "outputs.py"
 
 
 @pytest.fixture(scope="module")
@@ -130,9 +128,7 @@ def test_cli_select_writes_pairs_json(tum_dir, tmp_path, capsys) -> None:
     assert main(["select", str(tum_dir), "--intrinsics", TUM_K, "--out", str(out), "--quiet"]) == 0
     ps = PairSet.load(out)
     assert ps.strategy == "bow" and ps.params["tau"] == 0.03 and ps.params["thr_in"] == 0.04
-    if CHECKS.is_file():
-        r = subprocess.run([sys.executable, str(CHECKS), "select", str(out)], capture_output=True, text=True)
-        assert r.returncode == 0, r.stdout + r.stderr
+    check_contract("select", out)
     folder = tmp_path / "noint"
     folder.mkdir()
     shutil.copy(next(Path(tum_dir, "rgb").iterdir()), folder / "a.png")

@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from exploregs.cli import main
+from tests.contract import check_contract
 
 REPO = Path(__file__).resolve().parents[1]
-CHECK = REPO.parent / "shared" / "checks" / "outputs.py"
 
 
 @pytest.fixture(scope="module")
@@ -34,9 +32,7 @@ def test_flight_writes_a_mission_dataset(flight: Path):
     assert len(list((flight / "images").glob("*.png"))) == m["n_frames"]
     assert len(list((flight / "depth").glob("*.png"))) == m["n_frames"]
     assert (flight / "map.png").stat().st_size > 1000
-    if CHECK.exists():
-        r = subprocess.run([sys.executable, str(CHECK), "simulate", str(flight)], capture_output=True, text=True)
-        assert r.returncode == 0, r.stdout + r.stderr
+    check_contract("simulate", flight)
 
 
 def test_dataset_poses_reproduce_the_images(flight: Path):
