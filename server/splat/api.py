@@ -47,7 +47,7 @@ class TrainConfig:
     densify: bool = False
     refine_cameras: bool = False
     test_pose_refinement: str = "auto"  # auto (where poses were estimated) | on | off
-    refine_steps: int = 60
+    refine_steps: int = 40  # test-time pose refinement; fox: 60 -> 40 steps changes PSNR by -0.002 dB
     ssim_lambda: float = 0.2
     lr_scale: float = 5.0  # every learning rate times this (gsplat's defaults at 1.0, see train.default_lrs)
     means_lr_scale: float = 2.0  # the means' learning rate times this, on top of lr_scale

@@ -341,7 +341,7 @@ def refine_pose(g: Gaussians, view: View, c2w: torch.Tensor, steps: int = 100, l
     small = min(view.width, view.height) < 16 * coarse_factor
     n_coarse = 0 if coarse_factor <= 1 or small else int(steps * coarse_fraction)
     stages = [(downscaled(view, coarse_factor), n_coarse), (view, max(1, steps - n_coarse))]
-    first = last = None
+    last = None
     best, best_loss = delta.detach().clone(), float("inf")
     for target, n in stages:
         fine = target is view
@@ -350,7 +350,6 @@ def refine_pose(g: Gaussians, view: View, c2w: torch.Tensor, steps: int = 100, l
             loss = photometric_loss(res.image, target.image, ssim_lambda)
             lv = float(loss.detach())
             if fine:
-                first = lv if first is None else first
                 if lv < best_loss:
                     best, best_loss = delta.detach().clone(), lv
                 last = lv
