@@ -147,10 +147,15 @@ def write_report(out_dir: Path, summary: dict, dataset_root: Path | None = None,
     if pairs_file.is_file():
         pj = json.loads(pairs_file.read_text())
         kf = pj.get("keyframes", [])
+        sel = pj.get("selector", {}).get("keyframe_names")
         if dataset_root is not None:
+            names = sel if sel else kf
             thumbs = "".join(f'<img title="{html.escape(n)}" src="{_thumb(Path(dataset_root) / n)}">'
-                             for n in kf if (Path(dataset_root) / n).is_file())
-            sec.append(f"<h2>Keyframes ({len(kf)})</h2><div class=thumbs>{thumbs}</div>")
+                             for n in names if (Path(dataset_root) / n).is_file())
+            more = (f"; {len(kf) - len(sel)} more frames attached to them for the splats ({len(kf)} views in "
+                    "the pair graph)") if sel and len(kf) > len(sel) else ""
+            sec.append(f"<h2>Keyframes ({len(names)})</h2><p class=muted>The Match Selector's keyframes{more}.</p>"
+                       f"<div class=thumbs>{thumbs}</div>")
         sec.append(f"<h2>Pair graph ({len(pj.get('pairs', []))} pairs)</h2>"
                    f"{_pair_graph_svg(kf, pj.get('pairs', []), centers)}"
                    "<p class=muted>Nodes at the estimated camera positions seen from above (x, y).</p>")

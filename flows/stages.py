@@ -122,7 +122,8 @@ def select(cfg: RunConfig) -> dict:
         raise InputError(f"dataset {cfg.dataset}: the {cfg.strategy!r} pair selection kept {len(ps.keyframes)} "
                          f"keyframe(s) of {len(train)} training images, a reconstruction needs at least 2 (images "
                          "too small or without texture for FAST corners? try --strategy swin-2)")
-    n_selected, n_selected_pairs = len(ps.keyframes), len(ps.pairs)
+    selected, n_selected_pairs = list(ps.keyframes), len(ps.pairs)
+    n_selected = len(selected)
     if cfg.views == "all":
         # every frame gets a pose from the alignment: the training frames the selector skipped (for the splats)
         # and the test views (registered like the peer's SfM does), each paired with its neighbouring keyframes
@@ -133,7 +134,7 @@ def select(cfg: RunConfig) -> dict:
     else:
         ps, bridged = _attach_test_views(ds, ps, test)
     ps.extra["test_views"] = test_names
-    ps.extra["selector"] = {"keyframes": n_selected, "pairs": n_selected_pairs}
+    ps.extra["selector"] = {"keyframes": n_selected, "pairs": n_selected_pairs, "keyframe_names": selected}
     ps.save(cfg.out_dir / "pairs.json")
     log(f"select: {len(ds)} images -> {n_selected} keyframes, {n_selected_pairs} pairs ({note or cfg.strategy}); "
         f"{len(ps.keyframes)} views and {len(ps.pairs)} pairs go to the alignment, {len(test)} held out for "
