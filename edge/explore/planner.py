@@ -193,7 +193,8 @@ class ExplorationPlanner:
         # would count as "found", stop the evaluation of further clusters, and then be dropped by Dijkstra
         graph = GridGraph(trav, self.map.voxel)
         src = graph.node(snapped)
-        reach_grid = np.isfinite(graph.dijkstra([src])[0][0]).reshape(trav.shape)
+        d_src, p_src = graph.dijkstra([src])  # also the tour's first row below
+        reach_grid = np.isfinite(d_src[0]).reshape(trav.shape)
         self.reach_grid = reach_grid
         vps = self._viewpoints(clusters, fstate, reach_grid, np.asarray(position, dtype=np.float64), state == FREE)
         lap("viewpoints")
@@ -205,7 +206,7 @@ class ExplorationPlanner:
             keep = np.argsort(eq1_cost(straight, yaw, yaws0, cfg.limits.v_max, cfg.limits.yaw_max))
             vps = [vps[i] for i in keep[:cfg.max_viewpoints]]
             nodes = [src] + [graph.node(self.cell_of(v.position)) for v in vps]
-            dall, pall = graph.dijkstra(nodes)
+            dall = np.vstack([d_src, graph.dijkstra(nodes[1:])[0]])
             lap("dijkstra")
             reach = np.isfinite(dall[0, nodes[1:]])
             sel = [0] + [i + 1 for i in np.nonzero(reach)[0]]
@@ -220,10 +221,9 @@ class ExplorationPlanner:
                 order = solve_atsp(cost_matrix(dis, yaws, cfg.limits.v_max, cfg.limits.yaw_max), cfg.tsp_time_ms,
                                    guided=cfg.tsp_guided)
                 lap("tour")
-                p0 = pall[:1]
                 tour = [vps[i - 1] for i in order[1:]]
                 target = tour[0]
-                path_cells = shortcut(trav, graph.path(p0[0], src, graph.node(self.cell_of(target.position))))
+                path_cells = shortcut(trav, graph.path(p_src[0], src, graph.node(self.cell_of(target.position))))
                 xy = np.array([self.cell_center(c) for c in path_cells])
                 xy[-1] = target.position[:2]
                 seg = np.linalg.norm(np.diff(np.vstack([position[:2], xy]), axis=0), axis=1)
