@@ -340,19 +340,16 @@ def refine_pose(g: Gaussians, view: View, c2w: torch.Tensor, steps: int = 100, l
     opt = torch.optim.Adam([delta], lr=lr)
     small = min(view.width, view.height) < 16 * coarse_factor
     n_coarse = 0 if coarse_factor <= 1 or small else int(steps * coarse_fraction)
-    stages = [(downscaled(view, coarse_factor), n_coarse), (view, max(1, steps - n_coarse))]
-    last = None
+    stages = [(downscaled(view, coarse_factor), n_coarse)] if n_coarse else []
+    stages.append((view, max(1, steps - n_coarse)))
     best, best_loss = delta.detach().clone(), float("inf")
     for target, n in stages:
-        fine = target is view
         for _ in range(n):
             res = render_view(gf, target, refine_c2w(c2w, delta), degree, background, backend)
             loss = photometric_loss(res.image, target.image, ssim_lambda)
             lv = float(loss.detach())
-            if fine:
-                if lv < best_loss:
-                    best, best_loss = delta.detach().clone(), lv
-                last = lv
+            if target is view and lv < best_loss:  # the best full-resolution step is kept
+                best, best_loss = delta.detach().clone(), lv
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -363,5 +360,5 @@ def refine_pose(g: Gaussians, view: View, c2w: torch.Tensor, steps: int = 100, l
         best, best_loss = torch.zeros(6, dtype=torch.float64), before
     out = refine_c2w(c2w, best).detach()
     moved = (out[:3, 3] - c2w[:3, 3]).norm().item()
-    return out, {"steps": steps, "coarse_steps": n_coarse, "loss_before": before,
-                 "loss_after": min(best_loss, last if last is not None else best_loss), "moved": moved}
+    return out, {"steps": steps, "coarse_steps": n_coarse, "loss_before": before, "loss_after": best_loss,
+                 "moved": moved}
