@@ -147,7 +147,8 @@ def write_report(out_dir: Path, summary: dict, dataset_root: Path | None = None,
     if pairs_file.is_file():
         pj = json.loads(pairs_file.read_text())
         kf = pj.get("keyframes", [])
-        sel = pj.get("selector", {}).get("keyframe_names")
+        sel = pj.get("selector", {}).get("keyframes")
+        sel = sel if isinstance(sel, list) else None  # pairs.json of older runs: no selector record
         if dataset_root is not None:
             names = sel if sel else kf
             thumbs = "".join(f'<img title="{html.escape(n)}" src="{_thumb(Path(dataset_root) / n)}">'

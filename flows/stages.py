@@ -123,7 +123,6 @@ def select(cfg: RunConfig) -> dict:
                          f"keyframe(s) of {len(train)} training images, a reconstruction needs at least 2 (images "
                          "too small or without texture for FAST corners? try --strategy swin-2)")
     selected, n_selected_pairs = list(ps.keyframes), len(ps.pairs)
-    n_selected = len(selected)
     if cfg.views == "all":
         # every frame gets a pose from the alignment: the training frames the selector skipped (for the splats)
         # and the test views (registered like the peer's SfM does), each paired with its neighbouring keyframes
@@ -134,12 +133,12 @@ def select(cfg: RunConfig) -> dict:
     else:
         ps, bridged = _attach_test_views(ds, ps, test)
     ps.extra["test_views"] = test_names
-    ps.extra["selector"] = {"keyframes": n_selected, "pairs": n_selected_pairs, "keyframe_names": selected}
+    ps.extra["selector"] = {"keyframes": selected, "pairs": n_selected_pairs}  # before any frame was attached
     ps.save(cfg.out_dir / "pairs.json")
-    log(f"select: {len(ds)} images -> {n_selected} keyframes, {n_selected_pairs} pairs ({note or cfg.strategy}); "
+    log(f"select: {len(ds)} images -> {len(selected)} keyframes, {n_selected_pairs} pairs ({note or cfg.strategy}); "
         f"{len(ps.keyframes)} views and {len(ps.pairs)} pairs go to the alignment, {len(test)} held out for "
         "evaluation")
-    return {"n_images": len(ds), "n_keyframes": n_selected, "n_views": len(ps.keyframes), "n_pairs": len(ps.pairs),
+    return {"n_images": len(ds), "n_keyframes": len(selected), "n_views": len(ps.keyframes), "n_pairs": len(ps.pairs),
             "seconds": time.perf_counter() - t0, "ms_per_frame": ps.ms_per_frame, "bridged": bridged}
 
 

@@ -115,7 +115,7 @@ def test_views_all_poses_every_frame_through_the_alignment(plane, tmp_path):
     ps = PairSet.load(cfg.out_dir / "pairs.json")
     assert ps.keyframes == names and ps.is_connected()  # ... and with views="all" every frame is in the graph
     assert (sel["n_keyframes"], sel["n_views"]) == (len(kf.keyframes), len(names))  # the selector's count stays
-    assert ps.extra["selector"]["keyframe_names"] == kf.keyframes
+    assert ps.extra["selector"]["keyframes"] == kf.keyframes
     from flows.report import write_report
 
     html = write_report(cfg.out_dir, {"dataset": str(plane)}, plane, None).read_text()
