@@ -290,14 +290,9 @@ def evaluate(cfg: RunConfig, trained: str) -> dict:
     return json.loads(json.dumps(metrics, default=_json_default))
 
 
-def _train_summary(outcome) -> dict:
-    out = {}
-    for k in ("iterations", "seconds", "gaussians", "it_per_s", "history"):
-        if hasattr(outcome, k):
-            out[k] = getattr(outcome, k)
-    if "gaussians" in out and not isinstance(out["gaussians"], int):
-        out["gaussians"] = len(out["gaussians"])  # TrainOutcome.gaussians is the model: store its count
-    return out
+def _train_summary(outcome) -> dict:  # noqa: ANN001 - server.splat.api.TrainOutcome
+    return {"iterations": outcome.iterations, "seconds": outcome.seconds, "gaussians": len(outcome.gaussians),
+            "it_per_s": outcome.it_per_s, "history": outcome.history()}
 
 
 def _json_default(o):

@@ -80,6 +80,10 @@ class TrainOutcome:
     initial_gaussians: int
     backend: str
 
+    def history(self, n: int = 100) -> dict[str, list[float]]:
+        """The training loss and training-view PSNR per step, averaged down to at most ``n`` points each."""
+        return {k: _thin(self.curves.get(k, []), n) for k in ("loss", "psnr")}
+
 
 def _read_align(align_dir: Path) -> tuple[list[str], np.ndarray, list[Camera], np.ndarray, np.ndarray,
                                           np.ndarray | None, dict]:
@@ -287,7 +291,7 @@ def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: Trai
            "pose_source": scene.notes["pose_source"], "test_view_registration": ev["test_view_registration"],
            "registration": ev["registration"],
            "per_view": ev["per_view"], "lpips": ev["lpips"], "eval_seconds": round(time.perf_counter() - t_train, 3),
-           "total_seconds": round(time.perf_counter() - t0, 3), "loss_curve": _thin(outcome.curves["loss"]),
+           "total_seconds": round(time.perf_counter() - t0, 3), "loss_curve": outcome.history()["loss"],
            "densify_events": outcome.curves["events"], "config": asdict(config)}
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     (Path(out_dir) / "train.json").write_text(json.dumps(out, indent=2, default=float))

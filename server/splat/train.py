@@ -268,7 +268,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     sh_every = sh_every or max(1, iterations // (max_deg + 1))
     decay = means_lr_final ** (1.0 / max(1, iterations))
     decay_rest = lr_final ** (1.0 / max(1, iterations))
-    losses, t_render, events = [], 0.0, []
+    losses, psnrs, t_render, events = [], [], 0.0, []
     order: list[int] = []
     t0 = time.perf_counter()
     bar = tqdm(range(iterations), disable=not progress, desc="train", unit="it", dynamic_ncols=True)
@@ -296,6 +296,9 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
             if ev:
                 events.append({"step": step + 1, **ev})
         losses.append(float(loss.detach()))
+        with torch.no_grad():  # the training view's PSNR at this step (before the update), for the curves
+            mse = float(((res.image.clamp(0, 1) - v.image) ** 2).mean())
+        psnrs.append(10 * math.log10(1 / max(mse, 1e-12)))
         if progress and step % 10 == 0:
             bar.set_postfix(loss=f"{np.mean(losses[-10:]):.4f}", n=len(g))
     bar.close()
@@ -303,7 +306,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     g.requires_grad_(False)
     for k in g.params():
         setattr(g, k, getattr(g, k).detach())
-    return {"loss": losses, "seconds": seconds, "render_seconds": t_render,
+    return {"loss": losses, "psnr": psnrs, "seconds": seconds, "render_seconds": t_render,
             "it_per_s": iterations / seconds if seconds > 0 else 0.0, "events": events,
             "camera_deltas": deltas.detach().numpy().tolist() if refine_cameras else None}
 
