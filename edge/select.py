@@ -37,10 +37,11 @@ def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None =
     names = dataset.names
     if not names:
         raise InputError(f"dataset {dataset.root} has no frames")
+    extra = {"skipped_files": list(dataset.skipped)}  # the broken files the dataset reader left out
     if kind == "complete":
-        return PairSet(names, complete_pairs(len(names)), "complete", {}, 0.0)
+        return PairSet(names, complete_pairs(len(names)), "complete", {}, 0.0, extra)
     if kind == "swin":
-        return PairSet(names, sliding_window_pairs(len(names), k), f"swin-{k}", {"window": k}, 0.0)
+        return PairSet(names, sliding_window_pairs(len(names), k), f"swin-{k}", {"window": k}, 0.0, extra)
     sel = MatchSelector(config, vocabulary)
     it = range(len(dataset))
     bar = None
@@ -63,4 +64,5 @@ def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None =
     ps = sel.pair_set()
     ps.params["max_size"] = max_size
     ps.extra["wall_s"] = time.perf_counter() - t0
+    ps.extra.update(extra)
     return ps

@@ -46,8 +46,10 @@ def _select(args: argparse.Namespace) -> int:
     from edge.selector import SelectorConfig
     from edge.vocabulary import Vocabulary
     from shared.datasets import open_dataset
+    from shared.files import out_dir
 
-    ds = open_dataset(args.dataset, args.intrinsics)
+    ds = open_dataset(args.dataset, args.intrinsics, args.strict)
+    out = out_dir(args.out)
     over = {k: getattr(args, k) for k in ("reading", "tau", "thr_in", "eta_in", "eta_pair", "max_pairs")
             if getattr(args, k) is not None}
     if args.no_verify:
@@ -55,10 +57,10 @@ def _select(args: argparse.Namespace) -> int:
     cfg = replace(SelectorConfig(), **over)
     voc = Vocabulary.load(args.vocab) if args.vocab else None
     ps = select_pairs(ds, args.strategy, args.max_size, cfg, progress=not args.quiet, vocabulary=voc)
-    out = Path(args.out)
     ps.save(out / "pairs.json")
+    skipped = f", {len(ds.skipped)} broken file(s) skipped (pairs.json: skipped_files)" if ds.skipped else ""
     print(f"{ps.strategy}: {len(ps.keyframes)} keyframes of {len(ds)} frames, {len(ps.pairs)} pairs, "
-          f"{ps.ms_per_frame:.1f} ms/frame -> {out / 'pairs.json'}")
+          f"{ps.ms_per_frame:.1f} ms/frame{skipped} -> {out / 'pairs.json'}")
     return 0
 
 

@@ -44,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"exploregs {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a file system refusal (permission, space, a file where a folder goes): it names the path
+        print(f"exploregs {args.command}: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

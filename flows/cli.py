@@ -36,6 +36,9 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                         "keyframes: reconstruct and train on the keyframes only (the edge's minimal set)")
     p.add_argument("--engine", default="prefect", choices=["prefect", "local"],
                    help="prefect: flows (ephemeral unless PREFECT_API_URL is set); local: one process, no Prefect")
+    from shared.cli import add_strict_arg
+
+    add_strict_arg(p)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -66,9 +69,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(cfg) -> dict:
     """Run the chain with the chosen engine; returns summary.json's content."""
     from flows import stages
+    from shared.files import out_dir
 
-    stages.open_run_dataset(cfg)  # fail at once on a missing or empty dataset
-    cfg.out_dir.mkdir(parents=True, exist_ok=True)
+    stages.open_run_dataset(cfg)  # fail at once on a missing, empty or (with --strict) broken dataset
+    out_dir(cfg.out_dir)
     if cfg.engine == "local":
         from flows.local import run_local
 
@@ -87,7 +91,7 @@ def _config(args: argparse.Namespace):
     return RunConfig(dataset=str(args.dataset), out=args.out, intrinsics=args.intrinsics, strategy=args.strategy,
                      route=args.route, backend=args.backend, poses=args.poses, max_size=args.max_size,
                      iterations=args.iterations, test_every=args.test_every, seed=args.seed, engine=args.engine,
-                     views=args.views)
+                     views=args.views, strict=args.strict)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -109,7 +113,13 @@ def _reprocess(args: argparse.Namespace) -> int:
 
     from flows.config import RunConfig
     from flows.env import configure_prefect
+    from shared.errors import InputError
+    from shared.files import out_dir
 
+    if not Path(args.store).is_dir():  # before Prefect starts: its flow run would log a traceback first
+        raise InputError(f"mission store not found: {args.store}" if not Path(args.store).exists()
+                         else f"mission store {args.store}: is a file, not a folder")
+    out_dir(args.results, "--results")
     configure_prefect(Path(args.results) / ".cache")
     from flows.deployments import reprocess_missions, serve_reprocessing
 

@@ -23,6 +23,7 @@ class RunConfig:
     seed: int = 0
     engine: str = "prefect"
     views: str = "all"  # all: every frame attached to its neighbouring keyframes; keyframes: the selector's only
+    strict: bool = False  # a broken image file fails the run at once (default: skipped, listed in skipped_files)
     fail_stage: str | None = field(default=None, repr=False)  # testing: raise inside this stage once
 
     @property

@@ -12,6 +12,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from shared.errors import InputError
+
 
 def profile_api_url() -> str | None:
     """``PREFECT_API_URL`` of the active Prefect profile (``prefect config set``), read without importing prefect."""
@@ -54,3 +56,27 @@ def configure_prefect(cache_dir: Path) -> dict[str, str]:
     if "PREFECT_HOME" in env:
         Path(os.environ["PREFECT_HOME"]).mkdir(parents=True, exist_ok=True)
     return env
+
+
+class _NoInputErrorTraceback:
+    """Logging filter: a record of an :class:`~shared.errors.InputError` keeps its message, loses its traceback."""
+
+    def filter(self, record) -> bool:  # noqa: ANN001 - logging.LogRecord
+        exc = record.exc_info[1] if record.exc_info else None
+        if isinstance(exc, InputError):
+            record.exc_info, record.exc_text = None, None
+        return True
+
+
+def quiet_input_errors() -> None:
+    """Prefect logs a failed task's or flow's traceback on the terminal; for bad input the CLI prints the error
+    itself, naming the input, so the terminal shows no traceback for it (the API's log keeps the full record).
+    Call after :func:`configure_prefect`, once Prefect may be imported."""
+    import logging
+
+    from prefect.logging.configuration import ensure_logging_setup
+
+    ensure_logging_setup()
+    for handler in logging.getLogger().handlers:
+        if not any(isinstance(f, _NoInputErrorTraceback) for f in handler.filters):
+            handler.addFilter(_NoInputErrorTraceback())

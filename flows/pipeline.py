@@ -18,7 +18,10 @@ from prefect.task_runners import ThreadPoolTaskRunner
 
 from flows import stages
 from flows.config import RunConfig
+from flows.env import quiet_input_errors
 from flows.summary import finish_run
+
+quiet_input_errors()
 
 
 def _key(stage: str):

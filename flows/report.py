@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from shared.datasets import read_points_ply, read_transforms
+from shared.files import write_text
 from shared.images import load_image, resize, to_uint8
 
 CSS = """body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px;color:#222}
@@ -194,9 +195,7 @@ def write_report(out_dir: Path, summary: dict, dataset_root: Path | None = None,
     sec.append("<h2>Files</h2><ul>" + "".join(f'<li><a href="{n}">{n}</a></li>' for n in files) + "</ul>")
     page = (f"<!doctype html><html><head><meta charset=utf-8><title>ExploreGS report</title><style>{CSS}</style>"
             f"</head><body>{''.join(sec)}</body></html>")
-    path = out_dir / "report.html"
-    path.write_text(page, encoding="utf-8")
-    return path
+    return write_text(out_dir / "report.html", page)
 
 
 def _fmt(v) -> str:

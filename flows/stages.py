@@ -18,6 +18,7 @@ import numpy as np
 from flows.config import RunConfig
 from shared.datasets import Dataset, open_dataset
 from shared.errors import InputError
+from shared.files import write_bytes, write_json
 from shared.pairs import PairSet, bridge_components
 
 STAGES = ("select", "pointmaps", "align", "train", "eval", "report")
@@ -47,7 +48,7 @@ def open_run_dataset(cfg: RunConfig) -> Dataset:
         raise InputError(f"dataset not found: {p}")
     if p.is_dir() and not any(p.iterdir()):
         raise InputError(f"dataset folder is empty: {p}")
-    ds = open_dataset(p, cfg.intrinsics)
+    ds = open_dataset(p, cfg.intrinsics, cfg.strict)
     if len(ds) < 2:
         raise InputError(f"dataset {p} has {len(ds)} image(s); a reconstruction needs at least 2")
     return ds
@@ -107,12 +108,9 @@ def select(cfg: RunConfig) -> dict:
     given = Path(cfg.dataset) / "pairs.json"
     if cfg.strategy == "bow" and given.is_file():
         # A mission dataset carries the pairs its onboard selector emitted: keep them, less the test views.
-        ps0 = PairSet.load(given)
-        keep = [k for k, n in enumerate(ps0.keyframes) if n not in set(test_names)]
-        remap = {k: r for r, k in enumerate(keep)}
-        ps = PairSet([ps0.keyframes[k] for k in keep],
-                     [(remap[i], remap[j]) for i, j in ps0.pairs if i in remap and j in remap],
-                     ps0.strategy, ps0.params, ps0.ms_per_frame, {"source": "onboard selector (dataset pairs.json)"})
+        ps0 = PairSet.load(given).without(test_names + [s["name"] for s in ds.skipped])
+        ps = PairSet(ps0.keyframes, ps0.pairs, ps0.strategy, ps0.params, ps0.ms_per_frame,
+                     {"source": "onboard selector (dataset pairs.json)"})
         note = "pairs from the dataset's onboard selector"
     else:
         from edge.select import select_pairs
@@ -133,13 +131,16 @@ def select(cfg: RunConfig) -> dict:
     else:
         ps, bridged = _attach_test_views(ds, ps, test)
     ps.extra["test_views"] = test_names
+    ps.extra["skipped_files"] = list(ds.skipped)
     ps.extra["selector"] = {"keyframes": selected, "pairs": n_selected_pairs}  # before any frame was attached
     ps.save(cfg.out_dir / "pairs.json")
     log(f"select: {len(ds)} images -> {len(selected)} keyframes, {n_selected_pairs} pairs ({note or cfg.strategy}); "
         f"{len(ps.keyframes)} views and {len(ps.pairs)} pairs go to the alignment, {len(test)} held out for "
-        "evaluation")
-    return {"n_images": len(ds), "n_keyframes": len(selected), "n_views": len(ps.keyframes), "n_pairs": len(ps.pairs),
-            "seconds": time.perf_counter() - t0, "ms_per_frame": ps.ms_per_frame, "bridged": bridged}
+        "evaluation" + (f"; {len(ds.skipped)} broken image file(s) skipped: "
+                        f"{', '.join(s['name'] for s in ds.skipped)}" if ds.skipped else ""))
+    return {"n_images": len(ds), "skipped_files": list(ds.skipped), "n_keyframes": len(selected),
+            "n_views": len(ps.keyframes), "n_pairs": len(ps.pairs), "seconds": time.perf_counter() - t0,
+            "ms_per_frame": ps.ms_per_frame, "bridged": bridged}
 
 
 def _attach_test_views(ds: Dataset, ps: PairSet, test: list[int]) -> tuple[PairSet, int]:
@@ -216,7 +217,7 @@ def align(cfg: RunConfig, pointmap_files: list[str] | None) -> dict:
         views = load_views(ds, ps.keyframes, cfg.max_size, progress=False)
         pms = [PairPointmap.load(f) for f in pointmap_files or []]
         result = align_pointmaps(views, pms, poses=cfg.poses, progress=True)
-        result.stats.update({"route": route, "backend": backend})
+        result.stats.update({"route": route, "backend": backend, "skipped_files": list(ds.skipped)})
     else:
         result = align_dataset(ds, ps, route=route, backend=backend, poses=cfg.poses, max_size=cfg.max_size,
                                progress=True)
@@ -261,8 +262,7 @@ def train(cfg: RunConfig) -> str:
     outcome = train_splats(scene, tcfg, progress=True)
     path = cfg.cache_dir / "trained.pkl"
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as f:
-        pickle.dump(outcome, f)
+    write_bytes(path, pickle.dumps(outcome))
     return str(path)
 
 
@@ -284,7 +284,8 @@ def evaluate(cfg: RunConfig, trained: str) -> dict:
     export(outcome, cfg.out_dir)
     metrics["eval_seconds"] = time.perf_counter() - t0
     metrics.update(_train_summary(outcome))
-    (cfg.out_dir / "train.json").write_text(json.dumps(metrics, indent=2, default=_json_default))
+    metrics["skipped_files"] = list(ds.skipped)
+    write_json(cfg.out_dir / "train.json", metrics, default=_json_default)
     log(f"eval: PSNR {metrics.get('psnr')} dB, SSIM {metrics.get('ssim')} on {len(metrics.get('test_images', []))} "
         "held-out views")
     return json.loads(json.dumps(metrics, default=_json_default))

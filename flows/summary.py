@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import time
 
 from flows import stages
 from flows.config import RunConfig
 from flows.report import write_report
 from shared.datasets import Dataset
+from shared.files import write_json
 
 
 def finish_run(cfg: RunConfig, ds: Dataset, sel: dict, al: dict, ev: dict, seconds: dict, t0: float, route: str,
@@ -19,6 +19,7 @@ def finish_run(cfg: RunConfig, ds: Dataset, sel: dict, al: dict, ev: dict, secon
     summary = {
         "dataset": str(cfg.dataset),
         "n_images": sel["n_images"],
+        "skipped_files": sel.get("skipped_files", []),  # broken image files left out of the run (name, reason)
         "n_keyframes": sel["n_keyframes"],  # the selector's
         "n_views": sel.get("n_views", sel["n_keyframes"]),  # views in the pair graph (all frames with --views all)
         "n_pairs": sel["n_pairs"],
@@ -35,7 +36,7 @@ def finish_run(cfg: RunConfig, ds: Dataset, sel: dict, al: dict, ev: dict, secon
     }
     if isinstance(ev.get("per_view"), dict):
         summary["per_view"] = ev["per_view"]
-    (cfg.out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=stages._json_default))
+    write_json(cfg.out_dir / "summary.json", summary, default=stages._json_default)
     t = time.perf_counter()
     path = write_report(cfg.out_dir, summary, ds.root, ev.get("history"))
     stages.log(f"report: {path} ({time.perf_counter() - t:.1f} s); total {seconds['total']:.1f} s")

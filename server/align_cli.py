@@ -24,9 +24,11 @@ def _select_pairs(dataset, max_size: int | None):  # noqa: ANN001, ANN202
 def _align(args: argparse.Namespace) -> int:
     from server.align.api import AlignConfig, align_dataset, write_alignment
     from shared.datasets import open_dataset
+    from shared.files import out_dir
     from shared.pairs import PairSet
 
-    ds = open_dataset(args.dataset, args.intrinsics)
+    ds = open_dataset(args.dataset, args.intrinsics, args.strict)
+    out = out_dir(args.out)
     source = None
     if args.pairs:
         pairs = PairSet.load(args.pairs)
@@ -40,7 +42,7 @@ def _align(args: argparse.Namespace) -> int:
                         progress=not args.quiet, mapper=args.mapper)
     if source:
         res.stats["pairs_source"] = source
-    write_alignment(res, Path(args.out), ds)
+    write_alignment(res, out, ds)
     s = res.stats
     keys = ("n_views", "n_registered", "n_pairs", "ate", "rre_deg", "seconds", "route", "backend", "poses")
     print(json.dumps({k: s.get(k) for k in keys}))
@@ -65,6 +67,8 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from shared.cli import add_strict_arg
+
     p = sub.add_parser("align", help="camera poses and a fused point cloud from the selected pairs")
     p.add_argument("dataset", help="dataset folder or transforms.json")
     p.add_argument("--out", required=True, help="output folder")
@@ -77,6 +81,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--solver", default="closed", choices=["closed", "adam"], help="Eq. 10 solver")
     p.add_argument("--mapper", default="incremental", choices=["incremental", "global"], help="route sfm")
     p.add_argument("--intrinsics", help="fx,fy,cx,cy[,k1,k2,p1,p2] for a plain image folder")
+    add_strict_arg(p)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_align)
     e = sub.add_parser("export-onnx", help="export DUSt3R/MASt3R (your own install and checkpoint) to ONNX")

@@ -23,7 +23,10 @@ def _train(args: argparse.Namespace) -> int:
         cfg.test_pose_refinement = args.test_pose_refinement
     if args.white_background:
         cfg.background = (1.0, 1.0, 1.0)
-    ds = open_dataset(args.dataset, args.intrinsics)
+    from shared.files import out_dir
+
+    ds = open_dataset(args.dataset, args.intrinsics, args.strict)
+    out_dir(args.out)
     out = train_dataset(ds, args.points, args.out, cfg, progress=not args.quiet)
     keys = ("psnr", "ssim", "iterations", "seconds", "gaussians", "it_per_s", "backend", "resolution",
             "test_view_registration")
@@ -33,6 +36,8 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from shared.cli import add_strict_arg
+
     p = sub.add_parser("train", help="train a 3D Gaussian splat on an alignment and evaluate held-out views")
     p.add_argument("dataset", help="dataset folder or transforms.json (the images)")
     p.add_argument("--points", required=True, help="ALIGN_DIR written by `exploregs align`")
@@ -52,4 +57,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, help="CPU threads (torch and the numba kernels)")
     p.add_argument("--intrinsics", help="fx,fy,cx,cy[,k1,k2,p1,p2] for a plain image folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_strict_arg(p)
     p.set_defaults(func=_train)

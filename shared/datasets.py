@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,10 +24,20 @@ from shared.camera import (
     opengl_to_opencv,
 )
 from shared.errors import InputError
-from shared.images import IMAGE_SUFFIXES, fit_size, image_size, load_depth, load_image, undistort_image_if
+from shared.files import atomic_path, write_json
+from shared.images import (
+    IMAGE_SUFFIXES,
+    fit_size,
+    image_file_problem,
+    image_size,
+    load_depth,
+    load_image,
+    undistort_image_if,
+)
 
-__all__ = ["Frame", "Dataset", "open_dataset", "read_transforms", "read_colmap_text", "read_image_folder",
-           "write_transforms", "write_colmap_text", "write_points_ply", "read_points_ply", "parse_intrinsics"]
+__all__ = ["Frame", "Dataset", "open_dataset", "screen_frames", "read_transforms", "read_colmap_text",
+           "read_image_folder", "write_transforms", "write_colmap_text", "write_points_ply", "read_points_ply",
+           "parse_intrinsics"]
 
 
 @dataclass
@@ -43,12 +54,14 @@ class Frame:
 
 @dataclass
 class Dataset:
-    """An ordered set of frames; ``kind`` is the reader that made it."""
+    """An ordered set of frames; ``kind`` is the reader that made it. ``skipped`` lists the files the reader left
+    out because they cannot be read (``name``, ``path``, ``reason``; see :func:`screen_frames`)."""
 
     root: Path
     frames: list[Frame]
     kind: str
     meta: dict = field(default_factory=dict)
+    skipped: list[dict] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -96,7 +109,7 @@ class Dataset:
         return load_depth(fr.depth_path, fr.depth_scale, size=(cam.width, cam.height))
 
     def subset(self, indices: list[int]) -> Dataset:
-        return Dataset(self.root, [self.frames[i] for i in indices], self.kind, dict(self.meta))
+        return Dataset(self.root, [self.frames[i] for i in indices], self.kind, dict(self.meta), list(self.skipped))
 
     def index_of(self, name: str) -> int:
         for i, f in enumerate(self.frames):
@@ -106,6 +119,34 @@ class Dataset:
 
 
 # ----------------------------------------------------------------------------------------- readers
+
+_REPORTED: set[str] = set()
+
+
+def _broken(name: str, path: Path) -> dict | None:
+    """The skip record of a frame whose image file cannot be used, or None when it can."""
+    why = image_file_problem(path)
+    return None if why is None else {"name": name, "path": str(path), "reason": why}
+
+
+def screen_frames(where: Path, frames: list, skipped: list[dict], strict: bool) -> list:
+    """Every reader's verdict on its broken image files: ``frames`` are the readable ones, ``skipped`` the skip
+    records of the others (:func:`_broken`). With ``strict`` any broken file is an InputError naming every one,
+    before any work starts; otherwise each is reported once on stderr and ``frames`` come back (none readable is
+    an error)."""
+    if skipped:
+        listing = "".join(f"\n  {s['path']}: {s['reason']}" for s in skipped)
+        if strict:
+            raise InputError(f"{where}: {len(skipped)} broken image file(s) (--strict; without it they are "
+                             f"skipped):{listing}")
+        if not frames:
+            raise InputError(f"{where}: no readable image, {len(skipped)} broken file(s):{listing}")
+        for s in skipped:
+            if s["path"] not in _REPORTED:
+                _REPORTED.add(s["path"])
+                print(f"[exploregs] skipping {s['path']}: {s['reason']}", file=sys.stderr, flush=True)
+    return frames
+
 
 
 def parse_intrinsics(text: str) -> tuple[float, ...]:
@@ -146,8 +187,9 @@ _CAM_KEYS = ("w", "h", "fl_x", "fl_y", "cx", "cy", "k1", "k2", "p1", "p2", "k3",
              "camera_angle_y")
 
 
-def read_transforms(path: str | Path) -> Dataset:
-    """Read a nerfstudio / instant-ngp ``transforms.json`` (poses converted to OpenCV camera-to-world)."""
+def read_transforms(path: str | Path, check_images: bool = False, strict: bool = False) -> Dataset:
+    """Read a nerfstudio / instant-ngp ``transforms.json`` (poses converted to OpenCV camera-to-world). With
+    ``check_images`` (or ``strict``) frames whose image is broken are skipped (see :func:`screen_frames`)."""
     p = Path(path)
     if p.is_dir():
         p = p / "transforms.json"
@@ -162,9 +204,9 @@ def read_transforms(path: str | Path) -> Dataset:
     root = p.parent
     glob_cam = {k: meta[k] for k in _CAM_KEYS if k in meta}
     depth_scale = 1.0 / float(meta.get("depth_unit_scale_factor", 1e-3))
-    frames = []
+    frames, skipped = [], []
     for k, fr in enumerate(meta["frames"]):
-        if "file_path" not in fr:
+        if not isinstance(fr, dict) or not isinstance(fr.get("file_path"), str):
             raise InputError(f"{p}: frame {k} has no file_path")
         fp = root / fr["file_path"]
         if not fp.suffix and not fp.exists():
@@ -172,6 +214,11 @@ def read_transforms(path: str | Path) -> Dataset:
                 if fp.with_suffix(suf).exists():
                     fp = fp.with_suffix(suf)
                     break
+        name = str(Path(fr["file_path"]).with_suffix(fp.suffix)) if fp.suffix else fr["file_path"]
+        bad = _broken(name, fp) if check_images or strict else None
+        if bad is not None:
+            skipped.append(bad)
+            continue
         where = f"{p} frame {fr['file_path']}"
         need_size = "w" not in {**glob_cam, **fr} or "h" not in {**glob_cam, **fr}
         size = image_size(fp) if need_size else None
@@ -180,12 +227,12 @@ def read_transforms(path: str | Path) -> Dataset:
         if "transform_matrix" in fr:
             c2w = opengl_to_opencv(check_pose(fr["transform_matrix"], where))
         dp = root / fr["depth_file_path"] if fr.get("depth_file_path") else None
-        name = str(Path(fr["file_path"]).with_suffix(fp.suffix)) if fp.suffix else fr["file_path"]
         frames.append(Frame(name, fp, cam, c2w, dp, depth_scale))
-    if not frames:
+    if not frames and not skipped:
         raise InputError(f"{p}: 'frames' is empty")
+    frames = screen_frames(p, frames, skipped, strict)
     extra = {k: v for k, v in meta.items() if k != "frames"}
-    return Dataset(root, frames, "transforms", extra)
+    return Dataset(root, frames, "transforms", extra, skipped)
 
 
 def _colmap_lines(p: Path) -> list[list[str]]:
@@ -210,8 +257,10 @@ def _colmap_camera(tokens: list[str], where: str) -> Camera:
                      "SIMPLE_RADIAL, RADIAL, OPENCV are)")
 
 
-def read_colmap_text(path: str | Path, images_dir: str | Path | None = None) -> Dataset:
-    """Read a COLMAP text model (``sparse/0/{cameras,images}.txt``); images from ``images/`` beside it."""
+def read_colmap_text(path: str | Path, images_dir: str | Path | None = None, check_images: bool = False,
+                     strict: bool = False) -> Dataset:
+    """Read a COLMAP text model (``sparse/0/{cameras,images}.txt``); images from ``images/`` beside it (with
+    ``check_images`` or ``strict``, broken ones skipped: see :func:`screen_frames`)."""
     p = Path(path)
     model = p
     for cand in (p / "sparse" / "0", p / "sparse", p):
@@ -224,7 +273,7 @@ def read_colmap_text(path: str | Path, images_dir: str | Path | None = None) -> 
     for t in _colmap_lines(model / "cameras.txt"):
         cams[int(t[0])] = _colmap_camera(t, str(model / "cameras.txt"))
     lines = _colmap_lines(model / "images.txt")
-    frames = []
+    frames, skipped = [], []
     # images.txt: two lines per image; the second (2D points) may be empty and then is skipped by the
     # blank-line filter, so detect image lines by their token count.
     for t in lines:
@@ -239,11 +288,17 @@ def read_colmap_text(path: str | Path, images_dir: str | Path | None = None) -> 
         if cam_id not in cams:
             raise InputError(f"{model / 'images.txt'}: image {t[9]} refers to unknown camera {cam_id}")
         c2w = check_pose(colmap_to_c2w(q, tv), f"{model / 'images.txt'} image {t[9]}")
+        bad = _broken(t[9], img_root / t[9]) if check_images or strict else None
+        if bad is not None:
+            skipped.append(bad)
+            continue
         frames.append((t[9], Frame(t[9], img_root / t[9], cams[cam_id], c2w)))
-    if not frames:
+    if not frames and not skipped:
         raise InputError(f"{model / 'images.txt'}: no images")
     frames.sort(key=lambda x: x[0])
-    return Dataset(root, [f for _, f in frames], "colmap", {"model": str(model)})
+    skipped.sort(key=lambda s: s["name"])
+    good = screen_frames(model / "images.txt", [f for _, f in frames], skipped, strict)
+    return Dataset(root, good, "colmap", {"model": str(model)}, skipped)
 
 
 def _find_images(p: Path) -> tuple[Path, list[Path]]:
@@ -255,15 +310,20 @@ def _find_images(p: Path) -> tuple[Path, list[Path]]:
     return p, []
 
 
-def read_image_folder(path: str | Path, intrinsics: tuple[float, ...] | str | None = None) -> Dataset:
+def read_image_folder(path: str | Path, intrinsics: tuple[float, ...] | str | None = None,
+                      strict: bool = False) -> Dataset:
     """A folder of images (or its ``images/`` / ``rgb/``), file order = flight order. Intrinsics come
-    from ``intrinsics`` ("fx,fy,cx,cy[,k1,k2,p1,p2]") or a ``camera.json`` beside the images."""
+    from ``intrinsics`` ("fx,fy,cx,cy[,k1,k2,p1,p2]") or a ``camera.json`` beside the images. Broken image
+    files are skipped (see :func:`screen_frames`)."""
     p = Path(path)
     if not p.is_dir():
         raise InputError(f"dataset folder not found: {p}")
     img_dir, files = _find_images(p)
     if not files:
         raise InputError(f"no images in {p} (looked in ., images/, rgb/)")
+    skipped = [s for s in (_broken(str(f.relative_to(p)), f) for f in files) if s is not None]
+    bad = {s["path"] for s in skipped}
+    files = screen_frames(img_dir, [f for f in files if str(f) not in bad], skipped, strict)
     w, h = image_size(files[0])
     if isinstance(intrinsics, str):
         intrinsics = parse_intrinsics(intrinsics)
@@ -286,23 +346,26 @@ def read_image_folder(path: str | Path, intrinsics: tuple[float, ...] | str | No
             d = depth_dir / (Path(fr.name).stem + ".png")
             if d.is_file():
                 fr.depth_path = d
-    return Dataset(p, frames, "folder")
+    return Dataset(p, frames, "folder", {}, skipped)
 
 
-def open_dataset(path: str | Path, intrinsics: tuple[float, ...] | str | None = None) -> Dataset:
-    """Open whichever dataset ``path`` holds: transforms.json, COLMAP text model, or image folder."""
+def open_dataset(path: str | Path, intrinsics: tuple[float, ...] | str | None = None,
+                 strict: bool = False) -> Dataset:
+    """Open whichever dataset ``path`` holds: transforms.json, COLMAP text model, or image folder. Every image
+    file is checked first: broken ones are skipped and listed in ``Dataset.skipped`` (with ``strict``, any
+    broken file is an InputError naming every one)."""
     p = Path(path)
     if not p.exists():
         raise InputError(f"dataset not found: {p}")
     if p.is_file():
         if p.suffix == ".json":
-            return read_transforms(p)
+            return read_transforms(p, True, strict)
         raise InputError(f"{p}: a dataset is a folder or a transforms.json file")
     if (p / "transforms.json").is_file():
-        return read_transforms(p / "transforms.json")
+        return read_transforms(p / "transforms.json", True, strict)
     if any((c / "cameras.txt").is_file() for c in (p / "sparse" / "0", p / "sparse", p)):
-        return read_colmap_text(p)
-    return read_image_folder(p, intrinsics)
+        return read_colmap_text(p, check_images=True, strict=strict)
+    return read_image_folder(p, intrinsics, strict)
 
 
 # ----------------------------------------------------------------------------------------- writers
@@ -327,8 +390,7 @@ def write_transforms(path: str | Path, names: list[str], c2w: np.ndarray, camera
             fr["depth_file_path"] = depth_names[k]
         frames.append(fr)
     out["frames"] = frames
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(out, indent=2))
+    write_json(path, out)
 
 
 def write_colmap_text(folder: str | Path, names: list[str], c2w: np.ndarray, cameras: list[Camera],
@@ -342,18 +404,18 @@ def write_colmap_text(folder: str | Path, names: list[str], c2w: np.ndarray, cam
         if c not in uniq:
             uniq.append(c)
         cam_ids.append(uniq.index(c) + 1)
-    with open(d / "cameras.txt", "w") as f:
+    with atomic_path(d / "cameras.txt") as tmp, open(tmp, "w") as f:
         f.write("# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n")
         for i, c in enumerate(uniq, 1):
             k1, k2, p1, p2, _ = c.dist
             f.write(f"{i} OPENCV {c.width} {c.height} {c.fx!r} {c.fy!r} {c.cx!r} {c.cy!r} "
                     f"{k1!r} {k2!r} {p1!r} {p2!r}\n")
-    with open(d / "images.txt", "w") as f:
+    with atomic_path(d / "images.txt") as tmp, open(tmp, "w") as f:
         f.write("# IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n# POINTS2D[] as (X, Y, POINT3D_ID)\n")
         for i, (n, m, cid) in enumerate(zip(names, c2w, cam_ids, strict=True), 1):
             q, t = c2w_to_colmap(check_pose(m, n))
             f.write(f"{i} {' '.join(repr(float(x)) for x in q)} {' '.join(repr(float(x)) for x in t)} {cid} {n}\n\n")
-    with open(d / "points3D.txt", "w") as f:
+    with atomic_path(d / "points3D.txt") as tmp, open(tmp, "w") as f:
         f.write("# POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[]\n")
         if points is not None and len(points):
             rgb = np.full((len(points), 3), 128, np.uint8) if colors is None else _to_u8(colors)
@@ -392,8 +454,7 @@ def write_points_ply(path: str | Path, points: np.ndarray, colors: np.ndarray | 
     types = {"f4": "float", "u1": "uchar"}
     header = "ply\nformat binary_little_endian 1.0\n" + f"element vertex {len(pts)}\n" + "".join(
         f"property {types[t]} {n}\n" for n, t in fields) + "end_header\n"
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as f:
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
         f.write(header.encode("ascii"))
         f.write(arr.tobytes())
 
@@ -468,4 +529,5 @@ def summarize(ds: Dataset, max_size: int | None = None) -> dict:
         "shared_camera": len({f.camera for f in ds.frames}) == 1,
         "poses": ds.has_poses,
         "depth": ds.has_depth,
+        "skipped_files": ds.skipped,
     }

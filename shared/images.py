@@ -62,6 +62,50 @@ def load_image(path: str | Path, max_size: int | None = None) -> np.ndarray:
     return resize(rgb, w, h).astype(np.float32) / 255.0
 
 
+_PROBLEMS: dict[tuple[str, int, int], str | None] = {}
+
+
+def image_file_problem(path: str | Path) -> str | None:
+    """Why the image file ``path`` cannot be used (missing, empty, not an image, truncated, corrupt), or None.
+
+    Cheap enough to run over every frame before any work: PNG chunk checksums (a truncated or bit-flipped PNG
+    fails them), other formats decoded in full (JPEG at 1/8 scale: the whole entropy stream is still read, so a
+    truncated one fails). Remembered per path, size and modification time."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        return "file not found"
+    key = (str(p.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _PROBLEMS:
+        _PROBLEMS[key] = _decode_problem(p, st.st_size)
+    return _PROBLEMS[key]
+
+
+def _decode_problem(p: Path, size: int) -> str | None:
+    if not p.is_file():
+        return "not a file"
+    if size == 0:
+        return "empty file"
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(p) as im:
+            fmt = im.format
+            im.verify()
+        if fmt != "PNG":
+            with Image.open(p) as im:
+                if fmt == "JPEG":
+                    im.draft("RGB", (max(1, im.size[0] // 8), max(1, im.size[1] // 8)))
+                im.load()
+    except UnidentifiedImageError:
+        return "not an image file (unknown format)"
+    except Exception as e:  # noqa: BLE001 - PIL raises OSError, SyntaxError, ValueError ... for broken files
+        msg = str(e) or type(e).__name__
+        return f"{'truncated' if 'truncat' in msg.lower() else 'corrupt'}: {msg}"
+    return None
+
+
 def image_size(path: str | Path) -> tuple[int, int]:
     """``(width, height)`` of an image file, reading only what it must."""
     import cv2

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from shared.errors import InputError
+from shared.files import write_json
 
 
 class _DisjointSets:
@@ -83,15 +84,26 @@ class PairSet:
     def is_connected(self) -> bool:
         return len(self.keyframes) <= 1 or len(self.components()) == 1
 
+    def without(self, names: set[str] | list[str]) -> PairSet:
+        """The pair graph less the keyframes ``names`` (e.g. frames whose files were skipped as broken) and every
+        pair that touches them; the others keep their order."""
+        drop = set(names)
+        keep = [k for k, n in enumerate(self.keyframes) if n not in drop]
+        if len(keep) == len(self.keyframes):
+            return self
+        remap = {k: r for r, k in enumerate(keep)}
+        return PairSet([self.keyframes[k] for k in keep],
+                       [(remap[i], remap[j]) for i, j in self.pairs if i in remap and j in remap],
+                       self.strategy, dict(self.params), self.ms_per_frame, dict(self.extra))
+
     def to_dict(self) -> dict:
         return {"keyframes": list(self.keyframes), "pairs": [[i, j] for i, j in self.pairs],
                 "ms_per_frame": float(self.ms_per_frame), "strategy": self.strategy, "params": self.params,
                 **self.extra}
 
     def save(self, path: str | Path) -> None:
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(self.to_dict(), indent=2))
+        """Write ``pairs.json`` (atomically: a reader never sees half of it)."""
+        write_json(path, self.to_dict())
 
     @classmethod
     def load(cls, path: str | Path) -> PairSet:

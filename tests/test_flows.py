@@ -303,6 +303,7 @@ def test_reprocess_passes_its_options_to_every_run(tmp_path, monkeypatch):
     monkeypatch.setattr(flows.env, "configure_prefect", lambda cache: {})
     monkeypatch.setattr(flows.deployments, "reprocess_missions",
                         lambda store, results, template: seen.setdefault("template", template) and [])
+    (tmp_path / "store").mkdir()
     assert main(["reprocess", str(tmp_path / "store"), "--results", str(tmp_path / "res"), "--strategy", "swin-3",
                  "--poses", "prior", "--views", "keyframes", "--backend", "depth", "--iterations", "7"]) == 0
     t = seen["template"]

@@ -31,6 +31,7 @@ from shared.datasets import (
     write_transforms,
 )
 from shared.errors import InputError
+from shared.files import write_json
 from shared.images import fit_size
 from shared.metrics import ate as ate_metric
 from shared.pairs import PairSet, sliding_window_pairs
@@ -58,11 +59,12 @@ class AlignResult:
 
 def resolve_pairs(dataset: Dataset, pairs: PairSet | None) -> tuple[PairSet, str]:
     """The pairs to use and where they came from: given, ``DIR/pairs.json`` beside the dataset, or swin-5."""
+    skipped = [s["name"] for s in dataset.skipped]  # broken files the reader left out: no pairs with them
     if pairs is not None:
-        return pairs, "given"
+        return pairs.without(skipped), "given"
     p = Path(dataset.root) / "pairs.json"
     if p.is_file():
-        return PairSet.load(p), str(p)
+        return PairSet.load(p).without(skipped), str(p)
     n = len(dataset)
     return PairSet(list(dataset.names), sliding_window_pairs(n, 5), "swin-5", {"k": 5}), "swin-5 (no pairs given)"
 
@@ -326,6 +328,7 @@ def align_dataset(dataset: Dataset, pairs: PairSet | None = None, route: str = "
     res.stats["pairs_source"] = source
     res.stats["max_size"] = max_size
     res.stats["dataset"] = str(dataset.root)
+    res.stats["skipped_files"] = list(dataset.skipped)
     return res
 
 
@@ -354,7 +357,7 @@ def write_alignment(result: AlignResult, out_dir: Path, dataset: Dataset | None 
     root = result.stats.get("dataset") or (str(dataset.root) if dataset is not None else None)
     extra = {"dataset_root": root, "undistorted": True, "max_size": result.stats.get("max_size")}
     write_transforms(out / "transforms.json", result.names, result.c2w, result.cameras, extra)
-    (out / "align.json").write_text(json.dumps(_jsonable(result.stats), indent=2))
+    write_json(out / "align.json", _jsonable(result.stats))
 
 
 def read_alignment(align_dir: Path) -> AlignResult:

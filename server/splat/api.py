@@ -26,6 +26,7 @@ from server.splat.train import DensifyStrategy, View, default_lrs, fit
 from shared.camera import Camera
 from shared.datasets import Dataset, read_ply_vertices, read_transforms
 from shared.errors import InputError
+from shared.files import write_json
 
 __all__ = ["TrainConfig", "SplatScene", "TrainOutcome", "prepare_scene", "train", "evaluate", "export",
            "train_dataset"]
@@ -292,7 +293,7 @@ def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: Trai
            "registration": ev["registration"],
            "per_view": ev["per_view"], "lpips": ev["lpips"], "eval_seconds": round(time.perf_counter() - t_train, 3),
            "total_seconds": round(time.perf_counter() - t0, 3), "loss_curve": outcome.history()["loss"],
-           "densify_events": outcome.curves["events"], "config": asdict(config)}
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    (Path(out_dir) / "train.json").write_text(json.dumps(out, indent=2, default=float))
+           "densify_events": outcome.curves["events"], "config": asdict(config),
+           "skipped_files": list(dataset.skipped)}
+    write_json(Path(out_dir) / "train.json", out, default=float)
     return out

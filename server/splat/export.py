@@ -20,6 +20,7 @@ import torch
 from server.splat.model import Gaussians, rgb_to_sh, sh_to_rgb
 from shared.datasets import read_ply_vertices
 from shared.errors import InputError
+from shared.files import write_bytes
 
 
 def ply_fields(n_rest: int) -> list[str]:
@@ -38,11 +39,7 @@ def save_ply(g: Gaussians, path: str | Path) -> None:
     names = ply_fields(k)
     header = ("ply\nformat binary_little_endian 1.0\n" + f"element vertex {n}\n"
               + "".join(f"property float {nm}\n" for nm in names) + "end_header\n")
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    with open(p, "wb") as f:
-        f.write(header.encode("ascii"))
-        f.write(data.astype("<f4").tobytes())
+    write_bytes(path, header.encode("ascii") + data.astype("<f4").tobytes())
 
 
 def load_ply(path: str | Path) -> Gaussians:
@@ -88,9 +85,7 @@ def save_splat(g: Gaussians, path: str | Path) -> None:
     q = g.quats.numpy().astype(np.float64)[order]
     q = q / np.linalg.norm(q, axis=1, keepdims=True).clip(1e-12)
     rec["rot"] = np.clip(np.round(q * 128 + 128), 0, 255)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_bytes(rec.tobytes())
+    write_bytes(path, rec.tobytes())
 
 
 def load_splat(path: str | Path) -> Gaussians:
