@@ -271,9 +271,11 @@ def decode(topic_or_key: str, payload: bytes | bytearray | memoryview) -> dict:
         raise InputError(f"{where}: payload of {len(data)} bytes exceeds {MAX_PAYLOAD_BYTES}")
     try:
         table = ipc.open_stream(pa.py_buffer(data)).read_all()
-    except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowIOError, OSError, ValueError) as e:
+        table.validate(full=True)  # offsets, lengths, UTF-8: before any value is read
+        names = table.schema.names
+    except (pa.ArrowException, OSError, ValueError) as e:  # ValueError covers a field name that is not UTF-8
         raise InputError(f"{where}: malformed message ({len(data)} bytes, not an Arrow IPC stream): {e}") from e
-    if "version" in table.schema.names and table.num_rows >= 1:
+    if "version" in names and table.num_rows >= 1:
         v = table.column("version")[0].as_py()
         if v != VERSION:
             raise InputError(f"{where}: unknown schema version {v!r} (this build reads version {VERSION})")
@@ -470,6 +472,9 @@ _VALIDATORS = {"keyframe": _validate_keyframe, "frame": _validate_keyframe, "fea
 
 
 def _validate(topic: str, rec: dict, where: str) -> None:
+    nulls = [n for n, v in rec.items() if v is None or isinstance(v, list) and any(x is None for x in v)]
+    if nulls:  # no field of any topic is optional: a null is a malformed message, refused before the checks
+        raise InputError(f"{where}: null values in {nulls}")
     if rec.get("version") != VERSION:
         raise InputError(f"{where}: unknown schema version {rec.get('version')!r} (this build reads {VERSION})")
     check = _VALIDATORS.get(topic)

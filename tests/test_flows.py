@@ -154,7 +154,8 @@ def test_profile_api_url_and_a_configured_server_keeps_the_users_home(tmp_path, 
     from flows.env import configure_prefect, profile_api_url
 
     for k in ("PREFECT_SERVER_ANALYTICS_ENABLED", "DO_NOT_TRACK", "PREFECT_LOCAL_STORAGE_PATH",
-              "PREFECT_RESULTS_PERSIST_BY_DEFAULT", "PREFECT_LOGGING_LEVEL", "PREFECT_SERVER_API_HOST"):
+              "PREFECT_RESULTS_PERSIST_BY_DEFAULT", "PREFECT_LOGGING_LEVEL", "PREFECT_SERVER_API_HOST",
+              "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS"):
         monkeypatch.setenv(k, os.environ.get(k, ""))  # configure_prefect writes them: restore after the test
     for k in ("PREFECT_API_URL", "PREFECT_PROFILE", "PREFECT_PROFILES_PATH"):
         monkeypatch.delenv(k, raising=False)
