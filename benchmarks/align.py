@@ -24,6 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.priors import with_noisy_odometry  # noqa: E402
 from server.align.api import AlignConfig, align_dataset  # noqa: E402
 from server.align.sfm import run_sfm  # noqa: E402
 from server.views import load_views  # noqa: E402
@@ -52,6 +53,8 @@ def peer(ds, names: list[str], max_size: int) -> dict:  # noqa: ANN001
 def ours(ds, pairs: PairSet, route: str, poses: str, max_size: int, label: str) -> dict | None:  # noqa: ANN001
     t0, c0 = time.perf_counter(), time.process_time()
     try:
+        if poses == "prior" and not ds.has_ground_truth:  # a posed photo set: its noisy poses stand in for odometry
+            ds = with_noisy_odometry(ds, AlignConfig())
         r = align_dataset(ds, pairs, route=route, backend="stereo", poses=poses, max_size=max_size,
                           config=AlignConfig(), progress=False)
     except InputError as e:

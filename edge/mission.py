@@ -1,42 +1,42 @@
-"""The flight loop: fly over MAVLink, render, map, plan, run the Match Selector online, write the mission.
+"""The flight loop: fly over a vehicle link, capture, map, plan, run the Match Selector online, record.
 
-One control tick (``control_dt`` of simulated time): the agent sends SET_POSITION_TARGET_LOCAL_NED from the
-current B-spline, the simulated vehicle (lock-step: it waits for that setpoint) integrates its dynamics and
-answers LOCAL_POSITION_NED/ATTITUDE, which the agent reads back. Every ``frame_period`` the camera renders
-at the *reported* pose; the frame goes into the occupancy map, the coverage ground truth, the selector and
-the dataset (every recorded frame: ``images/NNNNNN.png`` + ``depth/NNNNNN.png``, 16-bit mm). The planner
-replans when a trajectory ends, and every ``replan_check`` s when the target's frontier is gone or its path
-blocked. The mission ends when no frontier is reachable (or at ``max_time``), then lands.
+The flight takes its vehicle and camera from outside: a vehicle link (:class:`VehicleLink`: the simulated
+vehicle on a lock-step clock, :class:`edge.sim.vehicle.LockstepVehicle`, or a real autopilot on the wall clock,
+:class:`edge.autopilot.RealtimeVehicle`) and a frame source (:class:`FrameSource`; :mod:`edge.sim.flight` renders
+the simulated one). One control tick (``control_dt``): the flight sends SET_POSITION_TARGET_LOCAL_NED from the
+current B-spline and reads back the vehicle's *estimated* state. Every ``frame_period`` the camera captures; the
+frame goes into the occupancy map (at the estimated pose, as a real drone would), the selector, the record and
+``on_frame`` (the edge agent publishes from there). The planner replans when a trajectory ends, and every
+``replan_check`` s when the target's frontier is gone or its path blocked. The mission ends when no frontier
+is reachable (or at ``max_time``), flies home and lands.
 
-``mode="sweep"`` flies the lawn-mower baseline instead: rows ``sweep_spacing`` apart across the reachable
-space at mid-band altitude, facing along each row, legs joined by Dijkstra paths on the ground-truth free
-grid (the sweep knows the space; the explorer does not).
+Engaging follows the autopilot: PX4 gets a stream of hold setpoints before the switch to OFFBOARD, then arms
+and climbs on setpoints; ArduPilot switches to GUIDED, arms and takes off with NAV_TAKEOFF.
 
-Outputs (``DIR``): ``transforms.json`` (nerfstudio, with depth), ``images/``, ``depth/``, ``pairs.json``,
-``mission.json`` ``{coverage, path_length_m, flight_time_s, n_frames, n_keyframes, collisions,
-replan_ms_p95, ...}`` and ``map.png``.
+``legs`` (the lawn-mower baseline of :mod:`edge.sim.sweep`, which reads the simulator's ground truth) replaces
+exploration by flying given waypoint polylines. The record is written by :mod:`edge.record`.
 """
 
 from __future__ import annotations
 
-import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
-from edge.autopilot import AutopilotLink, free_udp_port
+from edge.autopilot import VehicleState
 from edge.explore.paths import BandConfig, GridGraph, nearest_free, shortcut
 from edge.explore.planner import ExplorationPlanner, Plan, PlannerConfig
 from edge.explore.trajectory import BSpline, plan_trajectory
-from edge.sim.camera import CameraConfig, RGBDCamera, vehicle_camera_pose
-from edge.sim.coverage import CoverageConfig, CoverageModel
-from edge.sim.vehicle import SimVehicle, VehicleConfig
-from edge.sim.world import World, load_world
+from edge.sim.camera import CameraConfig
+from edge.sim.coverage import CoverageConfig
+from edge.sim.vehicle import VehicleConfig
+from shared.camera import Camera
 from shared.errors import InputError
-from shared.pairs import PairSet, bridge_components
 
 
 @dataclass
@@ -77,6 +77,55 @@ class MissionResult:
     viewpoints: list[np.ndarray]
 
 
+@dataclass
+class Capture:
+    """One camera frame: RGB, z-depth (0 = none) and the camera pose the vehicle's estimate gives (OpenCV
+    c2w); ``c2w_true`` is the true pose where a simulator knows it (for evaluation only), else None."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    c2w: np.ndarray
+    c2w_true: np.ndarray | None = None
+
+
+@dataclass
+class RecordedFrame:
+    """What :class:`Flight` hands to ``on_frame``: the capture, its index and name, and the selector's verdict."""
+
+    index: int
+    name: str
+    stamp: float  # mission seconds
+    capture: Capture
+    camera: Camera
+    new_keyframes: list[int]  # frame indices the selector made keyframes on this frame
+    new_pairs: list[tuple[int, int, float]]  # (frame i, frame j, score) the selector emitted on this frame
+    state: VehicleState
+
+
+class VehicleLink(Protocol):
+    """A vehicle the flight commands: ``tick`` sends one setpoint and returns the next estimated state."""
+
+    link: object  # edge.autopilot.AutopilotLink
+
+    def connect(self, timeout: float = 5.0) -> VehicleState: ...
+
+    def tick(self, position: np.ndarray, velocity: np.ndarray, yaw: float, dt: float, t_ms: int) -> VehicleState: ...
+
+    @property
+    def collisions(self) -> int: ...
+
+    def close(self) -> None: ...
+
+
+class FrameSource(Protocol):
+    """A camera on the vehicle: ``capture`` at the vehicle's (estimated) state; ``coverage`` where known."""
+
+    camera: Camera
+    coverage: float | None
+
+    def capture(self, state: VehicleState) -> Capture: ...
+
+
 class _Progress:
     """tqdm over simulated seconds when available, else a line to stderr every 10 %."""
 
@@ -109,41 +158,23 @@ class _Progress:
             self.bar.close()
 
 
-def _default_start(cov: CoverageModel, world: World) -> np.ndarray:
-    lo, hi = world.bounds
-    centre = 0.5 * (lo + hi)
-    ij = np.argwhere(cov.reach_cells)
-    if len(ij) == 0:
-        raise InputError(f"world {world.path}: no free space in the flight band")
-    xy = cov.lo[:2] + (ij + 0.5) * cov.cell
-    # a cell with room around it (clearance >= 1 m) nearest the centre
-    from scipy import ndimage
+class Flight:
+    """Planner, selector and recorder of one flight over a vehicle link and a frame source."""
 
-    clear = ndimage.distance_transform_edt(cov.reach_cells)[tuple(ij.T)] * cov.cell
-    d = np.linalg.norm(xy - centre[:2], axis=1) + np.where(clear >= 1.0, 0.0, 1e3)
-    return xy[int(np.argmin(d))]
-
-
-class Mission:
-    """World, camera, vehicle, link, planner and recorder of one flight."""
-
-    def __init__(self, config: MissionConfig, out_dir: str | Path | None, progress: bool = True):
+    def __init__(self, config: MissionConfig, vehicle: VehicleLink, source: FrameSource, lo: np.ndarray,
+                 hi: np.ndarray, start: np.ndarray, legs: Callable[[np.ndarray], list[np.ndarray]] | None = None,
+                 on_frame: Callable[[RecordedFrame], None] | None = None, progress: bool = True):
         self.config = c = config
-        self.out = Path(out_dir) if out_dir is not None else None
+        self.vehicle = vehicle
+        self.source = source
+        self.legs = legs
+        self.on_frame = on_frame
         self.progress = progress
-        self.world = load_world(c.world)
-        self.cam = RGBDCamera(self.world, c.camera, seed=c.seed)
-        lo, hi = self.world.bounds
-        self.lo, self.hi = lo.copy(), hi.copy()
-        self.lo[2] = max(lo[2], 0.0)
-        band: BandConfig = c.planner.band
-        self.band = band
-        probe = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0]) if c.start is None else np.array(
-            [c.start[0], c.start[1], 0.0])
-        self.coverage = CoverageModel(self.cam, self.lo, self.hi, probe, band, c.coverage, seed=c.seed)
-        start_xy = _default_start(self.coverage, self.world) if c.start is None else np.asarray(c.start, float)
-        self.start = np.array([start_xy[0], start_xy[1], 0.0])
-        self.planner = ExplorationPlanner(self.lo, self.hi, self.cam.camera, c.planner, seed=c.seed)
+        self.lo, self.hi = np.asarray(lo, float).copy(), np.asarray(hi, float).copy()
+        self.band: BandConfig = c.planner.band
+        self.start = np.asarray(start, float).copy()
+        self.camera = source.camera
+        self.planner = ExplorationPlanner(self.lo, self.hi, self.camera, c.planner, seed=c.seed)
         self.selector = None
         if c.selector:
             from edge.selector import MatchSelector
@@ -151,32 +182,29 @@ class Mission:
             self.selector = MatchSelector()
         self.names: list[str] = []
         self.depth_names: list[str] = []
-        self.poses: list[np.ndarray] = []
+        self.stamps: list[float] = []
+        self.poses: list[np.ndarray] = []  # the estimated camera poses (what the drone knows)
+        self.poses_true: list[np.ndarray | None] = []
+        self.images: list[np.ndarray] = []  # kept only when ``keep_frames`` (the writer reads them)
+        self.depths: list[np.ndarray] = []
         self.track: list[np.ndarray] = []
         self.viewpoints: list[np.ndarray] = []
         self.curve: list[tuple[float, float]] = []
         self.t = 0.0
         self.next_frame = 0.0
         self.fail_log: list[str] = []
+        self.writer = None  # edge.record.MissionWriter, set by the caller to stream frames to disk
+
+    @property
+    def coverage(self) -> float:
+        cov = self.source.coverage
+        return float("nan") if cov is None else float(cov)
 
     # ------------------------------------------------------------------ plumbing
-    def _connect(self) -> None:
-        port = free_udp_port()
-        self.link = AutopilotLink(f"udpin:127.0.0.1:{port}")
-        yaw0 = float(np.random.default_rng(self.config.seed).uniform(-np.pi, np.pi))
-        self.vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", self.start, yaw0, self.config.vehicle,
-                                  distance_fn=lambda p: float(self.cam.distance(p[None])[0]))
-        self.link.wait_heartbeat(5.0)
-        self.vehicle.send_state()
-        self.state = self.link.wait_state(0, 5.0)
-
     def _tick(self, position: np.ndarray, velocity: np.ndarray, yaw: float) -> None:
         c = self.config
-        self.link.send_setpoint(position, velocity, yaw, int(self.t * 1000))
-        self.vehicle.wait_setpoints(self.link.n_setpoints_sent)
-        self.vehicle.step(c.control_dt)
+        self.state = self.vehicle.tick(position, velocity, yaw, c.control_dt, int(round(self.t * 1000)))
         self.t = round(self.t + c.control_dt, 9)
-        self.state = self.link.wait_state(int(round(self.t * 1000)))
         self.track.append(self.state.position.copy())
         if self.t + 1e-9 >= self.next_frame:
             self.next_frame = self.next_frame + c.frame_period
@@ -185,23 +213,28 @@ class Mission:
 
     def _frame(self) -> None:
         s = self.state
-        c2w = vehicle_camera_pose(s.position, s.yaw)
-        rgb, depth = self.cam.render(c2w)
-        self.planner.integrate(depth, c2w, s.position)
-        self.coverage.observe(self.cam.last_clean_depth, c2w)
+        cap = self.source.capture(s)
+        self.planner.integrate(cap.depth, cap.c2w, s.position)
         k = len(self.names)
         name, dname = f"images/{k:06d}.png", f"depth/{k:06d}.png"
-        if self.out is not None and self.config.write_images:
-            from shared.images import save_depth, save_image
-
-            save_image(self.out / name, rgb)
-            save_depth(self.out / dname, depth, 1000.0)
+        if self.writer is not None:
+            self.writer.frame(name, dname, cap)
+        new_kf: list[int] = []
+        new_pairs: list[tuple[int, int, float]] = []
         if self.selector is not None:
-            self.selector.add_frame(rgb, name)
+            d = self.selector.add_frame(cap.rgb, name)
+            if d.admitted:
+                frames = self.selector.keyframe_frames  # stream index = frame index (every frame goes in)
+                new_kf = [d.frame_index]
+                new_pairs = [(frames[i], frames[j], self.selector.pair_score(i, j)) for i, j in d.pairs]
         self.names.append(name)
         self.depth_names.append(dname)
-        self.poses.append(c2w)
-        self.curve.append((self.t, self.coverage.coverage))
+        self.stamps.append(self.t)
+        self.poses.append(cap.c2w)
+        self.poses_true.append(cap.c2w_true)
+        self.curve.append((self.t, self.coverage))
+        if self.on_frame is not None:
+            self.on_frame(RecordedFrame(k, name, self.t, cap, self.camera, new_kf, new_pairs, s))
 
     def _hover_until(self, pos: np.ndarray, yaw: float, done, limit: float) -> None:
         t_end = self.t + limit
@@ -224,13 +257,29 @@ class Mission:
         return True
 
     # ------------------------------------------------------------------ flight
+    def _engage(self, alt: float) -> None:
+        """Into the autopilot's setpoint mode, armed, climbing to ``alt`` above the start."""
+        link = self.vehicle.link
+        here, yaw = self.state.position.copy(), self.state.yaw
+        if link.autopilot == "px4":
+            for _ in range(max(5, int(np.ceil(1.0 / self.config.control_dt)))):  # a setpoint stream first
+                self._tick(here, np.zeros(3), yaw)
+            if link.set_mode("offboard") != 0:
+                raise InputError(f"the autopilot refused OFFBOARD: {self.state.statustext[-1:]}")
+            if link.arm() != 0:
+                raise InputError(f"the autopilot refused to arm: {self.state.statustext[-1:]}")
+        else:
+            if link.set_mode("guided") != 0:
+                raise InputError(f"the autopilot refused GUIDED: {self.state.statustext[-1:]}")
+            if link.arm() != 0:
+                raise InputError(f"the autopilot refused to arm: {self.state.statustext[-1:]}")
+            if link.takeoff(alt) != 0:
+                raise InputError(f"the autopilot refused to take off: {self.state.statustext[-1:]}")
+
     def _takeoff(self) -> None:
         c = self.config
-        if self.link.arm() != 0:
-            raise InputError("vehicle refused to arm")
         alt = max(c.takeoff_altitude, self.band.z_lo)
-        if self.link.takeoff(alt) != 0:
-            raise InputError("vehicle refused to take off")
+        self._engage(alt)
         target = self.start + np.array([0.0, 0.0, alt])
         self._hover_until(target, self.state.yaw, lambda: abs(self.state.position[2] - alt) < 0.05, 15.0)
         if c.initial_spin:
@@ -241,6 +290,12 @@ class Mission:
                 if self.t >= c.max_time:  # --max-time bounds the look-around too
                     break
                 self._tick(target, np.zeros(3), yaw0 + k * rate * c.control_dt)
+
+    def _bar_info(self) -> dict:
+        info = {"frames": len(self.names), "replans": len(self.planner.replan_ms)}
+        if np.isfinite(self.coverage):
+            info["cov"] = f"{self.coverage:.3f}"
+        return info
 
     def _explore(self, bar: _Progress) -> str:
         c = self.config
@@ -274,47 +329,13 @@ class Mission:
                                    check=lambda p=plan: self.planner.target_still_useful(p))
             if reached:
                 self.planner.mark_reached(plan)
-            bar.update(self.t, cov=f"{self.coverage.coverage:.3f}", frames=len(self.names),
-                       replans=len(self.planner.replan_ms))
+            bar.update(self.t, **self._bar_info())
         return "max time"
 
-    def _sweep_legs(self) -> list[np.ndarray]:
-        """Lawn-mower rows over the reachable ground-truth cells, as a list of waypoint polylines."""
-        cov, c = self.coverage, self.config
-        cells = cov.reach_cells
-        from scipy import ndimage
-
-        clear = ndimage.distance_transform_edt(cells) * cov.cell
-        safe = cells & (clear > 0.3)
-        nx, ny = cells.shape
-        step = max(1, int(round(c.sweep_spacing / cov.cell)))
-        z = 0.5 * (self.band.z_lo + self.band.z_hi)
-        stops = []
-        for r, i in enumerate(range(step // 2, nx, step)):
-            js = np.nonzero(safe[i])[0]
-            if len(js) == 0:
-                continue
-            a, b = (js[0], js[-1]) if r % 2 == 0 else (js[-1], js[0])
-            stops += [(i, a), (i, b)]
-        graph = GridGraph(safe, cov.cell)
-        legs = []
-        here = nearest_free(safe, tuple(np.floor((self.state.position[:2] - cov.lo[:2]) / cov.cell).astype(int)))
-        for stop in stops:
-            if here is None:
-                break
-            _, pred = graph.dijkstra([graph.node(here)])
-            cells_path = graph.path(pred[0], graph.node(here), graph.node(stop))
-            if not cells_path:
-                continue
-            cells_path = shortcut(safe, cells_path)
-            xy = cov.lo[:2] + (np.array(cells_path, float) + 0.5) * cov.cell
-            legs.append(np.column_stack([xy, np.full(len(xy), z)]))
-            here = stop
-        return legs
-
-    def _sweep(self, bar: _Progress) -> str:
+    def _fly_legs(self, bar: _Progress) -> str:
+        """Fly the given waypoint polylines (the sweep baseline), facing along each."""
         c = self.config
-        for leg in self._sweep_legs():
+        for leg in self.legs(self.state.position.copy()):
             if self.t >= c.max_time:
                 return "max time"
             s = self.state
@@ -325,7 +346,7 @@ class Mission:
             self._follow(plan_trajectory(s.position[None], s.yaw, heading, c.planner.limits), self.t)
             traj = plan_trajectory(way, self.state.yaw, heading, c.planner.limits)
             self._follow(traj, self.t)
-            bar.update(self.t, cov=f"{self.coverage.coverage:.3f}", frames=len(self.names))
+            bar.update(self.t, **self._bar_info())
         return "sweep done"
 
     def _retrace(self) -> bool:
@@ -373,35 +394,36 @@ class Mission:
                      until_max_time=False)
 
     def _land(self) -> None:
-        self.link.land()
+        if self.vehicle.link.land() != 0:
+            raise InputError(f"the autopilot refused to land: {self.state.statustext[-1:]}")
         pos = self.state.position.copy()
         pos[2] = 0.0
-        self._hover_until(pos, self.state.yaw, lambda: self.state.position[2] < 0.05, 20.0)
+        self._hover_until(pos, self.state.yaw, lambda: self.state.position[2] < 0.05 or not self.state.armed, 20.0)
 
     def run(self) -> MissionResult:
+        """Take off, explore (or fly ``legs``), return home, land; the summary of the flight."""
         c = self.config
         wall0 = time.perf_counter()
-        self._connect()
-        bar = _Progress(c.max_time, f"simulate ({c.mode})", self.progress)
+        mode = "explore" if self.legs is None else "sweep"
+        bar = _Progress(c.max_time, f"flight ({mode})", self.progress)
         try:
+            self.state = self.vehicle.connect()
             self._takeoff()
             t_takeoff = 0.0
-            ended = self._explore(bar) if c.mode == "explore" else self._sweep(bar)
+            ended = self._explore(bar) if self.legs is None else self._fly_legs(bar)
             t_flight = self.t - t_takeoff
-            coverage = self.coverage.coverage  # the job's; frames on the way home are kept but not counted
-            if c.mode == "explore":
+            coverage = self.coverage  # the job's; frames on the way home are kept but not counted
+            if self.legs is None:
                 self._return_home()
             t_return = self.t - t_takeoff - t_flight
             self._land()
         finally:
             bar.close()
-            self.link.close()
-            self.vehicle.close()
         self.curve = [q for q in self.curve if q[0] <= t_flight + 1e-9]
         track = np.array(self.track) if self.track else np.zeros((0, 3))
         ms = np.array(self.planner.replan_ms) if self.planner.replan_ms else np.zeros(1)
         summary = {
-            "coverage": round(coverage, 4),
+            "coverage": round(coverage, 4) if np.isfinite(coverage) else None,
             "path_length_m": round(float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum()) if len(track) > 1
                                    else 0.0, 3),
             "flight_time_s": round(t_flight, 2),
@@ -410,88 +432,23 @@ class Mission:
             "n_keyframes": len(self.selector.keyframes) if self.selector is not None else 0,
             "collisions": int(self.vehicle.collisions),
             "collision_reports": [m for m in self.state.statustext if "collision" in m],
+            "autopilot": self.vehicle.link.autopilot,
             "replan_ms_p95": round(float(np.percentile(ms, 95)), 2),
             "replan_ms_mean": round(float(ms.mean()), 2),
             "n_replans": len(self.planner.replan_ms),
             "replan_ms_all": [round(float(x), 2) for x in self.planner.replan_ms],
             "replan_stage_ms": {k: round(float(np.mean([st.get(k, 0.0) for st in self.planner.stage_ms])), 2)
                                 for k in (self.planner.stage_ms[0] if self.planner.stage_ms else {})},
-            "coverage_per_min": round(coverage / max(t_flight / 60.0, 1e-9), 4),
+            "coverage_per_min": round(coverage / max(t_flight / 60.0, 1e-9), 4) if np.isfinite(coverage) else None,
             "ended": ended,
             "replan_failures": self.fail_log,
-            "mode": c.mode,
-            "world": str(self.world.path),
+            "mode": mode,
             "seed": c.seed,
             "start": [round(float(x), 3) for x in self.start],
             "wall_s": round(time.perf_counter() - wall0, 2),
-            "reachable_samples": int(self.coverage.reachable.sum()),
             "coverage_curve": [[round(t, 2), round(v, 4)] for t, v in self.curve[::max(1, len(self.curve) // 200)]],
-            "camera": asdict(c.camera),
             "band": asdict(self.band),
             "limits": asdict(c.planner.limits),
         }
-        if self.out is not None:
-            self._write(summary, track)
-        return MissionResult(summary, self.out, list(self.curve), track, list(self.viewpoints))
+        return MissionResult(summary, None, list(self.curve), track, list(self.viewpoints))
 
-    # ------------------------------------------------------------------ outputs
-    def _write(self, summary: dict, track: np.ndarray) -> None:
-        from shared.datasets import write_transforms
-        from shared.pairs import sliding_window_pairs
-
-        out = self.out
-        out.mkdir(parents=True, exist_ok=True)
-        cams = [self.cam.camera] * len(self.names)
-        write_transforms(out / "transforms.json", self.names, np.array(self.poses).reshape(-1, 4, 4), cams,
-                         extra={"depth_unit_scale_factor": 0.001, "source": "exploregs simulate",
-                                "world": str(self.world.path)},
-                         depth_names=self.depth_names)
-        if self.selector is not None:
-            ps = bridge_components(self.selector.pair_set())
-        else:
-            ps = PairSet(list(self.names), sliding_window_pairs(len(self.names), 2), "sequential", {})
-        summary["n_pairs"] = len(ps.pairs)
-        summary["pairs_per_keyframe"] = round(len(ps.pairs) / max(len(ps.keyframes), 1), 3)
-        summary["bridged_pairs"] = len(ps.extra.get("bridged_pairs", []))
-        ps.save(out / "pairs.json")
-        (out / "mission.json").write_text(json.dumps(summary, indent=2))
-        self._write_map(out / "map.png", track)
-
-    def _write_map(self, path: Path, track: np.ndarray) -> None:
-        import cv2
-
-        from edge.explore.occupancy import FREE, OCCUPIED
-        from edge.explore.paths import band_slice
-
-        omap = self.planner.map
-        state = omap.state()
-        col = state[:, :, band_slice(omap, self.band)]
-        occ = (col == OCCUPIED).any(axis=2)
-        free = (col == FREE).any(axis=2) & ~occ
-        img = np.full(occ.shape + (3,), 160, np.uint8)
-        img[free] = 255
-        img[occ] = 40
-        # rows = -y (north up), cols = x
-        img = np.transpose(img, (1, 0, 2))[::-1].copy()
-        s = 4
-        img = cv2.resize(img, (img.shape[1] * s, img.shape[0] * s), interpolation=cv2.INTER_NEAREST)
-
-        def px(p: np.ndarray) -> tuple[int, int]:
-            x = (p[0] - omap.lo[0]) / omap.voxel * s
-            y = (omap.shape[1] - (p[1] - omap.lo[1]) / omap.voxel) * s
-            return int(round(x)), int(round(y))
-
-        if len(track) > 1:
-            pts = np.array([px(p) for p in track[::2]], np.int32)
-            cv2.polylines(img, [pts], False, (200, 80, 0), 1, cv2.LINE_AA)
-        for v in self.viewpoints:
-            cv2.circle(img, px(v), 3, (0, 0, 220), -1)
-        cv2.circle(img, px(self.start), 5, (0, 160, 0), 2)
-        cv2.putText(img, f"coverage {self.coverage.coverage:.2f}", (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                    (0, 0, 0), 1)
-        cv2.imwrite(str(path), img)
-
-
-def run_mission(config: MissionConfig, out_dir: str | Path | None = None, progress: bool = True) -> MissionResult:
-    """Fly one mission and (when ``out_dir`` is given) write its dataset; see the module docstring."""
-    return Mission(config, out_dir, progress).run()

@@ -280,6 +280,15 @@ class MatchSelector:
         n = max(self._stats.n, 1)
         return {k: v / n for k, v in self._stats.sums.items()}
 
+    def pair_score(self, i: int, j: int) -> float:
+        """The BoW score (Eq. 3's L1 score) of keyframes ``i`` and ``j``."""
+        return float(score(self._db.vector(i), self._db.vector(j)))
+
+    def keyframe_data(self, i: int) -> tuple[Features | None, BowVector]:
+        """Keyframe ``i``'s features (None when verification is off) and BoW vector, for publishing."""
+        kept = self._kf_features[i]
+        return (kept[0] if kept is not None else None), self._db.vector(i)
+
     def pair_set(self) -> PairSet:
         """Keyframes and pairs so far as a :class:`shared.pairs.PairSet` (strategy ``"bow"``)."""
         params = asdict(self.config)

@@ -29,8 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from edge.mission import MissionConfig, run_mission
+    from edge.mission import MissionConfig
     from edge.sim.camera import CameraConfig
+    from edge.sim.flight import run_mission
     from shared.errors import InputError
 
     if args.frame_period <= 0:

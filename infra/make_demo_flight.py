@@ -4,8 +4,8 @@
         [--out exploregs/data/warehouse_flight]
 
 Runs ``exploregs simulate`` in the vendored AWS small warehouse (MIT-0), then shrinks the mission for shipping:
-RGB as JPEG (quality 92), depth kept as 16-bit PNG in millimetres, ``transforms.json`` and ``pairs.json``
-rewritten to the new file names. Everything else (poses, the onboard selector's keyframes and pairs,
+RGB as JPEG (quality 92), depth kept as 16-bit PNG in millimetres, ``transforms.json``, ``ground_truth.json`` and
+``pairs.json`` rewritten to the new file names. Everything else (poses, the onboard selector's keyframes and pairs,
 mission.json, map.png) is the simulator's own output. Deterministic for a seed.
 """
 
@@ -55,6 +55,10 @@ def main(argv: list[str] | None = None) -> int:
             fr["file_path"] = str(dst)
         tf["world"] = "warehouse (vendored AWS small warehouse, MIT-0)"
         (a.out / "transforms.json").write_text(json.dumps(tf, indent=1))
+        gt = json.loads((sim / "ground_truth.json").read_text())
+        for fr in gt["frames"]:
+            fr["file_path"] = rename[fr["file_path"]]
+        (a.out / "ground_truth.json").write_text(json.dumps(gt, indent=1))
         ps = json.loads((sim / "pairs.json").read_text())
         ps["keyframes"] = [rename[k] for k in ps["keyframes"]]
         (a.out / "pairs.json").write_text(json.dumps(ps, indent=1))
@@ -71,7 +75,8 @@ A {a.max_time:g} s autonomous flight in the AWS RoboMaker small warehouse (MIT-0
 vehicle on loopback, frontier planner, the onboard Match Selector), then RGB re-encoded as JPEG q{a.quality} for size.
 
 - {n} frames, 320x240, pinhole fx = fy = 160 (no distortion), `transforms.json` in the nerfstudio convention
-  (camera-to-world, OpenGL axes), poses = the simulator's ground truth (the drone's odometry stand-in);
+  (camera-to-world, OpenGL axes), poses = the vehicle's estimated odometry (drift and noise of
+  `edge.sim.vehicle.OdometryConfig`); `ground_truth.json`: the true poses, read only by evaluation;
 - `depth/*.png`: 16-bit, millimetres (`depth_unit_scale_factor` 0.001), 0 = no return (beyond 8 m);
 - `pairs.json`: the keyframes and pairs the onboard selector emitted during the flight;
 - `mission.json`, `map.png`: the flight's own record (coverage, path, replanning times).

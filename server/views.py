@@ -21,7 +21,8 @@ class View:
     image: np.ndarray  # HxWx3 float32, undistorted, at the evaluated size
     camera: Camera  # camera of that image (no distortion)
     depth: np.ndarray | None  # HxW metres (0 = invalid) or None
-    c2w_gt: np.ndarray | None  # dataset pose (OpenCV c2w) if any
+    c2w_gt: np.ndarray | None  # true pose for the metrics (OpenCV c2w): ground_truth.json, else the dataset pose
+    c2w_prior: np.ndarray | None = None  # the dataset's pose (a drone's recorded odometry) for --poses prior|given
 
 
 def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, progress: bool = True) -> list[View]:
@@ -50,6 +51,7 @@ def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, p
                 m1, m2 = cv2.initUndistortRectifyMap(cam.K, np.asarray(cam.dist), None, cam.K,
                                                      (cam.width, cam.height), cv2.CV_32FC1)
                 depth = cv2.remap(depth, m1, m2, cv2.INTER_NEAREST)
-        c2w = dataset.frames[i].c2w
-        out.append(View(name, img, cam.undistorted(), depth, None if c2w is None else np.array(c2w, np.float64)))
+        c2w, true = dataset.frames[i].c2w, dataset.true_pose(i)
+        out.append(View(name, img, cam.undistorted(), depth, None if true is None else np.array(true, np.float64),
+                        None if c2w is None else np.array(c2w, np.float64)))
     return out

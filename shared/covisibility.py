@@ -90,8 +90,9 @@ def sampson_distance(f: np.ndarray, xi: np.ndarray, xj: np.ndarray) -> np.ndarra
 def _key(kind: str, dataset, params: dict) -> str:
     names = [f.name for f in dataset.frames]
     h = hashlib.sha1()
-    for f in dataset.frames:  # poses and cameras are part of the truth: a changed pose is another answer
-        h.update(np.asarray(f.c2w if f.c2w is not None else np.zeros(0), np.float64).tobytes())
+    for i, f in enumerate(dataset.frames):  # poses and cameras are part of the truth: a changed pose is another answer
+        m = dataset.true_pose(i)
+        h.update(np.asarray(m if m is not None else np.zeros(0), np.float64).tobytes())
         h.update(repr(f.camera).encode())
     blob = json.dumps({"kind": kind, "root": str(Path(dataset.root).resolve()), "names": names,
                        "geometry": h.hexdigest(), **params}, sort_keys=True)
@@ -175,7 +176,7 @@ def sift_covisibility(dataset, max_size: int = 512, ratio: float = 0.8, sampson_
         t0 = time.perf_counter()
         feats = [sift_features(dataset, i, max_size, n_features) for i in range(n)]
         cams = [dataset.camera(i, max_size).undistorted() for i in range(n)]
-        poses = dataset.poses()
+        poses = dataset.true_poses()
         s = np.zeros((n, n))
         done, total = 0, n * (n - 1) // 2
         for i in range(n):
@@ -236,7 +237,7 @@ def depth_covisibility(dataset, max_size: int | None = 160, rel_tol: float = 0.0
         if any(c.has_distortion for c in cams):
             raise InputError(f"dataset {dataset.root}: depth covisibility expects undistorted cameras")
         depths = [dataset.depth(i, max_size) for i in range(n)]
-        poses = dataset.poses()
+        poses = dataset.true_poses()
         share = np.zeros((n, n))
         for i in range(n):
             for j in range(n):

@@ -3,6 +3,11 @@ plain folder of images with intrinsics given by the user.
 
 Every reader gives a :class:`Dataset`: frames in file order (a flight sequence), each with its camera and,
 where known, an OpenCV camera-to-world pose (see :mod:`shared.camera`) and a depth file.
+
+A frame's pose is what the dataset says: for a drone mission the vehicle's *estimated* odometry. A simulated
+mission also has ``ground_truth.json`` beside ``transforms.json`` (the true poses, same layout: ``frames`` with
+``file_path`` and an OpenGL ``transform_matrix``); it is read into ``Frame.c2w_true`` and used only by
+evaluation (:meth:`Dataset.true_poses`: the true poses where known, else the dataset's own).
 """
 
 from __future__ import annotations
@@ -25,8 +30,11 @@ from shared.camera import (
 from shared.errors import InputError
 from shared.images import IMAGE_SUFFIXES, fit_size, image_size, load_depth, load_image, undistort_image_if
 
+GROUND_TRUTH = "ground_truth.json"
+
 __all__ = ["Frame", "Dataset", "open_dataset", "read_transforms", "read_colmap_text", "read_image_folder",
-           "write_transforms", "write_colmap_text", "write_points_ply", "read_points_ply", "parse_intrinsics"]
+           "write_transforms", "write_ground_truth", "GROUND_TRUTH", "write_colmap_text", "write_points_ply",
+           "read_points_ply", "parse_intrinsics"]
 
 
 @dataclass
@@ -39,6 +47,7 @@ class Frame:
     c2w: np.ndarray | None = None  # OpenCV camera-to-world, 4x4
     depth_path: Path | None = None
     depth_scale: float = 1000.0  # depth PNG units per metre
+    c2w_true: np.ndarray | None = None  # the true pose (ground_truth.json; evaluation only)
 
 
 @dataclass
@@ -70,6 +79,23 @@ class Dataset:
         if not self.has_poses:
             raise InputError(f"dataset {self.root} has no poses for every frame")
         return np.stack([f.c2w for f in self.frames])
+
+    @property
+    def has_ground_truth(self) -> bool:
+        """True when the poses are an estimate and the true ones are known apart (``ground_truth.json``)."""
+        return bool(self.frames) and all(f.c2w_true is not None for f in self.frames)
+
+    def true_pose(self, i: int) -> np.ndarray | None:
+        """Frame ``i``'s true pose for evaluation: ``ground_truth.json`` where present, else the dataset pose."""
+        f = self.frames[i]
+        return f.c2w_true if f.c2w_true is not None else f.c2w
+
+    def true_poses(self) -> np.ndarray:
+        """Nx4x4 poses for evaluation (:meth:`true_pose` of every frame; raises when some are missing)."""
+        out = [self.true_pose(i) for i in range(len(self.frames))]
+        if not self.frames or any(m is None for m in out):
+            raise InputError(f"dataset {self.root} has no ground-truth poses for every frame")
+        return np.stack(out)
 
     def camera(self, i: int, max_size: int | None = None) -> Camera:
         """Camera of frame ``i`` at the size :meth:`image` returns."""
@@ -185,7 +211,23 @@ def read_transforms(path: str | Path) -> Dataset:
     if not frames:
         raise InputError(f"{p}: 'frames' is empty")
     extra = {k: v for k, v in meta.items() if k != "frames"}
+    _read_ground_truth(root / GROUND_TRUTH, frames, meta["frames"])
     return Dataset(root, frames, "transforms", extra)
+
+
+def _read_ground_truth(path: Path, frames: list[Frame], raw: list[dict]) -> None:
+    """Fill ``Frame.c2w_true`` from ``ground_truth.json`` (matched by ``file_path``) when the file exists."""
+    if not path.is_file():
+        return
+    try:
+        gt = json.loads(path.read_text())
+        by_name = {fr["file_path"]: fr["transform_matrix"] for fr in gt["frames"]}
+    except (ValueError, KeyError, TypeError) as e:
+        raise InputError(f"{path}: not a ground-truth file (frames with file_path and transform_matrix): {e}") from e
+    for f, r in zip(frames, raw, strict=True):
+        m = by_name.get(r["file_path"])
+        if m is not None:
+            f.c2w_true = opengl_to_opencv(check_pose(m, f"{path} frame {r['file_path']}"))
 
 
 def _colmap_lines(p: Path) -> list[list[str]]:
@@ -329,6 +371,16 @@ def write_transforms(path: str | Path, names: list[str], c2w: np.ndarray, camera
     out["frames"] = frames
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(out, indent=2))
+
+
+def write_ground_truth(path: str | Path, names: list[str], c2w: np.ndarray, extra: dict | None = None) -> None:
+    """Write ``ground_truth.json`` (true OpenCV poses, stored in the OpenGL axes of transforms.json)."""
+    frames = [{"file_path": n, "transform_matrix": opencv_to_opengl(check_pose(m, n)).tolist()}
+              for n, m in zip(names, c2w, strict=True)]
+    out = {"note": "true camera poses for evaluation only; transforms.json holds the vehicle's estimate",
+           **(extra or {}), "frames": frames}
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(out, indent=1))
 
 
 def write_colmap_text(folder: str | Path, names: list[str], c2w: np.ndarray, cameras: list[Camera],

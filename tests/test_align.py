@@ -9,11 +9,11 @@ import sys
 import numpy as np
 import pytest
 
+from benchmarks.priors import noisy_priors, with_noisy_odometry
 from server.align.api import (
     align_dataset,
     align_pointmaps,
     check_pair_graph,
-    make_priors,
     read_alignment,
     write_alignment,
 )
@@ -124,7 +124,7 @@ def test_priors_pull_a_perturbed_reconstruction_back():
     cfg = AlignConfig(stride=1, prior_noise_pos=0.002, prior_drift_pos=0.0, prior_noise_rot_deg=0.2,
                       prior_drift_rot_deg=0.0)
     free = global_align(10, pms, [CAM] * 10, config=cfg, progress=False)
-    pri = make_priors(gt, cfg)
+    pri = noisy_priors(gt, cfg)
     held = global_align(10, pms, [CAM] * 10, priors=pri, prior_weight=1.0, config=cfg, progress=False)
     a_free, r_free = _pose_errors(free.c2w, gt)
     a_held, r_held = _pose_errors(held.c2w, gt)
@@ -141,7 +141,7 @@ def test_priors_register_a_disconnected_graph():
     assert free.registered.sum() == 3 and len(free.components) == 2
     cfg = AlignConfig(stride=2, prior_noise_pos=0.001, prior_drift_pos=0.0, prior_noise_rot_deg=0.1,
                       prior_drift_rot_deg=0.0)
-    held = global_align(6, pms, [CAM] * 6, priors=make_priors(gt, cfg), config=cfg, progress=False)
+    held = global_align(6, pms, [CAM] * 6, priors=noisy_priors(gt, cfg), config=cfg, progress=False)
     assert held.registered.all()
     assert _pose_errors(held.c2w, gt)[0] < 0.01
 
@@ -161,7 +161,7 @@ def test_priors_gate_an_aliased_pair():
     pms[k].T_ij[:3, 3] += shift
     cfg = AlignConfig(stride=2, prior_noise_pos=0.001, prior_drift_pos=0.0, prior_noise_rot_deg=0.1,
                       prior_drift_rot_deg=0.0)
-    pri = make_priors(gt, cfg)
+    pri = noisy_priors(gt, cfg)
     held = global_align(8, pms, [CAM] * 8, priors=pri, config=cfg, progress=False)
     assert (2, 4) in held.dropped and len(held.dropped) == 1
     loose = global_align(8, pms, [CAM] * 8, priors=pri, config=AlignConfig(**{**cfg.__dict__, "prior_gate": False}),
@@ -171,15 +171,15 @@ def test_priors_gate_an_aliased_pair():
     assert _pose_errors(held.c2w, gt)[0] < 0.005
 
 
-def test_make_priors_seeded():
+def test_noisy_priors_seeded():
     gt = ring_cameras(20, seed=8)
-    a, b = make_priors(gt), make_priors(gt)
+    a, b = noisy_priors(gt), noisy_priors(gt)
     assert np.array_equal(a, b)
     c = gt[:, :3, 3]
     diag = np.linalg.norm(c.max(0) - c.min(0))
     err = np.linalg.norm(a[:, :3, 3] - c, axis=1) / diag
     assert 0 < err.mean() < 0.1
-    assert not np.array_equal(make_priors(gt, AlignConfig(prior_seed=1)), a)
+    assert not np.array_equal(noisy_priors(gt, AlignConfig(prior_seed=1)), a)
 
 
 def test_pair_graph_errors():
@@ -254,7 +254,7 @@ def test_sfm_priors_register_low_overlap_fox(fox_dir):
     images (not just placed at its prior) and the ATE well under the priors' own."""
     from shared.datasets import open_dataset
 
-    ds = open_dataset(fox_dir).subset(list(range(0, 67, 10)))
+    ds = with_noisy_odometry(open_dataset(fox_dir).subset(list(range(0, 67, 10))))
     res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)), route="sfm", poses="prior",
                         progress=False)
     s = res.stats

@@ -36,17 +36,21 @@ def test_flight_writes_a_mission_dataset(flight: Path):
 
 
 def test_dataset_poses_reproduce_the_images(flight: Path):
-    """Re-render at the pose read back from transforms.json: same image, same depth (pose convention round trip)."""
+    """Re-render at the true pose read back from ground_truth.json: same image, same depth (pose convention round
+    trip); transforms.json holds the vehicle's estimate, near the truth but not it."""
     from edge.sim.camera import RGBDCamera
     from edge.sim.world import load_world
     from shared.datasets import read_transforms
 
     ds = read_transforms(flight)
-    assert ds.has_poses and ds.has_depth
+    assert ds.has_poses and ds.has_depth and ds.has_ground_truth
+    est, true = ds.poses(), ds.true_poses()
+    off = np.linalg.norm(est[:, :3, 3] - true[:, :3, 3], axis=1)
+    assert 0 < off.max() < 0.2  # odometry noise and drift (edge.sim.vehicle.OdometryConfig)
     cam = RGBDCamera(load_world("warehouse"))
     assert ds.camera(0) == cam.camera
     for i in (0, len(ds) // 2, len(ds) - 1):
-        rgb, depth = cam.render(ds.frames[i].c2w)
+        rgb, depth = cam.render(ds.frames[i].c2w_true)
         img = ds.image(i)
         assert np.abs(img - rgb).mean() < 0.01
         d = ds.depth(i)
@@ -54,7 +58,7 @@ def test_dataset_poses_reproduce_the_images(flight: Path):
         assert both.mean() > 0.2
         np.testing.assert_allclose(d[both], depth[both], atol=1.5e-3)  # 16-bit millimetres
         # the camera looks level (world z up) and sits in the flight band
-        c2w = ds.frames[i].c2w
+        c2w = ds.frames[i].c2w_true
         assert abs(c2w[2, 2]) < 1e-6 and c2w[2, 1] == pytest.approx(-1.0)
         assert 0.0 <= c2w[2, 3] <= 2.6
 

@@ -2,11 +2,12 @@
 fusion + metrics, after per-pair inference), and the output folder (``write_alignment`` / ``read_alignment``).
 
 Reading choices (see the issue): a reconstruction from images alone (``--poses none``) is in its own frame, up
-to a similarity; the metrics fit a Sim(3) to the ground truth only to measure. ``--poses prior`` stands in for a
-drone's odometry: the dataset poses plus white noise and a random-walk drift (seeded, :class:`AlignConfig`).
-``--poses given`` trusts the dataset poses (strong priors). Pairs whose backend failed are dropped; without
-priors only the largest connected component of what is left is registered (the input pair graph itself must be
-connected, else an InputError names its components)."""
+to a similarity; the metrics fit a Sim(3) to the ground truth (``ground_truth.json`` where present, else the
+dataset poses) only to measure. ``--poses prior`` takes the dataset poses as they are (a drone mission's recorded
+odometry) as weighted priors; nothing here makes priors up from ground truth (``benchmarks/priors.py`` perturbs a
+posed photo set's poses for benchmarks). ``--poses given`` trusts the dataset poses (strong priors). Pairs whose
+backend failed are dropped; without priors only the largest connected component of what is left is registered
+(the input pair graph itself must be connected, else an InputError names its components)."""
 
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ from shared.metrics import ate as ate_metric
 from shared.pairs import PairSet, sliding_window_pairs
 
 __all__ = ["AlignConfig", "AlignResult", "align_dataset", "align_pointmaps", "write_alignment", "read_alignment",
-           "make_priors", "resolve_pairs", "check_pair_graph"]
+           "resolve_pairs", "check_pair_graph"]
 
 ROUTES = ("pointmaps", "sfm")
 POSES = ("none", "prior", "given")
@@ -83,31 +84,6 @@ def check_pair_graph(pairs: PairSet, allow_disconnected: bool = False) -> None:
         raise InputError(f"pair graph is disconnected: {len(comps)} components " + "; ".join(show(c) for c in comps))
 
 
-def make_priors(gt_c2w: np.ndarray, config: AlignConfig | None = None) -> np.ndarray:
-    """Stand-in odometry: ground-truth poses with white noise plus a random-walk drift (seeded).
-
-    Noise and drift of the centres are shares of the ground-truth camera-centre bbox diagonal; the drift's
-    standard deviation reaches ``prior_drift_pos`` at the end of the sequence."""
-    cfg = config or AlignConfig()
-    gt = np.asarray(gt_c2w, np.float64)
-    n = len(gt)
-    rng = np.random.default_rng(cfg.prior_seed)
-    c = gt[:, :3, 3]
-    diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
-    steps = rng.normal(0, cfg.prior_drift_pos * diag / np.sqrt(max(n, 1)), (n, 3))
-    drift = np.cumsum(steps, 0)
-    noise = rng.normal(0, cfg.prior_noise_pos * diag, (n, 3))
-    rsteps = rng.normal(0, np.radians(cfg.prior_drift_rot_deg) / np.sqrt(max(n, 1)), (n, 3))
-    rdrift = np.cumsum(rsteps, 0) + rng.normal(0, np.radians(cfg.prior_noise_rot_deg), (n, 3))
-    out = gt.copy()
-    import cv2
-
-    for k in range(n):
-        out[k, :3, :3] = cv2.Rodrigues(rdrift[k])[0] @ gt[k, :3, :3]
-        out[k, :3, 3] = c[k] + drift[k] + noise[k]
-    return out
-
-
 def _metrics(c2w: np.ndarray, views: list[View], reg: np.ndarray) -> dict:
     gts = [v.c2w_gt for v, r in zip(views, reg, strict=True) if r]
     if len(gts) < 3 or any(g is None for g in gts):
@@ -121,12 +97,10 @@ def _priors_for(views: list[View], poses: str, cfg: AlignConfig) -> tuple[np.nda
         raise InputError(f"--poses {poses!r}: expected one of {', '.join(POSES)}")
     if poses == "none":
         return None, None
-    if any(v.c2w_gt is None for v in views):
+    if any(v.c2w_prior is None for v in views):
         raise InputError(f"--poses {poses}: the dataset has no poses for every view")
-    gt = np.stack([v.c2w_gt for v in views])
-    if poses == "given":
-        return gt, cfg.given_weight
-    return make_priors(gt, cfg), cfg.prior_weight
+    recorded = np.stack([v.c2w_prior for v in views])  # what the dataset (the drone's odometry) says
+    return recorded, cfg.given_weight if poses == "given" else cfg.prior_weight
 
 
 # ------------------------------------------------------------------------------------------ pointmaps

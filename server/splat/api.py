@@ -159,7 +159,7 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
     tests, refine, reg_notes = [], [], {}
     sim = None
     if dataset.has_poses and len(train_ids) >= 3:
-        gt = dataset.poses()
+        gt = dataset.true_poses()
         est_tr = np.stack([c2w[reg[i]] for i in train_ids])
         gt_tr = gt[train_ids]
         sim = sim3_gt_to_est(est_tr, gt_tr) + (est_tr, gt_tr)
@@ -172,7 +172,7 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
             how = "aligned"
         elif sim is not None:
             s, r, t, est_tr, gt_tr = sim
-            pose = map_pose(dataset.poses()[i], s, r, t, est_tr, gt_tr)
+            pose = map_pose(dataset.true_poses()[i], s, r, t, est_tr, gt_tr)
             tests.append(_view(dataset, i, cams[0], pose, config.max_size, where))
             how = "sim3 from ground truth"
         else:
