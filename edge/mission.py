@@ -100,6 +100,37 @@ class RecordedFrame:
     new_keyframes: list[int]  # frame indices the selector made keyframes on this frame
     new_pairs: list[tuple[int, int, float]]  # (frame i, frame j, score) the selector emitted on this frame
     state: VehicleState
+    features: list[KeyframeFeatures] = field(default_factory=list)  # of the new keyframes
+    has_depth: bool = True
+    coverage: float = float("nan")  # the simulator's coverage ground truth so far (NaN: unknown)
+
+
+@dataclass
+class KeyframeFeatures:
+    """A keyframe's BRIEF keypoints (Nx2 px) and descriptors (Nx32 uint8) and its BoW vector."""
+
+    index: int  # frame index
+    keypoints: np.ndarray
+    descriptors: np.ndarray
+    bow_words: np.ndarray
+    bow_weights: np.ndarray
+
+
+def selector_step(selector, rgb: np.ndarray, name: str) -> tuple[list[int], list[tuple[int, int, float]],  # noqa: ANN001
+                                                                  list[KeyframeFeatures]]:
+    """One frame through a :class:`edge.selector.MatchSelector`: the frames it made keyframes, the pairs it
+    emitted (frame indices and BoW score) and the new keyframes' features. Every frame must go through it, so
+    that its stream index is the frame index."""
+    d = selector.add_frame(rgb, name)
+    if not d.admitted:
+        return [], [], []
+    frames = selector.keyframe_frames
+    kf = d.keyframe_index
+    feats, bow = selector.keyframe_data(kf)
+    xy = feats.xy if feats is not None else np.zeros((0, 2), np.float32)
+    desc = feats.descriptors if feats is not None else np.zeros((0, 32), np.uint8)
+    out = KeyframeFeatures(d.frame_index, xy, desc, bow.ids, bow.weights)
+    return [d.frame_index], [(frames[i], frames[j], selector.pair_score(i, j)) for i, j in d.pairs], [out]
 
 
 class VehicleLink(Protocol):
@@ -219,14 +250,9 @@ class Flight:
         name, dname = f"images/{k:06d}.png", f"depth/{k:06d}.png"
         if self.writer is not None:
             self.writer.frame(name, dname, cap)
-        new_kf: list[int] = []
-        new_pairs: list[tuple[int, int, float]] = []
+        new_kf, new_pairs, feats = [], [], []
         if self.selector is not None:
-            d = self.selector.add_frame(cap.rgb, name)
-            if d.admitted:
-                frames = self.selector.keyframe_frames  # stream index = frame index (every frame goes in)
-                new_kf = [d.frame_index]
-                new_pairs = [(frames[i], frames[j], self.selector.pair_score(i, j)) for i, j in d.pairs]
+            new_kf, new_pairs, feats = selector_step(self.selector, cap.rgb, name)
         self.names.append(name)
         self.depth_names.append(dname)
         self.stamps.append(self.t)
@@ -234,7 +260,8 @@ class Flight:
         self.poses_true.append(cap.c2w_true)
         self.curve.append((self.t, self.coverage))
         if self.on_frame is not None:
-            self.on_frame(RecordedFrame(k, name, self.t, cap, self.camera, new_kf, new_pairs, s))
+            self.on_frame(RecordedFrame(k, name, self.t, cap, self.camera, new_kf, new_pairs, s, feats,
+                                        coverage=self.coverage))
 
     def _hover_until(self, pos: np.ndarray, yaw: float, done, limit: float) -> None:
         t_end = self.t + limit
@@ -443,6 +470,8 @@ class Flight:
             "ended": ended,
             "replan_failures": self.fail_log,
             "mode": mode,
+            "frame_period": c.frame_period,
+            "frame_stamps": [round(t, 3) for t in self.stamps],
             "seed": c.seed,
             "start": [round(float(x), 3) for x in self.start],
             "wall_s": round(time.perf_counter() - wall0, 2),

@@ -1,0 +1,127 @@
+"""A stand-in ground station for tests and ``benchmarks/transport.py``: a storing subscriber, not the server.
+
+    python -m tests.wire_sink --connect tcp/127.0.0.1:PORT --out DIR [--summary] [--router tcp/127.0.0.1:PORT]
+
+Subscribes to every edge topic, validates each message with :func:`shared.wire.decode`, appends it to
+``DIR/<fleet>/<drone>/<mission>/<topic>.jsonl`` (key, seq, bytes, receive time, the edge's publish time from
+the attachment; flushed before it counts as stored), drops duplicates by key, answers ``.../stored`` with the
+seqs stored and declares the server presence token. ``--summary`` publishes a ``result/summary`` (and progress)
+once a mission's status is ``finished`` and every seq up to its ``last_seq`` is stored, so an edge can exit 0.
+``--router ENDPOINT`` also runs the Zenoh router in this process (listening there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import struct
+import sys
+import threading
+import time
+from pathlib import Path
+
+from shared import wire
+from shared.errors import InputError
+from shared.transport import open_session
+
+
+class Sink:
+    def __init__(self, session, out: Path, summary: bool):  # noqa: ANN001
+        import zenoh
+
+        self.z = zenoh
+        self.s = session
+        self.out = out
+        self.summary = summary
+        self.lock = threading.Lock()
+        self.seqs: dict[tuple[str, str, str], set[int]] = {}
+        self.keys: set[str] = set()
+        self.status: dict[tuple[str, str, str], dict] = {}
+        self.answered: set[tuple[str, str, str]] = set()
+        self.decls = [session.declare_subscriber(wire.pattern(t), self.on_sample) for t in wire.EDGE_TOPICS]
+        self.decls.append(session.declare_queryable(wire.pattern("stored"), self.on_query))
+        self.decls.append(session.liveliness().declare_token(wire.server_presence_key("sink")))
+
+    def on_sample(self, sample) -> None:  # noqa: ANN001
+        t_recv = time.time()
+        key = str(sample.key_expr)
+        payload = sample.payload.to_bytes()
+        att = sample.attachment
+        t_pub = struct.unpack("<d", att.to_bytes())[0] if att is not None and len(att.to_bytes()) == 8 else None
+        try:
+            k = wire.parse_key(key)
+            rec = wire.decode(k.topic, payload)
+        except InputError as e:
+            print(f"sink: refused {key}: {e}", file=sys.stderr, flush=True)
+            return
+        with self.lock:
+            if key in self.keys:
+                return
+            folder = self.out.joinpath(*k.mission_key)
+            folder.mkdir(parents=True, exist_ok=True)
+            line = {"key": key, "seq": rec["seq"], "bytes": len(payload), "t_recv": t_recv, "t_pub": t_pub}
+            if k.topic == "status":
+                line.update(state=rec["state"], last_seq=rec["last_seq"])
+                self.status[k.mission_key] = rec
+            with open(folder / f"{k.topic}.jsonl", "a") as f:
+                f.write(json.dumps(line) + "\n")
+                f.flush()
+            self.keys.add(key)
+            self.seqs.setdefault(k.mission_key, set()).add(int(rec["seq"]))
+        self.maybe_answer(k)
+
+    def maybe_answer(self, k: wire.Key) -> None:
+        if not self.summary:
+            return
+        with self.lock:
+            st = self.status.get(k.mission_key)
+            have = self.seqs.get(k.mission_key, set())
+            if (st is None or st["state"] != "finished" or k.mission_key in self.answered
+                    or not all(s in have for s in range(st["last_seq"] + 1))):
+                return
+            self.answered.add(k.mission_key)
+            n = len(have)
+        self.s.put(k.with_topic("result/progress"),
+                   wire.encode("result/progress", {"stage": "stored", "done": n, "total": n, "message": "sink"}))
+        text = json.dumps({"mission": k.mission, "stored": n, "note": "tests.wire_sink: storing subscriber"})
+        self.s.put(k.with_topic("result/summary"), wire.encode("result/summary", {"text": text}))
+
+    def on_query(self, query) -> None:  # noqa: ANN001
+        key = str(query.key_expr)
+        try:
+            k = wire.parse_key(key)
+        except InputError as e:
+            query.reply_err(str(e).encode())
+            return
+        with self.lock:
+            starts, ends = wire.to_ranges(self.seqs.get(k.mission_key, set()))
+            st = self.status.get(k.mission_key)
+        query.reply(key, wire.encode("stored", {"start": starts, "end": ends,
+                                                "last_seq": st["last_seq"] if st else -1,
+                                                "state": st["state"] if st else ""}))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--connect", default=None)
+    ap.add_argument("--router", default=None, help="also run the router, listening on this endpoint")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--summary", action="store_true")
+    a = ap.parse_args(argv)
+    router = open_session("router", (), [a.router]) if a.router else None
+    session = open_session("client", [a.connect or a.router])
+    Sink(session, a.out, a.summary)
+    print("sink ready", flush=True)
+    try:
+        while True:
+            time.sleep(1)
+    except KeyboardInterrupt:
+        pass
+    session.close()
+    if router is not None:
+        router.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
