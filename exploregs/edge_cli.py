@@ -39,8 +39,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no flight progress bar")
     p.add_argument("--local", action="store_true",
                    help="no link: fly, then reconstruct here (the outputs of `exploregs run`)")
-    p.add_argument("--iterations", type=int, default=None, help="--local: training iterations")
-    p.add_argument("--engine", default="local", choices=["prefect", "local"], help="--local: flow engine (local)")
+    loc = p.add_argument_group("--local", "options of the reconstruction run onboard (as `exploregs run`)")
+    loc.add_argument("--engine", default="local", choices=["prefect", "local"], help="flow engine (local)")
+    loc.add_argument("--strategy", default=None, help="pair selection: bow | complete | swin-K")
+    loc.add_argument("--backend", default=None, help="auto | stereo | depth | onnx:MODEL.onnx")
+    loc.add_argument("--max-size", type=int, default=None, help="long image side in pixels")
+    loc.add_argument("--iterations", type=int, default=None, help="training iterations")
+    loc.add_argument("--test-every", type=int, default=None, help="hold out every N-th image")
     p.set_defaults(func=_run)
 
 
@@ -49,9 +54,8 @@ def _run(args: argparse.Namespace) -> int:
         from exploregs.edge_local import run_local_edge
 
         return run_local_edge(args)
-    from shared.transport import tls_from_args
-
     from edge.agent import AgentConfig, run_agent
+    from shared.transport import tls_from_args
 
     cfg = AgentConfig(args.fleet, args.drone, args.out, args.connect or [], args.mission, args.world, args.replay,
                       args.mavlink, args.speed, args.max_time, args.seed, args.spool,

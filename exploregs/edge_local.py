@@ -10,6 +10,16 @@ import json
 import sys
 
 
+def run_argv(args: argparse.Namespace, mission) -> list[str]:  # noqa: ANN001 - a Path
+    """The ``exploregs run`` command line of ``edge --local``."""
+    argv = ["run", str(mission), "--out", str(args.out), "--poses", "prior", "--engine", args.engine]
+    for opt in ("strategy", "backend", "max_size", "iterations", "test_every"):
+        v = getattr(args, opt)
+        if v is not None:
+            argv += ["--" + opt.replace("_", "-"), str(v)]
+    return argv
+
+
 def run_local_edge(args: argparse.Namespace) -> int:
     from edge.agent import AgentConfig, fly, setup_logging
 
@@ -26,9 +36,7 @@ def run_local_edge(args: argparse.Namespace) -> int:
     LOG.info("landed: %s frames; exploregs run %s --out %s --poses prior", summary.get("n_frames"), mission, cfg.out)
     from exploregs.cli import main
 
-    argv = ["run", str(mission), "--out", str(cfg.out), "--poses", "prior", "--engine", args.engine]
-    if args.iterations is not None:
-        argv += ["--iterations", str(args.iterations)]
+    argv = run_argv(args, mission)
     rc = main(argv)
     if rc == 0 and (cfg.out / "summary.json").is_file():
         s = json.loads((cfg.out / "summary.json").read_text())

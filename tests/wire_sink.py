@@ -54,8 +54,9 @@ class Sink:
         except InputError as e:
             print(f"sink: refused {key}: {e}", file=sys.stderr, flush=True)
             return
+        ident = key if wire.TOPICS[k.topic][1] else f"{key}#{rec['seq']}"  # status: one per seq
         with self.lock:
-            if key in self.keys:
+            if ident in self.keys:
                 return
             folder = self.out.joinpath(*k.mission_key)
             folder.mkdir(parents=True, exist_ok=True)
@@ -66,7 +67,7 @@ class Sink:
             with open(folder / f"{k.topic}.jsonl", "a") as f:
                 f.write(json.dumps(line) + "\n")
                 f.flush()
-            self.keys.add(key)
+            self.keys.add(ident)
             self.seqs.setdefault(k.mission_key, set()).add(int(rec["seq"]))
         self.maybe_answer(k)
 
@@ -105,19 +106,22 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--connect", default=None)
     ap.add_argument("--router", default=None, help="also run the router, listening on this endpoint")
-    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--out", type=Path, default=None, help="storing folder (without: only the router runs)")
     ap.add_argument("--summary", action="store_true")
     a = ap.parse_args(argv)
     router = open_session("router", (), [a.router]) if a.router else None
-    session = open_session("client", [a.connect or a.router])
-    Sink(session, a.out, a.summary)
-    print("sink ready", flush=True)
+    session = None
+    if a.out is not None:
+        session = open_session("client", [a.connect or a.router])
+        Sink(session, a.out, a.summary)
+    print("sink ready" if session is not None else "router ready", flush=True)
     try:
         while True:
             time.sleep(1)
     except KeyboardInterrupt:
         pass
-    session.close()
+    if session is not None:
+        session.close()
     if router is not None:
         router.close()
     return 0
