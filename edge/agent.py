@@ -121,7 +121,7 @@ class EdgeLink:
         self.wake = threading.Event()
         self.summary = threading.Event()
         self.splat_received = False
-        self.latencies: list[float] = []  # publish -> acknowledged, seconds
+        self.acked: list[tuple[str, float, float, int]] = []  # this mission's (topic, sent, acknowledged, bytes)
         self.counts = {"published": 0, "republished": 0, "acknowledged": 0, "bytes": 0}
         self.server_online = False
         self.results: dict[str, object] = {}
@@ -214,7 +214,8 @@ class EdgeLink:
                     now = time.time()
                     done = self.spool.acknowledge(mission, rec["start"], rec["end"])
                     self.counts["acknowledged"] += len(done)
-                    self.latencies += [now - sent for _, sent in done if sent is not None]
+                    if mission == self.mission:
+                        self.acked += [(t, sent, now, size) for _, sent, t, size in done if sent is not None]
             except InputError as e:
                 LOG.warning("stored reply for %s refused: %s", key, e)
             except Exception as e:  # noqa: BLE001 - no route to a server now; retry later
@@ -246,6 +247,25 @@ class EdgeLink:
                 return False
             time.sleep(0.05)
         return True
+
+    def write_stats(self, path: Path) -> dict:
+        """``link.json``: what this mission sent and how fast it was acknowledged (``benchmarks/transport.py``)."""
+        self._report(force=True)
+        out: dict = {"mission": self.mission, **self.counts, "in_spool": self.spool.count(self.mission)}
+        if self.acked:
+            lat = np.array([a - s for _, s, a, _ in self.acked]) * 1e3
+            kf = [(s, a, b) for t, s, a, b in self.acked if t == "keyframe"]
+            out.update({"acknowledged_this_mission": len(self.acked),
+                        "ack_latency_ms_p50": round(float(np.percentile(lat, 50)), 2),
+                        "ack_latency_ms_p95": round(float(np.percentile(lat, 95)), 2)})
+            if kf:
+                span = max(a for _, a, _ in kf) - min(s for s, _, _ in kf)
+                out.update({"keyframes": len(kf), "keyframe_bytes_mean": round(float(np.mean([b for *_, b in kf]))),
+                            "keyframes_per_s": round(len(kf) / span, 2) if span > 0 else None})
+            LOG.info("publish-to-acknowledged latency: p50 %.1f ms, p95 %.1f ms over %d messages",
+                     out["ack_latency_ms_p50"], out["ack_latency_ms_p95"], len(lat))
+        path.write_text(json.dumps(out, indent=1))
+        return out
 
     # ------------------------------------------------------------------ receiving
     def _on_server(self, sample) -> None:  # noqa: ANN001
@@ -414,6 +434,7 @@ def run_agent(cfg: AgentConfig) -> int:
         pub.status("finished", f"{dropped} messages dropped by the full spool" if dropped else "")
         link.wait_sent(10.0)
         if not cfg.wait:
+            link.wait_acked(10.0)
             left = link.spool.count(mission)
             LOG.info("--no-wait: leaving at landing; %d messages not yet acknowledged stay in the spool", left)
             return 0
@@ -426,13 +447,10 @@ def run_agent(cfg: AgentConfig) -> int:
                           "online" if link.server_online else "never seen")
                 rc = EXIT_TIMEOUT
                 break
-        link.wait_acked(5.0)
-        link._report(force=True)
-        if link.latencies:
-            lat = np.array(link.latencies) * 1e3
-            LOG.info("publish-to-acknowledged latency: p50 %.1f ms, p95 %.1f ms over %d messages",
-                     np.percentile(lat, 50), np.percentile(lat, 95), len(lat))
     finally:
+        if rc == 0 or link.acked:
+            link.wait_acked(5.0)
+            link.write_stats(cfg.out / "link.json")
         link.close()
         session.close()
     return rc

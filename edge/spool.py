@@ -170,21 +170,22 @@ class Spool:
                                        (mission,))
             return cur.rowcount
 
-    def acknowledge(self, mission: str, starts: list[int], ends: list[int]) -> list[tuple[int, float | None]]:
-        """Delete the messages of ``mission`` inside the stored ranges; returns their (seq, sent time)."""
+    def acknowledge(self, mission: str, starts: list[int], ends: list[int]) -> list[tuple[int, float | None, str, int]]:
+        """Delete the messages of ``mission`` inside the stored ranges; returns their (seq, sent time, topic,
+        bytes)."""
         if not starts:
             return []
         with self._lock:
-            out: list[tuple[int, float | None]] = []
+            out: list[tuple[int, float | None, str, int]] = []
             self._db.execute("BEGIN")
             for a, b in zip(starts, ends, strict=True):
-                rows = self._db.execute("SELECT seq, sent, size FROM messages WHERE mission = ? AND seq BETWEEN ? "
-                                        "AND ?", (mission, a, b)).fetchall()
+                rows = self._db.execute("SELECT seq, sent, size, topic FROM messages WHERE mission = ? AND seq "
+                                        "BETWEEN ? AND ?", (mission, a, b)).fetchall()
                 if rows:
                     self._db.execute("DELETE FROM messages WHERE mission = ? AND seq BETWEEN ? AND ?",
                                      (mission, a, b))
                     self.bytes -= sum(int(r[2]) for r in rows)
-                    out += [(int(r[0]), r[1]) for r in rows]
+                    out += [(int(r[0]), r[1], r[3], int(r[2])) for r in rows]
             self._db.execute("COMMIT")
             return out
 

@@ -23,7 +23,8 @@ def test_seqs_survive_a_restart_and_acks_remove(tmp_path):
     sp.mark_sent(sp.pending())
     assert sp.pending() == [] and sp.count(unsent=True) == 0
     done = sp.acknowledge("m", [0, 3], [1, 3])
-    assert sorted(s for s, _ in done) == [0, 1, 3] and sp.count() == 1 and sp.bytes == 10
+    assert sorted(d[0] for d in done) == [0, 1, 3] and done[0][2:] == ("keyframe", 10)
+    assert sp.count() == 1 and sp.bytes == 10
     assert sp.resend_all() == 1 and [m.seq for m in sp.pending()] == [2]
 
 
