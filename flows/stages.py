@@ -229,7 +229,9 @@ def align(cfg: RunConfig, pointmap_files: list[str] | None) -> dict:
     stats = dict(result.stats)
     stats["wall_seconds"] = time.perf_counter() - t0
     log(f"align: {stats.get('n_registered')}/{stats.get('n_views')} views registered, "
-        f"{len(result.points)} points, ATE {stats.get('ate')}")
+        f"{stats.get('n_placed_by_prior', 0)} placed by their prior, {len(result.points)} points "
+        f"({stats.get('points_source')}), ATE {_pct(stats.get('ate_estimated'))} over the estimated views, "
+        f"{_pct(stats.get('ate_all'))} over all")
     return stats
 
 
@@ -293,6 +295,10 @@ def evaluate(cfg: RunConfig, trained: str) -> dict:
 def _train_summary(outcome) -> dict:  # noqa: ANN001 - server.splat.api.TrainOutcome
     return {"iterations": outcome.iterations, "seconds": outcome.seconds, "gaussians": len(outcome.gaussians),
             "it_per_s": outcome.it_per_s, "history": outcome.history()}
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None else f"{100 * x:.3f}%"
 
 
 def _json_default(o):

@@ -42,7 +42,8 @@ def _align(args: argparse.Namespace) -> int:
         res.stats["pairs_source"] = source
     write_alignment(res, Path(args.out), ds)
     s = res.stats
-    keys = ("n_views", "n_registered", "n_pairs", "ate", "rre_deg", "seconds", "route", "backend", "poses")
+    keys = ("n_views", "n_registered", "n_placed_by_prior", "n_pairs", "ate", "ate_estimated", "ate_all", "rre_deg",
+            "points_source", "seconds", "route", "backend", "poses")
     print(json.dumps({k: s.get(k) for k in keys}))
     return 0
 

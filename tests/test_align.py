@@ -258,10 +258,36 @@ def test_sfm_priors_register_low_overlap_fox(fox_dir):
     res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)), route="sfm", poses="prior",
                         progress=False)
     s = res.stats
-    assert s["n_registered_sfm"] == 7 and s["n_registered"] == 7, s
+    assert s["n_registered"] == 7 and s["n_placed_by_prior"] == 0, s
     # the issue's target (<= 1%) and well under the priors' own 0.82%; multithreaded pycolmap runs differ: usually
     # 0.17-0.18%, once 0.47% in about ten runs under load
     assert s["ate"] < 0.01 and s["ate"] < 0.75 * s["prior_metrics"]["ate"], s
+
+
+def test_sfm_priors_unregistered_views_are_placed_not_registered(fox_dir, tmp_path):
+    """Two of 7 fox views replaced by noise: SfM cannot register them, the priors place them, and the counts and
+    the two ATEs say so (the noise views are not among the registered)."""
+    import dataclasses
+
+    from shared.datasets import open_dataset
+    from shared.images import save_image
+
+    ds = open_dataset(fox_dir).subset(list(range(0, 67, 10)))
+    rng = np.random.default_rng(0)
+    frames = list(ds.frames)
+    for k in (2, 5):
+        cam = frames[k].camera
+        path = tmp_path / f"noise{k}.png"
+        save_image(path, rng.random((cam.height, cam.width, 3)).astype(np.float32))
+        frames[k] = dataclasses.replace(frames[k], path=path)
+    ds = dataclasses.replace(ds, frames=frames)
+    res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)), route="sfm", poses="prior",
+                        progress=False)
+    s = res.stats
+    assert s["n_views"] == 7 and s["n_registered"] + s["n_placed_by_prior"] == 7, s
+    assert {ds.names[2], ds.names[5]} <= set(s["views_placed_by_prior"]), s
+    assert s["n_registered"] <= 5 and len(res.names) == 7, s  # every view keeps a pose, not every one registered
+    assert s["ate"] == s["ate_all"] and s["ate_estimated"] is not None and s["ate_estimated"] != s["ate_all"], s
 
 
 def test_bridge_pairs_and_retrieval():

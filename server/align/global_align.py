@@ -103,6 +103,7 @@ class Alignment:
     cost: list[float] = field(default_factory=list)
     dropped: list[tuple[int, int]] = field(default_factory=list)
     components: list[list[int]] = field(default_factory=list)
+    placed_by_prior: np.ndarray | None = None  # (N,) bool: registered only because it kept its prior pose
 
 
 # --------------------------------------------------------------------------------------------- helpers
@@ -617,10 +618,11 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
             hist = _adam(prob, cfg, progress)
             hist.append(prob.residuals())  # the Eq. 10 cost in the closed solver's units and gauge
     c2w, reg = prob.camera_poses()
+    placed = np.zeros(n_views, bool)
     if priors is not None:
         for v in range(n_views):
             if not reg[v]:
                 c2w[v] = priors[v]
-                reg[v] = True
+                reg[v] = placed[v] = True
     return Alignment(c2w, reg, used, [(e.s, e.r, e.t) for e in edges], hist,
-                     [(p.i, p.j) for p in dropped], comps)
+                     [(p.i, p.j) for p in dropped], comps, placed)
