@@ -18,7 +18,7 @@ import numpy as np
 from flows.config import RunConfig
 from shared.datasets import Dataset, open_dataset
 from shared.errors import InputError
-from shared.pairs import PairSet, bridge_components
+from shared.pairs import PairSet, attach_frames, bridge_components
 
 STAGES = ("select", "pointmaps", "align", "train", "eval", "report")
 
@@ -143,33 +143,10 @@ def select(cfg: RunConfig) -> dict:
 
 
 def _attach_test_views(ds: Dataset, ps: PairSet, test: list[int]) -> tuple[PairSet, int]:
-    """Give the frames ``test`` poses from the alignment: pair each (unless it is a keyframe already) with the
-    keyframes just before and after it in flight order. Used for the test views when there are no ground-truth
-    poses (their pixels never reach the trainer) and for every frame with ``views="all"``."""
+    """Give the frames ``test`` poses from the alignment (:func:`shared.pairs.attach_frames`), then bridge."""
     if not test:
         return _bridge(ps)
-    order = {f.name: k for k, f in enumerate(ds.frames)}
-    kf = list(ps.keyframes)
-    pairs = list(ps.pairs)
-    for t in test:
-        name = ds.frames[t].name
-        if name in kf:
-            continue
-        kf.append(name)
-        ti = len(kf) - 1
-        before = [k for k, n in enumerate(kf[:-1]) if order[n] < t]
-        after = [k for k, n in enumerate(kf[:-1]) if order[n] > t]
-        for cand in (max(before, key=lambda k: order[kf[k]], default=None),
-                     min(after, key=lambda k: order[kf[k]], default=None)):
-            if cand is not None:
-                pairs.append((cand, ti))
-    # keep keyframes in flight order
-    new_order = sorted(range(len(kf)), key=lambda k: order[kf[k]])
-    remap = {old: new for new, old in enumerate(new_order)}
-    out = PairSet([kf[k] for k in new_order], [(remap[i], remap[j]) for i, j in pairs], ps.strategy, ps.params,
-                  ps.ms_per_frame, dict(ps.extra))
-    out.extra["registered_test_views"] = True
-    return _bridge(out)
+    return _bridge(attach_frames(ps, ds.names, [ds.frames[t].name for t in test]))
 
 
 # ---------------------------------------------------------------------------------------- pointmaps

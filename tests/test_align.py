@@ -3,6 +3,7 @@ contract, and both routes on fox."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -240,13 +241,39 @@ def test_cli_align_sfm(fox_dir, tmp_path):
     PairSet(names, sliding_window_pairs(len(names), 2)).save(tmp_path / "pairs.json")
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "exploregs", "align", str(fox_dir), "--out", str(out), "--pairs",
-                        str(tmp_path / "pairs.json"), "--route", "sfm", "--max-size", "320", "--quiet"],
-                       capture_output=True, text=True)
+                        str(tmp_path / "pairs.json"), "--route", "sfm", "--max-size", "320", "--views", "keyframes",
+                        "--quiet"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     check_contract("align", out)
+    assert len(json.loads((out / "transforms.json").read_text())["frames"]) == len(names)
     bad = subprocess.run([sys.executable, "-m", "exploregs", "align", str(fox_dir), "--out", str(out), "--pairs",
                           str(tmp_path / "missing.json")], capture_output=True, text=True)
     assert bad.returncode == 2 and "missing.json" in bad.stderr
+
+
+def test_cli_align_plain_folder_poses_every_image(fox_dir, tmp_path):
+    """A plain image folder (no poses, no pairs.json): ``align`` poses every image by default, not only the
+    selector's keyframes; whatever got no pose is named in align.json and on stderr."""
+    import shutil
+
+    src = sorted((fox_dir / "images").iterdir())[:16:2]
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    for f in src:
+        shutil.copy(f, folder / f.name)
+    meta = json.loads((fox_dir / "transforms.json").read_text())
+    (folder / "camera.json").write_text(json.dumps({k: meta[k] for k in ("fl_x", "fl_y", "cx", "cy", "w", "h")}))
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "exploregs", "align", str(folder), "--out", str(out), "--max-size",
+                        "320", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    check_contract("align", out)
+    s = json.loads((out / "align.json").read_text())
+    posed = [fr["file_path"] for fr in json.loads((out / "transforms.json").read_text())["frames"]]
+    assert s["views"] == "all" and s["n_views"] == len(src), s
+    assert sorted(posed + s["views_unposed"]) == sorted(f.name for f in src), (posed, s["views_unposed"])
+    assert all(n in r.stderr for n in s["views_unposed"])
+    assert len(posed) == len(src) and s["n_registered"] == len(src), s  # consecutive fox frames all register
 
 
 def test_sfm_priors_register_low_overlap_fox(fox_dir):

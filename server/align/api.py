@@ -127,6 +127,7 @@ def _pose_stats(c2w: np.ndarray, views: list[View], estimated: np.ndarray, place
     m_all, m_est = _metrics(c2w, views, posed), _metrics(c2w, views, estimated)
     return {"n_registered": int(estimated.sum()), "n_placed_by_prior": int(placed.sum()),
             "views_placed_by_prior": [v.name for v, p in zip(views, placed, strict=True) if p],
+            "views_unposed": [v.name for v, p in zip(views, posed, strict=True) if not p],
             **m_all, "ate_all": m_all["ate"], "ate_estimated": m_est["ate"], "rre_deg_estimated": m_est["rre_deg"]}
 
 
