@@ -47,7 +47,7 @@ def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, p
         if dataset.frames[i].depth_path is not None:
             depth = dataset.depth(i, max_size)
             if cam.has_distortion:
-                m1, m2 = cv2.initUndistortRectifyMap(cam.K, np.asarray(cam.dist), None, cam.K,
+                m1, m2 = cv2.initUndistortRectifyMap(cam.K_opencv, np.asarray(cam.dist), None, cam.K_opencv,
                                                      (cam.width, cam.height), cv2.CV_32FC1)
                 depth = cv2.remap(depth, m1, m2, cv2.INTER_NEAREST)
         c2w = dataset.frames[i].c2w

@@ -162,8 +162,8 @@ def pnp_pose(pts_j: np.ndarray, conf_j: np.ndarray, cam_j: Camera, stride: int =
     if len(ys) < 12:
         return None
     obj = pts_j[::stride, ::stride][ys, xs].astype(np.float64)
-    img = np.c_[xs * stride, ys * stride].astype(np.float64)
-    ok, rvec, tvec, inl = cv2.solvePnPRansac(obj, img, cam_j.K, None, reprojectionError=3.0,
+    img = np.c_[xs * stride, ys * stride].astype(np.float64)  # pixel indices: OpenCV's frame, K_opencv
+    ok, rvec, tvec, inl = cv2.solvePnPRansac(obj, img, cam_j.K_opencv, None, reprojectionError=3.0,
                                              iterationsCount=200, flags=cv2.SOLVEPNP_EPNP)
     if not ok or inl is None or len(inl) < 12:
         return None
