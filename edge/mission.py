@@ -20,7 +20,6 @@ replan_ms_p95, ...}`` and ``map.png``.
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -78,35 +77,20 @@ class MissionResult:
 
 
 class _Progress:
-    """tqdm over simulated seconds when available, else a line to stderr every 10 %."""
+    """Progress over simulated seconds (:func:`shared.progress.progress`: a bar on a terminal, lines in a log)."""
 
     def __init__(self, total: float, desc: str, enabled: bool):
-        self.enabled = enabled
-        self.bar = None
-        self.last = 0.0
-        self.total = total
-        if enabled:
-            try:
-                from tqdm import tqdm
+        from shared.progress import progress
 
-                self.bar = tqdm(total=round(total), desc=desc, unit="sim s", file=sys.stderr, leave=False)
-            except ImportError:
-                pass
+        self.bar = progress(total=round(total), desc=desc, unit="sim s", enabled=enabled)
 
     def update(self, t: float, **info) -> None:
-        if not self.enabled:
-            return
-        if self.bar is not None:
-            self.bar.n = min(round(t), self.bar.total)
-            self.bar.set_postfix(info, refresh=False)
-            self.bar.refresh()
-        elif t - self.last >= 0.1 * self.total:
-            self.last = t
-            print(f"  t={t:.0f}s " + " ".join(f"{k}={v}" for k, v in info.items()), file=sys.stderr)
+        self.bar.n = min(round(t), self.bar.total)
+        self.bar.set_postfix(info, refresh=False)
+        self.bar.refresh()
 
     def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+        self.bar.close()
 
 
 def _default_start(cov: CoverageModel, world: World) -> np.ndarray:

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,9 +36,9 @@ def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, p
     out: list[View] = []
     it = enumerate(zip(names, idx, strict=True))
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        it = tqdm(it, total=len(idx), desc="load views", file=sys.stderr, leave=False)
+        it = bar(it, total=len(idx), desc="load views", unit="view")
     for _, (name, i) in it:
         cam = dataset.camera(i, max_size)
         img = dataset.image(i, max_size, undistort=True)

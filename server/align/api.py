@@ -196,9 +196,9 @@ def infer_pointmaps(views: list[View], pairs: list[tuple[int, int]], backend: st
     be = get_backend(backend)
     it = pairs
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        it = tqdm(pairs, desc=f"pointmaps ({backend})", file=sys.stderr, leave=False)
+        it = bar(pairs, desc=f"pointmaps ({backend})", unit="pair")
     return [be.infer(views[i], views[j], i, j) for i, j in it]
 
 
@@ -283,9 +283,9 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
     pms, sims = [], []
     it = _dense_pairs(pairs, sr, c2w, cfg.dense_pairs)
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        it = tqdm(it, desc="dense stereo", file=sys.stderr, leave=False)
+        it = bar(it, desc="dense stereo", unit="pair")
     for i, j in it:
         t_ji = invert_pose(c2w[j]) @ c2w[i]
         d = stereo_pointmaps(views[i].image, views[j].image, views[i].camera, views[j].camera, t_ji[:3, :3],

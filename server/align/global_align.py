@@ -35,7 +35,6 @@ pairs all failed (it then keeps its prior pose).
 from __future__ import annotations
 
 import heapq
-import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -492,9 +491,9 @@ def _adam(prob: _Problem, cfg: AlignConfig, progress: bool) -> list[float]:
 
     steps = range(cfg.adam_steps)
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        steps = tqdm(steps, desc="global alignment (adam)", file=sys.stderr, leave=False)
+        steps = bar(steps, desc="global alignment (adam)")
     threads = torch.get_num_threads()
     if len(x_all) < 200_000:
         torch.set_num_threads(1)  # small problems: thread start-up costs more than it saves
@@ -598,9 +597,9 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         if cfg.solver == "closed":
             it = range(cfg.iters)
             if progress:
-                from tqdm import tqdm
+                from shared.progress import progress as bar
 
-                it = tqdm(it, desc="global alignment", file=sys.stderr, leave=False)
+                it = bar(it, desc="global alignment")
             prob.update_chi()
             prev = prob.residuals()
             hist.append(prev)

@@ -1,6 +1,6 @@
 """Training: Adam with per-parameter learning rates, L1 + D-SSIM (lambda 0.2), an optional densify/prune
-strategy (:class:`DensifyStrategy`), optional camera refinement, a tqdm bar, and a seed that makes runs
-repeatable (the CPU kernels are deterministic: each tile is summed by one thread, in a fixed order)."""
+strategy (:class:`DensifyStrategy`), optional camera refinement, progress (:mod:`shared.progress`), and a seed
+that makes runs repeatable (the CPU kernels are deterministic: each tile is summed by one thread, in a fixed order)."""
 
 from __future__ import annotations
 
@@ -253,7 +253,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
 
     Learning rates decay exponentially over the run: the means' to ``means_lr_final`` of their start (as 3DGS),
     every other group's to ``lr_final`` of its start (1.0: constant, as 3DGS)."""
-    from tqdm import tqdm
+    from shared.progress import progress as make_bar
 
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
@@ -271,7 +271,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     losses, psnrs, t_render, events = [], [], 0.0, []
     order: list[int] = []
     t0 = time.perf_counter()
-    bar = tqdm(range(iterations), disable=not progress, desc="train", unit="it", dynamic_ncols=True)
+    bar = make_bar(range(iterations), desc="train", unit="it", enabled=progress)
     for step in bar:
         if not order:
             order = list(rng.permutation(len(views)))
