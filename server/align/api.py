@@ -2,14 +2,15 @@
 fusion + metrics, after per-pair inference), and the output folder (``write_alignment`` / ``read_alignment``).
 
 Reading choices (see the issue): a reconstruction from images alone (``--poses none``) is in its own frame, up
-to a similarity; the metrics fit a Sim(3) to the ground truth only to measure. ``--poses prior`` stands in for a
-drone's odometry: the dataset poses plus white noise and a random-walk drift (seeded, :class:`AlignConfig`).
-``--poses given`` trusts the dataset poses (strong priors). With priors every view gets a pose, but only those the
-images constrained count as registered (``n_registered``); the others keep their prior pose (or its rotation) and
-are counted as ``n_placed_by_prior``, with ATE over the estimated views (``ate_estimated``) beside the ATE of every
-pose written out (``ate_all`` = ``ate``). ``points_source`` says what the cloud is. Pairs whose backend failed
-are dropped; without priors only the largest connected component of what is left is registered (the input pair
-graph itself must be connected, else an InputError names its components)."""
+to a similarity; the metrics fit a Sim(3) to the ground truth (``ground_truth.json`` where present, else the
+dataset poses) only to measure. ``--poses prior`` takes the dataset poses as they are (a drone mission's recorded
+odometry) as weighted priors; nothing here makes priors up from ground truth (``benchmarks/priors.py`` perturbs a
+posed photo set's poses for benchmarks). ``--poses given`` trusts the dataset poses (strong priors). With priors
+every view gets a pose, but only those the images constrained count as registered (``n_registered``); the others
+keep their prior pose (or its rotation) and are counted as ``n_placed_by_prior``, with ATE over the estimated views
+(``ate_estimated``) beside the ATE of every pose written out (``ate_all`` = ``ate``). ``points_source`` says what
+the cloud is. Pairs whose backend failed are dropped; without priors only the largest connected component of what
+is left is registered (the input pair graph itself must be connected, else an InputError names its components)."""
 
 from __future__ import annotations
 
@@ -34,12 +35,13 @@ from shared.datasets import (
     write_transforms,
 )
 from shared.errors import InputError
+from shared.files import write_json
 from shared.images import fit_size
 from shared.metrics import ate as ate_metric
 from shared.pairs import PairSet, sliding_window_pairs
 
 __all__ = ["AlignConfig", "AlignResult", "align_dataset", "align_pointmaps", "write_alignment", "read_alignment",
-           "make_priors", "resolve_pairs", "check_pair_graph"]
+           "resolve_pairs", "check_pair_graph"]
 
 ROUTES = ("pointmaps", "sfm")
 POSES = ("none", "prior", "given")
@@ -61,11 +63,12 @@ class AlignResult:
 
 def resolve_pairs(dataset: Dataset, pairs: PairSet | None) -> tuple[PairSet, str]:
     """The pairs to use and where they came from: given, ``DIR/pairs.json`` beside the dataset, or swin-5."""
+    skipped = [s["name"] for s in dataset.skipped]  # broken files the reader left out: no pairs with them
     if pairs is not None:
-        return pairs, "given"
+        return pairs.without(skipped), "given"
     p = Path(dataset.root) / "pairs.json"
     if p.is_file():
-        return PairSet.load(p), str(p)
+        return PairSet.load(p).without(skipped), str(p)
     n = len(dataset)
     return PairSet(list(dataset.names), sliding_window_pairs(n, 5), "swin-5", {"k": 5}), "swin-5 (no pairs given)"
 
@@ -84,31 +87,6 @@ def check_pair_graph(pairs: PairSet, allow_disconnected: bool = False) -> None:
             return "[" + ", ".join(names[:4]) + (f", ... ({len(c)} views)" if len(c) > 4 else "") + "]"
 
         raise InputError(f"pair graph is disconnected: {len(comps)} components " + "; ".join(show(c) for c in comps))
-
-
-def make_priors(gt_c2w: np.ndarray, config: AlignConfig | None = None) -> np.ndarray:
-    """Stand-in odometry: ground-truth poses with white noise plus a random-walk drift (seeded).
-
-    Noise and drift of the centres are shares of the ground-truth camera-centre bbox diagonal; the drift's
-    standard deviation reaches ``prior_drift_pos`` at the end of the sequence."""
-    cfg = config or AlignConfig()
-    gt = np.asarray(gt_c2w, np.float64)
-    n = len(gt)
-    rng = np.random.default_rng(cfg.prior_seed)
-    c = gt[:, :3, 3]
-    diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
-    steps = rng.normal(0, cfg.prior_drift_pos * diag / np.sqrt(max(n, 1)), (n, 3))
-    drift = np.cumsum(steps, 0)
-    noise = rng.normal(0, cfg.prior_noise_pos * diag, (n, 3))
-    rsteps = rng.normal(0, np.radians(cfg.prior_drift_rot_deg) / np.sqrt(max(n, 1)), (n, 3))
-    rdrift = np.cumsum(rsteps, 0) + rng.normal(0, np.radians(cfg.prior_noise_rot_deg), (n, 3))
-    out = gt.copy()
-    import cv2
-
-    for k in range(n):
-        out[k, :3, :3] = cv2.Rodrigues(rdrift[k])[0] @ gt[k, :3, :3]
-        out[k, :3, 3] = c[k] + drift[k] + noise[k]
-    return out
 
 
 def _metrics(c2w: np.ndarray, views: list[View], reg: np.ndarray) -> dict:
@@ -136,12 +114,10 @@ def _priors_for(views: list[View], poses: str, cfg: AlignConfig) -> tuple[np.nda
         raise InputError(f"--poses {poses!r}: expected one of {', '.join(POSES)}")
     if poses == "none":
         return None, None
-    if any(v.c2w_gt is None for v in views):
+    if any(v.c2w_prior is None for v in views):
         raise InputError(f"--poses {poses}: the dataset has no poses for every view")
-    gt = np.stack([v.c2w_gt for v in views])
-    if poses == "given":
-        return gt, cfg.given_weight
-    return make_priors(gt, cfg), cfg.prior_weight
+    recorded = np.stack([v.c2w_prior for v in views])  # what the dataset (the drone's odometry) says
+    return recorded, cfg.given_weight if poses == "given" else cfg.prior_weight
 
 
 # ------------------------------------------------------------------------------------------ pointmaps
@@ -352,6 +328,7 @@ def align_dataset(dataset: Dataset, pairs: PairSet | None = None, route: str = "
     res.stats["pairs_source"] = source
     res.stats["max_size"] = max_size
     res.stats["dataset"] = str(dataset.root)
+    res.stats["skipped_files"] = list(dataset.skipped)
     return res
 
 
@@ -380,7 +357,7 @@ def write_alignment(result: AlignResult, out_dir: Path, dataset: Dataset | None 
     root = result.stats.get("dataset") or (str(dataset.root) if dataset is not None else None)
     extra = {"dataset_root": root, "undistorted": True, "max_size": result.stats.get("max_size")}
     write_transforms(out / "transforms.json", result.names, result.c2w, result.cameras, extra)
-    (out / "align.json").write_text(json.dumps(_jsonable(result.stats), indent=2))
+    write_json(out / "align.json", _jsonable(result.stats))
 
 
 def read_alignment(align_dir: Path) -> AlignResult:
