@@ -1,0 +1,173 @@
+"""Faults with real processes on loopback: the router stopped mid-mission and started again (every message up to
+the mission's last seq stored exactly once), and a whole mission over the secure router (mutual TLS, access
+control) with the real edge agent, including a drone that claims another drone's name.
+
+The store here is the storing subscriber ``tests/wire_sink.py`` (it answers the ``stored`` acknowledgement and
+publishes a summary when a mission is complete). The edge killed mid-mission (its spool replayed on the next
+start) is ``tests/test_edge_agent.py::test_spool_survives_kill_9_and_is_replayed``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from shared import wire
+from shared.fleet_acl import write_router_config
+from tests.test_security import make_certs, read
+
+REPO = Path(__file__).resolve().parents[1]
+DEMO = REPO / "exploregs" / "data" / "warehouse_flight"
+ENV = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1", "OMP_WAIT_POLICY": "PASSIVE"}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def start(args: list[str], log: Path, ready: str | None = None, timeout: float = 60.0) -> subprocess.Popen:
+    f = open(log, "ab")  # noqa: SIM115 - kept open for the process's life
+    p = subprocess.Popen([sys.executable, "-m", *args], cwd=REPO, env=ENV, stdout=f, stderr=subprocess.STDOUT,
+                         start_new_session=True)
+    if ready is not None:
+        deadline = time.monotonic() + timeout
+        while ready not in log.read_text(errors="replace"):
+            if p.poll() is not None or time.monotonic() > deadline:
+                stop(p, signal.SIGKILL)
+                raise AssertionError(f"{args} did not get ready: {log.read_text(errors='replace')[-2000:]}")
+            time.sleep(0.05)
+    return p
+
+
+def stop(p: subprocess.Popen, sig: int = signal.SIGINT) -> None:
+    if p.poll() is None:
+        os.killpg(p.pid, sig)
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def stored(store: Path, fleet: str, drone: str, mission: str) -> dict[str, list[dict]]:
+    folder = store / fleet / drone / mission
+    out = {}
+    for t in wire.EDGE_TOPICS:
+        path = folder / f"{t}.jsonl"
+        out[t] = [json.loads(x) for x in path.read_text().splitlines()] if path.is_file() else []
+    return out
+
+
+def check_complete(got: dict[str, list[dict]]) -> dict:
+    """Every seq up to the finished status's last_seq stored exactly once (the status itself comes after it),
+    every keyframe once."""
+    status = [x for x in got["status"] if x["state"] == "finished"]
+    assert status, "no finished status stored"
+    last = status[-1]["last_seq"]
+    seqs = [x["seq"] for t in got for x in got[t]]
+    assert len(seqs) == len(set(seqs)), "a message was stored twice"
+    assert set(range(last + 1)) <= set(seqs), f"missing seqs {sorted(set(range(last + 1)) - set(seqs))[:20]}"
+    assert set(seqs) - set(range(last + 1)) == {x["seq"] for x in status}
+    keys = [x["key"] for x in got["keyframe"]]
+    assert keys and len(keys) == len(set(keys))
+    return {"last_seq": last, "keyframes": len(keys)}
+
+
+def edge_args(connect: str, out: Path, fleet: str, drone: str, mission: str, *extra: str) -> list[str]:
+    return ["exploregs", "edge", "--connect", connect, "--fleet", fleet, "--drone", drone, "--mission", mission,
+            "--replay", str(DEMO), "--out", str(out), "--quiet", *extra]
+
+
+def _router_restart(tmp_path: Path, outage_s: float) -> None:
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    router_cmd = ["tests.wire_sink", "--router", endpoint]
+    router = start(router_cmd, tmp_path / "router.log", "router ready")
+    sink = start(["tests.wire_sink", "--connect", endpoint, "--out", str(tmp_path / "store"), "--summary"],
+                 tmp_path / "sink.log", "sink ready")
+    edge = start(edge_args(endpoint, tmp_path / "edge", "f1", "d1", "m1", "--speed", "2", "--timeout", "120"),
+                 tmp_path / "edge.log")
+    try:
+        deadline = time.monotonic() + 90
+        while len(stored(tmp_path / "store", "f1", "d1", "m1")["keyframe"]) < 3:
+            assert time.monotonic() < deadline and edge.poll() is None, (tmp_path / "edge.log").read_text()[-3000:]
+            time.sleep(0.1)
+        stop(router, signal.SIGKILL)  # mid-mission: the link to the ground station is gone
+        before = len(stored(tmp_path / "store", "f1", "d1", "m1")["keyframe"])
+        time.sleep(outage_s)
+        assert edge.poll() is None, "the edge gave up while the router was down"
+        router = start(router_cmd, tmp_path / "router.log", "router ready")
+        rc = edge.wait(240)
+    finally:
+        for p in (edge, sink, router):
+            stop(p, signal.SIGKILL)
+    assert rc == 0, (tmp_path / "edge.log").read_text()[-3000:]
+    got = stored(tmp_path / "store", "f1", "d1", "m1")
+    done = check_complete(got)
+    assert done["keyframes"] > before  # keyframes flown while the router was down arrived afterwards
+    link = json.loads((tmp_path / "edge" / "link.json").read_text())
+    assert link["in_spool"] == 0
+
+
+def test_router_restart_mid_mission_stores_every_message_once(tmp_path):
+    _router_restart(tmp_path, outage_s=4.0)
+
+
+@pytest.mark.slow
+def test_router_down_30_s_mid_mission_stores_every_message_once(tmp_path):
+    _router_restart(tmp_path, outage_s=30.0)
+
+
+def test_a_mission_over_the_secure_router(tmp_path):
+    """The real edge agent with drone1's certificate, the store with the server's: the mission completes under the
+    access control. drone2's certificate claiming drone1's name gets nothing through: nothing is stored for its
+    mission, and it is never acknowledged."""
+    certs = make_certs.make_fleet(tmp_path / "certs", "fleet1", ["drone1", "drone2"])
+    port = free_port()
+    cfg = write_router_config(tmp_path / "router.json5", "fleet1", ["drone1", "drone2"], certs.server.cn,
+                              [f"tls/127.0.0.1:{port}"], certs.ca_cert, certs.router.cert, certs.router.key)
+    endpoint = f"tls/localhost:{port}"
+    acl_log = {"RUST_LOG": "error,zenoh::net::routing::interceptor::access_control=trace"}
+    router = subprocess.Popen([sys.executable, "-m", "tests.zenoh_roles", "router", str(cfg)], cwd=REPO,
+                              env={**ENV, **acl_log}, stdout=open(tmp_path / "router.log", "wb"),
+                              stderr=subprocess.STDOUT, start_new_session=True)
+    server_cfg = tmp_path / "server.json5"
+    server_cfg.write_text(json.dumps({"transport": {"link": {"tls": {
+        "root_ca_certificate": str(certs.ca_cert), "connect_certificate": str(certs.server.cert),
+        "connect_private_key": str(certs.server.key), "enable_mtls": True}}}}))
+
+    def tls(who: str) -> list[str]:
+        ident = certs.drones[who]
+        return ["--tls-root-ca", str(certs.ca_cert), "--tls-cert", str(ident.cert), "--tls-key", str(ident.key)]
+
+    try:
+        time.sleep(1.0)
+        sink = start(["tests.wire_sink", "--connect", endpoint, "--config", str(server_cfg), "--out",
+                      str(tmp_path / "store"), "--summary"], tmp_path / "sink.log", "sink ready")
+        good = subprocess.run([sys.executable, "-m", *edge_args(endpoint, tmp_path / "e1", "fleet1", "drone1", "m1",
+                                                                "--speed", "0", "--timeout", "60", *tls("drone1"))],
+                              cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180)
+        spoof = subprocess.run([sys.executable, "-m", *edge_args(endpoint, tmp_path / "e2", "fleet1", "drone1", "m2",
+                                                                 "--speed", "0", "--timeout", "3", *tls("drone2"))],
+                               cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180)
+    finally:
+        stop(router, signal.SIGKILL)
+        if "sink" in locals():
+            stop(sink, signal.SIGKILL)
+    assert good.returncode == 0, good.stderr[-3000:]
+    check_complete(stored(tmp_path / "store", "fleet1", "drone1", "m1"))
+    assert spoof.returncode == 3, spoof.stderr[-3000:]  # never acknowledged, no summary
+    assert not (tmp_path / "store" / "fleet1" / "drone1" / "m2").exists()
+    log = read(tmp_path / "router.log")
+    assert any("CertCommonName(fleet1-drone2)" in ln and "unauthorized to Put (ingress) on exploregs/fleet1/drone1/m2/"
+               in ln for ln in log.splitlines())
