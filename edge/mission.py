@@ -19,6 +19,7 @@ exploration by flying given waypoint polylines. The record is written by :mod:`e
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -157,20 +158,35 @@ class FrameSource(Protocol):
 
 
 class _Progress:
-    """Progress over simulated seconds (:func:`shared.progress.progress`: a bar on a terminal, lines in a log)."""
+    """tqdm over simulated seconds when available, else a line to stderr every 10 %."""
 
     def __init__(self, total: float, desc: str, enabled: bool):
-        from shared.progress import progress
+        self.enabled = enabled
+        self.bar = None
+        self.last = 0.0
+        self.total = total
+        if enabled:
+            try:
+                from tqdm import tqdm
 
-        self.bar = progress(total=round(total), desc=desc, unit="sim s", enabled=enabled)
+                self.bar = tqdm(total=round(total), desc=desc, unit="sim s", file=sys.stderr, leave=False)
+            except ImportError:
+                pass
 
     def update(self, t: float, **info) -> None:
-        self.bar.n = min(round(t), self.bar.total)
-        self.bar.set_postfix(info, refresh=False)
-        self.bar.refresh()
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.n = min(round(t), self.bar.total)
+            self.bar.set_postfix(info, refresh=False)
+            self.bar.refresh()
+        elif t - self.last >= 0.1 * self.total:
+            self.last = t
+            print(f"  t={t:.0f}s " + " ".join(f"{k}={v}" for k, v in info.items()), file=sys.stderr)
 
     def close(self) -> None:
-        self.bar.close()
+        if self.bar is not None:
+            self.bar.close()
 
 
 class Flight:

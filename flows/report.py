@@ -128,6 +128,10 @@ def write_report(out_dir: Path, summary: dict, dataset_root: Path | None = None,
     sec.append(f"<h1>ExploreGS run</h1><p class=muted>{html.escape(str(summary.get('dataset', '')))}</p>")
     rows = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(_fmt(v))}</td></tr>"
                    for k, v in summary.items() if k not in ("seconds", "dataset"))
+    if (out_dir / "splat.splat").is_file() or (out_dir / "splat.ply").is_file():
+        sec.append("<p class=viewer>Orbit the splat with its cameras and pair graph in the interactive viewer: run "
+                   f"<code>exploregs view {html.escape(str(out_dir.resolve()))}</code> and open the address it prints "
+                   "(<code>http://127.0.0.1:8765/</code> by default).</p>")
     sec.append(f"<h2>Summary</h2><table>{rows}</table>")
     secs = summary.get("seconds", {})
     if secs:

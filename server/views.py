@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,9 +38,9 @@ def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, p
     out: list[View] = []
     it = enumerate(zip(names, idx, strict=True))
     if progress:
-        from shared.progress import progress as bar
+        from tqdm import tqdm
 
-        it = bar(it, total=len(idx), desc="load views", unit="view")
+        it = tqdm(it, total=len(idx), desc="load views", file=sys.stderr, leave=False)
     for _, (name, i) in it:
         cam = dataset.camera(i, max_size)
         img = dataset.image(i, max_size, undistort=True)
@@ -47,7 +48,7 @@ def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, p
         if dataset.frames[i].depth_path is not None:
             depth = dataset.depth(i, max_size)
             if cam.has_distortion:
-                m1, m2 = cv2.initUndistortRectifyMap(cam.K_opencv, np.asarray(cam.dist), None, cam.K_opencv,
+                m1, m2 = cv2.initUndistortRectifyMap(cam.K, np.asarray(cam.dist), None, cam.K,
                                                      (cam.width, cam.height), cv2.CV_32FC1)
                 depth = cv2.remap(depth, m1, m2, cv2.INTER_NEAREST)
         c2w, true = dataset.frames[i].c2w, dataset.true_pose(i)

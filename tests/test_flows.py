@@ -55,6 +55,7 @@ def check_outputs(out: Path) -> None:
             assert (out / ref).is_file(), f"report references missing {ref}"
     assert html.count("<div class=pair>") == summary["test_images"] > 0
     assert "<h2>Training curves</h2>" in html and "training loss" in html and "train PSNR (dB)" in html
+    assert f"<code>exploregs view {out.resolve()}</code>" in html  # how to open the interactive viewer
 
 
 def test_flow_end_to_end_and_resume(harness, plane, tmp_path):

@@ -5,9 +5,8 @@ with ``f_rest`` channel-major (all red coefficients, then green, then blue, as t
 ``opacity`` a logit, ``scale_*`` logs, ``rot_*`` the quaternion ``(w, x, y, z)``. :func:`load_ply` gives the
 exact parameters back.
 
-``.splat``: 32 bytes per Gaussian, sorted by ``exp(sum of log-scales) * opacity`` descending: position
-3 x float32, scale 3 x float32 (linear), RGBA 4 x uint8 (DC colour, sigmoid opacity), rotation 4 x uint8
-(``q / |q| * 128 + 128``). Quantised: :func:`load_splat` round-trips within those steps (no view-dependent colour).
+``.splat``: the antimatter15 32-byte records of :mod:`shared.splatfile` (quantised: :func:`load_splat` round-trips
+within its steps, no view-dependent colour).
 """
 
 from __future__ import annotations
@@ -21,6 +20,7 @@ from server.splat.model import Gaussians, rgb_to_sh, sh_to_rgb
 from shared.datasets import read_ply_vertices
 from shared.errors import InputError
 from shared.files import write_bytes
+from shared.splatfile import decode_splat, encode_splat
 
 
 def ply_fields(n_rest: int) -> list[str]:
@@ -71,21 +71,9 @@ def load_ply(path: str | Path) -> Gaussians:
 
 
 def save_splat(g: Gaussians, path: str | Path) -> None:
-    """Write the ``.splat`` format (see the module docstring)."""
-    scales = g.scales.numpy().astype(np.float64)
-    opac = 1 / (1 + np.exp(-g.opacities.numpy().astype(np.float64)))
-    order = np.argsort(-np.exp(scales.sum(1)) * opac, kind="stable")
-    n = len(g)
-    rec = np.zeros(n, dtype=[("pos", "<f4", 3), ("scale", "<f4", 3), ("rgba", "u1", 4), ("rot", "u1", 4)])
-    rgb = sh_to_rgb(g.sh0[:, 0].numpy().astype(np.float64))
-    rec["pos"] = g.means.numpy()[order]
-    rec["scale"] = np.exp(scales[order])
-    rec["rgba"][:, :3] = np.clip(np.round(rgb[order] * 255), 0, 255)
-    rec["rgba"][:, 3] = np.clip(np.round(opac[order] * 255), 0, 255)
-    q = g.quats.numpy().astype(np.float64)[order]
-    q = q / np.linalg.norm(q, axis=1, keepdims=True).clip(1e-12)
-    rec["rot"] = np.clip(np.round(q * 128 + 128), 0, 255)
-    write_bytes(path, rec.tobytes())
+    """Write the ``.splat`` format (see the module docstring; the layout lives in :mod:`shared.splatfile`)."""
+    write_bytes(path, encode_splat(g.means.numpy(), g.scales.numpy(), g.quats.numpy(), g.opacities.numpy(),
+                                   sh_to_rgb(g.sh0[:, 0].numpy().astype(np.float64))))
 
 
 def load_splat(path: str | Path) -> Gaussians:
@@ -93,10 +81,7 @@ def load_splat(path: str | Path) -> Gaussians:
     p = Path(path)
     if not p.is_file():
         raise InputError(f".splat file not found: {p}")
-    data = p.read_bytes()
-    if len(data) % 32:
-        raise InputError(f"{p}: size {len(data)} is not a multiple of 32 bytes")
-    rec = np.frombuffer(data, dtype=[("pos", "<f4", 3), ("scale", "<f4", 3), ("rgba", "u1", 4), ("rot", "u1", 4)])
+    rec = decode_splat(p.read_bytes(), str(p))
     rgba = rec["rgba"].astype(np.float64) / 255.0
     a = np.clip(rgba[:, 3], 0.5 / 255, 1 - 0.5 / 255)
     q = (rec["rot"].astype(np.float64) - 128) / 128
