@@ -128,6 +128,7 @@ measure(async (canvas) => {
   const camera = new THREE.PerspectiveCamera(FOVY, W / H, 0.01, 1000);
   const viewer = new GS.Viewer({selfDrivenMode: false, renderer, camera, useBuiltInControls: false,
                                 sharedMemoryForWorkers: false, gpuAcceleratedSort: false,
+                                sceneRevealMode: GS.SceneRevealMode.Instant,  // as the viewer's page: no fade-in
                                 rootElement: canvas.parentElement});
   await viewer.addSplatScene("scene.splat", {showLoadingUI: false, format: GS.SceneFormat.Splat});
   return {gl: renderer.getContext(), render: (eye, target, up) => {

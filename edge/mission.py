@@ -19,7 +19,6 @@ exploration by flying given waypoint polylines. The record is written by :mod:`e
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -158,35 +157,20 @@ class FrameSource(Protocol):
 
 
 class _Progress:
-    """tqdm over simulated seconds when available, else a line to stderr every 10 %."""
+    """Progress over simulated seconds (:func:`shared.progress.progress`: a bar on a terminal, lines in a log)."""
 
     def __init__(self, total: float, desc: str, enabled: bool):
-        self.enabled = enabled
-        self.bar = None
-        self.last = 0.0
-        self.total = total
-        if enabled:
-            try:
-                from tqdm import tqdm
+        from shared.progress import progress
 
-                self.bar = tqdm(total=round(total), desc=desc, unit="sim s", file=sys.stderr, leave=False)
-            except ImportError:
-                pass
+        self.bar = progress(total=round(total), desc=desc, unit="sim s", enabled=enabled)
 
     def update(self, t: float, **info) -> None:
-        if not self.enabled:
-            return
-        if self.bar is not None:
-            self.bar.n = min(round(t), self.bar.total)
-            self.bar.set_postfix(info, refresh=False)
-            self.bar.refresh()
-        elif t - self.last >= 0.1 * self.total:
-            self.last = t
-            print(f"  t={t:.0f}s " + " ".join(f"{k}={v}" for k, v in info.items()), file=sys.stderr)
+        self.bar.n = min(round(t), self.bar.total)
+        self.bar.set_postfix(info, refresh=False)
+        self.bar.refresh()
 
     def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+        self.bar.close()
 
 
 class Flight:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import sys
 import time
 
 from edge.selector import MatchSelector, SelectorConfig
@@ -46,12 +45,9 @@ def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None =
     it = range(len(dataset))
     bar = None
     if progress:
-        try:
-            from tqdm import tqdm
+        from shared.progress import progress as make_bar
 
-            bar = tqdm(total=len(dataset), desc="select", unit="frame", file=sys.stderr)
-        except ImportError:
-            bar = None
+        bar = make_bar(total=len(dataset), desc="select", unit="frame")
     t0 = time.perf_counter()
     for i in it:
         img = dataset.image(i, max_size)

@@ -309,9 +309,9 @@ def train_vocabulary(descriptor_sets: list[np.ndarray], k: int = 10, levels: int
     queue = [(0, np.arange(len(all_d)), 0)]  # breadth first: (node, member rows, depth)
     bar = None
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress
 
-        bar = tqdm(desc="vocab nodes", unit="node")
+        bar = progress(desc="vocab nodes", unit="node")
     while queue:
         node, rows, depth = queue.pop(0)
         if depth >= levels or len(rows) <= k:
@@ -394,9 +394,9 @@ def train_from_images(paths: list[str | Path], k: int = 10, levels: int = 5, see
     paths = uniq
     it = paths
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress
 
-        it = tqdm(paths, desc="vocab features", unit="img")
+        it = progress(paths, desc="vocab features", unit="img")
     for p in it:
         img = load_image(p, max_size)
         for view in augmented_views(img, views_per_image, rng):

@@ -19,7 +19,7 @@ from flows.config import RunConfig
 from shared.datasets import Dataset, open_dataset
 from shared.errors import InputError
 from shared.files import write_bytes, write_json
-from shared.pairs import PairSet, bridge_components
+from shared.pairs import PairSet, attach_frames, bridge_components
 
 STAGES = ("select", "pointmaps", "align", "train", "eval", "report")
 
@@ -144,33 +144,10 @@ def select(cfg: RunConfig) -> dict:
 
 
 def _attach_test_views(ds: Dataset, ps: PairSet, test: list[int]) -> tuple[PairSet, int]:
-    """Give the frames ``test`` poses from the alignment: pair each (unless it is a keyframe already) with the
-    keyframes just before and after it in flight order. Used for the test views when there are no ground-truth
-    poses (their pixels never reach the trainer) and for every frame with ``views="all"``."""
+    """Give the frames ``test`` poses from the alignment (:func:`shared.pairs.attach_frames`), then bridge."""
     if not test:
         return _bridge(ps)
-    order = {f.name: k for k, f in enumerate(ds.frames)}
-    kf = list(ps.keyframes)
-    pairs = list(ps.pairs)
-    for t in test:
-        name = ds.frames[t].name
-        if name in kf:
-            continue
-        kf.append(name)
-        ti = len(kf) - 1
-        before = [k for k, n in enumerate(kf[:-1]) if order[n] < t]
-        after = [k for k, n in enumerate(kf[:-1]) if order[n] > t]
-        for cand in (max(before, key=lambda k: order[kf[k]], default=None),
-                     min(after, key=lambda k: order[kf[k]], default=None)):
-            if cand is not None:
-                pairs.append((cand, ti))
-    # keep keyframes in flight order
-    new_order = sorted(range(len(kf)), key=lambda k: order[kf[k]])
-    remap = {old: new for new, old in enumerate(new_order)}
-    out = PairSet([kf[k] for k in new_order], [(remap[i], remap[j]) for i, j in pairs], ps.strategy, ps.params,
-                  ps.ms_per_frame, dict(ps.extra))
-    out.extra["registered_test_views"] = True
-    return _bridge(out)
+    return _bridge(attach_frames(ps, ds.names, [ds.frames[t].name for t in test]))
 
 
 # ---------------------------------------------------------------------------------------- pointmaps
@@ -230,7 +207,9 @@ def align(cfg: RunConfig, pointmap_files: list[str] | None) -> dict:
     stats = dict(result.stats)
     stats["wall_seconds"] = time.perf_counter() - t0
     log(f"align: {stats.get('n_registered')}/{stats.get('n_views')} views registered, "
-        f"{len(result.points)} points, ATE {stats.get('ate')}")
+        f"{stats.get('n_placed_by_prior', 0)} placed by their prior, {len(result.points)} points "
+        f"({stats.get('points_source')}), ATE {_pct(stats.get('ate_estimated'))} over the estimated views, "
+        f"{_pct(stats.get('ate_all'))} over all")
     return stats
 
 
@@ -294,6 +273,10 @@ def evaluate(cfg: RunConfig, trained: str) -> dict:
 def _train_summary(outcome) -> dict:  # noqa: ANN001 - server.splat.api.TrainOutcome
     return {"iterations": outcome.iterations, "seconds": outcome.seconds, "gaussians": len(outcome.gaussians),
             "it_per_s": outcome.it_per_s, "history": outcome.history()}
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None else f"{100 * x:.3f}%"
 
 
 def _json_default(o):

@@ -28,8 +28,12 @@ def finish_run(cfg: RunConfig, ds: Dataset, sel: dict, al: dict, ev: dict, secon
         "poses": cfg.poses,
         "psnr": ev.get("psnr"),
         "ssim": ev.get("ssim"),
-        "ate": al.get("ate"),
-        "n_registered": al.get("n_registered"),
+        "ate": al.get("ate"),  # over every posed view (= ate_all)
+        "ate_estimated": al.get("ate_estimated"),  # over the views the geometry estimated
+        "ate_all": al.get("ate_all"),
+        "n_registered": al.get("n_registered"),  # posed by the geometry
+        "n_placed_by_prior": al.get("n_placed_by_prior", 0),  # kept their prior pose
+        "points_source": al.get("points_source"),
         "gaussians": ev.get("gaussians"),
         "test_images": len(ev.get("test_images", [])),
         "seconds": {k: round(float(v), 3) for k, v in seconds.items()},

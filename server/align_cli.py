@@ -37,14 +37,33 @@ def _align(args: argparse.Namespace) -> int:
         pairs = None
     else:
         pairs, source = _select_pairs(ds, args.max_size)
+    n_keyframes = None
+    if args.views == "all":
+        # every image gets a pose, as in `exploregs run --views all`: the frames outside the pair graph are
+        # attached to their neighbouring keyframes in file order (the same policy code as run's)
+        from server.align.api import resolve_pairs
+        from shared.pairs import attach_frames, bridge_components
+
+        pairs, found = resolve_pairs(ds, pairs)
+        source = source or found
+        n_keyframes = len(pairs.keyframes)
+        pairs = bridge_components(attach_frames(pairs, ds.names, ds.names))
     cfg = AlignConfig(solver=args.solver)
     res = align_dataset(ds, pairs, args.route, args.backend, args.poses, args.max_size, cfg,
                         progress=not args.quiet, mapper=args.mapper)
     if source:
         res.stats["pairs_source"] = source
+    res.stats["views"] = args.views
+    if n_keyframes is not None:
+        res.stats["n_keyframes"] = n_keyframes
     write_alignment(res, out, ds)
     s = res.stats
-    keys = ("n_views", "n_registered", "n_pairs", "ate", "rre_deg", "seconds", "route", "backend", "poses")
+    if s.get("views_unposed"):
+        bad = s["views_unposed"]
+        print(f"exploregs align: {len(bad)} of {s['n_views']} views got no pose: {', '.join(bad[:10])}"
+              + (", ..." if len(bad) > 10 else "") + " (listed in align.json, views_unposed)", file=sys.stderr)
+    keys = ("n_views", "n_registered", "n_placed_by_prior", "n_pairs", "ate", "ate_estimated", "ate_all", "rre_deg",
+            "points_source", "seconds", "route", "backend", "poses")
     print(json.dumps({k: s.get(k) for k in keys}))
     return 0
 
@@ -77,6 +96,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--route", default="sfm", choices=["sfm", "pointmaps"])
     p.add_argument("--backend", default="stereo", help="stereo | depth | onnx:MODEL.onnx (route pointmaps)")
     p.add_argument("--poses", default="none", choices=["none", "prior", "given"])
+    p.add_argument("--views", default="all", choices=["all", "keyframes"],
+                   help="all (default): pose every image, each frame outside the pair graph paired with its "
+                        "neighbouring keyframes (as in `run`); keyframes: only the pair graph's")
     p.add_argument("--max-size", type=int, default=512)
     p.add_argument("--solver", default="closed", choices=["closed", "adam"], help="Eq. 10 solver")
     p.add_argument("--mapper", default="incremental", choices=["incremental", "global"], help="route sfm")

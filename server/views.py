@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,9 +37,9 @@ def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, p
     out: list[View] = []
     it = enumerate(zip(names, idx, strict=True))
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        it = tqdm(it, total=len(idx), desc="load views", file=sys.stderr, leave=False)
+        it = bar(it, total=len(idx), desc="load views", unit="view")
     for _, (name, i) in it:
         cam = dataset.camera(i, max_size)
         img = dataset.image(i, max_size, undistort=True)
@@ -48,7 +47,7 @@ def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, p
         if dataset.frames[i].depth_path is not None:
             depth = dataset.depth(i, max_size)
             if cam.has_distortion:
-                m1, m2 = cv2.initUndistortRectifyMap(cam.K, np.asarray(cam.dist), None, cam.K,
+                m1, m2 = cv2.initUndistortRectifyMap(cam.K_opencv, np.asarray(cam.dist), None, cam.K_opencv,
                                                      (cam.width, cam.height), cv2.CV_32FC1)
                 depth = cv2.remap(depth, m1, m2, cv2.INTER_NEAREST)
         c2w, true = dataset.frames[i].c2w, dataset.true_pose(i)

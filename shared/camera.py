@@ -8,10 +8,22 @@ y down, z forward). Everything else is converted at the edges, here:
 - COLMAP: world-to-camera, rotation as a unit quaternion ``(qw, qx, qy, qz)`` and a translation
   (:func:`c2w_to_colmap`, :func:`colmap_to_c2w`).
 
-The camera is a pinhole with OpenCV radial-tangential distortion ``(k1, k2, p1, p2, k3)``. Intrinsics
-scale with the image (:meth:`Camera.scaled_to`): pixel centres are preserved, i.e. ``cx' = (cx + 0.5) * s - 0.5``
-is *not* used; we follow COLMAP/OpenCV and scale ``cx`` and ``cy`` by the same factor as the size, which
-is the convention of every reader used here (instant-ngp, nerfstudio, COLMAP's image_undistorter).
+The camera is a pinhole with OpenCV radial-tangential distortion ``(k1, k2, p1, p2, k3)``.
+
+Pixels (one convention for the whole chain: camera rays, simulator, pointmaps, fusion, rasterizer): the
+intrinsics live in the frame whose origin is the **top-left corner of the image**, so the pixel with integer
+column/row ``(u, v)`` covers ``[u, u + 1) x [v, v + 1)`` and has its **centre at (u + 0.5, v + 0.5)**
+(:data:`PIXEL_CENTRE`); a continuous coordinate ``x`` falls in pixel ``floor(x)`` (:func:`pixel_index`). Why this
+one: it is the frame of the intrinsics we read and of what consumes them. COLMAP states it (the upper-left
+pixel's centre is (0.5, 0.5); its SIFT keypoints are shifted by +0.5, and our SfM runs in pycolmap);
+instant-ngp and nerfstudio cast their rays through ``pixel + 0.5`` with ``cx`` from ``transforms.json`` (fox);
+gsplat and the INRIA rasterizer composite at pixel centres ``+ 0.5`` (ours: :mod:`server.splat.rasterize`). In
+it a centred principal point is ``cx = w / 2`` (the dataset readers' default) and resizing scales ``cx``, ``cy``
+by the same factor as the size (:meth:`Camera.scaled_to`), which is exact only in this frame. OpenCV's image
+functions (``undistort``, ``remap`` maps, ``stereoRectify``, SIFT keypoints) put pixel centres at integers:
+they get :attr:`Camera.K_opencv` (``cx``, ``cy`` less 0.5) with pixel indices, and keypoints from OpenCV are
+shifted by +0.5. Intrinsics given by hand (``--intrinsics``, ``camera.json``) are read in this frame too (an
+OpenCV calibration's ``cx`` is 0.5 less).
 """
 
 from __future__ import annotations
@@ -21,6 +33,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from shared.errors import InputError
+
+PIXEL_CENTRE = 0.5  # pixel (u, v) has its centre at (u + 0.5, v + 0.5) in the frame of K (see the module docs)
+
+
+def pixel_index(xy: np.ndarray) -> np.ndarray:
+    """Integer pixel ``(u, v)`` containing each continuous image coordinate (``floor``, the module's frame)."""
+    return np.floor(np.asarray(xy, np.float64)).astype(np.int64)
+
 
 # Flip of camera y and z axes: OpenGL <-> OpenCV (its own inverse).
 GL_CV_FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -51,6 +71,14 @@ class Camera:
     def K(self) -> np.ndarray:
         """3x3 intrinsic matrix."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def K_opencv(self) -> np.ndarray:
+        """K in OpenCV's pixel frame (centres at integers): what OpenCV's image functions expect."""
+        k = self.K
+        k[0, 2] -= PIXEL_CENTRE
+        k[1, 2] -= PIXEL_CENTRE
+        return k
 
     @property
     def has_distortion(self) -> bool:
@@ -85,8 +113,9 @@ class Camera:
         return np.stack([u, v], axis=-1), z
 
     def pixel_rays(self) -> np.ndarray:
-        """HxWx3 camera-frame rays with z = 1 through pixel centres (no distortion)."""
-        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+        """HxWx3 camera-frame rays with z = 1 through pixel centres ``(u + 0.5, v + 0.5)`` (no distortion)."""
+        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64) + PIXEL_CENTRE,
+                           np.arange(self.height, dtype=np.float64) + PIXEL_CENTRE)
         return np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=-1)
 
     def backproject(self, depth: np.ndarray) -> np.ndarray:
@@ -110,7 +139,7 @@ def undistort_image(image: np.ndarray, camera: Camera) -> np.ndarray:
         return image
     if image.shape[:2] != (camera.height, camera.width):
         raise InputError(f"image shape {image.shape[:2]} does not match camera {camera.height}x{camera.width}")
-    return cv2.undistort(image, camera.K, np.asarray(camera.dist, dtype=np.float64))
+    return cv2.undistort(image, camera.K_opencv, np.asarray(camera.dist, dtype=np.float64))
 
 
 # --------------------------------------------------------------------------------------------- poses

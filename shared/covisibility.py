@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shared.camera import Camera, invert_pose
+from shared.camera import PIXEL_CENTRE, Camera, invert_pose, pixel_index
 from shared.errors import InputError
 from shared.pairs import pair_components
 
@@ -134,7 +134,7 @@ def sift_features(dataset, i: int, max_size: int, n_features: int = 2000) -> tup
     kps, desc = sift.detectAndCompute(gray, None)
     if desc is None:
         return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
-    return np.array([k.pt for k in kps], np.float64).reshape(-1, 2), desc
+    return np.array([k.pt for k in kps], np.float64).reshape(-1, 2) + PIXEL_CENTRE, desc  # OpenCV's -> ours
 
 
 def mutual_ratio_matches(da: np.ndarray, db: np.ndarray, ratio: float = 0.8) -> np.ndarray:
@@ -199,8 +199,8 @@ def depth_share(depth_i: np.ndarray, cam_i: Camera, c2w_i: np.ndarray, depth_j: 
     """Share of frame i's valid-depth pixels (every ``stride``-th) that reproject into frame j with
     consistent depth (z-depth in metres, 0 = invalid; undistorted pinhole cameras)."""
     di = np.asarray(depth_i, np.float64)[::stride, ::stride]
-    u, v = np.meshgrid(np.arange(0, cam_i.width, stride, dtype=np.float64),
-                       np.arange(0, cam_i.height, stride, dtype=np.float64))
+    u, v = np.meshgrid(np.arange(0, cam_i.width, stride, dtype=np.float64) + PIXEL_CENTRE,
+                       np.arange(0, cam_i.height, stride, dtype=np.float64) + PIXEL_CENTRE)
     ok = np.isfinite(di) & (di > 0)
     if not ok.any():
         return 0.0
@@ -214,7 +214,7 @@ def depth_share(depth_i: np.ndarray, cam_i: Camera, c2w_i: np.ndarray, depth_j: 
     vj = np.full(len(pj), -1.0)
     uj[front] = cam_j.fx * pj[front, 0] / zj[front] + cam_j.cx
     vj[front] = cam_j.fy * pj[front, 1] / zj[front] + cam_j.cy
-    ui, vi = np.round(uj).astype(np.int64), np.round(vj).astype(np.int64)
+    ui, vi = pixel_index(uj), pixel_index(vj)
     inside = front & (ui >= 0) & (ui < cam_j.width) & (vi >= 0) & (vi < cam_j.height)
     dj = np.asarray(depth_j, np.float64)
     good = np.zeros(len(pj), bool)

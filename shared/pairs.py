@@ -155,3 +155,31 @@ def bridge_components(ps: PairSet) -> PairSet:
     extra = dict(ps.extra)
     extra["bridged_pairs"] = [list(q) for q in added]
     return PairSet(list(ps.keyframes), list(ps.pairs) + added, ps.strategy, ps.params, ps.ms_per_frame, extra)
+
+
+def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
+    """Add the frames ``frames`` (names) to the graph, each (unless it is a keyframe already) paired with the
+    keyframes just before and after it in flight order ``order`` (every frame's name, in order); keyframes stay in
+    flight order. Used so the alignment poses frames the selector skipped (``views="all"``) and the held-out
+    views (registered as the peer's SfM does). ``extra["registered_test_views"]`` is set."""
+    rank = {n: k for k, n in enumerate(order)}
+    kf = list(ps.keyframes)
+    pairs = list(ps.pairs)
+    for name in frames:
+        if name in kf:
+            continue
+        t = rank[name]
+        kf.append(name)
+        ti = len(kf) - 1
+        before = [k for k, n in enumerate(kf[:-1]) if rank[n] < t]
+        after = [k for k, n in enumerate(kf[:-1]) if rank[n] > t]
+        for cand in (max(before, key=lambda k: rank[kf[k]], default=None),
+                     min(after, key=lambda k: rank[kf[k]], default=None)):
+            if cand is not None:
+                pairs.append((cand, ti))
+    new_order = sorted(range(len(kf)), key=lambda k: rank[kf[k]])
+    remap = {old: new for new, old in enumerate(new_order)}
+    out = PairSet([kf[k] for k in new_order], [(remap[i], remap[j]) for i, j in pairs], ps.strategy, ps.params,
+                  ps.ms_per_frame, dict(ps.extra))
+    out.extra["registered_test_views"] = True
+    return out

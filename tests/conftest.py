@@ -12,7 +12,7 @@ from shared.runtime import passive_openmp
 passive_openmp()
 
 REPO = Path(__file__).resolve().parents[1]
-DATA = REPO.parent / "shared" / "data"
+DATA = Path(os.environ.get("EXPLOREGS_DATA", REPO.parent / "shared" / "data"))  # a worktree names it
 
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("DO_NOT_TRACK", "1")

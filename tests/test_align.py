@@ -3,6 +3,7 @@ contract, and both routes on fox."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -240,13 +241,39 @@ def test_cli_align_sfm(fox_dir, tmp_path):
     PairSet(names, sliding_window_pairs(len(names), 2)).save(tmp_path / "pairs.json")
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "exploregs", "align", str(fox_dir), "--out", str(out), "--pairs",
-                        str(tmp_path / "pairs.json"), "--route", "sfm", "--max-size", "320", "--quiet"],
-                       capture_output=True, text=True)
+                        str(tmp_path / "pairs.json"), "--route", "sfm", "--max-size", "320", "--views", "keyframes",
+                        "--quiet"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     check_contract("align", out)
+    assert len(json.loads((out / "transforms.json").read_text())["frames"]) == len(names)
     bad = subprocess.run([sys.executable, "-m", "exploregs", "align", str(fox_dir), "--out", str(out), "--pairs",
                           str(tmp_path / "missing.json")], capture_output=True, text=True)
     assert bad.returncode == 2 and "missing.json" in bad.stderr
+
+
+def test_cli_align_plain_folder_poses_every_image(fox_dir, tmp_path):
+    """A plain image folder (no poses, no pairs.json): ``align`` poses every image by default, not only the
+    selector's keyframes; whatever got no pose is named in align.json and on stderr."""
+    import shutil
+
+    src = sorted((fox_dir / "images").iterdir())[:16:2]
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    for f in src:
+        shutil.copy(f, folder / f.name)
+    meta = json.loads((fox_dir / "transforms.json").read_text())
+    (folder / "camera.json").write_text(json.dumps({k: meta[k] for k in ("fl_x", "fl_y", "cx", "cy", "w", "h")}))
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "exploregs", "align", str(folder), "--out", str(out), "--max-size",
+                        "320", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    check_contract("align", out)
+    s = json.loads((out / "align.json").read_text())
+    posed = [fr["file_path"] for fr in json.loads((out / "transforms.json").read_text())["frames"]]
+    assert s["views"] == "all" and s["n_views"] == len(src), s
+    assert sorted(posed + s["views_unposed"]) == sorted(f.name for f in src), (posed, s["views_unposed"])
+    assert all(n in r.stderr for n in s["views_unposed"])
+    assert len(posed) == len(src) and s["n_registered"] == len(src), s  # consecutive fox frames all register
 
 
 def test_sfm_priors_register_low_overlap_fox(fox_dir):
@@ -258,10 +285,36 @@ def test_sfm_priors_register_low_overlap_fox(fox_dir):
     res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)), route="sfm", poses="prior",
                         progress=False)
     s = res.stats
-    assert s["n_registered_sfm"] == 7 and s["n_registered"] == 7, s
+    assert s["n_registered"] == 7 and s["n_placed_by_prior"] == 0, s
     # the issue's target (<= 1%) and well under the priors' own 0.82%; multithreaded pycolmap runs differ: usually
     # 0.17-0.18%, once 0.47% in about ten runs under load
     assert s["ate"] < 0.01 and s["ate"] < 0.75 * s["prior_metrics"]["ate"], s
+
+
+def test_sfm_priors_unregistered_views_are_placed_not_registered(fox_dir, tmp_path):
+    """Two of 7 fox views replaced by noise: SfM cannot register them, the priors place them, and the counts and
+    the two ATEs say so (the noise views are not among the registered)."""
+    import dataclasses
+
+    from shared.datasets import open_dataset
+    from shared.images import save_image
+
+    ds = with_noisy_odometry(open_dataset(fox_dir).subset(list(range(0, 67, 10))))
+    rng = np.random.default_rng(0)
+    frames = list(ds.frames)
+    for k in (2, 5):
+        cam = frames[k].camera
+        path = tmp_path / f"noise{k}.png"
+        save_image(path, rng.random((cam.height, cam.width, 3)).astype(np.float32))
+        frames[k] = dataclasses.replace(frames[k], path=path)
+    ds = dataclasses.replace(ds, frames=frames)
+    res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)), route="sfm", poses="prior",
+                        progress=False)
+    s = res.stats
+    assert s["n_views"] == 7 and s["n_registered"] + s["n_placed_by_prior"] == 7, s
+    assert {ds.names[2], ds.names[5]} <= set(s["views_placed_by_prior"]), s
+    assert s["n_registered"] <= 5 and len(res.names) == 7, s  # every view keeps a pose, not every one registered
+    assert s["ate"] == s["ate_all"] and s["ate_estimated"] is not None and s["ate_estimated"] != s["ate_all"], s
 
 
 def test_bridge_pairs_and_retrieval():

@@ -71,7 +71,7 @@ def test_clusters_split_and_pca_normal():
 
 def test_depth_integration_wall_known_answer():
     """A camera 2 m in front of a wall: free voxels up to it, occupied at it, unknown behind."""
-    cam = Camera(40, 30, 20.0, 20.0, 19.5, 14.5)
+    cam = Camera(40, 30, 20.0, 20.0, 20.0, 15.0)
     omap = OccupancyMap(np.array([-1.0, -2.0, -2.0]), np.array([5.0, 2.0, 2.0]), MapConfig(voxel=0.2, stride=1))
     # camera at the origin looking along +x (OpenCV: z forward = world x, x right = -y, y down = -z)
     c2w = np.eye(4)
@@ -97,7 +97,7 @@ def test_depth_integration_wall_known_answer():
 
 
 def test_no_return_clears_to_max_range():
-    cam = Camera(9, 7, 4.0, 4.0, 4.0, 3.0)  # the centre pixel looks along the axis
+    cam = Camera(9, 7, 4.0, 4.0, 4.5, 3.5)  # the centre pixel (4, 3) looks along the axis
     omap = OccupancyMap(np.array([-1.0, -4.0, -4.0]), np.array([6.0, 4.0, 4.0]),
                         MapConfig(voxel=0.2, stride=1, max_range=3.0))
     c2w = np.eye(4)
@@ -113,7 +113,7 @@ def _forward_cam() -> tuple[Camera, np.ndarray]:
     """A 40x30 camera at the origin looking along +x (OpenCV: z forward = world x, x right = -y, y down = -z)."""
     c2w = np.eye(4)
     c2w[:3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], float)
-    return Camera(40, 30, 20.0, 20.0, 19.5, 14.5), c2w
+    return Camera(40, 30, 20.0, 20.0, 20.0, 15.0), c2w
 
 
 def test_sticky_occupied_survives_grazing_rays():

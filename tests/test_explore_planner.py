@@ -11,7 +11,7 @@ from shared.camera import Camera
 
 def _planner(state: np.ndarray, hi: tuple[float, float, float], **config) -> ExplorationPlanner:
     """A planner whose map holds ``state`` (UNKNOWN / FREE / OCCUPIED per voxel, 0.2 m voxels from the origin)."""
-    pl = ExplorationPlanner(np.zeros(3), np.array(hi), Camera(40, 30, 20.0, 20.0, 19.5, 14.5),
+    pl = ExplorationPlanner(np.zeros(3), np.array(hi), Camera(40, 30, 20.0, 20.0, 20.0, 15.0),
                             PlannerConfig(**config), seed=0)
     assert pl.map.shape == state.shape
     pl.map.observed[:] = state != UNKNOWN

@@ -165,3 +165,15 @@ def test_gsplat_backend_is_guarded() -> None:
     assert pick_backend("auto") == "cpu"
     with pytest.raises(InputError, match="gsplat"):
         rasterize(*params, view, K, w, h, backend="gsplat")
+
+
+def test_backend_reports_what_ran() -> None:
+    """The CPU kernels composite RGB only: a 4-channel render runs in torch and says so (not "cpu")."""
+    params, view, K, w, h = _scene(6, torch.float64)
+    rgb = rasterize(*params, view.detach(), K, w, h, backend="cpu")
+    assert rgb.info["backend"] == "cpu" and rgb.info["requested"] == "cpu"
+    cols4 = torch.rand(6, 4, dtype=torch.float64)
+    r4 = rasterize(*params[:4], cols4, view.detach(), K, w, h, backend="cpu")
+    assert r4.info["backend"] == "torch" and r4.info["requested"] == "cpu"
+    ref = rasterize(*params[:4], cols4, view.detach(), K, w, h, backend="reference")
+    torch.testing.assert_close(r4.image, ref.image, rtol=1e-4, atol=1e-9)

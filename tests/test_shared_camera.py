@@ -71,8 +71,8 @@ def test_camera_scaling_and_backprojection():
     small = Camera(8, 6, 4.0, 4.0, 4.0, 3.0)
     pm = small.backproject(np.full((6, 8), 2.0))
     uv, z = small.project(pm.reshape(-1, 3))
-    u, v = np.meshgrid(np.arange(8), np.arange(6))
-    assert np.allclose(uv[:, 0], u.ravel()) and np.allclose(uv[:, 1], v.ravel()) and np.allclose(z, 2.0)
+    u, v = np.meshgrid(np.arange(8), np.arange(6))  # pixel centres at (u + 0.5, v + 0.5) (shared.camera)
+    assert np.allclose(uv[:, 0], u.ravel() + 0.5) and np.allclose(uv[:, 1], v.ravel() + 0.5) and np.allclose(z, 2.0)
 
 
 def test_bad_camera_and_pose_are_named():

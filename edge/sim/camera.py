@@ -40,8 +40,8 @@ class CameraConfig:
     ambient: float = 0.45
 
     def camera(self) -> Camera:
-        cx = (self.width - 1) / 2 if self.cx is None else self.cx
-        cy = (self.height - 1) / 2 if self.cy is None else self.cy
+        cx = self.width / 2 if self.cx is None else self.cx  # centred (pixel centres at +0.5, shared.camera)
+        cy = self.height / 2 if self.cy is None else self.cy
         return Camera(self.width, self.height, self.fx, self.fy, cx, cy)
 
 

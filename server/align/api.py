@@ -5,9 +5,12 @@ Reading choices (see the issue): a reconstruction from images alone (``--poses n
 to a similarity; the metrics fit a Sim(3) to the ground truth (``ground_truth.json`` where present, else the
 dataset poses) only to measure. ``--poses prior`` takes the dataset poses as they are (a drone mission's recorded
 odometry) as weighted priors; nothing here makes priors up from ground truth (``benchmarks/priors.py`` perturbs a
-posed photo set's poses for benchmarks). ``--poses given`` trusts the dataset poses (strong priors). Pairs whose
-backend failed are dropped; without priors only the largest connected component of what is left is registered
-(the input pair graph itself must be connected, else an InputError names its components)."""
+posed photo set's poses for benchmarks). ``--poses given`` trusts the dataset poses (strong priors). With priors
+every view gets a pose, but only those the images constrained count as registered (``n_registered``); the others
+keep their prior pose (or its rotation) and are counted as ``n_placed_by_prior``, with ATE over the estimated views
+(``ate_estimated``) beside the ATE of every pose written out (``ate_all`` = ``ate``). ``points_source`` says what
+the cloud is. Pairs whose backend failed are dropped; without priors only the largest connected component of what
+is left is registered (the input pair graph itself must be connected, else an InputError names its components)."""
 
 from __future__ import annotations
 
@@ -94,6 +97,18 @@ def _metrics(c2w: np.ndarray, views: list[View], reg: np.ndarray) -> dict:
     return {"ate": m["ate"], "rre_deg": m["rre_deg"], "ate_rms": m["ate_rms"]}
 
 
+def _pose_stats(c2w: np.ndarray, views: list[View], estimated: np.ndarray, placed: np.ndarray) -> dict:
+    """Counts and ATE that say what the geometry estimated: ``n_registered`` counts the views the images posed,
+    ``n_placed_by_prior`` those that only kept their prior pose (or its rotation); ``ate_estimated`` is over the
+    former, ``ate_all`` (= ``ate``, the poses written out) over both."""
+    posed = estimated | placed
+    m_all, m_est = _metrics(c2w, views, posed), _metrics(c2w, views, estimated)
+    return {"n_registered": int(estimated.sum()), "n_placed_by_prior": int(placed.sum()),
+            "views_placed_by_prior": [v.name for v, p in zip(views, placed, strict=True) if p],
+            "views_unposed": [v.name for v, p in zip(views, posed, strict=True) if not p],
+            **m_all, "ate_all": m_all["ate"], "ate_estimated": m_est["ate"], "rre_deg_estimated": m_est["rre_deg"]}
+
+
 def _priors_for(views: list[View], poses: str, cfg: AlignConfig) -> tuple[np.ndarray | None, float | None]:
     if poses not in POSES:
         raise InputError(f"--poses {poses!r}: expected one of {', '.join(POSES)}")
@@ -135,12 +150,14 @@ def align_pointmaps(views: list[View], pointmaps: list[PairPointmap], poses: str
                                      progress)
     t_fuse = time.perf_counter() - t0
     reg = al.registered
-    stats = {"n_views": len(views), "n_registered": int(reg.sum()), "n_pairs": len(pointmaps),
+    placed = al.placed_by_prior if al.placed_by_prior is not None else np.zeros(len(views), bool)
+    stats = {"n_views": len(views), **_pose_stats(al.c2w, views, reg & ~placed, placed), "n_pairs": len(pointmaps),
              "n_pairs_used": len(al.edges), "dropped_pairs": [[int(i), int(j)] for i, j in al.dropped],
-             **_metrics(al.c2w, views, reg), "seconds": t_align + t_fuse, "route": "pointmaps",
+             "seconds": t_align + t_fuse, "route": "pointmaps",
              "backend": None, "poses": poses, "solver": cfg.solver,
              "seconds_detail": {"align": t_align, "fusion": t_fuse}, "n_points": len(pts),
-             "align_cost": al.cost[-1] if al.cost else None, "align_iters": len(al.cost)}
+             "points_source": "fused pointmaps", "align_cost": al.cost[-1] if al.cost else None,
+             "align_iters": len(al.cost)}
     if priors is not None:
         stats["prior_metrics"] = _metrics(priors, views, np.ones(len(views), bool))
     return AlignResult([v.name for v, r in zip(views, reg, strict=True) if r], al.c2w[reg],
@@ -155,9 +172,9 @@ def infer_pointmaps(views: list[View], pairs: list[tuple[int, int]], backend: st
     be = get_backend(backend)
     it = pairs
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        it = tqdm(pairs, desc=f"pointmaps ({backend})", file=sys.stderr, leave=False)
+        it = bar(pairs, desc=f"pointmaps ({backend})", unit="pair")
     return [be.infer(views[i], views[j], i, j) for i, j in it]
 
 
@@ -216,13 +233,15 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
     retried = False
     if cfg.sfm_first_octave is None and fo == 0 and sr.registered.sum() < 0.5 * len(views):
         sr, retried = sfm(-1), True  # too few registered: again with the upsampled octave (more features)
-    c2w, reg = sr.c2w, sr.registered.copy()
+    c2w, est = sr.c2w, sr.registered.copy()
+    placed = np.zeros(len(views), bool)
     if priors is not None:
         # the reconstruction is in the priors' frame (pose-prior BA); views it could not register keep the prior
-        for k in np.nonzero(~reg)[0]:
+        # and are counted as placed by it, not registered
+        for k in np.nonzero(~est)[0]:
             if np.allclose(c2w[k], np.eye(4)):  # not posed at all (mapper mode): keep the prior
                 c2w[k] = priors[k]
-        reg[:] = True
+        placed = ~est
         # a view the images turned away from its prior by more than the priors' tolerance (aliased matches on
         # repeated structure) keeps the prior's rotation (the same gate as the pointmaps route's prior_gate; its
         # centre is held by the position priors already). Simulated warehouse, --poses prior: ~40 of 96 views,
@@ -231,16 +250,18 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
         off = [k for k in range(len(views)) if _rot_deg(c2w[k], priors[k]) > tol]
         for k in off:
             c2w[k][:3, :3] = priors[k][:3, :3]
+            placed[k], est[k] = True, False  # its rotation is the prior's, not the images'
         n_reset = len(off)
+    reg = est | placed
     t_sfm = time.perf_counter() - t0
     t0 = time.perf_counter()
     scfg = StereoConfig()
     pms, sims = [], []
     it = _dense_pairs(pairs, sr, c2w, cfg.dense_pairs)
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        it = tqdm(it, desc="dense stereo", file=sys.stderr, leave=False)
+        it = bar(it, desc="dense stereo", unit="pair")
     for i, j in it:
         t_ji = invert_pose(c2w[j]) @ c2w[i]
         d = stereo_pointmaps(views[i].image, views[j].image, views[i].camera, views[j].camera, t_ji[:3, :3],
@@ -255,13 +276,18 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
     pts, cols, conf = fuse_pointmaps([v.image for v in views], pms, sims, cfg.conf_threshold, cfg.voxel,
                                      cfg.fuse_stride, cfg.outlier_neighbors, cfg.outlier_std, cfg.max_points,
                                      progress)
+    points_source = "dense stereo"
     if len(pts) == 0 and len(sr.points):
         pts, cols, conf = sr.points, sr.colors, np.ones(len(sr.points))
+        points_source = "sparse SfM points (dense fusion was empty)"
+        if progress:
+            print(f"align: dense fusion of {len(pms)} pairs gave no points; using the {len(pts)} sparse SfM points",
+                  file=sys.stderr)
     t_fuse = time.perf_counter() - t0
-    stats = {"n_views": len(views), "n_registered": int(reg.sum()), "n_registered_sfm": int(sr.registered.sum()),
-             "n_pairs": len(pairs), "n_pairs_dense": len(pms), **_metrics(c2w, views, reg),
-             "seconds": t_sfm + t_dense + t_fuse, "route": "sfm", "backend": "pycolmap+stereo", "poses": poses,
-             "mapper": mapper, "n_points": len(pts), "n_sparse_points": len(sr.points),
+    stats = {"n_views": len(views), **_pose_stats(c2w, views, est, placed), "n_pairs": len(pairs),
+             "n_pairs_dense": len(pms), "seconds": t_sfm + t_dense + t_fuse, "route": "sfm",
+             "backend": "pycolmap+stereo", "poses": poses, "mapper": mapper, "n_points": len(pts),
+             "points_source": points_source, "n_sparse_points": len(sr.points),
              "n_bridge_pairs": sr.n_bridge_pairs, "n_reset_to_prior": n_reset,
              "sfm_first_octave": -1 if retried else fo,
              "seconds_detail": {**sr.seconds, "dense": t_dense, "fusion": t_fuse}}

@@ -4,8 +4,6 @@ statistical outlier removal (open3d)."""
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 
 from server.pointmaps.base import PairPointmap
@@ -20,9 +18,9 @@ def fuse_pointmaps(images: list[np.ndarray], pointmaps: list[PairPointmap],
     acc: dict[int, list[np.ndarray]] = {}
     it = zip(pointmaps, sim3, strict=True)
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        it = tqdm(it, total=len(pointmaps), desc="fusion", file=sys.stderr, leave=False)
+        it = bar(it, total=len(pointmaps), desc="fusion")
     for p, (s, r, t) in it:
         for v, x, c in ((p.i, p.pts_i, p.conf_i), (p.j, p.pts_j, p.conf_j)):
             xs = x[::stride, ::stride].reshape(-1, 3)

@@ -35,7 +35,6 @@ pairs all failed (it then keeps its prior pose).
 from __future__ import annotations
 
 import heapq
-import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -103,6 +102,7 @@ class Alignment:
     cost: list[float] = field(default_factory=list)
     dropped: list[tuple[int, int]] = field(default_factory=list)
     components: list[list[int]] = field(default_factory=list)
+    placed_by_prior: np.ndarray | None = None  # (N,) bool: registered only because it kept its prior pose
 
 
 # --------------------------------------------------------------------------------------------- helpers
@@ -161,8 +161,8 @@ def pnp_pose(pts_j: np.ndarray, conf_j: np.ndarray, cam_j: Camera, stride: int =
     if len(ys) < 12:
         return None
     obj = pts_j[::stride, ::stride][ys, xs].astype(np.float64)
-    img = np.c_[xs * stride, ys * stride].astype(np.float64)
-    ok, rvec, tvec, inl = cv2.solvePnPRansac(obj, img, cam_j.K, None, reprojectionError=3.0,
+    img = np.c_[xs * stride, ys * stride].astype(np.float64)  # pixel indices: OpenCV's frame, K_opencv
+    ok, rvec, tvec, inl = cv2.solvePnPRansac(obj, img, cam_j.K_opencv, None, reprojectionError=3.0,
                                              iterationsCount=200, flags=cv2.SOLVEPNP_EPNP)
     if not ok or inl is None or len(inl) < 12:
         return None
@@ -491,9 +491,9 @@ def _adam(prob: _Problem, cfg: AlignConfig, progress: bool) -> list[float]:
 
     steps = range(cfg.adam_steps)
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        steps = tqdm(steps, desc="global alignment (adam)", file=sys.stderr, leave=False)
+        steps = bar(steps, desc="global alignment (adam)")
     threads = torch.get_num_threads()
     if len(x_all) < 200_000:
         torch.set_num_threads(1)  # small problems: thread start-up costs more than it saves
@@ -597,9 +597,9 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         if cfg.solver == "closed":
             it = range(cfg.iters)
             if progress:
-                from tqdm import tqdm
+                from shared.progress import progress as bar
 
-                it = tqdm(it, desc="global alignment", file=sys.stderr, leave=False)
+                it = bar(it, desc="global alignment")
             prob.update_chi()
             prev = prob.residuals()
             hist.append(prev)
@@ -617,10 +617,11 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
             hist = _adam(prob, cfg, progress)
             hist.append(prob.residuals())  # the Eq. 10 cost in the closed solver's units and gauge
     c2w, reg = prob.camera_poses()
+    placed = np.zeros(n_views, bool)
     if priors is not None:
         for v in range(n_views):
             if not reg[v]:
                 c2w[v] = priors[v]
-                reg[v] = True
+                reg[v] = placed[v] = True
     return Alignment(c2w, reg, used, [(e.s, e.r, e.t) for e in edges], hist,
-                     [(p.i, p.j) for p in dropped], comps)
+                     [(p.i, p.j) for p in dropped], comps, placed)

@@ -13,6 +13,7 @@ import numpy as np
 
 from server.pointmaps.base import PairPointmap, PointmapBackend, check_pair_views
 from server.pointmaps.stereo import _sift
+from shared.camera import pixel_index
 from shared.errors import InputError
 from shared.images import to_gray_u8
 
@@ -21,7 +22,7 @@ def _pnp_from_depth(va, vb, a: np.ndarray, b: np.ndarray, px: float) -> tuple[np
     """Pose of camera b in camera a's frame from pixels ``a`` lifted by view a's depth and seen at ``b``."""
     import cv2
 
-    ua = np.clip(np.round(a).astype(int), 0, [va.camera.width - 1, va.camera.height - 1])
+    ua = np.clip(pixel_index(a), 0, [va.camera.width - 1, va.camera.height - 1])
     z = va.depth[ua[:, 1], ua[:, 0]] if len(a) else np.zeros(0)
     ok = z > 0
     if ok.sum() < 6:

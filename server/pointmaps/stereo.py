@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from server.pointmaps.base import PairPointmap, PointmapBackend, check_pair_views
-from shared.camera import Camera
+from shared.camera import PIXEL_CENTRE, Camera, pixel_index
 from shared.images import to_gray_u8
 
 
@@ -50,7 +50,7 @@ def _sift(gray: np.ndarray, n: int, contrast: float = 0.04) -> tuple[np.ndarray,
 
     sift = cv2.SIFT_create(nfeatures=n, contrastThreshold=contrast)
     kp, des = sift.detectAndCompute(gray, None)
-    pts = np.array([k.pt for k in kp], np.float64).reshape(-1, 2)
+    pts = np.array([k.pt for k in kp], np.float64).reshape(-1, 2) + PIXEL_CENTRE  # OpenCV's centres -> ours
     return pts, (des if des is not None else np.zeros((0, 128), np.float32))
 
 
@@ -127,7 +127,7 @@ def _sample(img: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 def _rect_coords(cam: Camera, rect_r: np.ndarray, proj: np.ndarray) -> np.ndarray:
     """Rectified pixel coordinates of every original pixel (HxWx2 float32): the homography P R K^-1."""
-    hm = (proj[:, :3] @ rect_r @ np.linalg.inv(cam.K)).astype(np.float32)
+    hm = (proj[:, :3] @ rect_r @ np.linalg.inv(cam.K_opencv)).astype(np.float32)  # pixel indices, OpenCV frame
     u = np.arange(cam.width, dtype=np.float32)[None, :]
     v = np.arange(cam.height, dtype=np.float32)[:, None]
     den = hm[2, 0] * u + hm[2, 1] * v + hm[2, 2]
@@ -142,8 +142,8 @@ def _sparse_pointmap(m: Matches, cam_i: Camera, cam_j: Camera, shape: tuple[int,
     pts_i, pts_j = np.zeros((h, w, 3)), np.zeros((h, w, 3))
     ci, cj = np.zeros((h, w)), np.zeros((h, w))
     ok = x[:, 2] > 0
-    ui = np.clip(np.round(m.pts_i).astype(int), 0, [w - 1, h - 1])
-    uj = np.clip(np.round(m.pts_j).astype(int), 0, [w - 1, h - 1])
+    ui = np.clip(pixel_index(m.pts_i), 0, [w - 1, h - 1])
+    uj = np.clip(pixel_index(m.pts_j), 0, [w - 1, h - 1])
     pts_i[ui[ok, 1], ui[ok, 0]] = x[ok]
     pts_j[uj[ok, 1], uj[ok, 0]] = x[ok]
     ci[ui[ok, 1], ui[ok, 0]] = 1.0
@@ -204,21 +204,24 @@ def stereo_pointmaps(img_i: np.ndarray, img_j: np.ndarray, cam_i: Camera, cam_j:
     cfg = cfg or StereoConfig()
     h, w = img_i.shape[:2]
     size = (w, h)
-    r1, r2, p1, p2, _, _, _ = cv2.stereoRectify(cam_i.K, None, cam_j.K, None, size, R, t.reshape(3, 1),
+    # the rectification runs in OpenCV's pixel frame (centres at integers): K_opencv, and the matches less 0.5
+    r1, r2, p1, p2, _, _, _ = cv2.stereoRectify(cam_i.K_opencv, None, cam_j.K_opencv, None, size, R, t.reshape(3, 1),
                                                 flags=cv2.CALIB_ZERO_DISPARITY, alpha=-1)
     tx = p2[0, 3] / p2[0, 0]
     f, cx, cy = p1[0, 0], p1[0, 2], p1[1, 2]
     ang = max(np.degrees(np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))) for r in (r1, r2))
     if abs(t[2]) / np.linalg.norm(t) > cfg.max_forward or ang > cfg.max_rect_rotation_deg or sparse is None:
         return None
-    m1x, m1y = cv2.initUndistortRectifyMap(cam_i.K, None, r1, p1, size, cv2.CV_32FC1)
-    m2x, m2y = cv2.initUndistortRectifyMap(cam_j.K, None, r2, p2, size, cv2.CV_32FC1)
+    m1x, m1y = cv2.initUndistortRectifyMap(cam_i.K_opencv, None, r1, p1, size, cv2.CV_32FC1)
+    m2x, m2y = cv2.initUndistortRectifyMap(cam_j.K_opencv, None, r2, p2, size, cv2.CV_32FC1)
     gi, gj = to_gray_u8(img_i), to_gray_u8(img_j)
     li = cv2.remap(gi, m1x, m1y, cv2.INTER_LINEAR)
     rj = cv2.remap(gj, m2x, m2y, cv2.INTER_LINEAR)
     # disparity range from the sparse matches in rectified coordinates
-    si = cv2.undistortPoints(sparse[0].reshape(-1, 1, 2), cam_i.K, None, R=r1, P=p1).reshape(-1, 2)
-    sj = cv2.undistortPoints(sparse[1].reshape(-1, 1, 2), cam_j.K, None, R=r2, P=p2).reshape(-1, 2)
+    si = cv2.undistortPoints(np.asarray(sparse[0], np.float64).reshape(-1, 1, 2) - PIXEL_CENTRE, cam_i.K_opencv,
+                             None, R=r1, P=p1).reshape(-1, 2)
+    sj = cv2.undistortPoints(np.asarray(sparse[1], np.float64).reshape(-1, 1, 2) - PIXEL_CENTRE, cam_j.K_opencv,
+                             None, R=r2, P=p2).reshape(-1, 2)
     d = si[:, 0] - sj[:, 0]
     lo, hi = np.percentile(d, 1), np.percentile(d, 99)
     span = max(hi - lo, 8.0)

@@ -342,11 +342,17 @@ class _Rasterize2D(torch.autograd.Function):
         return g[:, 0:2], g[:, 2:5], g[:, 5], g[:, 6:], None, gbg, None, None
 
 
+def kernel_for(channels: int) -> str:
+    """The backend that composites ``channels`` colour channels: the kernels are written for RGB, other channel
+    counts go to the plain torch implementation (callers report this name, not "cpu")."""
+    return "cpu" if channels == 3 else "torch"
+
+
 def rasterize_2d(means2d: torch.Tensor, conics: torch.Tensor, opacities: torch.Tensor, colors: torch.Tensor,
                  depths: torch.Tensor, bg: torch.Tensor, width: int, height: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Composite projected Gaussians: ``(H, W, C)`` image and ``(H, W)`` alpha, differentiable. The kernels are
-    written for RGB; other channel counts go to the plain torch implementation."""
-    if colors.shape[1] != 3:
+    """Composite projected Gaussians: ``(H, W, C)`` image and ``(H, W)`` alpha, differentiable; channel counts
+    other than 3 run in torch (:func:`kernel_for`)."""
+    if kernel_for(colors.shape[1]) != "cpu":
         from server.splat.torch_backend import rasterize_2d as torch_rasterize_2d
 
         return torch_rasterize_2d(means2d, conics, opacities, colors, depths, bg, width, height)

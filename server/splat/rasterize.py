@@ -222,11 +222,14 @@ def rasterize(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, op
     p = prepare(means, quats, scales, opacities, colors, viewmat, K, width, height, sh_degree, fused=name == "cpu")
     if p.means2d.requires_grad:
         p.means2d.retain_grad()
+    ran = name
     if name == "cpu":
-        from server.splat.cpu import rasterize_2d
+        from server.splat.cpu import kernel_for, rasterize_2d
+
+        ran = kernel_for(p.colors.shape[1])  # what composited (the projection was the numba one either way)
     else:
         from server.splat.torch_backend import rasterize_2d
     img, alpha = rasterize_2d(p.means2d, p.conics, p.opacities, p.colors, p.depths, bg.to(p.colors.dtype),
                               width, height)
-    return RenderResult(img, alpha, {"backend": name, "means2d": p.means2d, "ids": p.ids})
+    return RenderResult(img, alpha, {"backend": ran, "requested": name, "means2d": p.means2d, "ids": p.ids})
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from shared.camera import PIXEL_CENTRE, pixel_index
 from shared.datasets import Dataset, write_colmap_text, write_points_ply, write_transforms
 from shared.errors import InputError
 
@@ -27,7 +28,7 @@ def triangulate_known_poses(dataset: Dataset, indices: list[int], max_size: int 
         img = dataset.image(i, max_size, undistort=True)
         gray = cv2.cvtColor((img * 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
         kp, desc = sift.detectAndCompute(gray, None)
-        xy = np.array([k.pt for k in kp], np.float64).reshape(-1, 2)
+        xy = np.array([k.pt for k in kp], np.float64).reshape(-1, 2) + PIXEL_CENTRE  # OpenCV's centres -> K's frame
         feats[i] = (xy, desc, img)
     matcher = cv2.BFMatcher(cv2.NORM_L2)
     pts_all, cols_all = [], []
@@ -55,7 +56,7 @@ def triangulate_known_poses(dataset: Dataset, indices: list[int], max_size: int 
                 err = np.linalg.norm(h[:, :2] / np.where(np.abs(z) < 1e-9, 1e-9, z)[:, None] - pk, axis=1)
                 ok &= (z > 0) & (err < max_reproj)
             X, pa = X[ok], pa[ok]
-            u = np.clip(np.round(pa).astype(int), 0, [ia.shape[1] - 1, ia.shape[0] - 1])
+            u = np.clip(pixel_index(pa), 0, [ia.shape[1] - 1, ia.shape[0] - 1])
             pts_all.append(X)
             cols_all.append(ia[u[:, 1], u[:, 0]])
     if not pts_all or not sum(len(p) for p in pts_all):

@@ -1,6 +1,6 @@
 """Training: Adam with per-parameter learning rates, L1 + D-SSIM (lambda 0.2), an optional densify/prune
-strategy (:class:`DensifyStrategy`), optional camera refinement, a tqdm bar, and a seed that makes runs
-repeatable (the CPU kernels are deterministic: each tile is summed by one thread, in a fixed order)."""
+strategy (:class:`DensifyStrategy`), optional camera refinement, progress (:mod:`shared.progress`), and a seed
+that makes runs repeatable (the CPU kernels are deterministic: each tile is summed by one thread, in a fixed order)."""
 
 from __future__ import annotations
 
@@ -18,8 +18,9 @@ from server.splat.rasterize import rasterize
 # ------------------------------------------------------------------------------------------- losses
 
 
-def _gauss_1d(size: int = 11, sigma: float = 1.5, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-    x = torch.arange(size, dtype=dtype) - size // 2
+def _gauss_1d(size: int = 11, sigma: float = 1.5, dtype: torch.dtype = torch.float32,
+              device: torch.device | None = None) -> torch.Tensor:
+    x = torch.arange(size, dtype=dtype, device=device) - size // 2
     g = torch.exp(-x * x / (2 * sigma * sigma))
     return g / g.sum()
 
@@ -29,7 +30,7 @@ def ssim_torch(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     3DGS code's padding-free interior) as a differentiable scalar."""
     c = a.shape[-1]
     x = torch.stack([a, b, a * a, b * b, a * b]).permute(0, 3, 1, 2).reshape(1, 5 * c, *a.shape[:2])
-    g = _gauss_1d(dtype=a.dtype)
+    g = _gauss_1d(dtype=a.dtype, device=a.device)
     x = F.conv2d(x, g.reshape(1, 1, 1, -1).repeat(5 * c, 1, 1, 1), groups=5 * c)
     x = F.conv2d(x, g.reshape(1, 1, -1, 1).repeat(5 * c, 1, 1, 1), groups=5 * c)
     mu_a, mu_b, saa, sbb, sab = x.reshape(5, c, *x.shape[2:])
@@ -54,18 +55,18 @@ def so3_exp(w: torch.Tensor) -> torch.Tensor:
     """Rodrigues: axis-angle ``(3,)`` to a rotation (smooth at zero)."""
     theta2 = (w * w).sum()
     theta = torch.sqrt(theta2 + 1e-24)
-    zero = torch.zeros((), dtype=w.dtype)
+    zero = torch.zeros((), dtype=w.dtype, device=w.device)
     W = torch.stack([torch.stack([zero, -w[2], w[1]]), torch.stack([w[2], zero, -w[0]]),
                      torch.stack([-w[1], w[0], zero])])
     small = theta2 < 1e-8
     a = torch.where(small, 1 - theta2 / 6, torch.sin(theta) / theta)
     b = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / (theta2 + 1e-24))
-    return torch.eye(3, dtype=w.dtype) + a * W + b * (W @ W)
+    return torch.eye(3, dtype=w.dtype, device=w.device) + a * W + b * (W @ W)
 
 
 def refine_c2w(c2w: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
     """``c2w @ [exp(delta[:3]) | delta[3:]]``: a small correction in the camera's own frame."""
-    upd = torch.eye(4, dtype=c2w.dtype)
+    upd = torch.eye(4, dtype=c2w.dtype, device=c2w.device)
     upd = torch.cat([torch.cat([so3_exp(delta[:3]), delta[3:, None]], 1), upd[3:]], 0)
     return c2w @ upd
 
@@ -74,7 +75,7 @@ def viewmat_of(c2w: torch.Tensor) -> torch.Tensor:
     """World-to-camera of a rigid camera-to-world (differentiable)."""
     r, t = c2w[:3, :3], c2w[:3, 3]
     top = torch.cat([r.T, (-r.T @ t)[:, None]], 1)
-    return torch.cat([top, torch.tensor([[0.0, 0.0, 0.0, 1.0]], dtype=c2w.dtype)], 0)
+    return torch.cat([top, torch.tensor([[0.0, 0.0, 0.0, 1.0]], dtype=c2w.dtype, device=c2w.device)], 0)
 
 
 # --------------------------------------------------------------------------------------- optimiser
@@ -126,16 +127,22 @@ class DensifyStrategy:
     def step_post_backward(self, step: int, g: Gaussians, opt: torch.optim.Adam, info: dict, width: int,
                            height: int, scene_scale: float, generator: torch.Generator) -> dict:
         n = len(g)
+        dev = g.means.device
         if self._grad is None or len(self._grad) != n:
-            self._grad, self._count = torch.zeros(n), torch.zeros(n)
+            self._grad, self._count = torch.zeros(n, device=dev), torch.zeros(n, device=dev)
         m2d = info.get("means2d")
         if m2d is not None and m2d.grad is not None and step < self.refine_stop:
-            gr = m2d.grad.detach().clone()
+            # the retained tensor's gradient (gsplat's has a camera axis and a row per Gaussian: "rows" picks the
+            # visible ones, which "ids" names; the CPU backends hold the visible rows only)
+            gr = m2d.grad.detach().reshape(-1, 2)
+            if info.get("rows") is not None:
+                gr = gr.index_select(0, info["rows"])
+            gr = gr.clone()
             gr[:, 0] *= width / 2
             gr[:, 1] *= height / 2
             ids = info["ids"]
-            self._grad.index_add_(0, ids, gr.norm(dim=-1))
-            self._count.index_add_(0, ids, torch.ones(len(ids)))
+            self._grad.index_add_(0, ids, gr.norm(dim=-1).to(self._grad.dtype))
+            self._count.index_add_(0, ids, torch.ones(len(ids), device=dev))
         out = {}
         if self.refine_start <= step < self.refine_stop and step % self.refine_every == 0 and step > 0:
             out = self._refine(g, opt, scene_scale, generator)
@@ -169,7 +176,8 @@ class DensifyStrategy:
 
             sc = torch.exp(g.scales.detach()[sel])
             rot = quat_to_rotmat(g.quats.detach()[sel])
-            samples = (rot @ (torch.randn(2, len(sel), 3, generator=gen) * sc)[..., None]).squeeze(-1)
+            noise = torch.randn(2, len(sel), 3, generator=gen).to(sc.device)  # the seeded CPU generator
+            samples = (rot @ (noise * sc)[..., None]).squeeze(-1)
 
             def grow(k: str, t: torch.Tensor, st: bool) -> torch.Tensor:
                 if st:
@@ -253,16 +261,24 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
 
     Learning rates decay exponentially over the run: the means' to ``means_lr_final`` of their start (as 3DGS),
     every other group's to ``lr_final`` of its start (1.0: constant, as 3DGS)."""
-    from tqdm import tqdm
+    from shared.progress import progress as make_bar
 
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     rng = np.random.default_rng(seed)
+    # gsplat trains on the GPU: parameters, Adam's moments, views and background live there for the whole run
+    # (one copy in, one out), not copied per call
+    dev = torch.device("cuda") if backend == "gsplat" else g.means.device
+    host = g.means.device
+    views = [View(v.name, v.image.to(dev), v.K.to(dev), v.c2w.to(dev), v.index) for v in views] \
+        if dev != host else views
+    if background is not None:
+        background = background.to(dev)
     g.requires_grad_(True)
     for k in g.params():
-        setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().clone()))
+        setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().to(dev).clone()))
     opt = make_optimizer(g, lrs)
-    deltas = torch.zeros(len(views), 6, dtype=torch.float64, requires_grad=True)
+    deltas = torch.zeros(len(views), 6, dtype=torch.float64, requires_grad=True, device=dev)
     cam_opt = torch.optim.Adam([deltas], lr=camera_lr) if refine_cameras else None
     max_deg = g.sh_degree if sh_degree is None else min(sh_degree, g.sh_degree)
     sh_every = sh_every or max(1, iterations // (max_deg + 1))
@@ -271,7 +287,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     losses, psnrs, t_render, events = [], [], 0.0, []
     order: list[int] = []
     t0 = time.perf_counter()
-    bar = tqdm(range(iterations), disable=not progress, desc="train", unit="it", dynamic_ncols=True)
+    bar = make_bar(range(iterations), desc="train", unit="it", enabled=progress)
     for step in bar:
         if not order:
             order = list(rng.permutation(len(views)))
@@ -305,10 +321,10 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     seconds = time.perf_counter() - t0
     g.requires_grad_(False)
     for k in g.params():
-        setattr(g, k, getattr(g, k).detach())
+        setattr(g, k, getattr(g, k).detach().to(host))
     return {"loss": losses, "psnr": psnrs, "seconds": seconds, "render_seconds": t_render,
             "it_per_s": iterations / seconds if seconds > 0 else 0.0, "events": events,
-            "camera_deltas": deltas.detach().numpy().tolist() if refine_cameras else None}
+            "camera_deltas": deltas.detach().cpu().numpy().tolist() if refine_cameras else None}
 
 
 def v_index(views: list[View], v: View) -> int:
@@ -325,7 +341,7 @@ def downscaled(view: View, factor: int) -> View:
         return view
     h, w = view.height // factor, view.width // factor
     img = F.avg_pool2d(view.image[: h * factor, : w * factor].permute(2, 0, 1)[None], factor)[0].permute(1, 2, 0)
-    s = torch.tensor([w / view.width, h / view.height, 1.0], dtype=view.K.dtype)
+    s = torch.tensor([w / view.width, h / view.height, 1.0], dtype=view.K.dtype, device=view.K.device)
     return View(view.name, img.contiguous(), view.K * s[:, None], view.c2w, view.index)
 
 
