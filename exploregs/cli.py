@@ -15,7 +15,7 @@ from shared.runtime import passive_openmp
 
 passive_openmp()  # before any subcommand loads torch
 
-AREAS = ("shared.cli", "edge.cli", "server.cli", "flows.cli")
+AREAS = ("shared.cli", "edge.cli", "server.cli", "flows.cli", "flows.station_cli")
 
 
 def build_parser() -> argparse.ArgumentParser:

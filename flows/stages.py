@@ -7,10 +7,12 @@ can run the same code in one process with no Prefect at all. Heavy imports stay 
 
 from __future__ import annotations
 
+import contextvars
 import hashlib
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +29,25 @@ class InjectedFailure(RuntimeError):
     """Raised by a stage named in ``RunConfig.fail_stage`` (tests of resume)."""
 
 
+_LISTENER: contextvars.ContextVar[Callable[[str], None] | None] = contextvars.ContextVar("exploregs_stage_listener",
+                                                                                       default=None)
+
+
+def listen(callback: Callable[[str], None] | None) -> contextvars.Token:
+    """Route this context's stage messages (:func:`log` lines and ``"<stage>: started"``) to ``callback`` too
+    (the streaming server publishes them as progress); Prefect task threads inherit the context."""
+    return _LISTENER.set(callback)
+
+
+def _notify(msg: str) -> None:
+    cb = _LISTENER.get()
+    if cb is not None:
+        cb(msg)
+
+
 def log(msg: str) -> None:
     print(f"[exploregs] {msg}", file=sys.stderr, flush=True)
+    _notify(msg)
 
 
 def maybe_fail(cfg: RunConfig, stage: str) -> None:
@@ -36,6 +55,7 @@ def maybe_fail(cfg: RunConfig, stage: str) -> None:
     cfg.cache_dir.mkdir(parents=True, exist_ok=True)
     with open(cfg.cache_dir / "executions.log", "a") as f:
         f.write(stage + "\n")
+    _notify(f"{stage}: started")
     if cfg.fail_stage == stage:
         raise InjectedFailure(f"injected failure in stage {stage}")
 
@@ -175,8 +195,14 @@ def _attach_test_views(ds: Dataset, ps: PairSet, test: list[int]) -> tuple[PairS
 # ---------------------------------------------------------------------------------------- pointmaps
 
 
-def pointmap_path(cfg: RunConfig, a: str, b: str) -> Path:
-    safe = hashlib.sha1(f"{a}|{b}".encode()).hexdigest()[:12]
+def pointmap_path(cfg: RunConfig, ds: Dataset, a: str, b: str) -> Path:
+    """Where the pointmaps of pair (a, b) are cached: keyed by both images' files, the backend and the size, so
+    a file there was made from these very images (the streaming server computes them while the drone flies)."""
+    key = [a, b, cfg.backend, str(cfg.max_size)]
+    for n in (a, b):
+        st = ds.frames[ds.index_of(n)].path.stat()
+        key.append(f"{st.st_size}:{st.st_mtime_ns}")
+    safe = hashlib.sha1("|".join(key).encode()).hexdigest()[:16]
     return cfg.cache_dir / "pointmaps" / f"{safe}.npz"
 
 
@@ -188,10 +214,18 @@ def pointmap(cfg: RunConfig, i: int, j: int) -> str:
     maybe_fail(cfg, "pointmaps")
     ds = open_run_dataset(cfg)
     ps = PairSet.load(cfg.out_dir / "pairs.json")
+    out = pointmap_path(cfg, ds, ps.keyframes[i], ps.keyframes[j])
+    if out.is_file():  # made earlier from the same two image files (e.g. in flight), same backend and size
+        from server.pointmaps.base import PairPointmap
+
+        pm = PairPointmap.load(out)
+        if (pm.i, pm.j) != (i, j):  # the pair graph grew since: the same views sit at other indices now
+            pm.i, pm.j = i, j
+            pm.save(out)
+        return str(out)
     _, backend = resolve_backend(cfg, ds)
     vi, vj = load_views(ds, [ps.keyframes[i], ps.keyframes[j]], cfg.max_size, progress=False)
     pm = get_backend(backend).infer(vi, vj, i, j)
-    out = pointmap_path(cfg, ps.keyframes[i], ps.keyframes[j])
     out.parent.mkdir(parents=True, exist_ok=True)
     pm.save(out)  # keeps the backend's relative pose and pair score, which the aligner needs
     return str(out)

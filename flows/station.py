@@ -1,0 +1,475 @@
+"""The streaming server: every drone's messages into the mission store, work while they fly, results back.
+
+One Zenoh client session (through the ground station's router) subscribes to the edge topics of every mission
+(``exploregs/*/*/*/{keyframe,frame,features,pairs,telemetry,status}``), validates each message
+(:mod:`shared.wire`), stores it at most once (:mod:`server.store`, whose journal is this server's state, so a
+restarted server resumes) and answers ``.../stored`` queries with the seqs stored. A refused message is
+logged and published on the drone's ``result/refusal``; the mission goes on.
+
+Each mission has a worker thread. While the drone flies it runs the batch chain's own stage functions on the
+views so far (:mod:`flows.stages`: the pair graph, and each pair's pointmaps, cached by image files so the final
+run reuses them; every ``points_every`` keyframes a provisional alignment whose cloud goes out on
+``result/points``). When the edge's status says ``finished`` and every seq up to its ``last_seq`` is stored,
+the mission's reconstruction runs as a Prefect flow run (:func:`flows.pipeline.run_flow`), or with a Prefect
+server and a deployment, as an event that the deployment's trigger turns into a run on a worker
+(:mod:`flows.fleet`); ``result/progress`` goes out at least once a second, then ``result/points``,
+``result/splat`` and ``result/summary``, only on that drone's keys. At most ``workers`` missions do heavy work
+at once.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import queue
+import socket
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from flows.config import RunConfig
+from server.store import Mission, MissionStore
+from shared import wire
+from shared.errors import InputError
+from shared.transport import TLS, open_session
+
+LOG = logging.getLogger("exploregs.server")
+STAGES = ("select", "pointmaps", "align", "train", "eval", "report")
+MAX_POINTS_SENT = 20_000
+
+
+@dataclass
+class StationConfig:
+    """``exploregs server`` settings (the run options apply to every mission's reconstruction)."""
+
+    store: str
+    connect: list[str] = field(default_factory=list)
+    zenoh_config: str | None = None
+    tls: TLS | None = None
+    server_id: str = field(default_factory=lambda: f"{socket.gethostname()}-{os.getpid()}".replace(".", "-"))
+    workers: int = 1  # missions doing heavy work at once
+    engine: str = "prefect"  # prefect | local
+    poses: str = "prior"  # the drone's odometry as weighted priors
+    iterations: int | None = None
+    max_size: int | None = 512
+    test_every: int = 8
+    views: str = "all"
+    points_every: int = 8  # a provisional alignment (and result/points) every N new keyframes in flight
+    in_flight: bool = True  # pair graph + pointmaps while the drone flies
+    complete_timeout: float = 120.0  # s after `finished` to wait for missing seqs before running anyway
+    deployment: str | None = None  # "flow/deployment": emit an event instead of running the flow here
+    result_storage: str | None = None  # Prefect result storage several workers share (path or fsspec URL)
+    lease_ms: int | None = None
+
+    def run_config(self, m: Mission) -> RunConfig:
+        return RunConfig(dataset=str(m.root), out=str(m.root / "run"), poses=self.poses, iterations=self.iterations,
+                         max_size=self.max_size, test_every=self.test_every, views=self.views, engine=self.engine)
+
+
+class Station:
+    """The server process: sessions, ingest, acknowledgement, presence, mission workers, results."""
+
+    def __init__(self, cfg: StationConfig) -> None:
+        import zenoh
+
+        self.cfg = cfg
+        self.store = MissionStore(cfg.store)
+        self.stop = threading.Event()
+        self.prefect_ready = threading.Event()
+        self.prefect_ready.set()
+        self.heavy = threading.Semaphore(max(1, cfg.workers))
+        self.workers: dict[tuple[str, str, str], MissionWorker] = {}
+        self.presence: dict[str, bool] = {}
+        self._lock = threading.Lock()
+        self._inbox: queue.Queue = queue.Queue(maxsize=2000)  # a full inbox blocks the callbacks: backpressure
+        self.counts = {"stored": 0, "duplicates": 0, "refused": 0}
+        self.session = open_session("client", cfg.connect, config_file=cfg.zenoh_config, tls=cfg.tls,
+                                    lease_ms=cfg.lease_ms)
+        self._zenoh = zenoh
+        self._decls = []
+
+    # ------------------------------------------------------------------ start / stop
+
+    def start(self) -> None:
+        s = self.session
+        for topic in wire.EDGE_TOPICS:
+            self._decls.append(s.declare_subscriber(wire.pattern(topic), self._on_sample))
+        self._decls.append(s.declare_queryable(wire.pattern("stored"), self._on_stored_query))
+        self._decls.append(s.liveliness().declare_subscriber(wire.pattern(wire.PRESENCE), self._on_presence,
+                                                             history=True))
+        self._decls.append(s.liveliness().declare_token(wire.server_presence_key(self.cfg.server_id)))
+        self._ingest = threading.Thread(target=self._ingest_loop, name="ingest", daemon=True)
+        self._ingest.start()
+        for k in self.store.known():  # a restarted server resumes every mission it has on disk
+            m = self.store.get(*k)
+            n, secs = m.loaded
+            LOG.info("resumed %s from its journal: %d messages, state %s, %d seqs stored (%.2f s)", m.name, n,
+                     m.state, len(m.seqs), secs)
+            self._worker(m)
+        LOG.info("server %s ready: store %s, connected to %s", self.cfg.server_id, self.store.root,
+                 ", ".join(self.cfg.connect) or self.cfg.zenoh_config)
+
+    def close(self) -> None:
+        self.stop.set()
+        for w in list(self.workers.values()):
+            w.wake.set()
+        for w in list(self.workers.values()):
+            w.join(timeout=5)
+        for d in reversed(self._decls):
+            try:
+                d.undeclare()
+            except Exception:  # noqa: BLE001 - closing anyway
+                pass
+        self.session.close()
+
+    # ------------------------------------------------------------------ ingest
+
+    def _on_sample(self, sample) -> None:
+        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes()))
+
+    def _ingest_loop(self) -> None:
+        while not self.stop.is_set():
+            try:
+                key, payload = self._inbox.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            try:
+                self.ingest(key, payload)
+            except Exception as e:  # noqa: BLE001 - one bad message must not stop the server
+                LOG.exception("ingest of %s failed: %s", key, e)
+
+    def ingest(self, key: str, payload: bytes) -> bool:
+        """Validate and store one message; False for a duplicate or a refusal (logged and published)."""
+        try:
+            k = wire.parse_key(key)
+            rec = wire.decode(key, payload) if k.topic in wire.EDGE_TOPICS else None
+            if rec is None:
+                raise InputError(f"{key}: topic {k.topic!r} is not an edge topic")
+            m = self.store.get(*k.mission_key)
+            if not m.add(k.topic, k.id, rec, payload, key):
+                self.counts["duplicates"] += 1
+                LOG.debug("duplicate dropped: %s", key)
+                return False
+        except InputError as e:
+            self.refuse(key, str(e))
+            return False
+        self.counts["stored"] += 1
+        if k.topic == "status":
+            LOG.info("%s: status %s (last_seq %d, %s)", m.name, rec["state"], rec["last_seq"], rec["message"])
+        elif k.topic == "keyframe" and len(m.keyframe_indices()) % 10 == 1:
+            LOG.info("%s: keyframe %s stored (%d keyframes, %d messages)", m.name, k.id, len(m.keyframe_indices()),
+                     len(m.stored))
+        self._worker(m).wake.set()
+        return True
+
+    def refuse(self, key: str, reason: str) -> None:
+        """Log a refused message and tell its drone on ``result/refusal`` (when the key names a mission)."""
+        self.counts["refused"] += 1
+        LOG.warning("refused %s: %s", key, reason)
+        try:
+            k = wire.parse_key(key)
+        except InputError:
+            return
+        self.publish(k.mission_key, "result/refusal", {"key": key, "reason": reason, "stamp": time.time()})
+
+    def _on_stored_query(self, query) -> None:
+        key = str(query.key_expr)
+        try:
+            k = wire.parse_key(key)
+            m = self.store.get(*k.mission_key)
+            starts, ends = m.ranges()
+            query.reply(key, wire.encode("stored", {"start": starts, "end": ends, "last_seq": m.last_seq,
+                                                    "state": m.state}))
+        except InputError as e:
+            query.reply_err(str(e).encode())
+
+    def _on_presence(self, sample) -> None:
+        key = str(sample.key_expr)
+        online = sample.kind == self._zenoh.SampleKind.PUT
+        with self._lock:
+            self.presence[key] = online
+        try:
+            k = wire.parse_key(key)
+            LOG.info("drone %s/%s %s (mission %s)", k.fleet, k.drone, "online" if online else "offline", k.mission)
+        except InputError:
+            LOG.info("presence %s: %s", "online" if online else "offline", key)
+
+    # ------------------------------------------------------------------ results
+
+    def publish(self, mission_key: tuple[str, str, str], topic: str, record: dict) -> None:
+        """Put a result on the mission's own key (congestion control BLOCK except progress)."""
+        key = wire.key_expr(*mission_key, topic)
+        cc = self._zenoh.CongestionControl.DROP if topic == "result/progress" else self._zenoh.CongestionControl.BLOCK
+        self.session.put(key, wire.encode(topic, record, key=key), congestion_control=cc)
+
+    def _worker(self, m: Mission) -> MissionWorker:
+        with self._lock:
+            w = self.workers.get((m.fleet, m.drone, m.mission))
+            if w is None:
+                w = MissionWorker(self, m)
+                self.workers[(m.fleet, m.drone, m.mission)] = w
+                w.start()
+            return w
+
+    def serve_forever(self) -> None:
+        while not self.stop.wait(0.5):
+            pass
+
+
+class MissionWorker(threading.Thread):
+    """One mission: keep its dataset current, work in flight, run the reconstruction once complete."""
+
+    def __init__(self, station: Station, m: Mission) -> None:
+        super().__init__(name=f"mission-{m.name}", daemon=True)
+        self.station, self.m = station, m
+        self.wake = threading.Event()
+        self.cfg = station.cfg.run_config(m)
+        self.done_flag = m.root / "run" / ".done"
+        self._kf_at_align = 0
+        self._finished_seen: float | None = None
+        self._progress = {"stage": "waiting", "done": 0, "total": len(STAGES), "message": ""}
+        self._beat = {"stage": "select", "t": time.time(), "msg": ""}
+        self._last_pass = 0.0
+
+    def progress(self, stage: str, done: int, total: int, message: str) -> None:
+        self._progress = {"stage": stage, "done": int(done), "total": int(total), "message": message[:500]}
+        self.station.publish(self.m.key, "result/progress", {**self._progress, "stamp": time.time()})
+
+    def run(self) -> None:
+        m = self.m
+        while not self.station.stop.is_set():
+            self.wake.wait(timeout=1.0)
+            self.wake.clear()
+            try:
+                m.write_dataset()
+                if self.done_flag.is_file():
+                    continue
+                if m.state == "finished":
+                    self._finished_seen = self._finished_seen or time.time()
+                    waited = time.time() - self._finished_seen
+                    if m.complete() or waited > self.station.cfg.complete_timeout:
+                        self.finish(incomplete=not m.complete())
+                        continue
+                    self.progress("waiting", 0, len(STAGES),
+                                  f"finished; waiting for {len(m.missing())} missing seqs ({waited:.0f} s)")
+                elif m.state == "aborted":
+                    continue
+                elif self.station.cfg.in_flight and time.time() - self._last_pass > 1.0:
+                    self.in_flight()
+                    self._last_pass = time.time()
+            except InputError as e:  # not enough yet (e.g. fewer than 2 keyframes): wait for more
+                LOG.debug("%s: in-flight work waits: %s", m.name, e)
+            except Exception as e:  # noqa: BLE001 - the mission failed, the server goes on
+                LOG.exception("%s: failed: %s", m.name, e)
+                if m.state != "finished":
+                    continue  # in-flight work failed: the final run will say more
+                reason = f"{type(e).__name__}: {e}"
+                self.progress("failed", 0, len(STAGES), reason)
+                self.station.publish(m.key, "result/summary", {"text": json.dumps({"error": reason, "mission": {
+                    "fleet": m.fleet, "drone": m.drone, "mission": m.mission}})})
+                self.done_flag.parent.mkdir(parents=True, exist_ok=True)
+                self.done_flag.write_text(json.dumps({"failed": reason}))
+
+    # ------------------------------------------------------------------ in flight
+
+    def in_flight(self) -> None:
+        """The stage functions on the views so far: pair graph, every new pair's pointmaps, and every
+        ``points_every`` keyframes a provisional alignment whose cloud goes out on ``result/points``."""
+        from flows import stages
+
+        m, cfg = self.m, self.cfg
+        if len(m.keyframe_indices()) < 2:
+            return
+        with self.station.heavy:
+            cfg.out_dir.mkdir(parents=True, exist_ok=True)
+            ds = stages.open_run_dataset(cfg)
+            route, _ = stages.resolve_backend(cfg, ds)
+            stages.select(cfg)
+            from shared.pairs import PairSet
+
+            ps = PairSet.load(cfg.out_dir / "pairs.json")
+            files, new = [], 0
+            if route == "pointmaps":
+                for i, j in ps.pairs:
+                    if self.station.stop.is_set() or self.wake.is_set() and m.state == "finished":
+                        return
+                    before = stages.pointmap_path(cfg, ds, ps.keyframes[i], ps.keyframes[j]).is_file()
+                    files.append(stages.pointmap(cfg, i, j))
+                    new += not before
+            nkf = len(m.keyframe_indices())
+            self.progress("in flight", len(files), len(ps.pairs),
+                          f"{nkf} keyframes, {len(ds)} views; pointmaps of {len(files)}/{len(ps.pairs)} pairs "
+                          f"({new} new)" if route == "pointmaps" else f"{nkf} keyframes; route {route}: "
+                          "the pair work runs at landing")
+            if nkf - self._kf_at_align >= self.station.cfg.points_every and (route != "pointmaps" or files):
+                self._kf_at_align = nkf
+                stages.align(cfg, files)
+                self.send_points("provisional alignment")
+
+    def send_points(self, stage: str) -> None:
+        from shared.datasets import read_points_ply
+
+        p = self.cfg.out_dir / "points.ply"
+        if not p.is_file():
+            return
+        pts, cols = read_points_ply(p)
+        if len(pts) > MAX_POINTS_SENT:
+            keep = np.random.default_rng(0).choice(len(pts), MAX_POINTS_SENT, replace=False)
+            pts, cols = pts[keep], cols[keep] if cols is not None else None
+        rgb = (np.clip(cols, 0, 1) * 255).round().astype(np.uint8) if cols is not None \
+            else np.full((len(pts), 3), 200, np.uint8)
+        self.station.publish(self.m.key, "result/points", {"xyz": pts.astype(np.float32), "rgb": rgb,
+                                                                         "stage": stage})
+        LOG.info("%s: sent %d points (%s)", self.m.name, len(pts), stage)
+
+    # ------------------------------------------------------------------ at the end
+
+    def finish(self, incomplete: bool) -> None:
+        """Run (or trigger) the mission's reconstruction, then send points, splat and summary."""
+        m, cfg = self.m, self.cfg
+        m.write_dataset()
+        if incomplete:
+            LOG.warning("%s: %d seqs never arrived within %.0f s of `finished`; reconstructing what is stored",
+                        m.name, len(m.missing()), self.station.cfg.complete_timeout)
+        LOG.info("%s: complete (%d keyframes, %d views); reconstruction starts", m.name, len(m.keyframe_indices()),
+                 len(m.views))
+        t0 = time.time()
+        self._beat = {"stage": "select", "t": t0, "msg": "started"}
+        stop = threading.Event()
+        hb = threading.Thread(target=self.heartbeat, args=(stop,), name=f"progress-{m.name}", daemon=True)
+        hb.start()
+        try:
+            with self.station.heavy:
+                if self.station.cfg.deployment:
+                    from flows.fleet import emit_mission_finished, wait_for_summary
+
+                    emit_mission_finished(self.station.cfg, m, cfg)
+                    summary = wait_for_summary(cfg, self.on_stage, self.station.stop)
+                else:
+                    summary = self._run_here()
+            if summary is None:
+                return
+            summary = dict(summary)
+            summary["mission"] = {"fleet": m.fleet, "drone": m.drone, "mission": m.mission,
+                                  "complete": not incomplete, "missing_seqs": len(m.missing()),
+                                  "server_seconds_after_finished": round(time.time() - t0, 3)}
+            (cfg.out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+            self._beat.update(stage="report", msg="sending results")
+            self.send_results(summary)
+        finally:
+            stop.set()
+            hb.join()
+        self.done_flag.write_text(json.dumps({"finished": time.time()}))
+        LOG.info("%s: done in %.1f s: PSNR %s dB", m.name, time.time() - t0, summary.get("psnr"))
+
+    def _run_here(self) -> dict:
+        from flows import stages
+
+        cfg = self.cfg
+        cfg.out_dir.mkdir(parents=True, exist_ok=True)
+        token = stages.listen(self.on_stage)
+        try:
+            if cfg.engine == "local":
+                from flows.local import run_local
+
+                return run_local(cfg)
+            self.station.prefect_ready.wait(timeout=180)
+            from flows.pipeline import run_flow
+
+            return run_flow(replace(cfg))
+        finally:
+            stages._LISTENER.reset(token)
+
+    def on_stage(self, msg: str) -> None:
+        """A stage message (``"<stage>: ..."``) from the running chain: the heartbeat's stage and message."""
+        stage = msg.partition(":")[0].strip()
+        stage = {"evaluate": "eval", "pointmap": "pointmaps"}.get(stage, stage)
+        if stage in STAGES:
+            if stage != self._beat["stage"]:
+                self._beat["t"] = time.time()
+            self._beat["stage"] = stage
+        self._beat["msg"] = msg
+
+    def heartbeat(self, stop: threading.Event) -> None:
+        """``result/progress`` twice a second until ``stop``: the current stage, stages done, last message."""
+        while not stop.wait(0.5):
+            st = self._beat["stage"]
+            self.progress(st, STAGES.index(st) if st in STAGES else 0, len(STAGES),
+                          f"{self._beat['msg']} ({time.time() - self._beat['t']:.0f} s in {st})")
+
+    def send_results(self, summary: dict) -> None:
+        out = self.cfg.out_dir
+        key = self.m.key
+        self.send_points("final alignment")
+        splat = out / "splat.splat"
+        if splat.is_file():
+            data = splat.read_bytes()
+            self.station.publish(key, "result/splat", {"format": "splat", "data": data, "n_gaussians": len(data) // 32})
+            LOG.info("%s: sent the splat (%d Gaussians, %d bytes)", self.m.name, len(data) // 32, len(data))
+        self.station.publish(key, "result/summary", {"text": json.dumps(summary, default=str)})
+        self.progress("done", len(STAGES), len(STAGES), f"PSNR {summary.get('psnr')} dB")
+
+
+def configure_logging(log_file: str | None) -> None:
+    """Terminal and (optionally) a log file, one line each event."""
+    fmt = logging.Formatter("[server %(asctime)s] %(levelname)s %(message)s", "%H:%M:%S")
+    root = logging.getLogger("exploregs")
+    root.setLevel(logging.INFO)
+    root.propagate = False  # Prefect configures the root logger too: one line per event
+    handlers: list[logging.Handler] = [logging.StreamHandler()]
+    if log_file:
+        Path(log_file).parent.mkdir(parents=True, exist_ok=True)
+        handlers.append(logging.FileHandler(log_file))
+    for h in handlers:
+        h.setFormatter(fmt)
+        root.addHandler(h)
+
+
+def _warm_prefect(ready: threading.Event) -> None:
+    """Start Prefect's API (ephemeral, or reach the configured server) before the first mission lands, so a
+    mission's flow run does not wait for it after landing; flow runs wait for ``ready`` (starting the
+    ephemeral API from two threads at once fails)."""
+    t0 = time.perf_counter()
+    try:
+        from prefect.client.orchestration import get_client
+
+        with get_client(sync_client=True) as client:
+            client.api_healthcheck()
+        LOG.info("Prefect API up (%.1f s)", time.perf_counter() - t0)
+    except Exception as e:  # noqa: BLE001 - the flow run will try again and report
+        LOG.warning("Prefect API not reachable yet: %s", e)
+    finally:
+        ready.set()
+
+
+def run_station(cfg: StationConfig) -> int:
+    """Serve until SIGINT/SIGTERM."""
+    import signal
+
+    from flows.env import configure_prefect
+
+    store = Path(cfg.store)
+    store.mkdir(parents=True, exist_ok=True)
+    configure_prefect(store / ".prefect")
+    # a loaded ground station starts the ephemeral API slowly; Prefect's default gives up after 20 s
+    os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
+    if cfg.result_storage:
+        os.environ["PREFECT_LOCAL_STORAGE_PATH"] = cfg.result_storage
+    st = Station(cfg)
+    if cfg.engine == "prefect" and not cfg.deployment:
+        st.prefect_ready.clear()
+        threading.Thread(target=_warm_prefect, args=(st.prefect_ready,), name="prefect-warm-up", daemon=True).start()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: st.stop.set())
+    st.start()
+    print(f"server ready: {cfg.server_id}", flush=True)
+    try:
+        st.serve_forever()
+    finally:
+        LOG.info("stopping: %s", st.counts)
+        st.close()
+    return 0

@@ -1,0 +1,68 @@
+"""``exploregs router`` (the ground station's Zenoh router) and ``exploregs server`` (the streaming server)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from shared.transport import add_arguments
+
+    r = sub.add_parser("router", help="the ground station's Zenoh router (a Python session in router mode)")
+    add_arguments(r, connect=False, listen=True)
+    r.set_defaults(func=_router)
+
+    s = sub.add_parser("server", help="store every drone's mission as it streams in, reconstruct, send results back")
+    add_arguments(s, connect=True)
+    s.add_argument("--store", required=True, help="mission store: STORE/<fleet>/<drone>/<mission>/")
+    s.add_argument("--server-id", default=None, help="name of this server's presence token (default host-pid)")
+    s.add_argument("--workers", type=int, default=1, help="missions doing heavy work at once (default 1)")
+    s.add_argument("--engine", default="prefect", choices=["prefect", "local"])
+    s.add_argument("--poses", default="prior", choices=["given", "prior", "none"],
+                   help="prior (default): the drone's odometry enters the alignment as weighted priors")
+    s.add_argument("--iterations", type=int, default=None, help="splat training iterations (trainer default)")
+    s.add_argument("--max-size", type=int, default=512)
+    s.add_argument("--test-every", type=int, default=8)
+    s.add_argument("--views", default="all", choices=["all", "keyframes"])
+    s.add_argument("--points-every", type=int, default=8,
+                   help="a provisional alignment and result/points every N keyframes in flight")
+    s.add_argument("--no-in-flight", action="store_true", help="no work before the mission is finished")
+    s.add_argument("--complete-timeout", type=float, default=120.0,
+                   help="seconds after `finished` to wait for missing messages before reconstructing anyway")
+    s.add_argument("--deployment", default=None, metavar="FLOW/DEPLOYMENT",
+                   help="with PREFECT_API_URL: emit a Prefect event per finished mission for this deployment's "
+                        "trigger (see `exploregs deploy`) instead of running the flow here")
+    s.add_argument("--result-storage", default=None, help="Prefect result storage workers share (path, fsspec URL)")
+    s.add_argument("--lease-ms", type=int, default=None, help="Zenoh link lease (presence timeout), ms")
+    s.add_argument("--log", default=None, help="also log to this file")
+    s.set_defaults(func=_server)
+
+
+def _router(args: argparse.Namespace) -> int:
+    from flows.router import run_router
+    from shared.transport import tls_from_args
+
+    return run_router(args.listen, args.zenoh_config, tls_from_args(args))
+
+
+def _server(args: argparse.Namespace) -> int:
+    import os
+
+    from flows.station import StationConfig, configure_logging, run_station
+    from shared.errors import InputError
+    from shared.transport import tls_from_args
+
+    if not args.connect and not args.zenoh_config:
+        raise InputError("server: give --connect tcp/HOST:7447 (the router) or --config FILE.json5")
+    if args.deployment and not os.environ.get("PREFECT_API_URL"):
+        raise InputError("server --deployment needs a Prefect server: set PREFECT_API_URL")
+    configure_logging(args.log)
+    cfg = StationConfig(store=args.store, connect=args.connect or [], zenoh_config=args.zenoh_config,
+                        tls=tls_from_args(args), workers=args.workers, engine=args.engine, poses=args.poses,
+                        iterations=args.iterations, max_size=args.max_size, test_every=args.test_every,
+                        views=args.views, points_every=args.points_every, in_flight=not args.no_in_flight,
+                        complete_timeout=args.complete_timeout, deployment=args.deployment,
+                        result_storage=args.result_storage, lease_ms=args.lease_ms)
+    if args.server_id:
+        cfg.server_id = args.server_id
+    return run_station(cfg)

@@ -1,0 +1,288 @@
+"""The ground station's mission store: what arrived over the wire, kept durably and as a dataset.
+
+``STORE/<fleet>/<drone>/<mission>/`` is a mission dataset every command reads (``images/NNNNNN.<ext>``,
+``depth/`` for RGB-D, ``transforms.json`` with the drone's odometry, ``pairs.json``, ``mission.json``) plus
+``tables/*.parquet`` (keyframes, frames, features, pairs, telemetry, status: what arrived, one row a message).
+
+The journal ``.wire/<topic>/<id>.arrow`` holds each accepted message as it came (written, fsynced and renamed
+before it counts as stored), so a message is stored at most once per (fleet, drone, mission, topic, id) and a
+restarted server rebuilds every mission's state from its journal: the store *is* the server's state.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from shared import wire
+from shared.camera import Camera
+from shared.datasets import write_transforms
+from shared.errors import InputError
+from shared.pairs import PairSet
+
+EXT = {"jpeg": ".jpg", "png": ".png"}
+
+
+def _atomic_write(path: Path, data: bytes, fsync: bool = True) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        if fsync:
+            f.flush()
+            os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def image_name(index: int, encoding: str) -> str:
+    """The dataset name of frame ``index``: ``images/NNNNNN.png`` (``.jpg`` for jpeg)."""
+    return f"images/{index:06d}{EXT[encoding]}"
+
+
+@dataclass
+class Mission:
+    """One mission's state, rebuilt from its journal; every mutation goes through :meth:`add` under ``lock``."""
+
+    root: Path
+    fleet: str
+    drone: str
+    mission: str
+    seqs: set[int] = field(default_factory=set)
+    stored: dict[tuple[str, str], int] = field(default_factory=dict)  # (topic, id) -> seq
+    views: dict[int, dict] = field(default_factory=dict)  # frame index -> keyframe/frame record (no image bytes)
+    features: dict[int, dict] = field(default_factory=dict)
+    pairs: dict[int, dict] = field(default_factory=dict)  # seq -> pairs record
+    telemetry: dict[int, dict] = field(default_factory=dict)
+    status: dict | None = None  # the newest status (by seq)
+    statuses: dict[int, dict] = field(default_factory=dict)
+    lock: threading.RLock = field(default_factory=threading.RLock, repr=False)
+    dirty: bool = False
+    generation: int = 0  # bumped on every stored message (workers wait on it)
+    loaded: tuple[int, float] = (0, 0.0)  # messages read back from the journal at start, seconds it took
+
+    @property
+    def name(self) -> str:
+        return f"{self.fleet}/{self.drone}/{self.mission}"
+
+    @property
+    def key(self) -> tuple[str, str, str]:
+        return (self.fleet, self.drone, self.mission)
+
+    @property
+    def journal(self) -> Path:
+        return self.root / ".wire"
+
+    # ------------------------------------------------------------------ ingest
+
+    def add(self, topic: str, item: str | None, rec: dict, payload: bytes, key: str) -> bool:
+        """Store one decoded message durably; False when (topic, id) was stored before (a duplicate).
+
+        A message that contradicts what is stored (a frame index sent as keyframe and frame) raises InputError.
+        """
+        ident = item if item is not None else str(rec["seq"])
+        with self.lock:
+            if (topic, ident) in self.stored:
+                return False
+            if topic in ("keyframe", "frame"):
+                idx = int(rec["index"])
+                if idx != int(item):
+                    raise InputError(f"{key}: payload index {idx} differs from the key's id {item}")
+                old = self.views.get(idx)
+                if old is not None and old["topic"] != topic:
+                    raise InputError(f"{key}: frame {idx} is stored already as a {old['topic']}")
+                self._write_view(topic, rec)
+            elif topic == "features" and int(rec["index"]) != int(item):
+                raise InputError(f"{key}: payload index {rec['index']} differs from the key's id {item}")
+            elif topic in ("pairs", "telemetry") and int(rec["seq"]) != int(item):
+                raise InputError(f"{key}: payload seq {rec['seq']} differs from the key's id {item}")
+            _atomic_write(self.journal / topic / f"{ident}.arrow", payload)
+            self._apply(topic, ident, rec)
+            return True
+
+    def _write_view(self, topic: str, rec: dict) -> None:
+        idx = int(rec["index"])
+        _atomic_write(self.root / image_name(idx, rec["encoding"]), rec["image"])
+        if rec["depth"]:
+            _atomic_write(self.root / "depth" / f"{idx:06d}.png", rec["depth"])
+
+    def _apply(self, topic: str, ident: str, rec: dict) -> None:
+        seq = int(rec["seq"])
+        self.stored[(topic, ident)] = seq
+        self.seqs.add(seq)
+        if topic in ("keyframe", "frame"):
+            meta = {k: v for k, v in rec.items() if k not in ("image", "depth")}
+            meta.update(topic=topic, name=image_name(int(rec["index"]), rec["encoding"]),
+                        has_depth=bool(rec["depth"]), image_bytes=len(rec["image"]))
+            self.views[int(rec["index"])] = meta
+        elif topic == "features":
+            self.features[int(rec["index"])] = {"seq": seq, "index": int(rec["index"]),
+                                                "n_keypoints": len(rec["keypoints"]),
+                                                "n_words": len(rec["bow_words"])}
+        elif topic == "pairs":
+            self.pairs[seq] = rec
+        elif topic == "telemetry":
+            self.telemetry[seq] = rec
+        elif topic == "status":
+            self.statuses[seq] = rec
+            if self.status is None or seq >= self.status["seq"]:
+                self.status = rec
+        self.dirty = True
+        self.generation += 1
+
+    def load(self) -> int:
+        """Rebuild the state from the journal (a restarted server); returns the number of messages read."""
+        n = 0
+        with self.lock:
+            for f in sorted(self.journal.glob("*/*.arrow")):
+                topic = f.parent.name
+                rec = wire.decode(topic, f.read_bytes())
+                self._apply(topic, f.stem, rec)
+                n += 1
+            self.dirty = True
+        return n
+
+    # ------------------------------------------------------------------ what is stored
+
+    def ranges(self) -> tuple[list[int], list[int]]:
+        with self.lock:
+            return wire.to_ranges(self.seqs)
+
+    @property
+    def state(self) -> str:
+        return self.status["state"] if self.status else "unknown"
+
+    @property
+    def last_seq(self) -> int:
+        return int(self.status["last_seq"]) if self.status else -1
+
+    def missing(self) -> list[int]:
+        """Seqs up to the status's last_seq that have not arrived."""
+        with self.lock:
+            return [s for s in range(self.last_seq + 1) if s not in self.seqs]
+
+    def complete(self) -> bool:
+        """The edge said ``finished`` and every seq up to its last_seq is stored."""
+        return self.state == "finished" and not self.missing()
+
+    def keyframe_indices(self) -> list[int]:
+        with self.lock:
+            return sorted(i for i, v in self.views.items() if v["topic"] == "keyframe")
+
+    # ------------------------------------------------------------------ the dataset
+
+    def write_dataset(self) -> bool:
+        """(Re)write ``transforms.json``, ``pairs.json``, ``mission.json`` and the Parquet tables from the
+        state when it changed; returns whether it wrote (False also while fewer than one view arrived)."""
+        with self.lock:
+            if not self.dirty or not self.views:
+                return False
+            order = sorted(self.views)
+            recs = [self.views[i] for i in order]
+            names = [r["name"] for r in recs]
+            cams = [Camera(int(r["width"]), int(r["height"]), *map(float, r["intrinsics"])) for r in recs]
+            c2w = np.stack([np.asarray(r["c2w"], float).reshape(4, 4) for r in recs])
+            depth = [f"depth/{i:06d}.png" for i in order] if all(r["has_depth"] for r in recs) else None
+            extra = {"source": f"exploregs server: mission {self.name} as it arrived over the wire",
+                     "poses": "the drone's odometry (estimated c2w, as sent)"}
+            if depth is not None:
+                extra["depth_unit_scale_factor"] = 1.0 / float(recs[0]["depth_scale"])
+            tmp = self.root / ".transforms.json.tmp"
+            write_transforms(tmp, names, c2w, cams, extra, depth)
+            os.replace(tmp, self.root / "transforms.json")
+            self._write_pairs(order)
+            self._write_mission_json()
+            self._write_tables()
+            self.dirty = False
+            return True
+
+    def _write_pairs(self, order: list[int]) -> None:
+        kf = [i for i in order if self.views[i]["topic"] == "keyframe"]
+        pos = {i: k for k, i in enumerate(kf)}
+        pairs, waiting = [], 0
+        for seq in sorted(self.pairs):
+            p = self.pairs[seq]
+            for i, j in zip(p["i"], p["j"], strict=True):
+                if i in pos and j in pos:
+                    pairs.append((pos[i], pos[j]))
+                else:
+                    waiting += 1
+        ps = PairSet([self.views[i]["name"] for i in kf], pairs, "bow", {}, 0.0,
+                     {"source": "onboard selector (over the wire)", "pairs_waiting_for_keyframes": waiting})
+        tmp = self.root / ".pairs.json.tmp"
+        ps.save(tmp)
+        os.replace(tmp, self.root / "pairs.json")
+
+    def mission_record(self) -> dict:
+        st = self.status or {}
+        return {"fleet": self.fleet, "drone": self.drone, "mission": self.mission, "state": self.state,
+                "n_frames": sum(1 for v in self.views.values() if v["topic"] == "frame"),
+                "n_keyframes": len(self.keyframe_indices()), "n_features": len(self.features),
+                "n_pair_messages": len(self.pairs), "n_telemetry": len(self.telemetry),
+                "n_messages": len(self.stored), "last_seq": self.last_seq, "missing_seqs": self.missing()[:100],
+                "edge_status": {k: st.get(k) for k in ("n_frames", "n_keyframes", "n_pairs", "stamp", "message")},
+                "source": "exploregs server"}
+
+    def _write_mission_json(self) -> None:
+        _atomic_write(self.root / "mission.json", json.dumps(self.mission_record(), indent=1).encode(), False)
+
+    def _write_tables(self) -> None:
+        rows = {
+            "keyframes": [{k: v for k, v in r.items() if k != "topic"} for i, r in sorted(self.views.items())
+                          if r["topic"] == "keyframe"],
+            "frames": [{k: v for k, v in r.items() if k != "topic"} for i, r in sorted(self.views.items())
+                       if r["topic"] == "frame"],
+            "features": [self.features[i] for i in sorted(self.features)],
+            "pairs": [{"seq": s, "i": i, "j": j, "score": sc} for s in sorted(self.pairs)
+                      for i, j, sc in zip(self.pairs[s]["i"], self.pairs[s]["j"], self.pairs[s]["score"],
+                                          strict=True)],
+            "telemetry": [self.telemetry[s] for s in sorted(self.telemetry)],
+            "status": [self.statuses[s] for s in sorted(self.statuses)],
+        }
+        folder = self.root / "tables"
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, rs in rows.items():
+            if not rs:
+                continue
+            clean = [{k: (np.asarray(v).reshape(-1).tolist() if isinstance(v, np.ndarray) else v)
+                      for k, v in r.items()} for r in rs]
+            tmp = folder / f".{name}.parquet.tmp"
+            pq.write_table(pa.Table.from_pylist(clean), tmp)
+            os.replace(tmp, folder / f"{name}.parquet")
+
+
+class MissionStore:
+    """``STORE/<fleet>/<drone>/<mission>/`` folders and their :class:`Mission` states (loaded on first use)."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        self._missions: dict[tuple[str, str, str], Mission] = {}
+        self._lock = threading.Lock()
+
+    def get(self, fleet: str, drone: str, mission: str) -> Mission:
+        """The mission's state; on first use rebuilt from its journal when the folder exists."""
+        k = (fleet, drone, mission)
+        with self._lock:
+            m = self._missions.get(k)
+            if m is None:
+                for what, v in zip(("fleet", "drone", "mission"), k, strict=True):
+                    wire.check_chunk(what, v)
+                m = Mission(self.root / fleet / drone / mission, fleet, drone, mission)
+                if m.journal.is_dir():
+                    t0 = time.perf_counter()
+                    n = m.load()
+                    m.loaded = (n, time.perf_counter() - t0)
+                self._missions[k] = m
+            return m
+
+    def known(self) -> list[tuple[str, str, str]]:
+        """Every mission with a journal on disk (a restarted server resumes them)."""
+        return sorted(tuple(p.parent.relative_to(self.root).parts) for p in self.root.glob("*/*/*/.wire"))

@@ -1,0 +1,122 @@
+"""The distributed system as real processes on loopback: router, server and publishers (scouting off)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from shared.datasets import open_dataset
+from shared.pairs import PairSet
+from tests.procs import WAREHOUSE, Fleet, stop, wait_for
+
+FAST = ("--iterations", "20", "--max-size", "128")
+
+
+def _keyframes_among(n: int) -> int:
+    ps = PairSet.load(WAREHOUSE / "pairs.json")
+    ds = open_dataset(WAREHOUSE)
+    return sum(1 for f in ds.frames[:n] if f.name in set(ps.keyframes))
+
+
+@pytest.fixture
+def fleet_factory(tmp_path):
+    made: list[Fleet] = []
+
+    def make(*server_args: str) -> Fleet:
+        f = Fleet(tmp_path, server_args)
+        made.append(f)
+        return f
+
+    yield make
+    for f in made:
+        f.stop()
+
+
+def test_a_mission_streams_in_and_its_results_come_back(fleet_factory, tmp_path):
+    """Prefect engine; a forged keyframe and garbage bytes are refused by key and reason, the mission goes on."""
+    fleet = fleet_factory(*FAST)
+    edge = tmp_path / "edge"
+    pub = fleet.publisher(edge, frames=10, extra=("--malformed", "--timeout", "240"))
+    assert pub.wait(timeout=280) == 0, (edge / "publisher.log").read_text()[-3000:]
+    got = json.loads((edge / "publisher.json").read_text())
+    summary = json.loads((edge / "summary.json").read_text())
+    assert summary["mission"] == {**summary["mission"], "fleet": "f1", "drone": "d1", "mission": "m1",
+                                  "complete": True}
+    assert np.isfinite(summary["psnr"]) and summary["n_images"] == 10
+    splat = (edge / "splat.splat").read_bytes()
+    assert len(splat) == 32 * summary["gaussians"] > 0
+    assert got["points"] and got["points"][-1]["n"] > 0
+    # refusals: named by key and reason, at the server's log and back at the edge
+    reasons = {r["key"]: r["reason"] for r in got["refusal"]}
+    assert "orthonormal" in reasons["exploregs/f1/d1/m1/keyframe/9000"]
+    assert "not an Arrow IPC stream" in reasons["exploregs/f1/d1/m1/pairs/9001"]
+    log = fleet.server_log.read_text()
+    assert "refused exploregs/f1/d1/m1/keyframe/9000" in log and "refused exploregs/f1/d1/m1/pairs/9001" in log
+    # progress at least once a second while the reconstruction ran
+    work = [p["stamp"] for p in got["progress"] if p["stage"] not in ("waiting", "in flight")]
+    assert len(work) >= 3 and max(np.diff(work)) <= 1.5, np.diff(work)
+    assert got["progress"][-1]["stage"] == "done"
+    # the store: a dataset any command reads, with the drone's odometry, and the Parquet tables
+    root = fleet.store / "f1" / "d1" / "m1"
+    ds, ref = open_dataset(root), open_dataset(WAREHOUSE)
+    assert len(ds) == 10 and ds.has_depth
+    np.testing.assert_allclose(ds.poses(), ref.poses()[:10], atol=1e-9)
+    n_kf = _keyframes_among(10)
+    assert len(PairSet.load(root / "pairs.json").keyframes) == n_kf
+    tables = {t: pq.read_table(root / "tables" / f"{t}.parquet") for t in ("keyframes", "frames", "features",
+                                                                         "telemetry", "pairs", "status")}
+    assert tables["keyframes"].num_rows == n_kf and tables["frames"].num_rows == 10 - n_kf
+    assert tables["telemetry"].num_rows == 10 and tables["features"].num_rows == n_kf
+    assert json.loads((root / "mission.json").read_text())["state"] == "finished"
+    assert "9000" not in {str(i) for i in tables["keyframes"].column("index").to_pylist()}
+    ran = (root / "run" / ".cache" / "executions.log").read_text().split()
+    assert {"select", "pointmaps", "align", "train", "eval"} <= set(ran) and ran.count("train") == 1
+    assert (root / "run" / "report.html").is_file()
+    # presence: the publisher left, the server saw it go
+    wait_for(fleet.server_log, "drone f1/d1 offline", 15)
+
+
+def test_three_drones_at_once_are_kept_apart(fleet_factory, tmp_path):
+    fleet = fleet_factory(*FAST, "--engine", "local", "--workers", "2")
+    who = [("f1", "d1"), ("f1", "d2"), ("f2", "d1")]
+    pubs = [fleet.publisher(tmp_path / f"edge-{f}-{d}", drone=d, fleet=f, mission="m7", frames=8,
+                            extra=("--timeout", "300")) for f, d in who]
+    for (f, d), p in zip(who, pubs, strict=True):
+        assert p.wait(timeout=330) == 0, (tmp_path / f"edge-{f}-{d}" / "publisher.log").read_text()[-3000:]
+    for f, d in who:
+        edge = tmp_path / f"edge-{f}-{d}"
+        s = json.loads((edge / "summary.json").read_text())
+        assert (s["mission"]["fleet"], s["mission"]["drone"]) == (f, d)
+        assert s["dataset"] == str(fleet.store / f / d / "m7")
+        got = json.loads((edge / "publisher.json").read_text())
+        assert not got["refusal"] and got["messages"] > 0
+        assert len(open_dataset(fleet.store / f / d / "m7")) == 8
+        assert (edge / "splat.splat").stat().st_size == 32 * s["gaussians"]
+
+
+def test_server_restarted_mid_mission_stores_every_message_once(fleet_factory, tmp_path):
+    fleet = fleet_factory(*FAST, "--engine", "local")
+    edge = tmp_path / "edge"
+    pub = fleet.publisher(edge, frames=10, extra=("--rate", "12", "--no-wait", "--timeout", "120"))
+    wait_for(fleet.server_log, "keyframe 0 stored", 60)
+    stop(fleet.server, signal.SIGKILL)  # mid-mission, nothing flushed on the way out
+    time.sleep(1.5)
+    fleet.start_server()
+    assert pub.wait(timeout=150) == 0, (edge / "publisher.log").read_text()[-3000:]
+    got = json.loads((edge / "publisher.json").read_text())
+    log = fleet.server_log.read_text()
+    assert "resumed f1/d1/m1 from its journal" in log
+    assert got["resent"] > 0  # the spool replayed what the dead server never acknowledged
+    root = fleet.store / "f1" / "d1" / "m1"
+    journal = sorted((root / ".wire").glob("*/*.arrow"))
+    assert len(journal) == got["messages"]  # every message once, none twice
+    wait_for(fleet.server_log, "reconstruction starts", 30)
+    kf = pq.read_table(root / "tables" / "keyframes.parquet").column("index").to_pylist()
+    assert len(kf) == len(set(kf)) == _keyframes_among(10)
+    assert len(list((root / "images").iterdir())) == 10
+    fleet.stop()
