@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +20,8 @@ class View:
     image: np.ndarray  # HxWx3 float32, undistorted, at the evaluated size
     camera: Camera  # camera of that image (no distortion)
     depth: np.ndarray | None  # HxW metres (0 = invalid) or None
-    c2w_gt: np.ndarray | None  # dataset pose (OpenCV c2w) if any
+    c2w_gt: np.ndarray | None  # true pose for the metrics (OpenCV c2w): ground_truth.json, else the dataset pose
+    c2w_prior: np.ndarray | None = None  # the dataset's pose (a drone's recorded odometry) for --poses prior|given
 
 
 def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, progress: bool = True) -> list[View]:
@@ -37,9 +37,9 @@ def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, p
     out: list[View] = []
     it = enumerate(zip(names, idx, strict=True))
     if progress:
-        from tqdm import tqdm
+        from shared.progress import progress as bar
 
-        it = tqdm(it, total=len(idx), desc="load views", file=sys.stderr, leave=False)
+        it = bar(it, total=len(idx), desc="load views", unit="view")
     for _, (name, i) in it:
         cam = dataset.camera(i, max_size)
         img = dataset.image(i, max_size, undistort=True)
@@ -47,9 +47,10 @@ def load_views(dataset: Dataset, names: list[str], max_size: int | None = 512, p
         if dataset.frames[i].depth_path is not None:
             depth = dataset.depth(i, max_size)
             if cam.has_distortion:
-                m1, m2 = cv2.initUndistortRectifyMap(cam.K, np.asarray(cam.dist), None, cam.K,
+                m1, m2 = cv2.initUndistortRectifyMap(cam.K_opencv, np.asarray(cam.dist), None, cam.K_opencv,
                                                      (cam.width, cam.height), cv2.CV_32FC1)
                 depth = cv2.remap(depth, m1, m2, cv2.INTER_NEAREST)
-        c2w = dataset.frames[i].c2w
-        out.append(View(name, img, cam.undistorted(), depth, None if c2w is None else np.array(c2w, np.float64)))
+        c2w, true = dataset.frames[i].c2w, dataset.true_pose(i)
+        out.append(View(name, img, cam.undistorted(), depth, None if true is None else np.array(true, np.float64),
+                        None if c2w is None else np.array(c2w, np.float64)))
     return out

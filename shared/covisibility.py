@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shared.camera import Camera, invert_pose
+from shared.camera import PIXEL_CENTRE, Camera, invert_pose, pixel_index
 from shared.errors import InputError
 from shared.pairs import pair_components
 
@@ -90,8 +90,9 @@ def sampson_distance(f: np.ndarray, xi: np.ndarray, xj: np.ndarray) -> np.ndarra
 def _key(kind: str, dataset, params: dict) -> str:
     names = [f.name for f in dataset.frames]
     h = hashlib.sha1()
-    for f in dataset.frames:  # poses and cameras are part of the truth: a changed pose is another answer
-        h.update(np.asarray(f.c2w if f.c2w is not None else np.zeros(0), np.float64).tobytes())
+    for i, f in enumerate(dataset.frames):  # poses and cameras are part of the truth: a changed pose is another answer
+        m = dataset.true_pose(i)
+        h.update(np.asarray(m if m is not None else np.zeros(0), np.float64).tobytes())
         h.update(repr(f.camera).encode())
     blob = json.dumps({"kind": kind, "root": str(Path(dataset.root).resolve()), "names": names,
                        "geometry": h.hexdigest(), **params}, sort_keys=True)
@@ -133,7 +134,7 @@ def sift_features(dataset, i: int, max_size: int, n_features: int = 2000) -> tup
     kps, desc = sift.detectAndCompute(gray, None)
     if desc is None:
         return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
-    return np.array([k.pt for k in kps], np.float64).reshape(-1, 2), desc
+    return np.array([k.pt for k in kps], np.float64).reshape(-1, 2) + PIXEL_CENTRE, desc  # OpenCV's -> ours
 
 
 def mutual_ratio_matches(da: np.ndarray, db: np.ndarray, ratio: float = 0.8) -> np.ndarray:
@@ -175,7 +176,7 @@ def sift_covisibility(dataset, max_size: int = 512, ratio: float = 0.8, sampson_
         t0 = time.perf_counter()
         feats = [sift_features(dataset, i, max_size, n_features) for i in range(n)]
         cams = [dataset.camera(i, max_size).undistorted() for i in range(n)]
-        poses = dataset.poses()
+        poses = dataset.true_poses()
         s = np.zeros((n, n))
         done, total = 0, n * (n - 1) // 2
         for i in range(n):
@@ -198,8 +199,8 @@ def depth_share(depth_i: np.ndarray, cam_i: Camera, c2w_i: np.ndarray, depth_j: 
     """Share of frame i's valid-depth pixels (every ``stride``-th) that reproject into frame j with
     consistent depth (z-depth in metres, 0 = invalid; undistorted pinhole cameras)."""
     di = np.asarray(depth_i, np.float64)[::stride, ::stride]
-    u, v = np.meshgrid(np.arange(0, cam_i.width, stride, dtype=np.float64),
-                       np.arange(0, cam_i.height, stride, dtype=np.float64))
+    u, v = np.meshgrid(np.arange(0, cam_i.width, stride, dtype=np.float64) + PIXEL_CENTRE,
+                       np.arange(0, cam_i.height, stride, dtype=np.float64) + PIXEL_CENTRE)
     ok = np.isfinite(di) & (di > 0)
     if not ok.any():
         return 0.0
@@ -213,7 +214,7 @@ def depth_share(depth_i: np.ndarray, cam_i: Camera, c2w_i: np.ndarray, depth_j: 
     vj = np.full(len(pj), -1.0)
     uj[front] = cam_j.fx * pj[front, 0] / zj[front] + cam_j.cx
     vj[front] = cam_j.fy * pj[front, 1] / zj[front] + cam_j.cy
-    ui, vi = np.round(uj).astype(np.int64), np.round(vj).astype(np.int64)
+    ui, vi = pixel_index(uj), pixel_index(vj)
     inside = front & (ui >= 0) & (ui < cam_j.width) & (vi >= 0) & (vi < cam_j.height)
     dj = np.asarray(depth_j, np.float64)
     good = np.zeros(len(pj), bool)
@@ -236,7 +237,7 @@ def depth_covisibility(dataset, max_size: int | None = 160, rel_tol: float = 0.0
         if any(c.has_distortion for c in cams):
             raise InputError(f"dataset {dataset.root}: depth covisibility expects undistorted cameras")
         depths = [dataset.depth(i, max_size) for i in range(n)]
-        poses = dataset.poses()
+        poses = dataset.true_poses()
         share = np.zeros((n, n))
         for i in range(n):
             for j in range(n):
