@@ -77,9 +77,17 @@ def reconstruct(cfg: RunConfig, workers: int = 2) -> dict:
     return finish_run(cfg, ds, sel["result"], al["result"], ev["result"], seconds, t0, route, backend)
 
 
-def run_flow(cfg: RunConfig, workers: int = 2) -> dict:
-    """Run :func:`reconstruct` with results persisted under ``cfg.cache_dir``."""
-    storage = Path(cfg.cache_dir) / "results"
+def run_flow(cfg: RunConfig, workers: int = 2, result_storage: str | None = None) -> dict:
+    """Run :func:`reconstruct` with results persisted under ``cfg.cache_dir``, or in ``result_storage`` (a path
+    or an fsspec URL, e.g. one that several workers share)."""
+    opts: dict = {"task_runner": ThreadPoolTaskRunner(max_workers=workers)}
+    if result_storage and "://" in result_storage:
+        from prefect.filesystems import RemoteFileSystem
+
+        opts["result_storage"] = RemoteFileSystem(basepath=result_storage)
+        storage = Path(cfg.cache_dir) / "results"
+    else:
+        storage = Path(result_storage) if result_storage else Path(cfg.cache_dir) / "results"
     storage.mkdir(parents=True, exist_ok=True)
     with temporary_settings(updates={PREFECT_LOCAL_STORAGE_PATH: str(storage)}):
-        return reconstruct.with_options(task_runner=ThreadPoolTaskRunner(max_workers=workers))(cfg, workers)
+        return reconstruct.with_options(**opts)(cfg, workers)

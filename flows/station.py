@@ -380,7 +380,7 @@ class MissionWorker(threading.Thread):
             self.station.prefect_ready.wait(timeout=180)
             from flows.pipeline import run_flow
 
-            return run_flow(replace(cfg))
+            return run_flow(replace(cfg), result_storage=self.station.cfg.result_storage)
         finally:
             stages._LISTENER.reset(token)
 
@@ -457,8 +457,6 @@ def run_station(cfg: StationConfig) -> int:
     configure_prefect(store / ".prefect")
     # a loaded ground station starts the ephemeral API slowly; Prefect's default gives up after 20 s
     os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
-    if cfg.result_storage:
-        os.environ["PREFECT_LOCAL_STORAGE_PATH"] = cfg.result_storage
     st = Station(cfg)
     if cfg.engine == "prefect" and not cfg.deployment:
         st.prefect_ready.clear()

@@ -37,6 +37,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--log", default=None, help="also log to this file")
     s.set_defaults(func=_server)
 
+    d = sub.add_parser("deploy", help="register the mission flow on a Prefect work pool, triggered by missions' end")
+    d.add_argument("--pool", required=True, help="work pool (created as --type process when missing)")
+    d.add_argument("--name", default="missions", help="deployment name (default missions)")
+    d.add_argument("--result-storage", default=None, help="task results workers share (path or fsspec URL)")
+    d.set_defaults(func=_deploy)
+
 
 def _router(args: argparse.Namespace) -> int:
     from flows.router import run_router
@@ -66,3 +72,18 @@ def _server(args: argparse.Namespace) -> int:
     if args.server_id:
         cfg.server_id = args.server_id
     return run_station(cfg)
+
+
+def _deploy(args: argparse.Namespace) -> int:
+    import os
+
+    from shared.errors import InputError
+
+    if not os.environ.get("PREFECT_API_URL"):
+        raise InputError("deploy needs a Prefect server: set PREFECT_API_URL (e.g. http://127.0.0.1:4200/api)")
+    from flows.fleet import deploy
+
+    name = deploy(args.pool, args.name, result_storage=args.result_storage)
+    print(f"deployment {name} on pool {args.pool}: start workers with `prefect worker start --pool {args.pool}`; "
+          f"run `exploregs server --deployment {name} ...` with the same PREFECT_API_URL")
+    return 0

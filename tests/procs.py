@@ -27,11 +27,11 @@ def env() -> dict[str, str]:
     return e
 
 
-def start(args: list[str], log: Path, **kw) -> subprocess.Popen:
+def start(args: list[str], log: Path, extra_env: dict[str, str] | None = None, **kw) -> subprocess.Popen:
     """``python -m ARGS`` in its own process group, stdout and stderr to ``log``."""
     f = open(log, "ab")
-    return subprocess.Popen([sys.executable, "-m", *args], stdout=f, stderr=subprocess.STDOUT, env=env(), cwd=REPO,
-                            start_new_session=True, **kw)
+    return subprocess.Popen([sys.executable, "-m", *args], stdout=f, stderr=subprocess.STDOUT,
+                            env={**env(), **(extra_env or {})}, cwd=REPO, start_new_session=True, **kw)
 
 
 def wait_for(log: Path, text: str, timeout: float = 60.0, proc: subprocess.Popen | None = None) -> str:

@@ -57,9 +57,12 @@ def test_a_mission_streams_in_and_its_results_come_back(fleet_factory, tmp_path)
     assert "not an Arrow IPC stream" in reasons["exploregs/f1/d1/m1/pairs/9001"]
     log = fleet.server_log.read_text()
     assert "refused exploregs/f1/d1/m1/keyframe/9000" in log and "refused exploregs/f1/d1/m1/pairs/9001" in log
-    # progress at least once a second while the reconstruction ran
+    # progress at least once a second while the reconstruction ran (the heartbeat ticks at 2 Hz; on a loaded
+    # 2-core machine the OS may stall a thread for a moment, hence the 95th percentile and a loose maximum)
     work = [p["stamp"] for p in got["progress"] if p["stage"] not in ("waiting", "in flight")]
-    assert len(work) >= 3 and max(np.diff(work)) <= 1.5, np.diff(work)
+    gaps = np.diff(work)
+    assert len(work) >= 3 and np.percentile(gaps, 95) <= 1.0 and gaps.max() <= 3.0, gaps
+    assert {p["stage"] for p in got["progress"]} >= {"train", "eval", "done"}
     assert got["progress"][-1]["stage"] == "done"
     # the store: a dataset any command reads, with the drone's odometry, and the Parquet tables
     root = fleet.store / "f1" / "d1" / "m1"

@@ -1,0 +1,107 @@
+"""Past one machine: the mission reconstruction as a Prefect deployment that a mission's end triggers.
+
+With a Prefect server (``PREFECT_API_URL``) and ``exploregs server --deployment exploregs-mission/missions``,
+the streaming server runs no flow itself: when a mission is complete it emits the Prefect event
+``exploregs.mission.finished`` (:func:`emit_mission_finished`), whose payload names the mission folder and the
+run options. ``exploregs deploy --pool P`` registers :func:`mission_flow` from this checkout
+(``flow.from_source(dir, entrypoint).deploy(work_pool_name=P)``) with a ``DeploymentEventTrigger`` that
+turns each such event into a flow run with those parameters; any ``prefect worker start --pool P`` (pool
+``--type process``) on a machine that sees the store runs it. The server follows the run through the shared
+store (the stages' ``executions.log``, then ``summary.json``) and sends the results back as usual. Task
+results go to ``result_storage`` (a path or an fsspec URL) that several workers can share.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from prefect import flow
+
+from flows.config import RunConfig
+
+EVENT = "exploregs.mission.finished"
+FLOW_NAME = "exploregs-mission"
+REPO = Path(__file__).resolve().parents[1]
+
+
+@flow(name=FLOW_NAME, log_prints=False)
+def mission_flow(mission_dir: str, out: str, poses: str = "prior", iterations: int | None = None,
+                 max_size: int | None = 512, test_every: int = 8, views: str = "all", engine: str = "prefect",
+                 result_storage: str | None = None) -> dict:
+    """Reconstruct one stored mission into ``out`` (the reconstruction flow as a subflow); returns its summary."""
+    from flows.pipeline import run_flow
+
+    cfg = RunConfig(dataset=mission_dir, out=out, poses=poses, iterations=iterations, max_size=max_size,
+                    test_every=test_every, views=views, engine=engine)
+    Path(out).mkdir(parents=True, exist_ok=True)
+    return run_flow(cfg, result_storage=result_storage)
+
+
+def event_payload(run: RunConfig, result_storage: str | None) -> dict:
+    """The event's payload: :func:`mission_flow`'s parameters."""
+    return {"mission_dir": run.dataset, "out": run.out, "poses": run.poses, "iterations": run.iterations,
+            "max_size": run.max_size, "test_every": run.test_every, "views": run.views,
+            "result_storage": result_storage}
+
+
+def emit_mission_finished(station_cfg, m, run: RunConfig) -> None:  # noqa: ANN001 - StationConfig, Mission
+    """Emit ``exploregs.mission.finished`` for mission ``m`` (the deployment's trigger starts the run)."""
+    from prefect.events import emit_event
+
+    run.out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in ("summary.json", ".cache/executions.log"):
+        (run.out_dir / stale).unlink(missing_ok=True)
+    emit_event(event=EVENT, resource={"prefect.resource.id": f"exploregs.mission.{m.fleet}.{m.drone}.{m.mission}",
+                                      "exploregs.deployment": station_cfg.deployment or ""},
+               payload=event_payload(run, station_cfg.result_storage))
+
+
+def wait_for_summary(run: RunConfig, on_stage: Callable[[str], None], stop: threading.Event,
+                     timeout: float = 3600.0) -> dict | None:
+    """Follow a run on another machine through the shared store until its ``summary.json`` appears."""
+    deadline = time.time() + timeout
+    log = run.cache_dir / "executions.log"
+    seen = 0
+    on_stage("select: waiting for a worker to pick the run up")
+    while not stop.is_set() and time.time() < deadline:
+        if log.is_file():
+            lines = log.read_text().split()
+            if len(lines) > seen:
+                seen = len(lines)
+                on_stage(f"{lines[-1]}: started (on a worker)")
+        s = run.out_dir / "summary.json"
+        if s.is_file():
+            try:
+                return json.loads(s.read_text())
+            except ValueError:
+                pass  # being written
+        time.sleep(0.5)
+    return None
+
+
+def deploy(pool: str, name: str = "missions", source: str | Path = REPO, result_storage: str | None = None) -> str:
+    """Register :func:`mission_flow` from ``source`` on work pool ``pool`` (created as ``--type process`` when
+    missing) with a trigger on :data:`EVENT`; returns ``flow/deployment``."""
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.actions import WorkPoolCreate
+    from prefect.events import DeploymentEventTrigger
+
+    with get_client(sync_client=True) as client:
+        try:
+            client.read_work_pool(pool)
+        except Exception:  # noqa: BLE001 - ObjectNotFound: create it
+            client.create_work_pool(WorkPoolCreate(name=pool, type="process"))
+    params = {k: "{{ event.payload." + k + " }}" for k in ("mission_dir", "out", "poses", "views")}
+    for k in ("iterations", "max_size", "test_every", "result_storage"):
+        # numbers and None keep their type: Prefect renders a lone template to the payload's JSON value
+        params[k] = {"__prefect_kind": "json", "value": "{{ event.payload." + k + " | tojson }}"}
+    trigger = DeploymentEventTrigger(name="mission finished", expect={EVENT},
+                                     match={"prefect.resource.id": "exploregs.mission.*"}, parameters=params)
+    src = mission_flow.from_source(source=str(Path(source).resolve()), entrypoint="flows/fleet.py:mission_flow")
+    src.deploy(name=name, work_pool_name=pool, triggers=[trigger], print_next_steps=False,
+               parameters={"result_storage": result_storage} if result_storage else None)
+    return f"{FLOW_NAME}/{name}"
