@@ -50,6 +50,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_run_args(d)
     # the built-in dataset is a drone mission: its odometry enters the alignment as weighted priors, as it would
     # on a real flight (``--poses none`` ignores it except for the metrics)
+    d.add_argument("--fleet", type=int, default=None, metavar="N",
+                   help="the distributed system instead: a router, a server and N simulated drones as processes on "
+                        "loopback, each drone's splat and summary back in OUT/droneK (flows/fleet_demo.py)")
+    d.add_argument("--max-time", type=float, default=20.0, help="--fleet: each drone's flight time, s (20)")
     d.set_defaults(func=_demo, dataset=None, poses="prior")
     rp = sub.add_parser("reprocess", help="reconstruct the stored missions that have no current results")
     rp.add_argument("store", help="folder of mission datasets")
@@ -103,6 +107,15 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    if args.fleet is not None:
+        from flows.fleet_demo import run_fleet_demo
+
+        extra = ["--poses", args.poses, "--max-size", str(args.max_size), "--test-every", str(args.test_every),
+                 "--engine", args.engine, "--views", args.views]
+        if args.iterations is not None:
+            extra += ["--iterations", str(args.iterations)]
+        run_fleet_demo(Path(args.out), args.fleet, args.max_time, tuple(extra))
+        return 0
     args.dataset = default_dataset()
     print(f"demo dataset: {args.dataset}")
     return _run(args)

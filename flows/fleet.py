@@ -14,6 +14,7 @@ results go to ``result_storage`` (a path or an fsspec URL) that several workers 
 from __future__ import annotations
 
 import json
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -29,23 +30,24 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 @flow(name=FLOW_NAME, log_prints=False)
-def mission_flow(mission_dir: str, out: str, poses: str = "prior", iterations: int | None = None,
-                 max_size: int | None = 512, test_every: int = 8, views: str = "all", engine: str = "prefect",
-                 result_storage: str | None = None) -> dict:
-    """Reconstruct one stored mission into ``out`` (the reconstruction flow as a subflow); returns its summary."""
+def mission_flow(mission_dir: str, out: str, options: str = "{}") -> dict:
+    """Reconstruct one stored mission into ``out`` (the reconstruction flow as a subflow); returns its summary.
+    ``options`` is a JSON object of :class:`RunConfig` fields plus ``result_storage`` (one string, so an event
+    payload fills it through the trigger's template whatever the types inside)."""
     from flows.pipeline import run_flow
 
-    cfg = RunConfig(dataset=mission_dir, out=out, poses=poses, iterations=iterations, max_size=max_size,
-                    test_every=test_every, views=views, engine=engine)
+    opts = json.loads(options or "{}")
+    result_storage = opts.pop("result_storage", None)
+    cfg = RunConfig(dataset=mission_dir, out=out, **opts)
     Path(out).mkdir(parents=True, exist_ok=True)
     return run_flow(cfg, result_storage=result_storage)
 
 
 def event_payload(run: RunConfig, result_storage: str | None) -> dict:
     """The event's payload: :func:`mission_flow`'s parameters."""
-    return {"mission_dir": run.dataset, "out": run.out, "poses": run.poses, "iterations": run.iterations,
-            "max_size": run.max_size, "test_every": run.test_every, "views": run.views,
-            "result_storage": result_storage}
+    opts = {"poses": run.poses, "iterations": run.iterations, "max_size": run.max_size,
+            "test_every": run.test_every, "views": run.views, "result_storage": result_storage}
+    return {"mission_dir": run.dataset, "out": run.out, "options": json.dumps(opts)}
 
 
 def emit_mission_finished(station_cfg, m, run: RunConfig) -> None:  # noqa: ANN001 - StationConfig, Mission
@@ -55,9 +57,12 @@ def emit_mission_finished(station_cfg, m, run: RunConfig) -> None:  # noqa: ANN0
     run.out_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", ".cache/executions.log"):
         (run.out_dir / stale).unlink(missing_ok=True)
-    emit_event(event=EVENT, resource={"prefect.resource.id": f"exploregs.mission.{m.fleet}.{m.drone}.{m.mission}",
-                                      "exploregs.deployment": station_cfg.deployment or ""},
-               payload=event_payload(run, station_cfg.result_storage))
+    ev = emit_event(event=EVENT, resource={"prefect.resource.id": f"exploregs.mission.{m.fleet}.{m.drone}."
+                                                                  f"{m.mission}",
+                                           "exploregs.deployment": station_cfg.deployment or ""},
+                    payload=event_payload(run, station_cfg.result_storage))
+    logging.getLogger("exploregs.server").info("%s: emitted %s (event %s) for deployment %s", m.name, EVENT,
+                                               getattr(ev, "id", None), station_cfg.deployment)
 
 
 def wait_for_summary(run: RunConfig, on_stage: Callable[[str], None], stop: threading.Event,
@@ -83,9 +88,10 @@ def wait_for_summary(run: RunConfig, on_stage: Callable[[str], None], stop: thre
     return None
 
 
-def deploy(pool: str, name: str = "missions", source: str | Path = REPO, result_storage: str | None = None) -> str:
+def deploy(pool: str, name: str = "missions", source: str | Path = REPO) -> str:
     """Register :func:`mission_flow` from ``source`` on work pool ``pool`` (created as ``--type process`` when
-    missing) with a trigger on :data:`EVENT`; returns ``flow/deployment``."""
+    missing) with a trigger on :data:`EVENT`; returns ``flow/deployment``. The result storage travels in each
+    event (``exploregs server --result-storage``)."""
     from prefect.client.orchestration import get_client
     from prefect.client.schemas.actions import WorkPoolCreate
     from prefect.events import DeploymentEventTrigger
@@ -95,13 +101,9 @@ def deploy(pool: str, name: str = "missions", source: str | Path = REPO, result_
             client.read_work_pool(pool)
         except Exception:  # noqa: BLE001 - ObjectNotFound: create it
             client.create_work_pool(WorkPoolCreate(name=pool, type="process"))
-    params = {k: "{{ event.payload." + k + " }}" for k in ("mission_dir", "out", "poses", "views")}
-    for k in ("iterations", "max_size", "test_every", "result_storage"):
-        # numbers and None keep their type: Prefect renders a lone template to the payload's JSON value
-        params[k] = {"__prefect_kind": "json", "value": "{{ event.payload." + k + " | tojson }}"}
+    params = {k: "{{ event.payload." + k + " }}" for k in ("mission_dir", "out", "options")}
     trigger = DeploymentEventTrigger(name="mission finished", expect={EVENT},
                                      match={"prefect.resource.id": "exploregs.mission.*"}, parameters=params)
     src = mission_flow.from_source(source=str(Path(source).resolve()), entrypoint="flows/fleet.py:mission_flow")
-    src.deploy(name=name, work_pool_name=pool, triggers=[trigger], print_next_steps=False,
-               parameters={"result_storage": result_storage} if result_storage else None)
+    src.deploy(name=name, work_pool_name=pool, triggers=[trigger], print_next_steps=False)
     return f"{FLOW_NAME}/{name}"

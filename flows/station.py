@@ -233,6 +233,7 @@ class MissionWorker(threading.Thread):
         self._finished_seen: float | None = None
         self._progress = {"stage": "waiting", "done": 0, "total": len(STAGES), "message": ""}
         self._beat = {"stage": "select", "t": time.time(), "msg": ""}
+        self._splat_sent = False
         self._last_pass = 0.0
 
     def progress(self, stage: str, done: int, total: int, message: str) -> None:
@@ -339,6 +340,7 @@ class MissionWorker(threading.Thread):
                  len(m.views))
         t0 = time.time()
         self._beat = {"stage": "select", "t": t0, "msg": "started"}
+        self._splat_sent = False
         stop = threading.Event()
         hb = threading.Thread(target=self.heartbeat, args=(stop,), name=f"progress-{m.name}", daemon=True)
         hb.start()
@@ -388,6 +390,8 @@ class MissionWorker(threading.Thread):
         """A stage message (``"<stage>: ..."``) from the running chain: the heartbeat's stage and message."""
         stage = msg.partition(":")[0].strip()
         stage = {"evaluate": "eval", "pointmap": "pointmaps"}.get(stage, stage)
+        if stage == "eval" and msg.endswith("started") and not self._splat_sent:
+            self.send_trained_splat()  # the splat goes back as soon as it is trained; the evaluation follows
         if stage in STAGES:
             if stage != self._beat["stage"]:
                 self._beat["t"] = time.time()
@@ -401,15 +405,35 @@ class MissionWorker(threading.Thread):
             self.progress(st, STAGES.index(st) if st in STAGES else 0, len(STAGES),
                           f"{self._beat['msg']} ({time.time() - self._beat['t']:.0f} s in {st})")
 
-    def send_results(self, summary: dict) -> None:
-        out = self.cfg.out_dir
-        key = self.m.key
-        self.send_points("final alignment")
-        splat = out / "splat.splat"
+    def send_trained_splat(self) -> None:
+        """Export the model the train stage just saved (``.cache/trained.pkl``) and send it on ``result/splat``."""
+        import pickle
+
+        from server.splat.export import save_splat
+
+        path = self.cfg.cache_dir / "trained.pkl"
+        if not path.is_file():
+            return
+        with open(path, "rb") as f:
+            outcome = pickle.load(f)
+        save_splat(outcome.gaussians, self.cfg.out_dir / "splat.splat")
+        self.send_splat("trained; evaluation follows")
+
+    def send_splat(self, note: str) -> None:
+        splat = self.cfg.out_dir / "splat.splat"
         if splat.is_file():
             data = splat.read_bytes()
-            self.station.publish(key, "result/splat", {"format": "splat", "data": data, "n_gaussians": len(data) // 32})
-            LOG.info("%s: sent the splat (%d Gaussians, %d bytes)", self.m.name, len(data) // 32, len(data))
+            self.station.publish(self.m.key, "result/splat", {"format": "splat", "data": data,
+                                                              "n_gaussians": len(data) // 32})
+            self._splat_sent = True
+            LOG.info("%s: sent the splat (%d Gaussians, %d bytes; %s)", self.m.name, len(data) // 32, len(data),
+                     note)
+
+    def send_results(self, summary: dict) -> None:
+        key = self.m.key
+        self.send_points("final alignment")
+        if not self._splat_sent:
+            self.send_splat("with the summary")
         self.station.publish(key, "result/summary", {"text": json.dumps(summary, default=str)})
         self.progress("done", len(STAGES), len(STAGES), f"PSNR {summary.get('psnr')} dB")
 

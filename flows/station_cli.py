@@ -40,7 +40,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     d = sub.add_parser("deploy", help="register the mission flow on a Prefect work pool, triggered by missions' end")
     d.add_argument("--pool", required=True, help="work pool (created as --type process when missing)")
     d.add_argument("--name", default="missions", help="deployment name (default missions)")
-    d.add_argument("--result-storage", default=None, help="task results workers share (path or fsspec URL)")
     d.set_defaults(func=_deploy)
 
 
@@ -83,7 +82,7 @@ def _deploy(args: argparse.Namespace) -> int:
         raise InputError("deploy needs a Prefect server: set PREFECT_API_URL (e.g. http://127.0.0.1:4200/api)")
     from flows.fleet import deploy
 
-    name = deploy(args.pool, args.name, result_storage=args.result_storage)
+    name = deploy(args.pool, args.name)
     print(f"deployment {name} on pool {args.pool}: start workers with `prefect worker start --pool {args.pool}`; "
           f"run `exploregs server --deployment {name} ...` with the same PREFECT_API_URL")
     return 0

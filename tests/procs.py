@@ -64,12 +64,13 @@ def stop(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 20.
 class Fleet:
     """A router and a server on a free loopback port, logs under ``tmp``; ``stop()`` ends both."""
 
-    def __init__(self, tmp: Path, server_args: tuple[str, ...] = ()) -> None:
+    def __init__(self, tmp: Path, server_args: tuple[str, ...] = (), server_env: dict[str, str] | None = None) -> None:
+        tmp.mkdir(parents=True, exist_ok=True)
         self.tmp, self.port = tmp, free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.store = tmp / "store"
         self.router_log, self.server_log = tmp / "router.log", tmp / "server.log"
-        self.server_args = server_args
+        self.server_args, self.server_env = server_args, server_env
         self.router = start(["exploregs", "router", "--listen", self.endpoint], self.router_log)
         wait_for(self.router_log, "router ready", 30, self.router)
         self.server: subprocess.Popen | None = None
@@ -77,7 +78,7 @@ class Fleet:
 
     def start_server(self) -> None:
         self.server = start(["exploregs", "server", "--connect", self.endpoint, "--store", str(self.store),
-                             *self.server_args], self.server_log)
+                             *self.server_args], self.server_log, self.server_env)
         n = self.server_log.read_text().count("server ready") if self.server_log.exists() else 0
         deadline = time.monotonic() + 60
         while (self.server_log.read_text().count("server ready") if self.server_log.exists() else 0) <= n:

@@ -13,6 +13,7 @@ import pytest
 from shared.datasets import open_dataset
 from shared.pairs import PairSet
 from tests.procs import WAREHOUSE, Fleet, stop, wait_for
+from tests.test_flows import prefect_server  # noqa: F401 - a real Prefect server fixture
 
 FAST = ("--iterations", "20", "--max-size", "128")
 
@@ -123,3 +124,53 @@ def test_server_restarted_mid_mission_stores_every_message_once(fleet_factory, t
     assert len(kf) == len(set(kf)) == _keyframes_among(10)
     assert len(list((root / "images").iterdir())) == 10
     fleet.stop()
+
+
+@pytest.mark.slow
+def test_a_finished_mission_triggers_the_deployment_on_a_worker(prefect_server, tmp_path):  # noqa: F811
+    """Prefect server + `exploregs deploy` + a process worker; the server only emits the event."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.procs import REPO, start
+
+    api = prefect_server
+    penv = {"PREFECT_API_URL": api, "PREFECT_HOME": str(tmp_path / "phome")}
+    r = subprocess.run([sys.executable, "-m", "exploregs", "deploy", "--pool", "gs-test"], cwd=REPO,
+                       env={**os.environ, **penv}, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr[-3000:]
+    worker = start(["prefect", "worker", "start", "--pool", "gs-test", "--name", "w1"], tmp_path / "worker.log",
+                   penv)
+    fleet = None
+    try:
+        fleet = Fleet(tmp_path / "gs", (*FAST, "--deployment", "exploregs-mission/missions"), penv)
+        edge = tmp_path / "edge"
+        pub = fleet.publisher(edge, frames=8, extra=("--timeout", "400"))
+        assert pub.wait(timeout=450) == 0, (tmp_path / "worker.log").read_text()[-3000:]
+        s = json.loads((edge / "summary.json").read_text())
+        assert s["mission"]["drone"] == "d1" and np.isfinite(s["psnr"])
+        assert "emitted exploregs.mission.finished" in fleet.server_log.read_text()
+    finally:
+        if fleet is not None:
+            fleet.stop()
+        stop(worker)
+
+
+@pytest.mark.slow
+def test_fleet_demo_brings_each_drones_results_back(tmp_path):
+    """`exploregs demo --fleet 2`: router, server and two simulated drones (exploregs edge) as processes."""
+    import subprocess
+    import sys
+
+    from tests.procs import REPO, env
+
+    r = subprocess.run([sys.executable, "-m", "exploregs", "demo", "--fleet", "2", "--max-time", "8", "--out",
+                        str(tmp_path / "demo"), "--iterations", "20", "--max-size", "128", "--engine", "local"],
+                       cwd=REPO, env=env(), capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    for d in ("drone1", "drone2"):
+        s = json.loads((tmp_path / "demo" / d / "summary.json").read_text())
+        assert s["mission"]["drone"] == d and np.isfinite(s["psnr"])
+        assert (tmp_path / "demo" / d / "splat.splat").stat().st_size == 32 * s["gaussians"]
+    assert "2 drone(s) done" in r.stdout

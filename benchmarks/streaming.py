@@ -1,0 +1,147 @@
+"""After-landing latency of the distributed system against the batch run, on the same mission in one run.
+
+Streaming: a router, a server and ``exploregs edge --replay MISSION`` (at the recorded frame rate, so the server
+works while the drone "flies") as processes on loopback; this script watches the wire and takes the time from
+the drone's last keyframe to the trained splat arriving back (and to the summary). Batch: ``exploregs run
+MISSION`` on the same folder with the same options, its total. Target (issue 10): latency <= 0.5x the batch
+total, held-out PSNR no more than 0.2 dB below the batch run's.
+
+    flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/streaming.py [--mission DIR] [--speed 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(args: list[str], log: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "PASSIVE"))
+    return subprocess.Popen([sys.executable, "-m", "exploregs", *args], stdout=open(log, "ab"),
+                            stderr=subprocess.STDOUT, env=env, start_new_session=True, cwd=REPO)
+
+
+def _wait_line(log: Path, text: str, timeout: float = 120) -> None:
+    deadline = time.monotonic() + timeout
+    while text not in (log.read_text(errors="replace") if log.exists() else ""):
+        if time.monotonic() > deadline:
+            raise SystemExit(f"{text!r} not in {log}")
+        time.sleep(0.2)
+
+
+def _stop(p: subprocess.Popen) -> None:
+    if p.poll() is None:
+        os.killpg(p.pid, signal.SIGTERM)
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def streaming(mission: Path, tmp: Path, opts: list[str], speed: float) -> dict:
+    from shared import wire
+    from shared.transport import open_session
+
+    ep = f"tcp/127.0.0.1:{_port()}"
+    procs = [_start(["router", "--listen", ep], tmp / "router.log")]
+    try:
+        _wait_line(tmp / "router.log", "router ready")
+        procs.append(_start(["server", "--connect", ep, "--store", str(tmp / "store"), "--log",
+                             str(tmp / "server.log"), *opts], tmp / "server.out"))
+        _wait_line(tmp / "server.out", "server ready")
+        _wait_line(tmp / "server.log", "Prefect API up", 180)  # as on a ground station that has been up a while
+        times: dict[str, float] = {}
+        lock = threading.Lock()
+
+        def seen(sample) -> None:
+            k = wire.parse_key(str(sample.key_expr))
+            with lock:
+                times["keyframe" if k.topic == "keyframe" else k.topic] = time.time()
+
+        s = open_session("client", [ep])
+        subs = [s.declare_subscriber(wire.key_expr("bench", "drone1", "*", t, "*" if t == "keyframe" else None,
+                                                   pattern=True), seen)
+                for t in ("keyframe", "result/splat", "result/summary")]
+        t0 = time.time()
+        edge = _start(["edge", "--connect", ep, "--fleet", "bench", "--drone", "drone1", "--mission", "m1",
+                       "--replay", str(mission), "--speed", str(speed), "--out", str(tmp / "edge"), "--quiet",
+                       "--timeout", "1200"], tmp / "edge.log")
+        rc = edge.wait(timeout=1800)
+        for sub in subs:
+            sub.undeclare()
+        s.close()
+        if rc != 0:
+            raise SystemExit(f"edge exited {rc}; see {tmp / 'edge.log'}")
+        summary = json.loads((tmp / "edge" / "summary.json").read_text())
+        return {"flight_s": times["keyframe"] - t0, "splat_after_last_keyframe_s": times["result/splat"] -
+                times["keyframe"], "summary_after_last_keyframe_s": times["result/summary"] - times["keyframe"],
+                "psnr": summary.get("psnr"), "seconds": summary.get("seconds"), "n_views": summary.get("n_views")}
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+
+
+def batch(mission: Path, tmp: Path, opts: list[str]) -> dict:
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "exploregs", "run", str(mission), "--out", str(tmp / "batch"), *opts],
+                       cwd=REPO, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"exploregs run failed:\n{r.stderr[-3000:]}")
+    s = json.loads((tmp / "batch" / "summary.json").read_text())
+    return {"wall_s": wall, "total_s": s["seconds"]["total"], "psnr": s["psnr"], "seconds": s["seconds"],
+            "n_views": s["n_views"]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mission", type=Path, default=REPO / "exploregs" / "data" / "warehouse_flight")
+    ap.add_argument("--speed", type=float, default=1.0, help="replay speed (1: the recorded frame rate)")
+    ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--keep", type=Path, default=None, help="keep the outputs here")
+    a = ap.parse_args()
+    tmp = a.keep or Path(tempfile.mkdtemp(prefix="exploregs-streaming-"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    common = ["--poses", "prior"] + (["--iterations", str(a.iterations)] if a.iterations else [])
+    b = batch(a.mission, tmp, common)
+    st = streaming(a.mission, tmp, common, a.speed)
+    ratio = st["splat_after_last_keyframe_s"] / b["wall_s"]
+    dpsnr = st["psnr"] - b["psnr"]
+    print(f"mission {a.mission} ({b['n_views']} views), 2-core CPU, same run")
+    print("| | seconds | PSNR dB |")
+    print("|---|---|---|")
+    print(f"| batch `exploregs run` (wall, Prefect start-up included) | {b['wall_s']:.1f} | {b['psnr']:.2f} |")
+    print(f"| streaming: last keyframe -> splat at the edge | {st['splat_after_last_keyframe_s']:.1f} | "
+          f"{st['psnr']:.2f} |")
+    print(f"| streaming: last keyframe -> summary at the edge | {st['summary_after_last_keyframe_s']:.1f} | |")
+    print(f"latency / batch = {ratio:.2f}x (target <= 0.5x: {'met' if ratio <= 0.5 else 'NOT met'}); "
+          f"PSNR streaming - batch = {dpsnr:+.2f} dB (target >= -0.2: {'met' if dpsnr >= -0.2 else 'NOT met'})")
+    print(f"batch stages s: {b['seconds']}")
+    print(f"streaming stages after landing s: {st['seconds']}")
+    (tmp / "streaming.json").write_text(json.dumps({"batch": b, "streaming": st, "ratio": ratio,
+                                                    "dpsnr": dpsnr}, indent=1))
+    print(f"outputs: {tmp}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

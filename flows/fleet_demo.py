@@ -1,0 +1,92 @@
+"""``exploregs demo --fleet N``: the distributed system on one machine, every part its own process.
+
+A router and a server on a free loopback port, then N simulated drones (``exploregs edge --world warehouse``,
+seeds 0..N-1) at once; each drone's splat and summary come back into ``OUT/drone-K/``. Logs of every process
+are in ``OUT/logs/``; the store is ``OUT/store``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from shared.errors import InputError
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(args: list[str], log: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "exploregs", *args], stdout=open(log, "ab"),
+                            stderr=subprocess.STDOUT, env=env, start_new_session=True)
+
+
+def _wait_line(log: Path, text: str, proc: subprocess.Popen, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while text not in (log.read_text(errors="replace") if log.exists() else ""):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            raise InputError(f"demo: {text!r} did not appear in {log} (exit code {proc.poll()})")
+        time.sleep(0.2)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def run_fleet_demo(out: Path, n: int, max_time: float = 20.0, server_args: tuple[str, ...] = (),
+                   timeout: float = 1800.0) -> dict:
+    """Router, server and ``n`` simulated drones as processes; returns {drone: summary}."""
+    if n < 1:
+        raise InputError(f"demo --fleet {n}: needs at least one drone")
+    out = Path(out)
+    logs = out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    ep = f"tcp/127.0.0.1:{_free_port()}"
+    procs: list[subprocess.Popen] = []
+    t0 = time.perf_counter()
+    try:
+        router = _start(["router", "--listen", ep], logs / "router.log")
+        procs.append(router)
+        _wait_line(logs / "router.log", "router ready", router, 60)
+        server = _start(["server", "--connect", ep, "--store", str(out / "store"), "--log",
+                         str(logs / "server.log"), *server_args], logs / "server.out")
+        procs.append(server)
+        _wait_line(logs / "server.out", "server ready", server, 120)
+        print(f"demo: router {ep}, server up; {n} drone(s) take off (logs in {logs})", flush=True)
+        drones = {}
+        for k in range(n):
+            d = f"drone{k + 1}"
+            drones[d] = _start(["edge", "--connect", ep, "--fleet", "demo", "--drone", d, "--world", "warehouse",
+                                "--seed", str(k), "--max-time", str(max_time), "--out", str(out / d),
+                                "--timeout", str(timeout), "--quiet"], logs / f"{d}.log")
+            procs.append(drones[d])
+        results = {}
+        for d, p in drones.items():
+            rc = p.wait(timeout=timeout + 600)
+            s_path = out / d / "summary.json"
+            if rc != 0 or not s_path.is_file():
+                raise InputError(f"demo: {d} exited {rc} without a summary (see {logs / (d + '.log')})")
+            results[d] = json.loads(s_path.read_text())
+            print(f"demo: {d}: splat {out / d / 'splat.splat'} back at the edge; PSNR {results[d].get('psnr')} dB, "
+                  f"{results[d].get('n_views')} views, {results[d].get('n_pairs')} pairs", flush=True)
+        print(f"demo: {n} drone(s) done in {time.perf_counter() - t0:.0f} s; store {out / 'store'}", flush=True)
+        return results
+    finally:
+        for p in reversed(procs):
+            _stop(p)
