@@ -23,13 +23,18 @@ def _view(args: argparse.Namespace) -> int:
     if (args.run_dir is None) == (args.connect is None):
         raise InputError("give either a run folder or --connect ENDPOINT")
     if args.connect is not None:
-        from exploregs.view.live import live_app
+        from exploregs.view.live import connect, live_app
 
-        app, what = live_app(args.connect, args.fleet), f"live, {args.connect}"
-    else:
-        from exploregs.view.run import open_run
+        sock = bind(args.host, args.port)
+        fleet, feed = connect(args.connect, args.fleet)
+        try:
+            serve(live_app(fleet, args.connect), sock, f"ground station, {args.connect}")
+        finally:
+            feed.close()
+        return 0
+    from exploregs.view.run import open_run
 
-        view = open_run(args.run_dir)
-        app, what = offline_app(view), f"{view.root}, {view.n_gaussians} Gaussians from {view.splat_source}"
-    serve(app, bind(args.host, args.port), what)
+    view = open_run(args.run_dir)
+    sock = bind(args.host, args.port)
+    serve(offline_app(view), sock, f"{view.root}, {view.n_gaussians} Gaussians from {view.splat_source}")
     return 0

@@ -26,6 +26,8 @@ export class SplatView {
     this.controls = new GS.OrbitControls(this.camera, this.renderer.domElement);
     this.controls.enableDamping = false;
     this.controls.addEventListener("change", () => this.redraw());
+    this.userMoved = false;  // set once the user drags or zooms (the live page stops reframing then)
+    this.controls.addEventListener("start", () => { this.userMoved = true; });
     this.viewer = null;
     this.renderUntil = 0;
     this.frames = 0;
@@ -129,7 +131,7 @@ export class SplatView {
     this.redraw();
   }
 
-  // a polyline (a drone's track): name -> [[x, y, z], ...]
+  // a polyline (a drone's track): name -> [[x, y, z], ...]; a new geometry each time (three's buffers do not grow)
   setTrack(name, points, color = 0xffff00) {
     let line = this.tracks.getObjectByName(name);
     if (!line) {
@@ -137,7 +139,8 @@ export class SplatView {
       line.name = name;
       this.tracks.add(line);
     }
-    line.geometry.setFromPoints(points.map((p) => new THREE.Vector3(...p)));
+    line.geometry.dispose();
+    line.geometry = new THREE.BufferGeometry().setFromPoints(points.map((p) => new THREE.Vector3(...p)));
     this.redraw();
   }
 
