@@ -25,6 +25,9 @@ def run_router(listen: list[str] | None = None, config_file: str | Path | None =
     """Route until SIGINT/SIGTERM (or ``stop``); logs presence changes. Returns the exit status."""
     import zenoh
 
+    # zenoh's own log on stderr: warnings by default (refused TLS handshakes), RUST_LOG for more (e.g. the access
+    # control's denials: zenoh::net::routing::interceptor::access_control=trace)
+    zenoh.init_log_from_env_or("warn")
     listen = listen or ([] if config_file else [f"tcp/0.0.0.0:{DEFAULT_PORT}"])
     session = open_session("router", listen=listen, config_file=config_file, tls=tls)
     stop = stop or threading.Event()

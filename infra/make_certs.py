@@ -7,8 +7,9 @@ one for the router, plus the router's config with access control (``router-secur
 
 Each identity is its certificate's common name (CN), which the router's access control matches
 (``cert_common_names``): drones ``<fleet>-<drone>`` (e.g. ``fleet1-drone1``), the server ``--server-cn``
-(default ``exploregs-server``), the router ``exploregs-router`` with the hosts clients dial as subject alternative
-names (default ``localhost`` and ``127.0.0.1``; a client checks the name it dialled against them). Keys are EC
+(default ``exploregs-server``), a read-only viewer ``exploregs-viewer``, the router ``exploregs-router`` with
+the hosts clients dial as subject alternative names (default ``localhost`` and ``127.0.0.1``; a client checks
+the name it dialled against them). Keys are EC
 P-256 in unencrypted PKCS#8 PEM, written mode 0600; keep the CA key (``ca.key``) off the drones. Run it again on
 the same ``--out`` with more drones: the CA there is reused. Importable: tests call :func:`make_fleet` (the
 ``cryptography`` package does the work).
@@ -31,6 +32,7 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 ROUTER_CN = "exploregs-router"
 SERVER_CN = "exploregs-server"
+VIEWER_CN = "exploregs-viewer"
 
 
 @dataclass
@@ -51,6 +53,7 @@ class Fleet:
     ca_key: Path
     router: Identity
     server: Identity
+    viewer: Identity
     drones: dict[str, Identity] = field(default_factory=dict)
 
 
@@ -129,7 +132,7 @@ def drone_cn(fleet: str, drone: str) -> str:
 
 def make_fleet(out: str | Path, fleet: str, drones: list[str], server_cn: str = SERVER_CN,
                router_hosts: tuple[str, ...] = ("localhost", "127.0.0.1"), days: int = 825) -> Fleet:
-    """Write ``ca.{crt,key}``, ``router.{crt,key}``, ``server.{crt,key}`` and ``<drone>.{crt,key}`` under ``out``.
+    """Write ``ca.{crt,key}``, ``router.*``, ``server.*``, ``viewer.*`` and ``<drone>.{crt,key}`` under ``out``.
     A CA already in ``out`` signs the new certificates (so adding a drone keeps every other one valid)."""
     out = Path(out)
     for name in (fleet, *drones):
@@ -144,7 +147,8 @@ def make_fleet(out: str | Path, fleet: str, drones: list[str], server_cn: str = 
         ca = _save(out, "ca", ca_key, ca_cert, f"{fleet} fleet CA")
     router = _save(out, "router", *issue(ca_key, ca_cert, ROUTER_CN, tuple(router_hosts), days), ROUTER_CN)
     server = _save(out, "server", *issue(ca_key, ca_cert, server_cn, (), days), server_cn)
-    result = Fleet(fleet, ca.cert, ca.key, router, server)
+    viewer = _save(out, "viewer", *issue(ca_key, ca_cert, VIEWER_CN, (), days), VIEWER_CN)
+    result = Fleet(fleet, ca.cert, ca.key, router, server, viewer)
     for d in drones:
         cn = drone_cn(fleet, d)
         result.drones[d] = _save(out, d, *issue(ca_key, ca_cert, cn, (), days), cn)

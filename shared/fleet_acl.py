@@ -9,7 +9,9 @@ forwards to that identity):
   ``.../stored`` acknowledgements, subscribe to its own ``.../result/**`` and watch the server's presence; it
   receives (egress) only its own results, the replies to its own queries and the server's presence;
 - the server may subscribe to every key, answer ``stored`` queries, put ``result/**`` for any drone, declare its
-  presence and watch every presence; it receives every drone's data, queries and presence.
+  presence and watch every presence; it receives every drone's data, queries and presence;
+- a viewer (``exploregs-viewer``, the ground-station page) may subscribe to and watch every key and sends
+  nothing.
 
 So drone A can neither publish under drone B's keys nor read B's results, and only the server reads every
 drone's data. Denials are silent to the client (its put is dropped); the router logs them (``RUST_LOG``
@@ -23,6 +25,7 @@ from pathlib import Path
 
 PREFIX = "exploregs"
 SERVER_CN = "exploregs-server"
+VIEWER_CN = "exploregs-viewer"
 # every kind of message the access control filters in Zenoh 1.x
 ALL_MESSAGES = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
                 "liveliness_query", "declare_liveliness_subscriber")
@@ -32,7 +35,8 @@ def _rule(rid: str, messages: list[str], flows: list[str], keys: list[str]) -> d
     return {"id": rid, "messages": messages, "flows": flows, "permission": "allow", "key_exprs": keys}
 
 
-def access_control(fleet: str, drones: list[str], server_cns: list[str] | tuple[str, ...] = (SERVER_CN,)) -> dict:
+def access_control(fleet: str, drones: list[str], server_cns: list[str] | tuple[str, ...] = (SERVER_CN,),
+                   viewer_cns: list[str] | tuple[str, ...] = (VIEWER_CN,)) -> dict:
     """The ``access_control`` section for ``fleet``'s ``drones`` and the server identities (see the module docs)."""
     server_presence = f"{PREFIX}/_server/**"
     rules, subjects, policies = [], [], []
@@ -63,6 +67,14 @@ def access_control(fleet: str, drones: list[str], server_cns: list[str] | tuple[
     subjects.append({"id": "server", "cert_common_names": list(server_cns)})
     policies.append({"id": "server", "subjects": ["server"],
                      "rules": ["server-listen", "server-send", "server-presence", "server-receive"]})
+    # a ground-station page: watches everything, sends nothing
+    rules += [
+        _rule("viewer-listen", ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
+              ["ingress"], [every]),
+        _rule("viewer-receive", ["put", "delete", "liveliness_token", "reply"], ["egress"], [every]),
+    ]
+    subjects.append({"id": "viewer", "cert_common_names": list(viewer_cns)})
+    policies.append({"id": "viewer", "subjects": ["viewer"], "rules": ["viewer-listen", "viewer-receive"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 

@@ -1,10 +1,13 @@
 """Faults with real processes on loopback: the router stopped mid-mission and started again (every message up to
 the mission's last seq stored exactly once), and a whole mission over the secure router (mutual TLS, access
-control) with the real edge agent, including a drone that claims another drone's name.
+control) with the real edge agent and server, including a drone that claims another drone's name.
 
-The store here is the storing subscriber ``tests/wire_sink.py`` (it answers the ``stored`` acknowledgement and
-publishes a summary when a mission is complete). The edge killed mid-mission (its spool replayed on the next
-start) is ``tests/test_edge_agent.py::test_spool_survives_kill_9_and_is_replayed``.
+The router is ``exploregs router``; the store is ``exploregs server`` in the secure mission and the storing
+subscriber ``tests/wire_sink.py`` in the router restart (it answers the ``stored`` acknowledgement and publishes
+a summary once a mission is complete, so the edge can wait for it without a reconstruction). The edge killed
+mid-mission (its spool replayed on the next start) is
+``tests/test_edge_agent.py::test_spool_survives_kill_9_and_is_replayed``; the server killed mid-mission is
+``tests/test_station.py::test_server_restarted_mid_mission_stores_every_message_once``.
 """
 
 from __future__ import annotations
@@ -91,7 +94,7 @@ def edge_args(connect: str, out: Path, fleet: str, drone: str, mission: str, *ex
 def _router_restart(tmp_path: Path, outage_s: float) -> None:
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    router_cmd = ["tests.wire_sink", "--router", endpoint]
+    router_cmd = ["exploregs", "router", "--listen", endpoint]
     router = start(router_cmd, tmp_path / "router.log", "router ready")
     sink = start(["tests.wire_sink", "--connect", endpoint, "--out", str(tmp_path / "store"), "--summary"],
                  tmp_path / "sink.log", "sink ready")
@@ -129,45 +132,51 @@ def test_router_down_30_s_mid_mission_stores_every_message_once(tmp_path):
 
 
 def test_a_mission_over_the_secure_router(tmp_path):
-    """The real edge agent with drone1's certificate, the store with the server's: the mission completes under the
-    access control. drone2's certificate claiming drone1's name gets nothing through: nothing is stored for its
-    mission, and it is never acknowledged."""
+    """The product's router with the secure config, server and edge each with its certificate: the whole replayed
+    mission is acknowledged and stored under the access control. drone2's certificate claiming drone1's name gets
+    nothing through: nothing is stored for its mission and nothing of it is acknowledged."""
     certs = make_certs.make_fleet(tmp_path / "certs", "fleet1", ["drone1", "drone2"])
     port = free_port()
     cfg = write_router_config(tmp_path / "router.json5", "fleet1", ["drone1", "drone2"], certs.server.cn,
                               [f"tls/127.0.0.1:{port}"], certs.ca_cert, certs.router.cert, certs.router.key)
     endpoint = f"tls/localhost:{port}"
-    acl_log = {"RUST_LOG": "error,zenoh::net::routing::interceptor::access_control=trace"}
-    router = subprocess.Popen([sys.executable, "-m", "tests.zenoh_roles", "router", str(cfg)], cwd=REPO,
-                              env={**ENV, **acl_log}, stdout=open(tmp_path / "router.log", "wb"),
-                              stderr=subprocess.STDOUT, start_new_session=True)
-    server_cfg = tmp_path / "server.json5"
-    server_cfg.write_text(json.dumps({"transport": {"link": {"tls": {
-        "root_ca_certificate": str(certs.ca_cert), "connect_certificate": str(certs.server.cert),
-        "connect_private_key": str(certs.server.key), "enable_mtls": True}}}}))
 
-    def tls(who: str) -> list[str]:
-        ident = certs.drones[who]
+    def tls(ident: make_certs.Identity) -> list[str]:
         return ["--tls-root-ca", str(certs.ca_cert), "--tls-cert", str(ident.cert), "--tls-key", str(ident.key)]
 
+    ENV["RUST_LOG"] = "warn,zenoh::net::routing::interceptor::access_control=trace"
     try:
-        time.sleep(1.0)
-        sink = start(["tests.wire_sink", "--connect", endpoint, "--config", str(server_cfg), "--out",
-                      str(tmp_path / "store"), "--summary"], tmp_path / "sink.log", "sink ready")
-        good = subprocess.run([sys.executable, "-m", *edge_args(endpoint, tmp_path / "e1", "fleet1", "drone1", "m1",
-                                                                "--speed", "0", "--timeout", "60", *tls("drone1"))],
-                              cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180)
-        spoof = subprocess.run([sys.executable, "-m", *edge_args(endpoint, tmp_path / "e2", "fleet1", "drone1", "m2",
-                                                                 "--speed", "0", "--timeout", "3", *tls("drone2"))],
-                               cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180)
+        router = start(["exploregs", "router", "--config", str(cfg)], tmp_path / "router.log", "router ready")
     finally:
+        del ENV["RUST_LOG"]
+    store = tmp_path / "store"
+    server = start(["exploregs", "server", "--connect", endpoint, *tls(certs.server), "--store", str(store),
+                    "--server-id", "s1", "--engine", "local", "--no-in-flight", "--iterations", "5", "--max-size",
+                    "64"], tmp_path / "server.log", "server ready")
+    try:
+        runs = {}
+        for name, drone, ident, mission in (("good", "drone1", certs.drones["drone1"], "m1"),
+                                            ("spoof", "drone1", certs.drones["drone2"], "m2")):
+            runs[name] = subprocess.run([sys.executable, "-m", *edge_args(endpoint, tmp_path / name, "fleet1", drone,
+                                                                          mission, "--speed", "0", "--no-wait",
+                                                                          *tls(ident))],
+                                        cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180)
+    finally:
+        stop(server, signal.SIGKILL)  # its reconstruction of m1 is not this test's business
         stop(router, signal.SIGKILL)
-        if "sink" in locals():
-            stop(sink, signal.SIGKILL)
-    assert good.returncode == 0, good.stderr[-3000:]
-    check_complete(stored(tmp_path / "store", "fleet1", "drone1", "m1"))
-    assert spoof.returncode == 3, spoof.stderr[-3000:]  # never acknowledged, no summary
-    assert not (tmp_path / "store" / "fleet1" / "drone1" / "m2").exists()
+    good = json.loads((tmp_path / "good" / "link.json").read_text())
+    assert runs["good"].returncode == 0, runs["good"].stderr[-3000:]
+    assert good["published"] > 100 and good["acknowledged"] == good["published"] and good["in_spool"] == 0, good
+    journal = store / "fleet1" / "drone1" / "m1" / ".wire"
+    assert len(list((journal / "keyframe").glob("*.arrow"))) == good["keyframes"] > 0  # each keyframe stored once
+    spoof = json.loads((tmp_path / "spoof" / "link.json").read_text())
+    assert spoof["published"] > 100 and spoof.get("acknowledged", 0) == 0 and spoof["in_spool"] == spoof["published"]
+    assert not (store / "fleet1" / "drone1" / "m2").exists()
     log = read(tmp_path / "router.log")
     assert any("CertCommonName(fleet1-drone2)" in ln and "unauthorized to Put (ingress) on exploregs/fleet1/drone1/m2/"
                in ln for ln in log.splitlines())
+    # the server's subscriptions and queryable were all accepted (the ACL also logs its verdicts on the bare prefix
+    # "exploregs" when it caches them: not a declaration)
+    refused = [ln for ln in log.splitlines() if "CertCommonName(exploregs-server)" in ln and "unauthorized" in ln
+               and "(ingress)" in ln and ("Subscriber" in ln or "Queryable" in ln) and not ln.endswith(" exploregs")]
+    assert not refused, refused[:3]

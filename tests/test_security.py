@@ -84,7 +84,7 @@ class Setup:
         f = fleet or self.certs
         if who == "anonymous":
             return f"{self.endpoint},{f.ca_cert}"
-        ident = f.server if who == "server" else f.drones[who]
+        ident = {"server": f.server, "viewer": f.viewer}.get(who) or f.drones[who]
         return f"{self.endpoint},{self.certs.ca_cert},{ident.cert},{ident.key}"
 
     def router_denials(self, cn: str, what: str, key: str) -> list[str]:
@@ -154,7 +154,11 @@ def test_access_control_denies_by_default_in_both_directions():
         flows = {f for r in policy["rules"] for f in rules[r]["flows"]}
         assert flows == {"ingress", "egress"}
     subjects = {s["id"]: s["cert_common_names"] for s in acl["subjects"]}
-    assert subjects == {"drone-a": ["f-a"], "drone-b": ["f-b"], "server": ["exploregs-server"]}
+    assert subjects == {"drone-a": ["f-a"], "drone-b": ["f-b"], "server": ["exploregs-server"],
+                        "viewer": ["exploregs-viewer"]}
+    viewer = next(p for p in acl["policies"] if p["subjects"] == ["viewer"])
+    sent = {m for r in viewer["rules"] if "ingress" in rules[r]["flows"] for m in rules[r]["messages"]}
+    assert not sent & {"put", "delete", "query", "reply", "declare_queryable", "liveliness_token"}
 
 
 def test_a_client_without_the_fleets_certificate_is_refused(fleet):
@@ -236,3 +240,24 @@ def test_a_drone_queries_only_its_own_acknowledgements(fleet):
         "reply exploregs/fleet1/drone1/m1/stored stored exploregs/fleet1/drone1/m1/stored"]
     assert not [ln for ln in other_lines if ln.startswith("reply ")] and "done" in other_lines
     assert fleet.router_denials("fleet1-drone1", "Query (ingress)", "exploregs/fleet1/drone2/m1/stored")
+
+
+def test_the_viewer_watches_every_drone_and_sends_nothing(fleet):
+    t = fleet.tmp
+    viewer = start(["sub", fleet.client("viewer"), 5, "exploregs/**"], t / "view-sub.log")
+    wait_for(t / "view-sub.log", "subscribed")
+    time.sleep(0.5)
+    server = start(["sub", fleet.client("server"), 4, "exploregs/**"], t / "view-server.log")
+    wait_for(t / "view-server.log", "subscribed")
+    time.sleep(0.5)
+    for who, key in (("drone1", "exploregs/fleet1/drone1/m3/telemetry/0"),
+                     ("drone2", "exploregs/fleet1/drone2/m3/telemetry/0"),
+                     ("viewer", "exploregs/fleet1/drone1/m3/result/progress")):
+        rc, _ = finish(start(["pub", fleet.client(who), key, 1], t / f"view-pub-{who}.log"), t / f"view-pub-{who}.log")
+        assert rc == 0
+    _, seen = finish(viewer, t / "view-sub.log")
+    _, at_server = finish(server, t / "view-server.log")
+    keys = {ln.split()[1] for ln in seen if ln.startswith("got ")}
+    assert keys == {"exploregs/fleet1/drone1/m3/telemetry/0", "exploregs/fleet1/drone2/m3/telemetry/0"}
+    assert not any("result/progress" in ln for ln in at_server)  # the viewer's put went nowhere
+    assert fleet.router_denials("exploregs-viewer", "Put (ingress)", "exploregs/fleet1/drone1/m3/result/progress")
