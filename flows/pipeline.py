@@ -63,11 +63,16 @@ def reconstruct(cfg: RunConfig, workers: int = 2) -> dict:
         from shared.pairs import PairSet
 
         ps = PairSet.load(cfg.out_dir / "pairs.json")
-        futures = [pointmap_task.submit(cfg, i=i, j=j) for i, j in ps.pairs]
-        for k, fut in enumerate(futures, 1):
-            pm_files.append(fut.result())
-            if k % max(1, len(futures) // 10) == 0 or k == len(futures):
-                stages.log(f"pointmaps: {k}/{len(futures)} pairs")
+        slots = [stages.cached_pointmap(cfg, ds, ps, i, j) for i, j in ps.pairs]
+        futures = {k: pointmap_task.submit(cfg, i=i, j=j) for k, (i, j) in enumerate(ps.pairs) if slots[k] is None}
+        if len(futures) < len(slots):
+            stages.log(f"pointmaps: {len(slots) - len(futures)} of {len(slots)} pairs made earlier from the same "
+                       "images (in flight), reused without a task")
+        for n, (k, fut) in enumerate(futures.items(), 1):
+            slots[k] = fut.result()
+            if n % max(1, len(futures) // 10) == 0 or n == len(futures):
+                stages.log(f"pointmaps: {n}/{len(futures)} pairs")
+        pm_files = [f for f in slots if f is not None]
     t_pm = time.perf_counter() - t_pm
     al = align_task(cfg, pm_files)
     tr = train_task(cfg)

@@ -184,6 +184,21 @@ def pointmap_path(cfg: RunConfig, ds: Dataset, a: str, b: str) -> Path:
     return cfg.cache_dir / "pointmaps" / f"{safe}.npz"
 
 
+def cached_pointmap(cfg: RunConfig, ds: Dataset, ps: PairSet, i: int, j: int) -> str | None:
+    """The file of pair (i, j) when it was made earlier from the same two image files (e.g. while the drone flew),
+    with the same backend and size; None when it must be computed."""
+    out = pointmap_path(cfg, ds, ps.keyframes[i], ps.keyframes[j])
+    if not out.is_file():
+        return None
+    from server.pointmaps.base import PairPointmap
+
+    pm = PairPointmap.load(out)
+    if (pm.i, pm.j) != (i, j):  # the pair graph grew since: the same views sit at other indices now
+        pm.i, pm.j = i, j
+        pm.save(out)
+    return str(out)
+
+
 def pointmap(cfg: RunConfig, i: int, j: int) -> str:
     """Pointmaps of one pair (keyframe indices into pairs.json), saved to the cache; returns the file."""
     from server.pointmaps.base import get_backend
@@ -193,14 +208,9 @@ def pointmap(cfg: RunConfig, i: int, j: int) -> str:
     ds = open_run_dataset(cfg)
     ps = PairSet.load(cfg.out_dir / "pairs.json")
     out = pointmap_path(cfg, ds, ps.keyframes[i], ps.keyframes[j])
-    if out.is_file():  # made earlier from the same two image files (e.g. in flight), same backend and size
-        from server.pointmaps.base import PairPointmap
-
-        pm = PairPointmap.load(out)
-        if (pm.i, pm.j) != (i, j):  # the pair graph grew since: the same views sit at other indices now
-            pm.i, pm.j = i, j
-            pm.save(out)
-        return str(out)
+    cached = cached_pointmap(cfg, ds, ps, i, j)
+    if cached is not None:
+        return cached
     _, backend = resolve_backend(cfg, ds)
     vi, vj = load_views(ds, [ps.keyframes[i], ps.keyframes[j]], cfg.max_size, progress=False)
     pm = get_backend(backend).infer(vi, vj, i, j)

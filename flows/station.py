@@ -339,7 +339,7 @@ class MissionWorker(threading.Thread):
         LOG.info("%s: complete (%d keyframes, %d views); reconstruction starts", m.name, len(m.keyframe_indices()),
                  len(m.views))
         t0 = time.time()
-        self._beat = {"stage": "select", "t": t0, "msg": "started"}
+        self._beat = {"stage": "select", "t": t0, "msg": "started", "n": None, "total": None}
         self._splat_sent = False
         stop = threading.Event()
         hb = threading.Thread(target=self.heartbeat, args=(stop,), name=f"progress-{m.name}", daemon=True)
@@ -373,7 +373,10 @@ class MissionWorker(threading.Thread):
 
         cfg = self.cfg
         cfg.out_dir.mkdir(parents=True, exist_ok=True)
+        from shared.progress import _OBSERVER, observe
+
         token = stages.listen(self.on_stage)
+        ptoken = observe(self.on_progress)
         try:
             if cfg.engine == "local":
                 from flows.local import run_local
@@ -384,7 +387,13 @@ class MissionWorker(threading.Thread):
 
             return run_flow(replace(cfg), result_storage=self.station.cfg.result_storage)
         finally:
+            _OBSERVER.reset(ptoken)
             stages._LISTENER.reset(token)
+
+    def on_progress(self, desc: str, n: float, total: float | None, line: str) -> None:
+        """A progress bar's update inside a stage (training iterations, pairs, views): the heartbeat's message."""
+        self._beat["msg"] = line.removeprefix("[progress] ")
+        self._beat["n"], self._beat["total"] = n, total
 
     def on_stage(self, msg: str) -> None:
         """A stage message (``"<stage>: ..."``) from the running chain: the heartbeat's stage and message."""
@@ -394,16 +403,20 @@ class MissionWorker(threading.Thread):
             self.send_trained_splat()  # the splat goes back as soon as it is trained; the evaluation follows
         if stage in STAGES:
             if stage != self._beat["stage"]:
-                self._beat["t"] = time.time()
+                self._beat.update(t=time.time(), n=None, total=None)
             self._beat["stage"] = stage
         self._beat["msg"] = msg
 
     def heartbeat(self, stop: threading.Event) -> None:
         """``result/progress`` twice a second until ``stop``: the current stage, stages done, last message."""
         while not stop.wait(0.5):
-            st = self._beat["stage"]
-            self.progress(st, STAGES.index(st) if st in STAGES else 0, len(STAGES),
-                          f"{self._beat['msg']} ({time.time() - self._beat['t']:.0f} s in {st})")
+            b = self._beat
+            st = b["stage"]
+            msg = f"{b['msg']} ({time.time() - b['t']:.0f} s in {st})"
+            if b.get("total"):  # done/total of the stage's own work (iterations, pairs) when it reports them
+                self.progress(st, int(b["n"]), int(b["total"]), msg)
+            else:
+                self.progress(st, STAGES.index(st) if st in STAGES else 0, len(STAGES), msg)
 
     def send_trained_splat(self) -> None:
         """Export the model the train stage just saved (``.cache/trained.pkl``) and send it on ``result/splat``."""

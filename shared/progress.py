@@ -8,13 +8,22 @@ tqdm is imported only for a terminal."""
 
 from __future__ import annotations
 
+import contextvars
 import os
 import sys
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import IO, Any
 
 DEFAULT_INTERVAL = 5.0
+_OBSERVER: contextvars.ContextVar[Callable[[str, float, float | None, str], None] | None] = \
+    contextvars.ContextVar("exploregs_progress_observer", default=None)
+
+
+def observe(callback: Callable[[str, float, float | None, str], None] | None) -> contextvars.Token:
+    """Also hand every progress update in this context (threads that copy it too) to ``callback(desc, n, total,
+    line)``, e.g. the streaming server's ``result/progress``; reset with ``_OBSERVER.reset(token)``."""
+    return _OBSERVER.set(callback)
 
 
 def _interval() -> float:
@@ -88,6 +97,9 @@ class LineProgress:
     def update(self, n: float = 1) -> None:
         self.n += n
         self.refresh()
+        cb = _OBSERVER.get()
+        if cb is not None:
+            cb(self.desc, self.n, self.total, self.line())
 
     def set_postfix(self, ordered_dict: dict | None = None, refresh: bool = True, **kw: Any) -> None:
         self.postfix = {**(ordered_dict or {}), **kw}
@@ -110,7 +122,7 @@ def progress(iterable: Iterable | None = None, total: float | None = None, desc:
     """A progress bar over ``iterable`` (or updated by hand with ``update``/``set_postfix``/``close``): tqdm on a
     terminal, :class:`LineProgress` otherwise (see the module docs). ``enabled=False`` prints nothing."""
     s = stream if stream is not None else sys.stderr
-    if enabled and is_terminal(s):
+    if enabled and is_terminal(s) and _OBSERVER.get() is None:
         try:
             from tqdm import tqdm
 
