@@ -230,6 +230,7 @@ class MissionWorker(threading.Thread):
         self.cfg = station.cfg.run_config(m)
         self.done_flag = m.root / "run" / ".done"
         self._kf_at_align = 0
+        self._tables_t = 0.0
         self._finished_seen: float | None = None
         self._progress = {"stage": "waiting", "done": 0, "total": len(STAGES), "message": ""}
         self._beat = {"stage": "select", "t": time.time(), "msg": ""}
@@ -246,7 +247,10 @@ class MissionWorker(threading.Thread):
             self.wake.wait(timeout=1.0)
             self.wake.clear()
             try:
-                m.write_dataset()
+                # the Parquet tables at most every 5 s while messages stream in (and whenever the state settles)
+                tables = time.time() - self._tables_t > 5.0 or m.state in ("landed", "finished", "aborted")
+                if m.write_dataset(tables=tables) and tables:
+                    self._tables_t = time.time()
                 if self.done_flag.is_file():
                     continue
                 if m.state == "finished":

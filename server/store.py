@@ -65,6 +65,8 @@ class Mission:
     statuses: dict[int, dict] = field(default_factory=dict)
     lock: threading.RLock = field(default_factory=threading.RLock, repr=False)
     dirty: bool = False
+    tables_dirty: bool = False
+    _ranges: tuple[list[int], list[int]] = ([], [])  # a snapshot the acknowledgement reads without the lock
     generation: int = 0  # bumped on every stored message (workers wait on it)
     loaded: tuple[int, float] = (0, 0.0)  # messages read back from the journal at start, seconds it took
 
@@ -117,6 +119,7 @@ class Mission:
         seq = int(rec["seq"])
         self.stored[(topic, ident)] = seq
         self.seqs.add(seq)
+        self._ranges = wire.to_ranges(self.seqs)
         if topic in ("keyframe", "frame"):
             meta = {k: v for k, v in rec.items() if k not in ("image", "depth")}
             meta.update(topic=topic, name=image_name(int(rec["index"]), rec["encoding"]),
@@ -152,8 +155,8 @@ class Mission:
     # ------------------------------------------------------------------ what is stored
 
     def ranges(self) -> tuple[list[int], list[int]]:
-        with self.lock:
-            return wire.to_ranges(self.seqs)
+        """The stored seqs as inclusive ranges (lock-free: the queryable must answer while ingest writes)."""
+        return self._ranges
 
     @property
     def state(self) -> str:
@@ -178,10 +181,14 @@ class Mission:
 
     # ------------------------------------------------------------------ the dataset
 
-    def write_dataset(self) -> bool:
-        """(Re)write ``transforms.json``, ``pairs.json``, ``mission.json`` and the Parquet tables from the
-        state when it changed; returns whether it wrote (False also while fewer than one view arrived)."""
+    def write_dataset(self, tables: bool = True) -> bool:
+        """(Re)write ``transforms.json``, ``pairs.json``, ``mission.json`` (and with ``tables`` the Parquet
+        tables) from the state when it changed; returns whether it wrote (False also before the first view)."""
         with self.lock:
+            if tables and self.tables_dirty and self.views and not self.dirty:
+                self._write_tables()
+                self.tables_dirty = False
+                return True
             if not self.dirty or not self.views:
                 return False
             order = sorted(self.views)
@@ -199,8 +206,9 @@ class Mission:
             os.replace(tmp, self.root / "transforms.json")
             self._write_pairs(order)
             self._write_mission_json()
-            self._write_tables()
-            self.dirty = False
+            if tables:
+                self._write_tables()
+            self.dirty, self.tables_dirty = False, not tables
             return True
 
     def _write_pairs(self, order: list[int]) -> None:
