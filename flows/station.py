@@ -496,8 +496,6 @@ def run_station(cfg: StationConfig) -> int:
     store = Path(cfg.store)
     store.mkdir(parents=True, exist_ok=True)
     configure_prefect(store / ".prefect")
-    # a loaded ground station starts the ephemeral API slowly; Prefect's default gives up after 20 s
-    os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
     st = Station(cfg)
     if cfg.engine == "prefect" and not cfg.deployment:
         st.prefect_ready.clear()
