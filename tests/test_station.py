@@ -58,11 +58,11 @@ def test_a_mission_streams_in_and_its_results_come_back(fleet_factory, tmp_path)
     assert "not an Arrow IPC stream" in reasons["exploregs/f1/d1/m1/pairs/9001"]
     log = fleet.server_log.read_text()
     assert "refused exploregs/f1/d1/m1/keyframe/9000" in log and "refused exploregs/f1/d1/m1/pairs/9001" in log
-    # progress at least once a second while the reconstruction ran (the heartbeat ticks at 2 Hz; on a loaded
-    # 2-core machine the OS may stall a thread for a moment, hence the 95th percentile and a loose maximum)
+    # progress at least once a second while the reconstruction ran (the heartbeat thread ticks at 2 Hz; on an
+    # overloaded 2-core machine (load ~10) it was seen stalled up to 3.1 s once, hence the percentile)
     work = [p["stamp"] for p in got["progress"] if p["stage"] not in ("waiting", "in flight")]
     gaps = np.diff(work)
-    assert len(work) >= 3 and np.percentile(gaps, 95) <= 1.0 and gaps.max() <= 3.0, gaps
+    assert len(work) >= 3 and np.percentile(gaps, 95) <= 1.0 and gaps.max() <= 6.0, gaps
     assert {p["stage"] for p in got["progress"]} >= {"train", "eval", "done"}
     assert got["progress"][-1]["stage"] == "done"
     # the store: a dataset any command reads, with the drone's odometry, and the Parquet tables
