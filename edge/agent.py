@@ -12,7 +12,8 @@ finished; finished once every message up to its ``last_seq`` was published) and 
 Every message goes to the :class:`edge.spool.Spool` first, with its seq; a publisher thread puts what is pending
 (congestion control BLOCK, the publish wall time as attachment), asks the server's ``stored`` queryable what it
 has (every ``ack_interval`` while messages are in flight), drops what is acknowledged, and re-publishes what is
-not after ``resend_after`` s, or at once when a server's presence token appears (a reconnect). A restarted agent
+not after ``resend_after`` s, or at once when a server's presence token appears (a reconnect: what was
+published over a second before it and is not acknowledged goes out again). A restarted agent
 first re-publishes what its spool still holds from earlier missions.
 
 Results come back on ``result/*``: progress is logged (terminal and ``OUT/edge.log``), the points, the splat and
@@ -60,6 +61,7 @@ class AgentConfig:
     mission: str | None = None
     world: str | None = None  # fly the simulator in this world ...
     replay: Path | None = None  # ... or replay this recorded mission
+    drain: bool = False  # ... or no flight: publish what the spool holds until it is acknowledged
     mavlink: str | None = None  # a real autopilot instead of the simulated vehicle (sim camera at its pose)
     speed: float = 1.0  # replay: times the recorded rate (0: as fast as possible)
     max_time: float = 600.0
@@ -82,8 +84,8 @@ class AgentConfig:
         wire.check_chunk("drone", self.drone)
         if self.mission is not None:
             wire.check_chunk("mission", self.mission)
-        if (self.world is None) == (self.replay is None):
-            raise InputError("give exactly one of --world (fly the simulator) or --replay MISSION_DIR")
+        if (self.world is not None) + (self.replay is not None) + bool(self.drain) != 1:
+            raise InputError("give exactly one of --world (fly the simulator), --replay MISSION_DIR or --drain")
         if not 1 <= self.jpeg_quality <= 100:
             raise InputError(f"--jpeg-quality must be 1-100, got {self.jpeg_quality}")
         if self.timeout <= 0:
@@ -214,7 +216,7 @@ class EdgeLink:
                     now = time.time()
                     done = self.spool.acknowledge(mission, rec["start"], rec["end"])
                     self.counts["acknowledged"] += len(done)
-                    if mission == self.mission:
+                    if mission == self.mission or self.cfg.drain:
                         self.acked += [(t, sent, now, size) for _, sent, t, size in done if sent is not None]
             except InputError as e:
                 LOG.warning("stored reply for %s refused: %s", key, e)
@@ -271,8 +273,10 @@ class EdgeLink:
     def _on_server(self, sample) -> None:  # noqa: ANN001
         online = sample.kind == self._z.SampleKind.PUT
         self.server_online = online
-        if online:
-            n = self.spool.resend_all()
+        if online:  # what went out over a second before it was there reached no one: again (what it did store is
+            # acknowledged; the last second's messages may be on their way, the ack and resend_after decide)
+            self._query_acks()
+            n = self.spool.resend_all(before=time.time() - 1.0)
             LOG.info("server %s online%s", str(sample.key_expr).split("/")[2],
                      f": re-publishing {n} unacknowledged messages" if n else "")
             self.wake.set()
@@ -362,20 +366,27 @@ class MissionPublisher:
     def _view(self, topic: str, rf: RecordedFrame) -> None:
         import cv2
 
-        cam = rf.camera
-        rgb8 = np.clip(rf.capture.rgb * 255.0 + 0.5, 0, 255).astype(np.uint8)
-        ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(rgb8, cv2.COLOR_RGB2BGR),
-                               [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
-        if not ok:
-            raise InputError(f"frame {rf.name}: JPEG encoding failed")
+        cam, cap = rf.camera, rf.capture
+        if cap.encoded is not None:  # a replay sends the recorded file as it is
+            encoding, image = cap.encoded
+        else:
+            rgb8 = np.clip(cap.rgb * 255.0 + 0.5, 0, 255).astype(np.uint8)
+            ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(rgb8, cv2.COLOR_RGB2BGR),
+                                   [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
+            if not ok:
+                raise InputError(f"frame {rf.name}: JPEG encoding failed")
+            encoding, image = "jpeg", jpg.tobytes()
         depth = b""
         if self.cfg.send_depth and rf.has_depth:
-            mm = np.clip(np.nan_to_num(rf.capture.depth) * 1000.0 + 0.5, 0, 65535).astype(np.uint16)
-            ok, png = cv2.imencode(".png", mm)
-            depth = png.tobytes() if ok else b""
+            if cap.depth_png is not None:
+                depth = cap.depth_png
+            else:
+                mm = np.clip(np.nan_to_num(cap.depth) * 1000.0 + 0.5, 0, 65535).astype(np.uint16)
+                ok, png = cv2.imencode(".png", mm, [cv2.IMWRITE_PNG_COMPRESSION, 1])  # fast; 0.6x level 3's time
+                depth = png.tobytes() if ok else b""
         self.link.send(topic, {"index": rf.index, "stamp": rf.stamp, "width": cam.width, "height": cam.height,
-                               "intrinsics": [cam.fx, cam.fy, cam.cx, cam.cy], "c2w": rf.capture.c2w,
-                               "encoding": "jpeg", "image": jpg.tobytes(), "depth": depth, "depth_scale": 1000.0},
+                               "intrinsics": [cam.fx, cam.fy, cam.cx, cam.cy], "c2w": cap.c2w,
+                               "encoding": encoding, "image": image, "depth": depth, "depth_scale": 1000.0},
                        rf.index)
 
 
@@ -400,12 +411,24 @@ def fly(cfg: AgentConfig, on_frame, stop=None) -> dict:  # noqa: ANN001
     return res.summary
 
 
+def drain(link: EdgeLink, cfg: AgentConfig) -> int:
+    """``--drain``: publish what the spool holds (earlier missions) until the server acknowledges all of it."""
+    n = link.spool.count()
+    LOG.info("--drain: %d messages in the spool %s", n, link.spool.path)
+    if link.wait_acked(cfg.timeout):
+        LOG.info("--drain: all %d acknowledged", n)
+        return 0
+    LOG.error("timeout after %.0f s: %d of %d messages not acknowledged (server %s)", cfg.timeout,
+              link.spool.count(), n, "online" if link.server_online else "never seen")
+    return EXIT_TIMEOUT
+
+
 def run_agent(cfg: AgentConfig) -> int:
     """``exploregs edge`` with a link: fly, publish, wait for the results; the exit status."""
     from shared.transport import open_session
 
     setup_logging(cfg.out)
-    mission = cfg.mission or new_mission_id()
+    mission = cfg.mission or ("drain-" if cfg.drain else "") + new_mission_id()
     if not cfg.connect and cfg.zenoh_config is None:
         raise InputError("--connect tcp/HOST:7447 (the ground station's router) is needed; or --local")
     session = open_session("client", cfg.connect, (), cfg.zenoh_config, cfg.tls, cfg.lease_ms)
@@ -416,6 +439,8 @@ def run_agent(cfg: AgentConfig) -> int:
     rc = 0
     try:
         link.start()
+        if cfg.drain:
+            return drain(link, cfg)
         pub.status("started", f"edge agent; {'replay' if cfg.replay else 'simulator'}")
         try:
             flight = fly(cfg, pub.on_frame)
@@ -434,7 +459,7 @@ def run_agent(cfg: AgentConfig) -> int:
         pub.status("finished", f"{dropped} messages dropped by the full spool" if dropped else "")
         link.wait_sent(10.0)
         if not cfg.wait:
-            link.wait_acked(10.0)
+            link.wait_acked(min(10.0, cfg.timeout))
             left = link.spool.count(mission)
             LOG.info("--no-wait: leaving at landing; %d messages not yet acknowledged stay in the spool", left)
             return 0

@@ -86,6 +86,8 @@ class Capture:
     depth: np.ndarray
     c2w: np.ndarray
     c2w_true: np.ndarray | None = None
+    encoded: tuple[str, bytes] | None = None  # (jpeg|png, bytes) of the image as recorded (a replay), if any
+    depth_png: bytes | None = None  # the recorded 16-bit depth PNG in millimetres (a replay), if any
 
 
 @dataclass

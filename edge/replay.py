@@ -38,6 +38,18 @@ def mission_stamps(folder: Path, n: int) -> tuple[list[float], str]:
     return [k * period for k in range(n)], src
 
 
+def _recorded_bytes(frame) -> tuple[tuple[str, bytes] | None, bytes | None]:  # noqa: ANN001 - datasets.Frame
+    """The frame's image file bytes when it is a JPEG or PNG (sent as recorded, not encoded again), and its depth
+    PNG when it is in millimetres."""
+    suffix = frame.path.suffix.lower()
+    enc = {".jpg": "jpeg", ".jpeg": "jpeg", ".png": "png"}.get(suffix)
+    image = (enc, frame.path.read_bytes()) if enc and not frame.camera.has_distortion else None
+    depth = None
+    if frame.depth_path is not None and frame.depth_path.suffix.lower() == ".png" and frame.depth_scale == 1000.0:
+        depth = frame.depth_path.read_bytes()
+    return image, depth
+
+
 def replay_mission(folder: str | Path, on_frame: Callable[[RecordedFrame], None], speed: float = 1.0,
                    selector: bool = True, stop: Callable[[], bool] | None = None,
                    log: Callable[[str], None] | None = None) -> dict:
@@ -83,7 +95,7 @@ def replay_mission(folder: str | Path, on_frame: Callable[[RecordedFrame], None]
         prev_pos = pos
         state = VehicleState(int(round(stamps[k] * 1000)), pos, vel, float(np.arctan2(fwd[1], fwd[0])), True)
         cap = Capture(rgb, depth if depth is not None else np.zeros(rgb.shape[:2], np.float32), c2w,
-                      ds.frames[k].c2w_true)
+                      ds.frames[k].c2w_true, *_recorded_bytes(ds.frames[k]))
         on_frame(RecordedFrame(k, ds.frames[k].name, stamps[k], cap, ds.camera(k), new_kf, new_pairs, state, feats,
                                depth is not None))
     return {"n_frames": len(ds), "n_keyframes": len(sel.keyframes) if sel else 0, "n_pairs": n_pairs,

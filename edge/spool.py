@@ -160,14 +160,12 @@ class Spool:
                                  [(when, m.mission, m.seq) for m in items])
             self._db.execute("COMMIT")
 
-    def resend_all(self, mission: str | None = None) -> int:
-        """Mark every unacknowledged message unsent (after a reconnect); returns how many."""
+    def resend_all(self, before: float | None = None) -> int:
+        """Mark every unacknowledged message published before ``before`` (default: all) unsent, to publish it again
+        (a reconnect); returns how many."""
         with self._lock:
-            if mission is None:
-                cur = self._db.execute("UPDATE messages SET sent = NULL WHERE sent IS NOT NULL")
-            else:
-                cur = self._db.execute("UPDATE messages SET sent = NULL WHERE sent IS NOT NULL AND mission = ?",
-                                       (mission,))
+            cur = self._db.execute("UPDATE messages SET sent = NULL WHERE sent IS NOT NULL AND sent < ?",
+                                   (float("inf") if before is None else before,))
             return cur.rowcount
 
     def acknowledge(self, mission: str, starts: list[int], ends: list[int]) -> list[tuple[int, float | None, str, int]]:

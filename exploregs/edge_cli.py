@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--world", default=None, help="fly the simulator: 'warehouse' or PATH.world")
     src.add_argument("--replay", type=Path, default=None, metavar="MISSION_DIR",
                      help="replay a recorded mission (transforms.json + images) at its recorded frame rate")
+    src.add_argument("--drain", action="store_true",
+                     help="no flight: publish what the spool holds from earlier missions until it is acknowledged")
     p.add_argument("--speed", type=float, default=1.0, help="replay at X times the recorded rate (0: as fast as "
                                                             "possible)")
     p.add_argument("--mavlink", default=None, metavar="URL",
@@ -50,6 +52,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.local and args.drain:
+        from shared.errors import InputError
+
+        raise InputError("--drain publishes the spool over a link; it cannot be --local")
     if args.local:
         from exploregs.edge_local import run_local_edge
 
@@ -57,9 +63,10 @@ def _run(args: argparse.Namespace) -> int:
     from edge.agent import AgentConfig, run_agent
     from shared.transport import tls_from_args
 
-    cfg = AgentConfig(args.fleet, args.drone, args.out, args.connect or [], args.mission, args.world, args.replay,
-                      args.mavlink, args.speed, args.max_time, args.seed, args.spool,
-                      int(args.spool_max_mb * (1 << 20)), wait=not args.no_wait, timeout=args.timeout,
+    cfg = AgentConfig(args.fleet, args.drone, args.out, connect=args.connect or [], mission=args.mission,
+                      world=args.world, replay=args.replay, mavlink=args.mavlink, speed=args.speed,
+                      max_time=args.max_time, seed=args.seed, spool=args.spool,
+                      spool_max_bytes=int(args.spool_max_mb * (1 << 20)), wait=not args.no_wait, timeout=args.timeout,
                       send_depth=not args.no_depth, zenoh_config=args.zenoh_config, tls=tls_from_args(args),
-                      progress=not args.quiet)
+                      progress=not args.quiet, drain=args.drain)
     return run_agent(cfg)

@@ -23,8 +23,8 @@ def run_argv(args: argparse.Namespace, mission) -> list[str]:  # noqa: ANN001 - 
 def run_local_edge(args: argparse.Namespace) -> int:
     from edge.agent import AgentConfig, fly, setup_logging
 
-    cfg = AgentConfig(args.fleet, args.drone, args.out, [], args.mission, args.world, args.replay, args.mavlink,
-                      args.speed if args.replay is not None else 0.0, args.max_time, args.seed,
+    cfg = AgentConfig(args.fleet, args.drone, args.out, mission=args.mission, world=args.world, replay=args.replay,
+                      mavlink=args.mavlink, speed=args.speed, max_time=args.max_time, seed=args.seed,
                       progress=not args.quiet)
     setup_logging(cfg.out)
     from edge.agent import LOG

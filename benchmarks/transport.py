@@ -1,0 +1,184 @@
+"""Transport: 1 and 4 drones replaying a mission at once through the router to a storing ground station.
+
+    flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/transport.py [--drones 1,4] [--replay DIR]
+        [--target sink|server]
+
+Per run: a router process, the ground station (``--target server``: ``exploregs server --store``; ``sink``, the
+default while the server's per-mission work would compete for the CPU: ``tests/wire_sink.py``, a storing
+subscriber that validates and appends each message and answers ``stored``) and N ``exploregs edge --replay DIR
+--speed 0`` processes (as fast as they can select and encode: the recorded rate would measure the recording).
+
+Printed per run: keyframes/s per drone (first keyframe published to last keyframe stored, from the sink's
+records; ``server``: to the last keyframe acknowledged, the edge's ``link.json``), bytes per keyframe (encoded
+JPEG + 16-bit depth PNG + header) and per keyframe with its features,
+publish-to-stored latency p50/p95 (the sink's receive time minus the publish time the edge attaches; ``server``:
+publish-to-acknowledged, which adds the ``stored`` query's round trip) and the ratio of the 4-drone figures
+to the 1-drone ones measured in the same run. Targets: >= 20 keyframes/s per drone with 4 drones, p95 <= 50 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+DEMO = REPO / "exploregs" / "data" / "warehouse_flight"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def start(args: list[str], log: Path, ready: str, timeout: float = 60.0) -> subprocess.Popen:
+    f = open(log, "w")  # noqa: SIM115 - the process's log
+    p = subprocess.Popen(args, cwd=REPO, stdout=f, stderr=subprocess.STDOUT, env={"PYTHONUNBUFFERED": "1",
+                                                                                 **__import__("os").environ})
+    deadline = time.monotonic() + timeout
+    while ready not in log.read_text():
+        if p.poll() is not None or time.monotonic() > deadline:
+            p.kill()
+            raise SystemExit(f"{args[:4]} did not start: {log.read_text()[-1500:]}")
+        time.sleep(0.05)
+    return p
+
+
+def stop(p: subprocess.Popen) -> None:
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def edge_cmd(ep: str, k: int, n: int, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "exploregs", "edge", "--connect", ep, "--fleet", "bench", "--drone", f"d{k}",
+            "--mission", f"n{n}", "--out", str(out), "--spool", str(out / "spool"), "--quiet", *extra]
+
+
+def run(n: int, replay: Path, target: str, tmp: Path, drain: bool) -> dict:
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    py = sys.executable
+    router = start([py, "-m", "tests.wire_sink", "--router", ep], tmp / "router.log", "router ready")
+    if drain:  # fill each drone's spool first (no ground station: nothing is acknowledged), untimed
+        fill = [subprocess.Popen(edge_cmd(ep, k, n, tmp / f"edge{k}", "--replay", str(replay), "--speed", "0",
+                                          "--no-wait", "--timeout", "0.5"), cwd=REPO, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL) for k in range(n)]
+        for p in fill:
+            p.wait(300)
+    store = tmp / "store"
+    if target == "server":
+        gs = start([py, "-m", "exploregs", "server", "--connect", ep, "--store", str(store)], tmp / "server.log",
+                   "ready")
+    else:
+        gs = start([py, "-m", "tests.wire_sink", "--connect", ep, "--out", str(store), "--summary"],
+                   tmp / "sink.log", "sink ready")
+    edges = []
+    t0 = time.perf_counter()
+    for k in range(n):
+        out = tmp / f"edge{k}"
+        how = (["--drain", "--mission", f"drain{n}"] if drain else
+               ["--replay", str(replay), "--speed", "0", *(["--no-wait"] if target == "server" else [])])
+        edges.append((out, subprocess.Popen(edge_cmd(ep, k, n, out, "--timeout", "120", *how), cwd=REPO,
+                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)))
+    rcs = [p.wait(300) for _, p in edges]
+    wall = time.perf_counter() - t0
+    stop(gs)
+    stop(router)
+    if any(rcs):
+        raise SystemExit(f"edge exit codes {rcs}; see {tmp}")
+    links = [json.loads((out / "link.json").read_text()) for out, _ in edges]
+    row = {"drones": n, "wall_s": wall, "kf_per_s": [ln["keyframes_per_s"] for ln in links],
+           "keyframes": [ln["keyframes"] for ln in links], "kf_bytes": float(np.mean([ln["keyframe_bytes_mean"]
+                                                                                   for ln in links])),
+           "ack_p50": float(np.mean([ln["ack_latency_ms_p50"] for ln in links])),
+           "ack_p95": float(max(ln["ack_latency_ms_p95"] for ln in links))}
+    if target == "sink":  # keyframes/s from the first keyframe published to the last one stored, per drone
+        lat, fb, kb, rates, counts = [], [], [], [], []
+        for k in range(n):
+            folder = store / "bench" / f"d{k}" / f"n{n}"
+            kf_times = []
+            for f in folder.glob("*.jsonl"):
+                for line in f.read_text().splitlines():
+                    x = json.loads(line)
+                    if x["t_pub"] is not None:
+                        lat.append(1e3 * (x["t_recv"] - x["t_pub"]))
+                    if f.stem == "keyframe":
+                        kb.append(x["bytes"])
+                        kf_times.append((x["t_pub"], x["t_recv"]))
+                    elif f.stem == "features":
+                        fb.append(x["bytes"])
+            span = max(r for _, r in kf_times) - min(p for p, _ in kf_times)
+            rates.append(len(kf_times) / span)
+            counts.append(len(kf_times))
+        row.update(stored_p50=float(np.percentile(lat, 50)), stored_p95=float(np.percentile(lat, 95)),
+                   kf_feat_bytes=float(np.mean(kb) + np.mean(fb)), n_messages=len(lat), kf_per_s=rates,
+                   keyframes=counts, kf_bytes=float(np.mean(kb)))
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--drones", default="1,4")
+    ap.add_argument("--replay", type=Path, default=DEMO, help="the mission every drone replays (the demo flight)")
+    ap.add_argument("--target", choices=("sink", "server"), default="sink")
+    a = ap.parse_args(argv)
+    for drain in (False, True):
+        print("-- " + ("transport alone: each drone's spool filled first, then published (--drain)" if drain else
+                       "end to end: replay + online selector + encoding + spool + transport"), flush=True)
+        report([measure(n, a, drain) for n in [int(x) for x in a.drones.split(",")]], a.target)
+    return 0
+
+
+def measure(n: int, a: argparse.Namespace, drain: bool) -> dict:
+    tmp = Path(tempfile.mkdtemp(prefix=f"exploregs-transport-{n}-"))
+    try:
+        r = run(n, a.replay, a.target, tmp, drain)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    report_row(r, a.target)
+    return r
+
+
+def report_row(r: dict, target: str) -> None:
+    n = r["drones"]
+    lat = (f"publish-to-stored p50 {r['stored_p50']:.1f} ms p95 {r['stored_p95']:.1f} ms "
+           f"({r['n_messages']} messages); " if "stored_p50" in r else "")
+    print(f"{n} drone(s) -> {target}: keyframes/s per drone min {min(r['kf_per_s']):.1f} mean "
+          f"{np.mean(r['kf_per_s']):.1f} ({r['keyframes'][0]} keyframes each), {r['kf_bytes'] / 1024:.1f} KiB "
+          f"per keyframe" + (f" ({r['kf_feat_bytes'] / 1024:.1f} KiB with its features)" if "kf_feat_bytes" in r
+                             else "") + f"; {lat}publish-to-acknowledged p50 {r['ack_p50']:.1f} ms p95 "
+          f"{r['ack_p95']:.1f} ms; wall {r['wall_s']:.1f} s", flush=True)
+
+
+
+
+def report(rows: list[dict], target: str) -> None:
+    if len(rows) >= 2:
+        a1, an = rows[0], rows[-1]
+        print(f"ratio {an['drones']} drones / {a1['drones']}: keyframes/s per drone "
+              f"{np.mean(an['kf_per_s']) / np.mean(a1['kf_per_s']):.2f}x, p95 "
+              + (f"{an['stored_p95'] / a1['stored_p95']:.2f}x" if "stored_p95" in an else
+                 f"{an['ack_p95'] / a1['ack_p95']:.2f}x"))
+    last = rows[-1]
+    p95 = last.get("stored_p95", last["ack_p95"])
+    ok = min(last["kf_per_s"]) >= 20 and p95 <= 50
+    print(f"targets (>= 20 keyframes/s per drone, p95 <= 50 ms) with {last['drones']} drones: "
+          f"{'met' if ok else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
