@@ -243,3 +243,41 @@ def test_bad_setpoint_rejected(pair):
     with pytest.raises(InputError):
         link.send_setpoint(np.array([np.nan, 0, 0]), np.zeros(3), 0.0)
     assert link.n_setpoints_sent == 0
+
+
+def test_realtime_link_paces_and_notices_a_silent_autopilot():
+    """RealtimeVehicle (a real autopilot on the wall clock) against the simulated vehicle stepping in its own thread:
+    one setpoint per tick, the latest telemetry back, TelemetryLost once the vehicle stops reporting."""
+    import threading
+
+    from edge.autopilot import RealtimeVehicle
+
+    port = free_udp_port()
+    rt = RealtimeVehicle(f"udpin:127.0.0.1:{port}", telemetry_timeout=0.5)
+    veh = SimVehicle(f"udpout:127.0.0.1:{port}", np.zeros(3), 0.0, VehicleConfig(odometry=EXACT))
+    running = threading.Event()
+    running.set()
+
+    def fly() -> None:
+        while running.is_set():
+            veh.step(0.02)
+            time.sleep(0.02)
+
+    th = threading.Thread(target=fly, daemon=True)
+    th.start()
+    try:
+        rt.connect(5.0)
+        t0 = time.monotonic()
+        for _ in range(10):
+            s = rt.tick(np.array([0.0, 0.0, 0.0]), np.zeros(3), 0.0, 0.05, 0)
+        assert time.monotonic() - t0 >= 0.45  # paced by the wall clock
+        assert veh.n_setpoints >= 10 and s.time_boot_ms > 0
+        running.clear()
+        th.join()
+        time.sleep(0.6)
+        with pytest.raises(TelemetryLost):
+            rt.tick(np.zeros(3), np.zeros(3), 0.0, 0.05, 0)
+    finally:
+        running.clear()
+        rt.close()
+        veh.close()
