@@ -74,6 +74,7 @@ class MissionResult:
     coverage_curve: list[tuple[float, float]]
     trajectory: np.ndarray
     viewpoints: list[np.ndarray]
+    flight: Flight | None = None  # the flight itself (its planner map, selector, record)
 
 
 @dataclass
