@@ -3,8 +3,9 @@
     flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/transport.py [--drones 1,4] [--replay DIR]
         [--target sink|server]
 
-Per run: a router process, the ground station (``--target server``: ``exploregs server --store``; ``sink``, the
-default while the server's per-mission work would compete for the CPU: ``tests/wire_sink.py``, a storing
+Per run: a router process, the ground station (``--target server``: ``exploregs server --store --no-in-flight``,
+its per-keyframe work off so that it measures the transport, edges leaving at landing once acknowledged; ``sink``,
+the default: ``tests/wire_sink.py``, a storing
 subscriber that validates and appends each message and answers ``stored``) and N ``exploregs edge --replay DIR
 --speed 0`` processes (as fast as they can select and encode: the recorded rate would measure the recording).
 
@@ -81,8 +82,8 @@ def run(n: int, replay: Path, target: str, tmp: Path, drain: bool) -> dict:
             p.wait(300)
     store = tmp / "store"
     if target == "server":
-        gs = start([py, "-m", "exploregs", "server", "--connect", ep, "--store", str(store)], tmp / "server.log",
-                   "ready")
+        gs = start([py, "-m", "exploregs", "server", "--connect", ep, "--store", str(store), "--no-in-flight",
+                    "--complete-timeout", "1"], tmp / "server.log", "ready")
     else:
         gs = start([py, "-m", "tests.wire_sink", "--connect", ep, "--out", str(store), "--summary"],
                    tmp / "sink.log", "sink ready")

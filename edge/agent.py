@@ -129,6 +129,8 @@ class EdgeLink:
         self.results: dict[str, object] = {}
         self._decls = []
         self._last_report = 0.0
+        self._last_step: tuple | None = None
+        self._last_progress = 0.0
 
     # ------------------------------------------------------------------ start / stop
     def start(self) -> None:
@@ -292,8 +294,11 @@ class EdgeLink:
             LOG.warning("refused result %s: %s", key, e)
             return
         out = self.cfg.out
-        if topic == "result/progress":
-            LOG.info("server: %s %d/%d %s", rec["stage"], rec["done"], rec["total"], rec["message"])
+        if topic == "result/progress":  # a line when the stage moves, else every 10 s (it comes >= 1 Hz)
+            step, now = (rec["stage"], rec["done"], rec["total"]), time.monotonic()
+            if step != self._last_step or now - self._last_progress >= 10.0:
+                self._last_step, self._last_progress = step, now
+                LOG.info("server: %s %d/%d %s", rec["stage"], rec["done"], rec["total"], rec["message"])
         elif topic == "result/points":
             from shared.datasets import write_points_ply
 
