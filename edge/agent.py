@@ -17,7 +17,8 @@ published over a second before it and is not acknowledged goes out again). A res
 first re-publishes what its spool still holds from earlier missions.
 
 Results come back on ``result/*``: progress is logged (terminal and ``OUT/edge.log``), the points, the splat and
-the summary are written into ``OUT`` (``points.ply``, ``splat.splat`` or ``splat.ply``, ``summary.json``).
+the summary are written into ``OUT`` (``points.ply``, ``splat.splat`` or ``splat.ply``, ``summary.json``); exit 0
+once the summary has come, 3 when none came within ``--timeout``, 4 when it reports an error.
 
 This module never imports torch, the server or the flows (the drone runs it); ``tests/test_edge_agent.py``
 checks that.
@@ -44,7 +45,8 @@ from shared import wire
 from shared.errors import InputError
 
 LOG = logging.getLogger("exploregs.edge")
-EXIT_TIMEOUT = 3
+EXIT_TIMEOUT = 3  # no summary within --timeout
+EXIT_FAILED = 4  # the server's summary reports an error
 
 
 def new_mission_id() -> str:
@@ -123,6 +125,7 @@ class EdgeLink:
         self.wake = threading.Event()
         self.summary = threading.Event()
         self.splat_received = False
+        self.failed: str | None = None  # the server's error when its summary reports one
         self.acked: list[tuple[str, float, float, int]] = []  # this mission's (topic, sent, acknowledged, bytes)
         self.counts = {"published": 0, "republished": 0, "acknowledged": 0, "bytes": 0}
         self.server_online = False
@@ -312,7 +315,11 @@ class EdgeLink:
         elif topic == "result/summary":
             (out / "summary.json").write_text(rec["text"])
             s = json.loads(rec["text"])
-            LOG.info("server: summary -> %s (PSNR %s, ATE %s)", out / "summary.json", s.get("psnr"), s.get("ate"))
+            self.failed = s.get("error")
+            if self.failed:
+                LOG.error("server: the mission's reconstruction failed: %s", self.failed)
+            else:
+                LOG.info("server: summary -> %s (PSNR %s, ATE %s)", out / "summary.json", s.get("psnr"), s.get("ate"))
             self.summary.set()
         elif topic == "result/refusal":
             LOG.warning("server refused %s: %s", rec["key"], rec["reason"])
@@ -477,6 +484,8 @@ def run_agent(cfg: AgentConfig) -> int:
                           "online" if link.server_online else "never seen")
                 rc = EXIT_TIMEOUT
                 break
+        if link.failed:
+            rc = EXIT_FAILED
     finally:
         if rc == 0 or link.acked:
             link.wait_acked(5.0)
