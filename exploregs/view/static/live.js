@@ -61,7 +61,16 @@ async function fetchCloud(m) {
 async function fetchSplat(m) {
   await view.loadSplat(`api/live/splat/${m.id}?v=${m.splat.version}`);
   state.splats[m.id] = m.splat.version;
+  if (state.splats[m.id] === 1) setVisible("show-clouds", view.clouds, false);  // the splat shows the scene now
 }
+
+function setVisible(box, group, on) {
+  $(box).checked = on;
+  group.visible = on;
+  view.redraw();
+}
+$("show-clouds").addEventListener("change", (e) => setVisible("show-clouds", view.clouds, e.target.checked));
+$("show-tracks").addEventListener("change", (e) => setVisible("show-tracks", view.tracks, e.target.checked));
 
 const have = {points: {}, splat: {}};
 function update(snap) {
