@@ -15,6 +15,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q torch==2.13.0
 	$(BIN)/pip install -q -e '.[test]'
+	@$(BIN)/python -c "from server.splat.cpu import warm_up; print(f'numba kernels compiled and cached: {warm_up():.0f} s')"
 	@touch $(STAMP)
 
 demo: $(STAMP)

@@ -360,3 +360,26 @@ def rasterize_2d(means2d: torch.Tensor, conics: torch.Tensor, opacities: torch.T
         img = bg.reshape(1, 1, -1).expand(height, width, -1) + 0 * colors.sum()
         return img.contiguous(), torch.zeros(height, width, dtype=colors.dtype)
     return _Rasterize2D.apply(means2d, conics, opacities, colors, depths, bg, width, height)
+
+
+def warm_up(dtypes: tuple[torch.dtype, ...] = (torch.float32,)) -> float:
+    """Compile the CPU backend's kernels (projection and compositing, forward and backward) for ``dtypes`` with
+    one tiny render, or load them from numba's on-disk cache (every kernel is ``cache=True``: compiled once per
+    checkout, in ``__pycache__``); returns the seconds it took. ``make setup`` runs it, so that a fresh
+    checkout's first training step does not compile (``benchmarks/numba_cache.py`` measures both)."""
+    import time
+
+    from server.splat.rasterize import rasterize
+
+    t0 = time.perf_counter()
+    for dt in dtypes:
+        g = torch.Generator().manual_seed(0)
+        n = 8
+        means = ((torch.rand(n, 3, generator=g) - 0.5) + torch.tensor([0.0, 0.0, 3.0])).to(dt).requires_grad_()
+        params = [means] + [t.to(dt).requires_grad_() for t in (torch.randn(n, 4, generator=g),
+                                                                torch.full((n, 3), 0.1), torch.full((n,), 0.5),
+                                                                torch.rand(n, 3, generator=g))]
+        K = torch.tensor([[20.0, 0, 16], [0, 20.0, 16], [0, 0, 1]], dtype=dt)
+        r = rasterize(*params, torch.eye(4, dtype=dt), K, 32, 32, backend="cpu")
+        (r.image.sum() + r.alpha.sum()).backward()
+    return time.perf_counter() - t0
