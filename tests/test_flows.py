@@ -48,7 +48,11 @@ def check_outputs(out: Path) -> None:
     for k in ("n_images", "n_keyframes", "n_views", "n_pairs", "backend", "poses", "psnr", "ssim", "ate", "seconds"):
         assert k in summary
     assert summary["n_images"] == 9 and summary["psnr"] > 15
+    # honest counts: given poses and depth pointmaps register every view from the images, none only by its prior
+    assert summary["n_registered"] == summary["n_views"] and summary["n_placed_by_prior"] == 0, summary
+    assert summary["ate_estimated"] == summary["ate_all"] == summary["ate"] and summary["points_source"], summary
     html = (out / "report.html").read_text()
+    assert "n_placed_by_prior" in html and "ate_estimated" in html
     assert not re.search(r"(src|href)\s*=\s*[\"']?https?:", html)
     for ref in re.findall(r"(?:src|href)=\"([^\"]+)\"", html):
         if not ref.startswith("data:"):
