@@ -52,8 +52,8 @@ def peer(ds, names: list[str], max_size: int) -> dict:  # noqa: ANN001
 def ours(ds, pairs: PairSet, route: str, poses: str, max_size: int, label: str) -> dict | None:  # noqa: ANN001
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        r = align_dataset(ds, pairs, route=route, backend="stereo", poses=poses, max_size=max_size,
-                          config=AlignConfig(), progress=False)
+        r = align_dataset(ds, pairs, AlignConfig(route=route, backend="stereo", poses=poses, max_size=max_size),
+                          progress=False)
     except InputError as e:
         print(f"{label:<34} {len(pairs.keyframes):>3} failed: {e}", flush=True)
         return None

@@ -37,19 +37,22 @@ passive_openmp()  # before torch loads (see shared/runtime.py)
 
 import numpy as np  # noqa: E402
 
-from flows.config import RunConfig  # noqa: E402
 from flows.env import configure_prefect  # noqa: E402
 from flows.local import run_local  # noqa: E402
+from server.config import RunConfig  # noqa: E402
+from shared.config import override  # noqa: E402
 
 FOX = REPO.parent / "shared" / "data" / "fox"
 
 
 def ours(dataset: Path, out: Path, strategy: str, max_size: int, iterations: int | None,
          views: str = "all") -> dict:
-    cfg = RunConfig(dataset=str(dataset), out=str(out), strategy=strategy, max_size=max_size,
-                    iterations=iterations, engine="local", views=views)
+    changes = {"select.strategy": strategy, "align.max_size": max_size, "train.max_size": max_size}
+    if iterations is not None:
+        changes["train.iterations"] = iterations
+    cfg = override(RunConfig(dataset=str(dataset), engine="local", views=views), changes)
     t0 = time.perf_counter()
-    s = run_local(cfg)
+    s = run_local(cfg, out)
     sec = s["seconds"]
     return {"n_keyframes": s["n_keyframes"], "n_views": s["n_views"], "n_pairs": s["n_pairs"],
             "registered": s.get("n_registered"),

@@ -187,7 +187,8 @@ def run_fox(iterations: int | None, work: Path, lr_scale: float | None = None) -
     n = iterations or base.iterations
     res = {}
     for mult in (1, 5):
-        cfg = TrainConfig(iterations=n * mult, **({} if lr_scale is None else {"lr_scale": lr_scale}))
+        # 320 px: the size the README's trainer defaults were measured at (the pipeline trains at 512)
+        cfg = TrainConfig(iterations=n * mult, max_size=320, **({} if lr_scale is None else {"lr_scale": lr_scale}))
         out = train_dataset(ds, align, work / f"fox_{mult}x", cfg, progress=True)
         res[mult] = out
         print(f"fox {n * mult} iterations: PSNR {out['psnr']:.2f} dB, SSIM {out['ssim']:.3f}, "

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 import sys
 import time
 
@@ -10,20 +9,9 @@ from edge.selector import MatchSelector, SelectorConfig
 from edge.vocabulary import Vocabulary
 from shared.datasets import Dataset
 from shared.errors import InputError
-from shared.pairs import PairSet, complete_pairs, sliding_window_pairs
+from shared.pairs import PairSet, parse_strategy, strategy_pairs
 
-STRATEGIES = "bow | complete | swin-K"
-
-
-def parse_strategy(strategy: str) -> tuple[str, int]:
-    """``"bow"``, ``"complete"`` or ``"swin-K"`` (K >= 1) to ``(kind, K)``."""
-    s = strategy.strip().lower()
-    if s in ("bow", "complete"):
-        return s, 0
-    m = re.fullmatch(r"swin-(\d+)", s)
-    if m and int(m.group(1)) >= 1:
-        return "swin", int(m.group(1))
-    raise InputError(f"--strategy {strategy!r}: expected {STRATEGIES}")
+__all__ = ["select_pairs", "parse_strategy"]
 
 
 def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None = 640,
@@ -33,14 +21,12 @@ def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None =
     :class:`~edge.selector.MatchSelector` (images at long side ``max_size``); ``complete`` and ``swin-K`` keep
     every frame as a keyframe and pair all frames, or each frame with its next K. A missing or unreadable
     image file raises :class:`InputError` naming it."""
-    kind, k = parse_strategy(strategy)
     names = dataset.names
+    fixed = strategy_pairs(names, strategy)
     if not names:
         raise InputError(f"dataset {dataset.root} has no frames")
-    if kind == "complete":
-        return PairSet(names, complete_pairs(len(names)), "complete", {}, 0.0)
-    if kind == "swin":
-        return PairSet(names, sliding_window_pairs(len(names), k), f"swin-{k}", {"window": k}, 0.0)
+    if fixed is not None:
+        return fixed
     sel = MatchSelector(config, vocabulary)
     it = range(len(dataset))
     bar = None

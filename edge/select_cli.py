@@ -7,21 +7,16 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from shared.cli import add_dataset_args
+    from shared.config import add_config_args
+    from shared.selection import SelectConfig
 
-    p = sub.add_parser("select", help="keyframes and pairs of a dataset (writes DIR/pairs.json)")
-    add_dataset_args(p, max_size=640)
+    p = sub.add_parser("select", help="keyframes and pairs of a dataset (writes DIR/pairs.json, DIR/config.json)")
+    p.add_argument("dataset", help="transforms.json, a COLMAP model folder, or a folder of images")
+    p.add_argument("--intrinsics", default=None, help="fx,fy,cx,cy[,k1,k2,p1,p2] for a plain image folder")
     p.add_argument("--out", required=True, help="output folder (pairs.json is written there)")
-    p.add_argument("--strategy", default="bow", help="bow | complete | swin-K (default bow)")
     p.add_argument("--vocab", default=None, help="vocabulary .npz (default: the shipped edge/data/vocab.npz)")
-    p.add_argument("--reading", default=None, choices=["normalised", "literal"], help="thresholds reading")
-    for name, help_ in (("tau", "pair threshold (paper 0.03)"), ("thr-in", "admission threshold (paper 0.04)"),
-                        ("eta-in", "normalised: admit below this eta"),
-                        ("eta-pair", "normalised: pair candidates from this eta")):
-        p.add_argument(f"--{name}", type=float, default=None, help=help_)
-    p.add_argument("--max-pairs", type=int, default=None, help="pairs per new keyframe")
-    p.add_argument("--no-verify", action="store_true", help="skip the geometric check of candidate pairs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_config_args(p, SelectConfig)
     p.set_defaults(func=_select)
 
     v = sub.add_parser("vocab", help="bag-of-words vocabularies")
@@ -40,23 +35,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _select(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
     from edge.select import select_pairs
-    from edge.selector import SelectorConfig
     from edge.vocabulary import Vocabulary
+    from shared.config import from_args, write_config
     from shared.datasets import open_dataset
+    from shared.selection import SelectConfig
 
+    cfg = from_args(SelectConfig, args)
     ds = open_dataset(args.dataset, args.intrinsics)
-    over = {k: getattr(args, k) for k in ("reading", "tau", "thr_in", "eta_in", "eta_pair", "max_pairs")
-            if getattr(args, k) is not None}
-    if args.no_verify:
-        over["verify"] = False
-    cfg = replace(SelectorConfig(), **over)
     voc = Vocabulary.load(args.vocab) if args.vocab else None
-    ps = select_pairs(ds, args.strategy, args.max_size, cfg, progress=not args.quiet, vocabulary=voc)
+    ps = select_pairs(ds, cfg.strategy, cfg.max_size, cfg.selector, progress=not args.quiet, vocabulary=voc)
     out = Path(args.out)
     ps.save(out / "pairs.json")
+    write_config(cfg, out)
     print(f"{ps.strategy}: {len(ps.keyframes)} keyframes of {len(ds)} frames, {len(ps.pairs)} pairs, "
           f"{ps.ms_per_frame:.1f} ms/frame -> {out / 'pairs.json'}")
     return 0

@@ -47,51 +47,15 @@ import numpy as np
 from edge.database import Database
 from edge.features import FeatureConfig, FeatureExtractor, Features, match_descriptors
 from edge.vocabulary import BowVector, Vocabulary, default_vocabulary, score
-from shared.errors import InputError
 from shared.pairs import PairSet
+from shared.selection import READINGS, SelectorConfig
 
-READINGS = ("normalised", "literal")
+__all__ = ["MatchSelector", "SelectorConfig", "READINGS", "Decision", "selector_features"]
 
 
-@dataclass
-class SelectorConfig:
-    """Thresholds of the selector. ``tau``/``thr_in`` are the paper's; the rest are this implementation's."""
-
-    tau: float = 0.03  # pair threshold on eta (literal); least raw score of a reference frame (both)
-    thr_in: float = 0.04  # admission threshold on a raw score (literal); least raw score of a pair (normalised)
-    t_max: int = 4  # reference frame k-dt with 1 <= dt < t_max
-    reading: str = "normalised"  # "normalised" | "literal"
-    eta_in: float = 0.6  # normalised: admit when eta(last keyframe, k) < eta_in
-    eta_pair: float = 0.3  # normalised: pair candidates are earlier keyframes whose eta >= eta_pair
-    max_pairs: int = 3  # normalised: pairs formed by one new keyframe (the last keyframe included)
-    admit: str = "previous"  # normalised: admit frame k-1 ("previous", Eq. 5) or frame k ("current")
-    verify: bool = True  # normalised: keep a candidate pair only if BRIEF matches fit an epipolar geometry
-    eta_trust: float = 0.8  # normalised + verify: candidates this similar are kept without the geometric check
-    chain_gap: int = 2  # normalised + verify: the last keyframe at most this many frames back is kept unchecked
-    candidates: int = 6  # normalised + verify: earlier keyframes checked per new keyframe (best eta first)
-    min_inliers: int = 40  # normalised + verify: RANSAC fundamental-matrix inliers that make a pair real
-    ransac_px: float = 2.0  # normalised + verify: inlier threshold in pixels (at the selector's image size)
-    match_level: int = 2  # normalised + verify: BRIEF matches are sought among descriptors sharing this tree node
-    min_features: int = 30  # frames with fewer BRIEF descriptors are skipped (neither keyframe nor reference)
-    fast_threshold: int = 20
-    max_keypoints: int = 1000
-
-    def __post_init__(self) -> None:
-        if self.reading not in READINGS:
-            raise InputError(f"reading must be one of {READINGS}, got {self.reading!r}")
-        if self.admit not in ("previous", "current"):
-            raise InputError(f"admit must be 'previous' or 'current', got {self.admit!r}")
-        if self.t_max < 2:
-            raise InputError(f"t_max must be at least 2 (dt < t_max), got {self.t_max}")
-        if self.max_pairs < 1:
-            raise InputError(f"max_pairs must be at least 1, got {self.max_pairs}")
-        for k in ("tau", "thr_in", "eta_in", "eta_pair", "eta_trust"):
-            v = getattr(self, k)
-            if not np.isfinite(v) or v < 0:
-                raise InputError(f"{k} must be a finite non-negative number, got {v}")
-
-    def features(self) -> FeatureConfig:
-        return FeatureConfig(fast_threshold=self.fast_threshold, max_keypoints=self.max_keypoints)
+def selector_features(config: SelectorConfig) -> FeatureConfig:
+    """The feature extractor's settings of a selector config."""
+    return FeatureConfig(fast_threshold=config.fast_threshold, max_keypoints=config.max_keypoints)
 
 
 @dataclass
@@ -134,7 +98,7 @@ class MatchSelector:
         self.config = config or SelectorConfig()
         self._clock = clock
         self.vocabulary = vocabulary if vocabulary is not None else default_vocabulary()
-        self._fe = FeatureExtractor(self.config.features(), clock)
+        self._fe = FeatureExtractor(selector_features(self.config), clock)
         self._db = Database()
         self._recent: deque[_Recent] = deque(maxlen=self.config.t_max)
         self._kf_frames: list[int] = []

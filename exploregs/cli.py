@@ -1,7 +1,9 @@
 """The ``exploregs`` command: argparse, one thin subcommand per library function.
 
-Each area registers its own subcommands (``shared.cli``, ``edge.cli``, ``server.cli``, ``flows.cli``);
-those modules import only argparse at the top, so ``exploregs select`` never loads torch.
+Each area registers its own subcommands (``shared.cli``, ``edge.cli``, ``exploregs.align_cli``,
+``exploregs.train_cli``, ``flows.cli``); those modules import only argparse and the settings dataclasses (standard
+library) at the top, so ``exploregs select`` never loads torch. Every command with settings takes them as flags
+generated from its dataclass (:mod:`shared.config`), and ``--config FILE`` to start from a ``config.json``.
 """
 
 from __future__ import annotations
@@ -10,17 +12,18 @@ import argparse
 import importlib
 import sys
 
+from exploregs import __version__
 from shared.errors import InputError
 from shared.runtime import passive_openmp
 
 passive_openmp()  # before any subcommand loads torch
 
-AREAS = ("shared.cli", "edge.cli", "server.cli", "flows.cli")
+AREAS = ("shared.cli", "edge.cli", "exploregs.align_cli", "exploregs.train_cli", "flows.cli")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="exploregs", description=__doc__.splitlines()[0])
-    parser.add_argument("--version", action="version", version="exploregs 0.1.0")
+    parser.add_argument("--version", action="version", version=f"exploregs {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for mod in AREAS:
         try:

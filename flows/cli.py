@@ -1,10 +1,15 @@
 """``exploregs run`` (the whole chain), ``exploregs demo`` (the same on the built-in dataset) and
-``exploregs reprocess`` (scheduled reprocessing of stored missions)."""
+``exploregs reprocess`` (scheduled reprocessing of stored missions). Their settings are
+:class:`server.config.RunConfig`'s, one flag per field (``--align.poses prior``, ``--train.iterations 800``)."""
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
+
+from server.config import RunConfig
+from shared.config import add_config_args, from_args
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / "exploregs" / "data"
 
@@ -19,102 +24,89 @@ def default_dataset() -> Path:
     return path
 
 
-def _add_run_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--intrinsics", default=None, help="fx,fy,cx,cy[,k1,k2,p1,p2] for a plain image folder")
-    p.add_argument("--strategy", default="bow", help="pair selection: bow | complete | swin-K")
-    p.add_argument("--route", default="auto", choices=["auto", "pointmaps", "sfm"])
-    p.add_argument("--backend", default="auto", help="auto | stereo | depth | onnx:MODEL.onnx")
-    p.add_argument("--poses", default="none", choices=["given", "prior", "none"])
-    p.add_argument("--max-size", type=int, default=512)
-    p.add_argument("--iterations", type=int, default=None)
-    p.add_argument("--test-every", type=int, default=8)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--views", default="all", choices=["all", "keyframes"],
-                   help="all (default): the selector's keyframes and pairs, plus every other frame posed by pairing "
-                        "it with its neighbouring keyframes (every frame trains the splats; linear extra pairs); "
-                        "keyframes: reconstruct and train on the keyframes only (the edge's minimal set)")
-    p.add_argument("--engine", default="prefect", choices=["prefect", "local"],
-                   help="prefect: flows (ephemeral unless PREFECT_API_URL is set); local: one process, no Prefect")
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("run", help="photos or a mission -> splat, report (the whole chain)")
-    r.add_argument("dataset")
-    _add_run_args(r)
+    r.add_argument("dataset", nargs="?", default=None,
+                   help="transforms.json (or its folder), a COLMAP model folder, or a folder of images (default: "
+                        "the dataset of --config)")
+    r.add_argument("--out", required=True, help="output folder (config.json, pairs.json, ..., report.html)")
+    add_config_args(r, RunConfig, exclude=("dataset",))
     r.set_defaults(func=_run)
-    d = sub.add_parser("demo", help="`run` on the built-in dataset (a simulated mission: --poses prior)")
-    _add_run_args(d)
-    # the built-in dataset is a drone mission: its odometry enters the alignment as weighted priors, as it would
-    # on a real flight (``--poses none`` ignores it except for the metrics)
-    d.set_defaults(func=_demo, dataset=None, poses="prior")
+    d = sub.add_parser("demo", help="`run` on the built-in dataset (a simulated mission: --align.poses prior)")
+    d.add_argument("--out", required=True, help="output folder")
+    add_config_args(d, RunConfig, exclude=("dataset",))
+    d.set_defaults(func=_demo)
     rp = sub.add_parser("reprocess", help="reconstruct the stored missions that have no current results")
     rp.add_argument("store", help="folder of mission datasets")
     rp.add_argument("--results", required=True, help="folder of results, one sub-folder per mission")
     rp.add_argument("--serve", action="store_true", help="serve on a schedule (needs PREFECT_API_URL)")
-    rp.add_argument("--cron", default="0 3 * * *")
-    rp.add_argument("--iterations", type=int, default=None)
-    rp.add_argument("--max-size", type=int, default=512)
-    rp.add_argument("--strategy", default="bow", help="pair selection: bow | complete | swin-K")
-    rp.add_argument("--backend", default="auto", help="auto | stereo | depth | onnx:MODEL.onnx")
-    rp.add_argument("--poses", default="none", choices=["given", "prior", "none"],
-                    help="prior: the missions' odometry enters the alignment as weighted priors (as `demo`)")
-    rp.add_argument("--views", default="all", choices=["all", "keyframes"])
+    rp.add_argument("--cron", default="0 3 * * *", help="the schedule (cron syntax) of --serve (default 0 3 * * *)")
+    add_config_args(rp, RunConfig, exclude=("dataset", "engine"))
     rp.set_defaults(func=_reprocess)
 
 
-def run(cfg) -> dict:
-    """Run the chain with the chosen engine; returns summary.json's content."""
-    from flows import stages
+def run(cfg: RunConfig, out: str | Path) -> dict:
+    """Run the chain with the chosen engine into ``out``; returns summary.json's content."""
+    from server.pipeline import cache_dir, open_run_dataset
 
-    stages.open_run_dataset(cfg)  # fail at once on a missing or empty dataset
-    cfg.out_dir.mkdir(parents=True, exist_ok=True)
+    open_run_dataset(cfg)  # fail at once on a missing or empty dataset
     if cfg.engine == "local":
         from flows.local import run_local
 
-        return run_local(cfg)
+        return run_local(cfg, out)
     from flows.env import configure_prefect
 
-    configure_prefect(cfg.cache_dir)
+    configure_prefect(cache_dir(Path(out)))
     from flows.pipeline import run_flow
 
-    return run_flow(cfg)
+    return run_flow(cfg, out)
 
 
-def _config(args: argparse.Namespace):
-    from flows.config import RunConfig
-
-    return RunConfig(dataset=str(args.dataset), out=args.out, intrinsics=args.intrinsics, strategy=args.strategy,
-                     route=args.route, backend=args.backend, poses=args.poses, max_size=args.max_size,
-                     iterations=args.iterations, test_every=args.test_every, seed=args.seed, engine=args.engine,
-                     views=args.views)
+def run_config(args: argparse.Namespace, base: RunConfig | None = None) -> RunConfig:
+    """The run's settings: ``--config`` (or ``base``), the flags over it, the positional dataset over both."""
+    cfg = from_args(RunConfig, args, base, exclude=("dataset",))
+    if getattr(args, "dataset", None):
+        cfg = replace(cfg, dataset=str(args.dataset))
+    return cfg
 
 
 def _run(args: argparse.Namespace) -> int:
-    s = run(_config(args))
-    print(f"done: PSNR {s.get('psnr')} dB, {s['n_keyframes']} keyframes, {s['n_views']} views, "
-          f"{s['n_pairs']} pairs, {s['seconds']['total']:.0f} s")
-    print(f"report: {Path(args.out).resolve() / 'report.html'}")
+    _report(run(run_config(args), args.out), args.out)
     return 0
 
 
+def _report(s: dict, out: str) -> None:
+    print(f"done: PSNR {s.get('psnr')} dB, {s['n_keyframes']} keyframes, {s['n_views']} views, "
+          f"{s['n_pairs']} pairs, {s['seconds']['total']:.0f} s")
+    print(f"report: {Path(out).resolve() / 'report.html'}")
+
+
+def demo_config() -> RunConfig:
+    """``demo``'s defaults: the built-in mission, whose odometry enters the alignment as weighted priors as it
+    would on a real flight (``--align.poses none`` ignores it except for the metrics)."""
+    base = RunConfig(dataset=str(default_dataset()))
+    return replace(base, align=replace(base.align, poses="prior"))
+
+
 def _demo(args: argparse.Namespace) -> int:
-    args.dataset = default_dataset()
-    print(f"demo dataset: {args.dataset}")
-    return _run(args)
+    from shared.config import read_config
+
+    base = read_config(args.config, RunConfig) if args.config else demo_config()
+    cfg = run_config(args, base)
+    print(f"demo dataset: {cfg.dataset}")
+    _report(run(cfg, args.out), args.out)
+    return 0
 
 
 def _reprocess(args: argparse.Namespace) -> int:
     import os
 
-    from flows.config import RunConfig
     from flows.env import configure_prefect
 
     configure_prefect(Path(args.results) / ".cache")
     from flows.deployments import reprocess_missions, serve_reprocessing
 
-    template = RunConfig(dataset="", out="", iterations=args.iterations, max_size=args.max_size,
-                         strategy=args.strategy, backend=args.backend, poses=args.poses, views=args.views)
+    template = from_args(RunConfig, args, exclude=("dataset", "engine"))
     if args.serve:
         if not os.environ.get("PREFECT_API_URL"):
             print("--serve needs a Prefect server: set PREFECT_API_URL (e.g. http://127.0.0.1:4200/api)")

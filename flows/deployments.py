@@ -13,9 +13,9 @@ from pathlib import Path
 
 from prefect import flow
 
-from flows import stages
-from flows.config import RunConfig
 from flows.pipeline import run_flow
+from server.config import RunConfig
+from server.pipeline import log
 from shared.errors import InputError
 
 
@@ -40,10 +40,9 @@ def reprocess_missions(store: str, results: str, template: RunConfig | None = No
     """Reconstruct every stale mission of ``store`` into ``results/<mission>``; returns PSNR per mission."""
     done = {}
     for m in stale_missions(Path(store), Path(results)):
-        base = template or RunConfig(dataset="", out="")
-        cfg = replace(base, dataset=str(m), out=str(Path(results) / m.name))
-        stages.log(f"reprocess: {m.name}")
-        done[m.name] = run_flow(cfg).get("psnr")
+        cfg = replace(template or RunConfig(), dataset=str(m))
+        log(f"reprocess: {m.name}")
+        done[m.name] = run_flow(cfg, Path(results) / m.name).get("psnr")
     return done
 
 

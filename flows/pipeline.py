@@ -1,9 +1,10 @@
-"""The chain as Prefect 3 flows: select -> pointmaps (one task per pair, concurrent) -> align -> train ->
-evaluate/export -> report.
+"""The chain as Prefect 3 flows: :data:`server.pipeline.STAGES` as tasks, select -> pointmaps (one task per pair,
+concurrent) -> align -> train -> evaluate, then summary and report.
 
-Every task persists its (small) result under the run's cache folder with a key made of the stage, the dataset
-fingerprint and the options, so a run that failed resumes without recomputing finished tasks; pointmap tasks
-retry on transient failure. Import this module only after :func:`flows.env.configure_prefect`.
+Every task persists its (small) result under the run's cache folder with a key made of the stage, the project's
+version (``exploregs.__version__``: new code never reuses old results) and the dataset fingerprint with the full
+config (:func:`server.pipeline.dataset_fingerprint`), so a run that failed resumes without recomputing finished
+tasks; pointmap tasks retry on transient failure. Import this module only after :func:`flows.env.configure_prefect`.
 """
 
 from __future__ import annotations
@@ -16,67 +17,77 @@ from prefect import flow, task
 from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
 from prefect.task_runners import ThreadPoolTaskRunner
 
-from flows import stages
-from flows.config import RunConfig
-from flows.summary import finish_run
+from exploregs import __version__
+from flows.summary import finish_run, selector, start_run
+from server import pipeline
+from server.config import RunConfig
 
 
-def _key(stage: str):
-    def fn(ctx, params: dict) -> str:
-        cfg: RunConfig = params["cfg"]
-        extra = "-".join(str(params[k]) for k in ("i", "j") if k in params)
-        return f"exploregs-{stage}-{stages.dataset_fingerprint(cfg)}{'-' + extra if extra else ''}"
+def cache_key(stage: str, cfg: RunConfig, *extra: object) -> str:
+    """The cache key of one task: stage, project version, dataset fingerprint with the full config, pair."""
+    tail = "".join(f"-{x}" for x in extra)
+    return f"exploregs-{stage}-{__version__}-{pipeline.dataset_fingerprint(cfg)}{tail}"
+
+
+def _key(stage: str):  # noqa: ANN202
+    def fn(ctx, params: dict) -> str:  # noqa: ANN001
+        return cache_key(stage, params["cfg"], *(params[k] for k in ("i", "j") if k in params))
     return fn
 
 
-def _timed(fn):
-    """Wrap a stage so its task result carries the stage's own wall time (signature kept for Prefect)."""
+def _timed(fn):  # noqa: ANN001, ANN202
+    """Wrap a stage so its task result carries the stage's own wall time."""
     @functools.wraps(fn)
-    def wrapper(*a, **kw):
+    def wrapper(*a, **kw):  # noqa: ANN002, ANN003, ANN202
         t0 = time.perf_counter()
         out = fn(*a, **kw)
         return {"result": out, "seconds": time.perf_counter() - t0}
     return wrapper
 
 
-select_task = task(_timed(stages.select), name="select", cache_key_fn=_key("select"), persist_result=True)
-pointmap_task = task(stages.pointmap, name="pointmap", cache_key_fn=_key("pointmap"), persist_result=True,
-                     retries=2, retry_delay_seconds=1)
-align_task = task(_timed(stages.align), name="align", cache_key_fn=_key("align"), persist_result=True)
-train_task = task(_timed(stages.train), name="train", cache_key_fn=_key("train"), persist_result=True)
-eval_task = task(_timed(stages.evaluate), name="evaluate", cache_key_fn=_key("eval"), persist_result=True)
+def _stage_task(stage: pipeline.Stage):  # noqa: ANN202
+    def run(cfg: RunConfig, run_dir: str) -> dict:
+        hooks = {"selector": selector} if stage.name == "select" else {}
+        return stage.run(cfg, Path(run_dir), **hooks)
+    run.__name__ = run.__qualname__ = stage.name
+    return task(_timed(run), name=stage.name, cache_key_fn=_key(stage.name), persist_result=True)
+
+
+TASKS = {s.name: _stage_task(s) for s in pipeline.STAGES if s.name != "pointmaps"}
+
+
+@task(name="pointmap", cache_key_fn=_key("pointmap"), persist_result=True, retries=2, retry_delay_seconds=1)
+def pointmap_task(cfg: RunConfig, run_dir: str, i: int, j: int) -> str:
+    """:func:`server.pipeline.pointmap` of one pair (the pointmaps stage, one task per pair)."""
+    return pipeline.pointmap(cfg, Path(run_dir), i, j)
 
 
 @flow(name="exploregs-reconstruct", log_prints=False)
-def reconstruct(cfg: RunConfig, workers: int = 2) -> dict:
+def reconstruct(cfg: RunConfig, run_dir: str, workers: int = 2) -> dict:
     """Photos (or a mission) to a splat, with a report; returns summary.json's content."""
     t0 = time.perf_counter()
-    ds = stages.open_run_dataset(cfg)
-    route, backend = stages.resolve_backend(cfg, ds)
-    sel = select_task(cfg)
-    pm_files: list[str] = []
-    t_pm = time.perf_counter()
-    if route == "pointmaps":
-        from shared.pairs import PairSet
-
-        ps = PairSet.load(cfg.out_dir / "pairs.json")
-        futures = [pointmap_task.submit(cfg, i=i, j=j) for i, j in ps.pairs]
-        for k, fut in enumerate(futures, 1):
-            pm_files.append(fut.result())
-            if k % max(1, len(futures) // 10) == 0 or k == len(futures):
-                stages.log(f"pointmaps: {k}/{len(futures)} pairs")
-    t_pm = time.perf_counter() - t_pm
-    al = align_task(cfg, pm_files)
-    tr = train_task(cfg)
-    ev = eval_task(cfg, tr["result"])
-    seconds = {"select": sel["seconds"], "pointmaps": t_pm, "align": al["seconds"], "train": tr["seconds"],
-               "eval": ev["seconds"]}
-    return finish_run(cfg, ds, sel["result"], al["result"], ev["result"], seconds, t0, route, backend)
+    results, seconds = {}, {}
+    for stage in pipeline.STAGES:
+        if stage.name == "pointmaps":
+            t = time.perf_counter()
+            todo = pipeline.pointmap_pairs(cfg, Path(run_dir))
+            futures = [pointmap_task.submit(cfg, run_dir, i=i, j=j) for i, j in todo]
+            for k, fut in enumerate(futures, 1):
+                fut.result()
+                if k % max(1, len(futures) // 10) == 0 or k == len(futures):
+                    pipeline.log(f"pointmaps: {k}/{len(futures)} pairs")
+            results["pointmaps"], seconds["pointmaps"] = {"n_pairs": len(todo)}, time.perf_counter() - t
+            continue
+        out = TASKS[stage.name](cfg, run_dir)
+        results[stage.name], seconds[stage.name] = out["result"], out["seconds"]
+    return finish_run(cfg, Path(run_dir), results, seconds, t0)
 
 
-def run_flow(cfg: RunConfig, workers: int = 2) -> dict:
-    """Run :func:`reconstruct` with results persisted under ``cfg.cache_dir``."""
-    storage = Path(cfg.cache_dir) / "results"
+def run_flow(cfg: RunConfig, run_dir: str | Path, workers: int = 2) -> dict:
+    """Run :func:`reconstruct` into ``run_dir`` with results persisted under ``run_dir/.cache``."""
+    start_run(cfg, Path(run_dir))
+    storage = pipeline.cache_dir(Path(run_dir)) / "results"
     storage.mkdir(parents=True, exist_ok=True)
     with temporary_settings(updates={PREFECT_LOCAL_STORAGE_PATH: str(storage)}):
-        return reconstruct.with_options(task_runner=ThreadPoolTaskRunner(max_workers=workers))(cfg, workers)
+        return reconstruct.with_options(task_runner=ThreadPoolTaskRunner(max_workers=workers))(
+            cfg, str(run_dir), workers)

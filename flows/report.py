@@ -190,7 +190,7 @@ def write_report(out_dir: Path, summary: dict, dataset_root: Path | None = None,
         if charts:
             sec.append("<h2>Training curves</h2>" + "".join(charts))
     files = [n for n in ("splat.ply", "points.ply", "transforms.json", "pairs.json", "summary.json", "train.json",
-                         "align.json") if (out_dir / n).is_file()]
+                         "align.json", "config.json") if (out_dir / n).is_file()]
     sec.append("<h2>Files</h2><ul>" + "".join(f'<li><a href="{n}">{n}</a></li>' for n in files) + "</ul>")
     page = (f"<!doctype html><html><head><meta charset=utf-8><title>ExploreGS report</title><style>{CSS}</style>"
             f"</head><body>{''.join(sec)}</body></html>")

@@ -1,42 +1,40 @@
-"""summary.json and the report at the end of a run (both engines)."""
+"""What both engines do around :data:`server.pipeline.STAGES`: record the config, wire in the Match Selector,
+write summary.json and the report."""
 
 from __future__ import annotations
 
-import json
 import time
+from pathlib import Path
 
-from flows import stages
-from flows.config import RunConfig
 from flows.report import write_report
-from shared.datasets import Dataset
+from server import pipeline
+from server.config import RunConfig
+from shared.config import write_config
 
 
-def finish_run(cfg: RunConfig, ds: Dataset, sel: dict, al: dict, ev: dict, seconds: dict, t0: float, route: str,
-               backend: str) -> dict:
+def start_run(cfg: RunConfig, run_dir: Path) -> None:
+    """Check the dataset (fail at once on a missing or empty one) and write ``run_dir/config.json``."""
+    pipeline.open_run_dataset(cfg)
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    write_config(cfg, run_dir)
+
+
+def selector(*args, **kwargs):  # noqa: ANN002, ANN003, ANN201 - edge.select.select_pairs's signature
+    """The edge's Match Selector for the select stage (flows may import edge: the onboard fallback and the
+    offline run compute pairs here; the streaming server receives them from the drone)."""
+    from edge.select import select_pairs
+
+    return select_pairs(*args, **kwargs)
+
+
+def finish_run(cfg: RunConfig, run_dir: Path, results: dict[str, dict], seconds: dict[str, float],
+               t0: float) -> dict:
     """Write summary.json and report.html; returns the summary."""
     seconds = dict(seconds)
     seconds["total"] = time.perf_counter() - t0
-    summary = {
-        "dataset": str(cfg.dataset),
-        "n_images": sel["n_images"],
-        "n_keyframes": sel["n_keyframes"],  # the selector's
-        "n_views": sel.get("n_views", sel["n_keyframes"]),  # views in the pair graph (all frames with --views all)
-        "n_pairs": sel["n_pairs"],
-        "route": route,
-        "backend": backend,
-        "poses": cfg.poses,
-        "psnr": ev.get("psnr"),
-        "ssim": ev.get("ssim"),
-        "ate": al.get("ate"),
-        "n_registered": al.get("n_registered"),
-        "gaussians": ev.get("gaussians"),
-        "test_images": len(ev.get("test_images", [])),
-        "seconds": {k: round(float(v), 3) for k, v in seconds.items()},
-    }
-    if isinstance(ev.get("per_view"), dict):
-        summary["per_view"] = ev["per_view"]
-    (cfg.out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=stages._json_default))
+    summary = pipeline.write_summary(cfg, run_dir, results, seconds)
     t = time.perf_counter()
-    path = write_report(cfg.out_dir, summary, ds.root, ev.get("history"))
-    stages.log(f"report: {path} ({time.perf_counter() - t:.1f} s); total {seconds['total']:.1f} s")
+    ds = pipeline.open_run_dataset(cfg)
+    path = write_report(Path(run_dir), summary, ds.root, results["evaluate"].get("history"))
+    pipeline.log(f"report: {path} ({time.perf_counter() - t:.1f} s); total {seconds['total']:.1f} s")
     return summary

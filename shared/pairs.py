@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,6 +84,15 @@ class PairSet:
     def is_connected(self) -> bool:
         return len(self.keyframes) <= 1 or len(self.components()) == 1
 
+    def without(self, names: list[str] | set[str]) -> PairSet:
+        """The graph less the keyframes ``names`` and their pairs (indices remapped; ``extra`` kept)."""
+        drop = set(names)
+        keep = [k for k, n in enumerate(self.keyframes) if n not in drop]
+        remap = {k: r for r, k in enumerate(keep)}
+        return PairSet([self.keyframes[k] for k in keep],
+                       [(remap[i], remap[j]) for i, j in self.pairs if i in remap and j in remap],
+                       self.strategy, dict(self.params), self.ms_per_frame, dict(self.extra))
+
     def to_dict(self) -> dict:
         return {"keyframes": list(self.keyframes), "pairs": [[i, j] for i, j in self.pairs],
                 "ms_per_frame": float(self.ms_per_frame), "strategy": self.strategy, "params": self.params,
@@ -143,3 +153,64 @@ def bridge_components(ps: PairSet) -> PairSet:
     extra = dict(ps.extra)
     extra["bridged_pairs"] = [list(q) for q in added]
     return PairSet(list(ps.keyframes), list(ps.pairs) + added, ps.strategy, ps.params, ps.ms_per_frame, extra)
+
+
+STRATEGIES = "bow | complete | swin-K"
+
+
+def parse_strategy(strategy: str) -> tuple[str, int]:
+    """``"bow"``, ``"complete"`` or ``"swin-K"`` (K >= 1) to ``(kind, K)``."""
+    s = strategy.strip().lower()
+    if s in ("bow", "complete"):
+        return s, 0
+    m = re.fullmatch(r"swin-(\d+)", s)
+    if m and int(m.group(1)) >= 1:
+        return "swin", int(m.group(1))
+    raise InputError(f"--strategy {strategy!r}: expected {STRATEGIES}")
+
+
+def strategy_pairs(names: list[str], strategy: str) -> PairSet | None:
+    """The pair graph of a fixed strategy over frames ``names`` (every frame a keyframe): ``complete`` or
+    ``swin-K``; None for ``bow``, which needs the Match Selector (images, :mod:`edge.select`)."""
+    kind, k = parse_strategy(strategy)
+    if kind == "complete":
+        return PairSet(list(names), complete_pairs(len(names)), "complete", {}, 0.0)
+    if kind == "swin":
+        return PairSet(list(names), sliding_window_pairs(len(names), k), f"swin-{k}", {"window": k}, 0.0)
+    return None
+
+
+def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
+    """Add the frames ``frames`` (names) to the graph, each (unless it is a keyframe already) paired with the
+    keyframes just before and after it in flight order ``order`` (every frame's name, in order); keyframes stay in
+    flight order. Used so the alignment poses frames the selector skipped (``views="all"``) and the held-out
+    views (registered as the peer's SfM does). ``extra["registered_test_views"]`` is set."""
+    rank = {n: k for k, n in enumerate(order)}
+    kf = list(ps.keyframes)
+    pairs = list(ps.pairs)
+    for name in frames:
+        if name in kf:
+            continue
+        t = rank[name]
+        kf.append(name)
+        ti = len(kf) - 1
+        before = [k for k, n in enumerate(kf[:-1]) if rank[n] < t]
+        after = [k for k, n in enumerate(kf[:-1]) if rank[n] > t]
+        for cand in (max(before, key=lambda k: rank[kf[k]], default=None),
+                     min(after, key=lambda k: rank[kf[k]], default=None)):
+            if cand is not None:
+                pairs.append((cand, ti))
+    new_order = sorted(range(len(kf)), key=lambda k: rank[kf[k]])
+    remap = {old: new for new, old in enumerate(new_order)}
+    out = PairSet([kf[k] for k in new_order], [(remap[i], remap[j]) for i, j in pairs], ps.strategy, ps.params,
+                  ps.ms_per_frame, dict(ps.extra))
+    out.extra["registered_test_views"] = True
+    return out
+
+
+def held_out(n: int, test_every: int) -> list[int]:
+    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0);
+    none when ``test_every`` is 0 or there are fewer than ``test_every + 2`` frames (so something trains)."""
+    if test_every and test_every > 0 and n >= test_every + 2:
+        return [i for i in range(n) if i % test_every == 0]
+    return []

@@ -17,9 +17,11 @@ from server.align.api import (
     read_alignment,
     write_alignment,
 )
-from server.align.global_align import AlignConfig, global_align, weighted_umeyama
+from server.align.config import AlignConfig
+from server.align.global_align import global_align, weighted_umeyama
 from server.views import View
 from shared.camera import Camera
+from shared.config import override
 from shared.errors import InputError
 from shared.metrics import ate, umeyama_sim3
 from shared.pairs import PairSet, sliding_window_pairs
@@ -59,7 +61,7 @@ def test_eq10_recovers_random_poses_and_scales():
     pairs = sliding_window_pairs(8, 2) + [(0, 7)]
     scales = np.exp(rng.normal(0, 0.7, len(pairs)))
     pms = exact_pointmaps(CAM, gt, pairs, scales)
-    al = global_align(8, pms, [CAM] * 8, config=AlignConfig(stride=2), progress=False)
+    al = global_align(8, pms, [CAM] * 8, config=override(AlignConfig(), {"solver.stride": 2}), progress=False)
     assert al.registered.all()
     a, r = _pose_errors(al.c2w, gt)
     assert a < 1e-3 and np.radians(r) < 1e-3
@@ -84,7 +86,7 @@ def test_eq10_noisy_pointmaps_robust():
     pms = _noisy(exact_pointmaps(CAM, gt, pairs, np.exp(rng.normal(0, 0.5, len(pairs)))), rng)
     for p in pms:  # drop the exact relative poses: the aligner finds them by PnP
         p.T_ij = None
-    al = global_align(8, pms, [CAM] * 8, config=AlignConfig(stride=1), progress=False)
+    al = global_align(8, pms, [CAM] * 8, config=override(AlignConfig(), {"solver.stride": 1}), progress=False)
     a, r = _pose_errors(al.c2w, gt)
     assert a < 0.01 and r < 0.5
     assert al.cost[-1] <= al.cost[0] * (1 + 1e-9)
@@ -98,8 +100,9 @@ def test_closed_form_and_adam_agree():
     pairs = sliding_window_pairs(4, 2)
     cam = Camera(16, 12, 15.0, 15.0, 7.5, 5.5)
     pms = _noisy(exact_pointmaps(cam, gt, pairs, np.exp(rng.normal(0, 0.3, len(pairs)))), rng, 0.01, 0.0)
-    closed = global_align(4, pms, [cam] * 4, config=AlignConfig(stride=1), progress=False)
-    adam = global_align(4, pms, [cam] * 4, config=AlignConfig(stride=1, solver="adam"), progress=False)
+    closed = global_align(4, pms, [cam] * 4, config=override(AlignConfig(), {"solver.stride": 1}), progress=False)
+    adam = global_align(4, pms, [cam] * 4, progress=False,
+                        config=override(AlignConfig(), {"solver.stride": 1, "solver.method": "adam"}))
     a1, _ = _pose_errors(closed.c2w, gt)
     a2, _ = _pose_errors(adam.c2w, gt)
     assert a1 < 0.01 and a2 < 0.01
@@ -121,8 +124,8 @@ def test_priors_pull_a_perturbed_reconstruction_back():
         r[:3, :3] = cv2.Rodrigues(rng.normal(0, np.radians(2.0), 3))[0]
         p.pts_j[:] = p.pts_j @ r[:3, :3].T
         p.T_ij = r @ p.T_ij
-    cfg = AlignConfig(stride=1, prior_noise_pos=0.002, prior_drift_pos=0.0, prior_noise_rot_deg=0.2,
-                      prior_drift_rot_deg=0.0)
+    cfg = override(AlignConfig(), {"solver.stride": 1, "priors.noise_pos": 0.002, "priors.drift_pos": 0.0,
+                                   "priors.noise_rot_deg": 0.2, "priors.drift_rot_deg": 0.0})
     free = global_align(10, pms, [CAM] * 10, config=cfg, progress=False)
     pri = make_priors(gt, cfg)
     held = global_align(10, pms, [CAM] * 10, priors=pri, prior_weight=1.0, config=cfg, progress=False)
@@ -137,10 +140,10 @@ def test_priors_pull_a_perturbed_reconstruction_back():
 def test_priors_register_a_disconnected_graph():
     gt = ring_cameras(6, seed=7)
     pms = exact_pointmaps(CAM, gt, [(0, 1), (1, 2), (3, 4), (4, 5)])
-    free = global_align(6, pms, [CAM] * 6, config=AlignConfig(stride=2), progress=False)
+    free = global_align(6, pms, [CAM] * 6, config=override(AlignConfig(), {"solver.stride": 2}), progress=False)
     assert free.registered.sum() == 3 and len(free.components) == 2
-    cfg = AlignConfig(stride=2, prior_noise_pos=0.001, prior_drift_pos=0.0, prior_noise_rot_deg=0.1,
-                      prior_drift_rot_deg=0.0)
+    cfg = override(AlignConfig(), {"solver.stride": 2, "priors.noise_pos": 0.001, "priors.drift_pos": 0.0,
+                                   "priors.noise_rot_deg": 0.1, "priors.drift_rot_deg": 0.0})
     held = global_align(6, pms, [CAM] * 6, priors=make_priors(gt, cfg), config=cfg, progress=False)
     assert held.registered.all()
     assert _pose_errors(held.c2w, gt)[0] < 0.01
@@ -159,12 +162,12 @@ def test_priors_gate_an_aliased_pair():
     pms[k].pts_j[:] = pms[k].pts_j + shift
     pms[k].T_ij = pms[k].T_ij.copy()
     pms[k].T_ij[:3, 3] += shift
-    cfg = AlignConfig(stride=2, prior_noise_pos=0.001, prior_drift_pos=0.0, prior_noise_rot_deg=0.1,
-                      prior_drift_rot_deg=0.0)
+    cfg = override(AlignConfig(), {"solver.stride": 2, "priors.noise_pos": 0.001, "priors.drift_pos": 0.0,
+                                   "priors.noise_rot_deg": 0.1, "priors.drift_rot_deg": 0.0})
     pri = make_priors(gt, cfg)
     held = global_align(8, pms, [CAM] * 8, priors=pri, config=cfg, progress=False)
     assert (2, 4) in held.dropped and len(held.dropped) == 1
-    loose = global_align(8, pms, [CAM] * 8, priors=pri, config=AlignConfig(**{**cfg.__dict__, "prior_gate": False}),
+    loose = global_align(8, pms, [CAM] * 8, priors=pri, config=override(cfg, {"gates.prior": False}),
                          progress=False)
     assert (2, 4) not in loose.dropped
     assert _pose_errors(held.c2w, gt)[0] < 0.5 * _pose_errors(loose.c2w, gt)[0]
@@ -179,7 +182,7 @@ def test_make_priors_seeded():
     diag = np.linalg.norm(c.max(0) - c.min(0))
     err = np.linalg.norm(a[:, :3, 3] - c, axis=1) / diag
     assert 0 < err.mean() < 0.1
-    assert not np.array_equal(make_priors(gt, AlignConfig(prior_seed=1)), a)
+    assert not np.array_equal(make_priors(gt, override(AlignConfig(), {"priors.seed": 1})), a)
 
 
 def test_pair_graph_errors():
@@ -206,7 +209,8 @@ def test_align_pointmaps_output_contract(tmp_path):
     gt = ring_cameras(5, seed=10)
     views = [View(f"img/{k:04d}.png", render(cam, gt[k])[0], cam, None, gt[k]) for k in range(5)]
     pms = exact_pointmaps(cam, gt, sliding_window_pairs(5, 2), np.linspace(0.5, 2.0, 7))
-    res = align_pointmaps(views, pms, "none", AlignConfig(stride=2, voxel=0.01), progress=False)
+    res = align_pointmaps(views, pms, "none", override(AlignConfig(), {"solver.stride": 2, "fusion.voxel": 0.01}),
+                          progress=False)
     assert res.stats["n_registered"] == 5 and res.stats["ate"] < 1e-3
     assert len(res.points) > 100 and res.colors.shape == res.points.shape
     write_alignment(res, tmp_path)
@@ -224,8 +228,8 @@ def test_sfm_route_on_fox(fox_dir, tmp_path):
 
     ds = open_dataset(fox_dir)
     names = ds.names[:24:3]
-    res = align_dataset(ds, PairSet(names, sliding_window_pairs(len(names), 3)), route="sfm", max_size=384,
-                        progress=False)
+    res = align_dataset(ds, PairSet(names, sliding_window_pairs(len(names), 3)),
+                        AlignConfig(route="sfm", max_size=384), progress=False)
     s = res.stats
     assert s["n_registered"] == len(names) and s["ate"] < 0.01, s
     assert len(res.points) > 1000
@@ -255,8 +259,8 @@ def test_sfm_priors_register_low_overlap_fox(fox_dir):
     from shared.datasets import open_dataset
 
     ds = open_dataset(fox_dir).subset(list(range(0, 67, 10)))
-    res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)), route="sfm", poses="prior",
-                        progress=False)
+    res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)),
+                        AlignConfig(route="sfm", poses="prior"), progress=False)
     s = res.stats
     assert s["n_registered_sfm"] == 7 and s["n_registered"] == 7, s
     # the issue's target (<= 1%) and well under the priors' own 0.82%; multithreaded pycolmap runs differ: usually

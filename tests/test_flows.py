@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 from exploregs.cli import main
-from flows.config import RunConfig
+from server.config import RunConfig
+from shared.config import override, read_config
 from tests.contract import check_contract
 from tests.synthetic import make_plane_dataset
 
@@ -31,15 +32,38 @@ def plane(tmp_path_factory) -> Path:
     return make_plane_dataset(tmp_path_factory.mktemp("plane"), n=9, width=64, height=48)
 
 
-def tiny_config(dataset: Path, out: Path, **kw) -> RunConfig:
-    opts = {"strategy": "swin-2", "backend": "depth", "route": "pointmaps", "poses": "given", "max_size": None,
-            "iterations": 40, "test_every": 4, **kw}
-    return RunConfig(dataset=str(dataset), out=str(out), **opts)
+TINY = {"select.strategy": "swin-2", "align.backend": "depth", "align.route": "pointmaps", "align.poses": "given",
+        "align.max_size": None, "train.max_size": None, "train.iterations": 40, "train.test_every": 4}
 
 
-def executions(cfg: RunConfig) -> list[str]:
-    log = Path(cfg.cache_dir) / "executions.log"
-    return log.read_text().split() if log.is_file() else []
+def tiny_config(dataset: Path, changes: dict | None = None) -> RunConfig:
+    """A few seconds' run of the whole chain on the synthetic plane (``changes``: dotted settings paths)."""
+    return override(RunConfig(dataset=str(dataset)), {**TINY, **(changes or {})})
+
+
+def task_runs(expect: int, flow_name: str = "exploregs-reconstruct", timeout: float = 60.0) -> dict[str, list[str]]:
+    """Prefect's own records of the latest run of ``flow_name``: final state names of its task runs, by task name.
+    The server records task runs from events, a moment after they happen: wait for ``expect`` final ones."""
+    import time
+
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import FlowFilter, FlowFilterName, FlowRunFilter, FlowRunFilterId
+    from prefect.client.schemas.sorting import FlowRunSort
+
+    deadline = time.monotonic() + timeout
+    with get_client(sync_client=True) as client:
+        run = client.read_flow_runs(flow_filter=FlowFilter(name=FlowFilterName(any_=[flow_name])),
+                                    sort=FlowRunSort.START_TIME_DESC, limit=1)[0]
+        while True:
+            tasks = client.read_task_runs(flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[run.id])))
+            final = [t for t in tasks if t.state is not None and t.state.is_final()]
+            if len(final) >= expect or time.monotonic() > deadline:
+                break
+            time.sleep(0.5)
+    out: dict[str, list[str]] = {}
+    for t in sorted(final, key=lambda t: t.name):
+        out.setdefault(t.name.rsplit("-", 1)[0], []).append(t.state.name)
+    return out
 
 
 def check_outputs(out: Path) -> None:
@@ -57,38 +81,45 @@ def check_outputs(out: Path) -> None:
     assert "<h2>Training curves</h2>" in html and "training loss" in html and "train PSNR (dB)" in html
 
 
-def test_flow_end_to_end_and_resume(harness, plane, tmp_path):
+def test_flow_end_to_end_and_resume(harness, plane, tmp_path, monkeypatch):
+    import server.splat.api
     from flows.pipeline import run_flow
-    from flows.stages import InjectedFailure
 
-    cfg = tiny_config(plane, tmp_path / "run", fail_stage="train")
-    with pytest.raises(InjectedFailure):
-        run_flow(cfg)
-    first = executions(cfg)
-    assert first.count("select") == 1 and first.count("align") == 1 and "train" in first
-    n_pm = first.count("pointmaps")
-    assert n_pm > 0
-    cfg.fail_stage = None
-    summary = run_flow(cfg)
-    resumed = executions(cfg)[len(first):]
-    # finished tasks came from the persisted cache: only train and eval ran again
-    assert "select" not in resumed and "pointmaps" not in resumed and "align" not in resumed, resumed
-    assert resumed.count("train") == 1 and resumed.count("eval") == 1
+    def broken(*a, **k):
+        raise RuntimeError("injected failure in training")
+
+    cfg, out = tiny_config(plane), tmp_path / "run"
+    with monkeypatch.context() as m:
+        m.setattr(server.splat.api, "train", broken)
+        with pytest.raises(RuntimeError, match="injected"):
+            run_flow(cfg, out)
+    n_pm = len(json.loads((out / "pairs.json").read_text())["pairs"])
+    first = task_runs(n_pm + 3)
+    assert first["select"] == ["Completed"] and first["align"] == ["Completed"], first
+    assert first["pointmap"] == ["Completed"] * n_pm and n_pm > 0
+    assert first["train"] == ["Failed"] and "evaluate" not in first
+    summary = run_flow(cfg, out)
+    resumed = task_runs(n_pm + 4)
+    # finished tasks came from the persisted cache: only train and evaluate ran again
+    assert resumed["select"] == ["Cached"] and resumed["align"] == ["Cached"], resumed
+    assert resumed["pointmap"] == ["Cached"] * n_pm
+    assert resumed["train"] == ["Completed"] and resumed["evaluate"] == ["Completed"]
     assert summary["ate"] is not None and summary["ate"] < 0.05
-    check_outputs(tmp_path / "run")
+    check_outputs(out)
+    assert read_config(out, RunConfig) == cfg
 
 
 def test_local_engine_writes_the_same_contract(plane, tmp_path):
     from flows.local import run_local
 
-    cfg = tiny_config(plane, tmp_path / "local", engine="local")
-    summary = run_local(cfg)
+    cfg, out = tiny_config(plane, {"engine": "local"}), tmp_path / "local"
+    summary = run_local(cfg, out)
     assert set(summary["seconds"]) >= {"select", "pointmaps", "align", "train", "eval", "total"}
-    check_outputs(tmp_path / "local")
+    check_outputs(out)
     # the pair files between the pointmap and align tasks keep the backend's relative pose and score
     from server.pointmaps.base import PairPointmap
 
-    pms = [PairPointmap.load(f) for f in sorted((cfg.cache_dir / "pointmaps").glob("*.npz"))]
+    pms = [PairPointmap.load(f) for f in sorted((out / ".cache" / "pointmaps").glob("*.npz"))]
     assert pms and any(p.T_ij is not None and p.score for p in pms)
 
 
@@ -102,24 +133,24 @@ def test_run_fails_at_once_on_missing_or_empty_dataset(tmp_path, capsys):
 
 
 def test_views_all_poses_every_frame_through_the_alignment(plane, tmp_path):
-    from flows import stages
+    from server import pipeline
     from shared.datasets import open_dataset
     from shared.pairs import PairSet
 
-    cfg = tiny_config(plane, tmp_path / "all", strategy="swin-1", views="all")
-    keyframes_only = tiny_config(plane, tmp_path / "kf", strategy="swin-1", views="keyframes")
+    cfg, out = tiny_config(plane, {"select.strategy": "swin-1", "views": "all"}), tmp_path / "all"
+    keyframes_only = tiny_config(plane, {"select.strategy": "swin-1", "views": "keyframes"})
     names = [f.name for f in open_dataset(plane).frames]
-    stages.select(keyframes_only)
-    kf = PairSet.load(keyframes_only.out_dir / "pairs.json")
+    pipeline.select(keyframes_only, tmp_path / "kf")
+    kf = PairSet.load(tmp_path / "kf" / "pairs.json")
     assert set(kf.keyframes) < set(names)  # the test views are left out ...
-    sel = stages.select(cfg)
-    ps = PairSet.load(cfg.out_dir / "pairs.json")
+    sel = pipeline.select(cfg, out)
+    ps = PairSet.load(out / "pairs.json")
     assert ps.keyframes == names and ps.is_connected()  # ... and with views="all" every frame is in the graph
     assert (sel["n_keyframes"], sel["n_views"]) == (len(kf.keyframes), len(names))  # the selector's count stays
     assert ps.extra["selector"]["keyframes"] == kf.keyframes
     from flows.report import write_report
 
-    html = write_report(cfg.out_dir, {"dataset": str(plane)}, plane, None).read_text()
+    html = write_report(out, {"dataset": str(plane)}, plane, None).read_text()
     assert f"<h2>Keyframes ({len(kf.keyframes)})</h2>" in html and f"({len(names)} views in the pair graph)" in html
     assert all(i < j for i, j in ps.pairs) and len(set(ps.pairs)) == len(ps.pairs)
 
@@ -143,7 +174,7 @@ def test_reprocessing_runs_only_stale_missions(harness, plane, tmp_path):
     os.utime(store / "m1" / "transforms.json", (newer, newer))  # new input data: m1 is stale again
     assert [m.name for m in stale_missions(store, results)] == ["m1", "m2"]
     os.utime(store / "m1" / "transforms.json", (newer - 20, newer - 20))
-    done = reprocess_missions(str(store), str(results), tiny_config(plane, ""))
+    done = reprocess_missions(str(store), str(results), tiny_config(plane))
     assert list(done) == ["m2"] and done["m2"] > 15
     assert (results / "m2" / "summary.json").is_file() and stale_missions(store, results) == []
     with pytest.raises(InputError, match="nope"):
@@ -247,8 +278,8 @@ def test_runs_and_deployment_are_recorded_on_a_prefect_server(prefect_server, pl
     api = prefect_server
     base = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
     base.update(HOME=str(tmp_path / "home"), PREFECT_LOGGING_LEVEL="WARNING")
-    args = ["--strategy", "swin-2", "--backend", "depth", "--route", "pointmaps", "--poses", "given",
-            "--iterations", "40", "--test-every", "4"]
+    args = ["--select.strategy", "swin-2", "--align.backend", "depth", "--align.route", "pointmaps",
+            "--align.poses", "given", "--train.iterations", "40", "--train.test-every", "4"]
     # the server in the environment, then in the user's profile (`prefect config set PREFECT_API_URL=...`)
     for k, env in enumerate([dict(base, PREFECT_API_URL=api), dict(base)]):
         if k == 1:
@@ -286,12 +317,14 @@ def test_runs_and_deployment_are_recorded_on_a_prefect_server(prefect_server, pl
 
 
 def test_selection_without_keyframes_fails_at_select(plane, tmp_path):
-    from flows import stages
+    from flows.summary import selector
+    from server import pipeline
     from shared.errors import InputError
 
-    cfg = tiny_config(plane, tmp_path / "bow", strategy="bow")  # 64x48 images: too small for FAST corners
+    cfg = tiny_config(plane, {"select.strategy": "bow"})  # 64x48 images: too small for FAST corners
     with pytest.raises(InputError, match="keyframe") as e:
-        stages.select(cfg)
+        pipeline.select(cfg, tmp_path / "bow", selector=selector)
+    assert not (tmp_path / "bow" / "pairs.json").exists()
     assert str(plane) in str(e.value)
 
 
@@ -303,23 +336,26 @@ def test_reprocess_passes_its_options_to_every_run(tmp_path, monkeypatch):
     monkeypatch.setattr(flows.env, "configure_prefect", lambda cache: {})
     monkeypatch.setattr(flows.deployments, "reprocess_missions",
                         lambda store, results, template: seen.setdefault("template", template) and [])
-    assert main(["reprocess", str(tmp_path / "store"), "--results", str(tmp_path / "res"), "--strategy", "swin-3",
-                 "--poses", "prior", "--views", "keyframes", "--backend", "depth", "--iterations", "7"]) == 0
+    assert main(["reprocess", str(tmp_path / "store"), "--results", str(tmp_path / "res"), "--select.strategy",
+                 "swin-3", "--align.poses", "prior", "--views", "keyframes", "--align.backend", "depth",
+                 "--train.iterations", "7"]) == 0
     t = seen["template"]
-    assert (t.strategy, t.poses, t.views, t.backend, t.iterations) == ("swin-3", "prior", "keyframes", "depth", 7)
+    assert (t.select.strategy, t.align.poses, t.views, t.align.backend, t.train.iterations) == (
+        "swin-3", "prior", "keyframes", "depth", 7)
 
 
 def test_alignment_with_too_few_views_fails_at_align(plane, tmp_path, monkeypatch):
     import numpy as np
 
     import server.align.api as align_api
-    from flows import stages
+    from server import pipeline
     from shared.errors import InputError
 
-    cfg = tiny_config(plane, tmp_path / "one", route="sfm", backend="stereo", poses="none")
-    stages.select(cfg)
+    cfg = tiny_config(plane, {"align.route": "sfm", "align.backend": "stereo", "align.poses": "none"})
+    out = tmp_path / "one"
+    pipeline.select(cfg, out)
     one = align_api.AlignResult(["f.png"], np.eye(4)[None], [], np.zeros((0, 3)), np.zeros((0, 3)), None, {})
     monkeypatch.setattr(align_api, "align_dataset", lambda *a, **k: one)
     with pytest.raises(InputError, match="registered 1 of"):
-        stages.align(cfg, None)
-    assert not (cfg.out_dir / "points.ply").exists()
+        pipeline.align(cfg, out)
+    assert not (out / "points.ply").exists()

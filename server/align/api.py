@@ -18,13 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from server.align.global_align import AlignConfig, global_align
+from server.align.config import AlignConfig
+from server.align.global_align import global_align
 from server.pointmaps.base import PairPointmap
 from server.views import View, load_views
 from shared.camera import Camera, invert_pose
 from shared.datasets import (
     Dataset,
-    read_points_ply,
+    read_ply_vertices,
     read_transforms,
     write_colmap_text,
     write_points_ply,
@@ -36,7 +37,7 @@ from shared.metrics import ate as ate_metric
 from shared.pairs import PairSet, sliding_window_pairs
 
 __all__ = ["AlignConfig", "AlignResult", "align_dataset", "align_pointmaps", "write_alignment", "read_alignment",
-           "make_priors", "resolve_pairs", "check_pair_graph"]
+           "make_priors", "resolve_pairs", "resolve_route", "check_pair_graph"]
 
 ROUTES = ("pointmaps", "sfm")
 POSES = ("none", "prior", "given")
@@ -91,14 +92,14 @@ def make_priors(gt_c2w: np.ndarray, config: AlignConfig | None = None) -> np.nda
     cfg = config or AlignConfig()
     gt = np.asarray(gt_c2w, np.float64)
     n = len(gt)
-    rng = np.random.default_rng(cfg.prior_seed)
+    rng = np.random.default_rng(cfg.priors.seed)
     c = gt[:, :3, 3]
     diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
-    steps = rng.normal(0, cfg.prior_drift_pos * diag / np.sqrt(max(n, 1)), (n, 3))
+    steps = rng.normal(0, cfg.priors.drift_pos * diag / np.sqrt(max(n, 1)), (n, 3))
     drift = np.cumsum(steps, 0)
-    noise = rng.normal(0, cfg.prior_noise_pos * diag, (n, 3))
-    rsteps = rng.normal(0, np.radians(cfg.prior_drift_rot_deg) / np.sqrt(max(n, 1)), (n, 3))
-    rdrift = np.cumsum(rsteps, 0) + rng.normal(0, np.radians(cfg.prior_noise_rot_deg), (n, 3))
+    noise = rng.normal(0, cfg.priors.noise_pos * diag, (n, 3))
+    rsteps = rng.normal(0, np.radians(cfg.priors.drift_rot_deg) / np.sqrt(max(n, 1)), (n, 3))
+    rdrift = np.cumsum(rsteps, 0) + rng.normal(0, np.radians(cfg.priors.noise_rot_deg), (n, 3))
     out = gt.copy()
     import cv2
 
@@ -125,17 +126,25 @@ def _priors_for(views: list[View], poses: str, cfg: AlignConfig) -> tuple[np.nda
         raise InputError(f"--poses {poses}: the dataset has no poses for every view")
     gt = np.stack([v.c2w_gt for v in views])
     if poses == "given":
-        return gt, cfg.given_weight
-    return make_priors(gt, cfg), cfg.prior_weight
+        return gt, cfg.priors.given_weight
+    return make_priors(gt, cfg), cfg.priors.weight
 
 
 # ------------------------------------------------------------------------------------------ pointmaps
 
 
+def _fuse(views: list[View], pms: list[PairPointmap], sims: list, cfg: AlignConfig, progress: bool
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from server.align.fusion import fuse_pointmaps
+
+    f = cfg.fusion
+    return fuse_pointmaps([v.image for v in views], pms, sims, f.conf_threshold, f.voxel, f.stride,
+                          f.outlier_neighbors, f.outlier_std, f.max_points, progress)
+
+
 def align_pointmaps(views: list[View], pointmaps: list[PairPointmap], poses: str = "none",
                     config: AlignConfig | None = None, progress: bool = True) -> AlignResult:
     """Global alignment (Eq. 10) + fusion + metrics, after per-pair inference."""
-    from server.align.fusion import fuse_pointmaps
 
     cfg = config or AlignConfig()
     t0 = time.perf_counter()
@@ -154,15 +163,13 @@ def align_pointmaps(views: list[View], pointmaps: list[PairPointmap], poses: str
     al = global_align(len(views), pointmaps, [v.camera for v in views], priors, pw, cfg, progress)
     t_align = time.perf_counter() - t0
     t0 = time.perf_counter()
-    pts, cols, conf = fuse_pointmaps([v.image for v in views], al.edges, al.sim3, cfg.conf_threshold, cfg.voxel,
-                                     cfg.fuse_stride, cfg.outlier_neighbors, cfg.outlier_std, cfg.max_points,
-                                     progress)
+    pts, cols, conf = _fuse(views, al.edges, al.sim3, cfg, progress)
     t_fuse = time.perf_counter() - t0
     reg = al.registered
     stats = {"n_views": len(views), "n_registered": int(reg.sum()), "n_pairs": len(pointmaps),
              "n_pairs_used": len(al.edges), "dropped_pairs": [[int(i), int(j)] for i, j in al.dropped],
              **_metrics(al.c2w, views, reg), "seconds": t_align + t_fuse, "route": "pointmaps",
-             "backend": None, "poses": poses, "solver": cfg.solver,
+             "backend": None, "poses": poses, "solver": cfg.solver.method,
              "seconds_detail": {"align": t_align, "fusion": t_fuse}, "n_points": len(pts),
              "align_cost": al.cost[-1] if al.cost else None, "align_iters": len(al.cost)}
     if priors is not None:
@@ -217,9 +224,8 @@ def _rot_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2, -1, 1))))
 
 
-def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg: AlignConfig, progress: bool,
-               mapper: str = "incremental") -> AlignResult:
-    from server.align.fusion import fuse_pointmaps
+def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg: AlignConfig,
+               progress: bool) -> AlignResult:
     from server.align.sfm import run_sfm
     from server.pointmaps.stereo import StereoConfig, stereo_pointmaps
 
@@ -228,17 +234,18 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
     if priors is not None:
         c = priors[:, :3, 3]
         diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
-        prior_std = diag * (0.001 if poses == "given" else max(cfg.prior_noise_pos, 1e-4) * 2)
+        prior_std = diag * (0.001 if poses == "given" else max(cfg.priors.noise_pos, 1e-4) * 2)
     t0 = time.perf_counter()
-    fo = cfg.sfm_first_octave if cfg.sfm_first_octave is not None else (-1 if priors is not None else 0)
+    fo = cfg.sfm.first_octave if cfg.sfm.first_octave is not None else (-1 if priors is not None else 0)
 
     def sfm(first_octave: int):  # noqa: ANN202
-        return run_sfm(views, pairs, mapper, priors, prior_std, progress=progress, max_features=cfg.sfm_max_features,
-                       first_octave=first_octave, bridge=cfg.sfm_bridge, prior_mode=cfg.sfm_prior_mode)
+        return run_sfm(views, pairs, cfg.sfm.mapper, priors, prior_std, progress=progress,
+                       max_features=cfg.sfm.max_features, first_octave=first_octave, bridge=cfg.sfm.bridge,
+                       prior_mode=cfg.sfm.prior_mode)
 
     sr = sfm(fo)
     retried = False
-    if cfg.sfm_first_octave is None and fo == 0 and sr.registered.sum() < 0.5 * len(views):
+    if cfg.sfm.first_octave is None and fo == 0 and sr.registered.sum() < 0.5 * len(views):
         sr, retried = sfm(-1), True  # too few registered: again with the upsampled octave (more features)
     c2w, reg = sr.c2w, sr.registered.copy()
     if priors is not None:
@@ -251,7 +258,7 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
         # repeated structure) keeps the prior's rotation (the same gate as the pointmaps route's prior_gate; its
         # centre is held by the position priors already). Simulated warehouse, --poses prior: ~40 of 96 views,
         # mean rotation error 14.9 -> 2.8 deg, ATE 1.25% -> 1.43% (BA runs differ; the priors alone 1.44%)
-        tol = cfg.prior_gate_deg + 3 * (np.sqrt(2) * cfg.prior_noise_rot_deg + cfg.prior_drift_rot_deg)
+        tol = cfg.gates.prior_deg + 3 * (np.sqrt(2) * cfg.priors.noise_rot_deg + cfg.priors.drift_rot_deg)
         off = [k for k in range(len(views)) if _rot_deg(c2w[k], priors[k]) > tol]
         for k in off:
             c2w[k][:3, :3] = priors[k][:3, :3]
@@ -260,7 +267,7 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
     t0 = time.perf_counter()
     scfg = StereoConfig()
     pms, sims = [], []
-    it = _dense_pairs(pairs, sr, c2w, cfg.dense_pairs)
+    it = _dense_pairs(pairs, sr, c2w, cfg.sfm.dense_pairs)
     if progress:
         from tqdm import tqdm
 
@@ -276,16 +283,14 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
         sims.append((1.0, c2w[i][:3, :3], c2w[i][:3, 3]))
     t_dense = time.perf_counter() - t0
     t0 = time.perf_counter()
-    pts, cols, conf = fuse_pointmaps([v.image for v in views], pms, sims, cfg.conf_threshold, cfg.voxel,
-                                     cfg.fuse_stride, cfg.outlier_neighbors, cfg.outlier_std, cfg.max_points,
-                                     progress)
+    pts, cols, conf = _fuse(views, pms, sims, cfg, progress)
     if len(pts) == 0 and len(sr.points):
         pts, cols, conf = sr.points, sr.colors, np.ones(len(sr.points))
     t_fuse = time.perf_counter() - t0
     stats = {"n_views": len(views), "n_registered": int(reg.sum()), "n_registered_sfm": int(sr.registered.sum()),
              "n_pairs": len(pairs), "n_pairs_dense": len(pms), **_metrics(c2w, views, reg),
              "seconds": t_sfm + t_dense + t_fuse, "route": "sfm", "backend": "pycolmap+stereo", "poses": poses,
-             "mapper": mapper, "n_points": len(pts), "n_sparse_points": len(sr.points),
+             "mapper": cfg.sfm.mapper, "n_points": len(pts), "n_sparse_points": len(sr.points),
              "n_bridge_pairs": sr.n_bridge_pairs, "n_reset_to_prior": n_reset,
              "sfm_first_octave": -1 if retried else fo,
              "seconds_detail": {**sr.seconds, "dense": t_dense, "fusion": t_fuse}}
@@ -298,13 +303,25 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
 # ------------------------------------------------------------------------------------------------- API
 
 
-def align_dataset(dataset: Dataset, pairs: PairSet | None = None, route: str = "pointmaps", backend: str = "stereo",
-                  poses: str = "none", max_size: int | None = 512, config: AlignConfig | None = None,
-                  progress: bool = True, mapper: str = "incremental") -> AlignResult:
-    """Poses and a fused cloud for the keyframes of ``pairs`` (see the module docs for where pairs come from)."""
-    cfg = config or AlignConfig()
+def resolve_route(route: str, backend: str, has_depth: bool) -> tuple[str, str]:
+    """``(route, backend)`` with "auto" resolved: the depth backend with RGB-D, otherwise stereo; the pointmaps
+    route for depth and ONNX backends, otherwise sfm (the route measured best on CPU, README)."""
+    if backend == "auto":
+        backend = "depth" if has_depth else "stereo"
+    if route == "auto":
+        route = "pointmaps" if backend == "depth" or backend.startswith("onnx") else "sfm"
     if route not in ROUTES:
-        raise InputError(f"--route {route!r}: expected one of {', '.join(ROUTES)}")
+        raise InputError(f"--route {route!r}: expected auto or one of {', '.join(ROUTES)}")
+    return route, backend
+
+
+def align_dataset(dataset: Dataset, pairs: PairSet | None = None, config: AlignConfig | None = None,
+                  progress: bool = True) -> AlignResult:
+    """Poses and a fused cloud for the keyframes of ``pairs`` (see the module docs for where pairs come from);
+    ``config.route``/``backend`` "auto" resolve by :func:`resolve_route`."""
+    cfg = config or AlignConfig()
+    route, backend = resolve_route(cfg.route, cfg.backend, dataset.has_depth)
+    poses, max_size = cfg.poses, cfg.max_size
     if poses not in POSES:
         raise InputError(f"--poses {poses!r}: expected one of {', '.join(POSES)}")
     t_all = time.perf_counter()
@@ -313,7 +330,7 @@ def align_dataset(dataset: Dataset, pairs: PairSet | None = None, route: str = "
     views = load_views(dataset, ps.keyframes, max_size, progress)
     t_load = time.perf_counter() - t_all
     if route == "sfm":
-        res = _sfm_route(views, ps.pairs, poses, cfg, progress, mapper)
+        res = _sfm_route(views, ps.pairs, poses, cfg, progress)
         res.stats["seconds_detail"]["load"] = t_load
     else:
         t0 = time.perf_counter()
@@ -357,26 +374,41 @@ def write_alignment(result: AlignResult, out_dir: Path, dataset: Dataset | None 
     (out / "align.json").write_text(json.dumps(_jsonable(result.stats), indent=2))
 
 
-def read_alignment(align_dir: Path) -> AlignResult:
-    """What :func:`write_alignment` wrote (what the splat trainer reads)."""
+def read_alignment(align_dir: Path, where: str = "--points") -> AlignResult:
+    """What :func:`write_alignment` wrote (the splat trainer's input); ``stats`` is align.json (empty when the
+    folder has none). A missing file, malformed JSON, an empty cloud or non-finite points raise an InputError
+    naming the file (``where`` names the option the folder came from)."""
     d = Path(align_dir)
-    if not (d / "align.json").is_file():
-        raise InputError(f"{d}: no align.json (not an `exploregs align` output folder)")
-    try:
-        stats = json.loads((d / "align.json").read_text())
-    except ValueError as e:
-        raise InputError(f"{d / 'align.json'}: not valid JSON ({e})") from e
+    if not d.is_dir():
+        raise InputError(f"{where} {d}: alignment folder not found")
+    for f in ("transforms.json", "points.ply"):
+        if not (d / f).is_file():
+            raise InputError(f"{where} {d}: no {f} (is this an `exploregs align` output folder?)")
+    stats: dict = {}
+    if (d / "align.json").is_file():
+        try:
+            stats = json.loads((d / "align.json").read_text())
+        except ValueError as e:
+            raise InputError(f"{d / 'align.json'}: not valid JSON ({e})") from e
     ds = read_transforms(d / "transforms.json")
-    pts, cols = read_points_ply(d / "points.ply")
-    from shared.datasets import read_ply_vertices
-
+    try:
+        names = [fr["file_path"] for fr in json.loads((d / "transforms.json").read_text())["frames"]]
+    except (ValueError, KeyError, TypeError) as e:
+        raise InputError(f"{d / 'transforms.json'}: malformed ({e})") from e
     v = read_ply_vertices(d / "points.ply")
-    conf = np.asarray(v["confidence"], np.float64) if "confidence" in (v.dtype.names or ()) else None
-    names = [f.name for f in ds.frames]
-    raw = json.loads((d / "transforms.json").read_text())
-    names = [fr["file_path"] for fr in raw["frames"]]
-    return AlignResult(names, ds.poses(), [f.camera for f in ds.frames], pts,
-                       cols if cols is not None else np.full((len(pts), 3), 0.5), conf, stats)
+    fields = v.dtype.names or ()
+    if not {"x", "y", "z"} <= set(fields):
+        raise InputError(f"{d / 'points.ply'}: PLY has no x/y/z")
+    pts = np.stack([v["x"], v["y"], v["z"]], 1).astype(np.float64)
+    cols = (np.stack([v["red"], v["green"], v["blue"]], 1).astype(np.float64) / 255.0
+            if {"red", "green", "blue"} <= set(fields) else np.full((len(pts), 3), 0.5))
+    conf = np.asarray(v["confidence"], np.float64) if "confidence" in fields else None
+    if len(pts) == 0:
+        raise InputError(f"{d / 'points.ply'}: the point cloud is empty (nothing to initialise the Gaussians)")
+    bad = int((~np.isfinite(pts)).any(1).sum())
+    if bad:
+        raise InputError(f"{d / 'points.ply'}: {bad} of {len(pts)} points contain NaN or infinite coordinates")
+    return AlignResult(names, ds.poses(), [f.camera for f in ds.frames], pts, cols, conf, stats)
 
 
 def eval_size_camera(camera: Camera, max_size: int | None) -> Camera:

@@ -40,55 +40,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from server.align.config import AlignConfig
 from server.pointmaps.base import PairPointmap
 from shared.camera import Camera
 from shared.errors import InputError
 from shared.pairs import pair_components
-
-
-@dataclass
-class AlignConfig:
-    """Global alignment and fusion settings."""
-
-    solver: str = "closed"  # closed | adam
-    iters: int = 60  # closed-form sweeps (upper bound; stops at tol)
-    tol: float = 1e-6  # relative cost change to stop
-    adam_steps: int = 300
-    adam_lr: float = 0.01
-    # pixel subsampling of the pointmaps inside the aligner; None: 8 when every pair is metric (depth), else 4.
-    # Scale-free stereo pointmaps converge only at fine strides (fox, stereo, ATE at stride 8/6/5/4/2: 40 frames
-    # swin-5 8.1/-/0.80/0.41/0.41%, selector pairs 3.5/8.8/-/1.1/- (stride 3: 0.95%)) for 2.5-4x the align time
-    stride: int | None = None
-    robust: bool = True  # IRLS for the non-squared norm of Eq. 10 (False: squared norm)
-    cycle_check_deg: float = 5.0  # drop pairs whose rotation breaks most of their triangles by more (0: off)
-    prior_gate: bool = True  # with priors: drop pairs whose relative pose contradicts the priors' (see prior_gate)
-    prior_gate_deg: float = 5.0  # ... rotation off by more than this plus 3x the priors' rotation noise and drift
-    prior_gate_share: float = 0.02  # ... (metric pairs) translation off by more than this share of the priors'
-    #                                   centre bbox diagonal plus 3x their position noise and drift; (scale-free
-    #                                   pairs) direction off by more than 30 deg where the prior baseline is that long
-    init_rotations: str = "pairs"  # spanning-tree init: rotations chained from T_ij ("pairs") or fitted ("points")
-    cam_weight: float = 1.0  # camera centres as extra pointmap points (the pair's relative pose enters Eq. 10)
-    prior_weight: float = 1.0  # prior pseudo-points get this share of a pair's (IRLS-weighted) point mass
-    prior_rot_share: float = 0.1  # weight of the prior's axis points relative to its centre points
-    given_weight: float = 50.0  # the same for --poses given (trusted poses)
-    prior_noise_pos: float = 0.005  # --poses prior: white noise on camera centres, share of the bbox diagonal
-    prior_noise_rot_deg: float = 0.5
-    prior_drift_pos: float = 0.02  # random-walk drift over the whole sequence, share of the bbox diagonal
-    prior_drift_rot_deg: float = 1.0
-    prior_seed: int = 0
-    conf_threshold: float = 0.3  # fusion: pointmap confidence kept
-    voxel: float = 0.004  # fusion: voxel size, share of the scene bbox diagonal
-    fuse_stride: int = 2  # fusion: pixel subsampling of the full pointmaps
-    outlier_neighbors: int = 20
-    outlier_std: float = 2.0
-    max_points: int = 400_000
-    sfm_max_features: int = 4096  # route sfm: SIFT features per image
-    # route sfm: SIFT's first octave; -1 (COLMAP's default) upsamples first: ~3x slower, more features. None: -1 with
-    # priors (fox every 10th + priors: ATE 0.59% -> 0.16%), else 0, again at -1 if under half the views register
-    sfm_first_octave: int | None = None
-    sfm_bridge: int = 5  # route sfm: retrieval pairs per unregistered view, then map again (0: off)
-    sfm_prior_mode: str = "triangulate"  # route sfm with priors: triangulate at the priors + pose-prior BA | mapper
-    dense_pairs: str = "per-view"  # route sfm: dense stereo on each view's best pair ("per-view") or on "all" pairs
 
 
 @dataclass
@@ -204,8 +160,8 @@ def prior_gate(pairs: dict[tuple[int, int], tuple[np.ndarray, bool]], priors: np
     Scale-free pairs: direction off by more than 30 deg where the prior baseline exceeds that tolerance."""
     c = priors[:, :3, 3]
     diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
-    tol_m = diag * (cfg.prior_gate_share + 3 * (np.sqrt(2) * cfg.prior_noise_pos + cfg.prior_drift_pos))
-    tol_deg = cfg.prior_gate_deg + 3 * (np.sqrt(2) * cfg.prior_noise_rot_deg + cfg.prior_drift_rot_deg)
+    tol_m = diag * (cfg.gates.prior_share + 3 * (np.sqrt(2) * cfg.priors.noise_pos + cfg.priors.drift_pos))
+    tol_deg = cfg.gates.prior_deg + 3 * (np.sqrt(2) * cfg.priors.noise_rot_deg + cfg.priors.drift_rot_deg)
     bad = set()
     for (i, j), (t_ij, metric) in pairs.items():
         rel = np.linalg.inv(priors[i]) @ priors[j]
@@ -276,7 +232,7 @@ class _Problem:
             ws = [c[2] for c in cs]
             c2w[v, :3, :3] = _rot_mean([c[0] for c in cs], ws)
             c2w[v, :3, 3] = sum(w * c[1] for c, w in zip(cs, ws, strict=True)) / sum(ws)
-            if self.cfg.cam_weight > 0 and self.chi_w[v][-1] > 0:
+            if self.cfg.solver.cam_weight > 0 and self.chi_w[v][-1] > 0:
                 c2w[v, :3, 3] = self.chi[v][-1]  # the camera-centre point of chi (Eq. 10 with camera points)
             reg[v] = True
         return c2w, reg
@@ -299,7 +255,7 @@ class _Problem:
         src, dst, w = [], [], []
         length = float(np.median(np.linalg.norm(e.xi[e.ci > 0], axis=1))) if (e.ci > 0).any() else 1.0
         wc = self.prior_w * mass / 2
-        wr = self.prior_w * self.cfg.prior_rot_share * mass / 6
+        wr = self.prior_w * self.cfg.priors.rot_share * mass / 6
         for cam_r, cam_t, prior in ((np.eye(3), np.zeros(3), self.priors[e.i]),
                                     (e.t_ij[:3, :3], e.t_ij[:3, 3], self.priors[e.j])):
             src.append(cam_t)
@@ -332,9 +288,9 @@ class _Problem:
             out = []
             for v, x, c in ((e.i, e.xi, e.ci), (e.j, e.xj, e.cj)):
                 r = np.linalg.norm(self.chi[v] - _apply(e.s, e.r, e.t, x), axis=1)
-                tot += float((c * (r if self.cfg.robust else r * r)).sum())
+                tot += float((c * (r if self.cfg.solver.robust else r * r)).sum())
                 mass += float(c.sum())
-                out.append(1.0 / np.maximum(r, self.delta) if self.cfg.robust else np.ones_like(r))
+                out.append(1.0 / np.maximum(r, self.delta) if self.cfg.solver.robust else np.ones_like(r))
             self.irls[k] = (out[0], out[1])
         return tot / max(mass, 1e-12)
 
@@ -379,7 +335,7 @@ def _mst_init(prob: _Problem, comp: list[int]) -> None:
     # camera rotations chained along the tree from the pairs' relative poses (the pointmaps then give scale and
     # translation only): two-view rotations are far more accurate than a Procrustes fit of noisy dense points
     rot = {e0.i: np.eye(3), e0.j: e0.t_ij[:3, :3].copy()}
-    chain = prob.cfg.init_rotations == "pairs"
+    chain = prob.cfg.solver.init_rotations == "pairs"
     done.add(best)
     heap = [(-prob.edges[k].weight, k) for v in (e0.i, e0.j) for k in by_view[v] if k != best]
     heapq.heapify(heap)
@@ -472,8 +428,8 @@ def _adam(prob: _Problem, cfg: AlignConfig, progress: bool) -> list[float]:
     ei = torch.tensor([e.i for e in prob.edges])
     ej = torch.tensor([e.j for e in prob.edges])
     tij_t = torch.tensor(np.stack([e.t_ij[:3, 3] for e in prob.edges]) / scale, dtype=dt)
-    opt = torch.optim.Adam([e_s, e_w, e_t, chi], lr=cfg.adam_lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.adam_steps)
+    opt = torch.optim.Adam([e_s, e_w, e_t, chi], lr=cfg.solver.adam_lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.solver.adam_steps)
     hist = []
     eye = torch.eye(3, dtype=dt)
 
@@ -489,7 +445,7 @@ def _adam(prob: _Problem, cfg: AlignConfig, progress: bool) -> list[float]:
         ls = e_s if pri is not None else e_s - e_s.mean()
         return torch.exp(ls), rodrigues(e_w) @ r0
 
-    steps = range(cfg.adam_steps)
+    steps = range(cfg.solver.adam_steps)
     if progress:
         from tqdm import tqdm
 
@@ -502,7 +458,7 @@ def _adam(prob: _Problem, cfg: AlignConfig, progress: bool) -> list[float]:
         s, r = params()
         pred = s[e_all, None] * torch.einsum("mab,mb->ma", r[e_all], x_all) + e_t[e_all]
         d = chi[p_all] - pred
-        rr = torch.sqrt((d * d).sum(1) + 1e-18) if cfg.robust else (d * d).sum(1)
+        rr = torch.sqrt((d * d).sum(1) + 1e-18) if cfg.solver.robust else (d * d).sum(1)
         loss = (c_all * rr).sum() / mass
         if pri is not None:
             cj = s[:, None] * torch.einsum("kab,kb->ka", r, tij_t) + e_t
@@ -533,8 +489,8 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
     Pairs with zero score (the backend failed on them) are dropped. Without priors, only the largest
     connected component of the remaining pairs is registered; with priors (``(N,4,4)`` c2w) every view is."""
     cfg = config or AlignConfig()
-    if cfg.solver not in ("closed", "adam"):
-        raise InputError(f"unknown alignment solver {cfg.solver!r} (closed, adam)")
+    if cfg.solver.method not in ("closed", "adam"):
+        raise InputError(f"unknown alignment solver {cfg.solver.method!r} (closed, adam)")
     if priors is not None:
         priors = np.asarray(priors, np.float64)
         if priors.shape != (n_views, 4, 4) or not np.all(np.isfinite(priors)):
@@ -545,7 +501,7 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         if not (0 <= p.i < n_views and 0 <= p.j < n_views):
             raise InputError(f"pointmap pair ({p.i}, {p.j}) is out of range for {n_views} views")
         (valid if p.weight > 0 and p.conf_i.any() and p.conf_j.any() else dropped).append(p)
-    stride = cfg.stride or (8 if valid and all(p.metric for p in valid) else 4)
+    stride = cfg.solver.stride or (8 if valid and all(p.metric for p in valid) else 4)
     edges: list[_Edge] = []
     used: list[PairPointmap] = []
     for p in valid:
@@ -557,20 +513,20 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         t_ij = np.asarray(t_ij, np.float64)
         mass = float(ci.sum() + cj.sum())
         # the cameras' centres as one more point of each view's pointmap (weight cam_weight x the pair's mass / 2)
-        wc = cfg.cam_weight * mass / 2
+        wc = cfg.solver.cam_weight * mass / 2
         xi, ci = np.vstack([xi, np.zeros((1, 3))]), np.append(ci, wc)
         xj, cj = np.vstack([xj, t_ij[None, :3, 3]]), np.append(cj, wc)
         e = _Edge(p.i, p.j, xi, xj, ci, cj, t_ij, p.weight)
         e.weight_mass = mass
         edges.append(e)
         used.append(p)
-    if cfg.cycle_check_deg > 0:
-        bad = rotation_cycle_outliers({(e.i, e.j): e.t_ij for e in edges}, cfg.cycle_check_deg)
+    if cfg.gates.cycle_deg > 0:
+        bad = rotation_cycle_outliers({(e.i, e.j): e.t_ij for e in edges}, cfg.gates.cycle_deg)
         if bad:
             keep_k = [k for k, e in enumerate(edges) if (e.i, e.j) not in bad]
             dropped += [used[k] for k in range(len(edges)) if k not in set(keep_k)]
             edges, used = [edges[k] for k in keep_k], [used[k] for k in keep_k]
-    if priors is not None and cfg.prior_gate:
+    if priors is not None and cfg.gates.prior:
         bad = prior_gate({(e.i, e.j): (e.t_ij, bool(p.metric)) for e, p in zip(edges, used, strict=True)}, priors,
                          cfg)
         if bad:
@@ -583,7 +539,7 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
         sel = [k for k, e in enumerate(edges) if e.i in keep]
         edges, used = [edges[k] for k in sel], [used[k] for k in sel]
     sizes = [len(cameras[v].pixel_rays()[::stride, ::stride].reshape(-1, 3)) + 1 for v in range(n_views)]
-    pw = cfg.prior_weight if prior_weight is None else prior_weight
+    pw = cfg.priors.weight if prior_weight is None else prior_weight
     prob = _Problem(n_views, edges, sizes, priors, pw, cfg)
     for comp in comps:
         if len(comp) > 1 and (priors is not None or comp == comps[0]):
@@ -594,8 +550,8 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
     if edges:
         prob.normalise_gauge()
         prob.delta = 1e-3 * prob.scene_scale()
-        if cfg.solver == "closed":
-            it = range(cfg.iters)
+        if cfg.solver.method == "closed":
+            it = range(cfg.solver.iters)
             if progress:
                 from tqdm import tqdm
 
@@ -609,7 +565,7 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
                 prob.normalise_gauge()
                 cur = prob.residuals()
                 hist.append(cur)
-                if abs(prev - cur) <= cfg.tol * max(abs(prev), 1e-12):
+                if abs(prev - cur) <= cfg.solver.tol * max(abs(prev), 1e-12):
                     break
                 prev = cur
         else:

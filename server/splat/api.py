@@ -19,43 +19,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from server.align.api import read_alignment
+from server.splat.config import TrainConfig
 from server.splat.evaluate import evaluate_views, map_pose, sim3_gt_to_est, stem_png
 from server.splat.model import Gaussians, init_from_points
 from server.splat.rasterize import pick_backend
 from server.splat.train import DensifyStrategy, View, default_lrs, fit
 from shared.camera import Camera
-from shared.datasets import Dataset, read_ply_vertices, read_transforms
+from shared.datasets import Dataset
 from shared.errors import InputError
+from shared.pairs import held_out
 
 __all__ = ["TrainConfig", "SplatScene", "TrainOutcome", "prepare_scene", "train", "evaluate", "export",
            "train_dataset"]
-
-
-@dataclass
-class TrainConfig:
-    """Settings of a training run (defaults chosen by measurement on fox, see benchmarks/splat.py): 400
-    iterations with gsplat's learning rates x5 (the means' x10, decaying to a tenth instead of a hundredth) end
-    within 0.4 dB of a 5x run; gsplat's own rates at 300 iterations ended 1.4 dB short (README, "Splats")."""
-
-    iterations: int = 400
-    test_every: int = 8
-    sh_degree: int = 1
-    seed: int = 0
-    backend: str = "auto"
-    max_gaussians: int = 50_000
-    max_size: int | None = 320
-    densify: bool = False
-    refine_cameras: bool = False
-    test_pose_refinement: str = "auto"  # auto (where poses were estimated) | on | off
-    refine_steps: int = 40  # test-time pose refinement; fox: 60 -> 40 steps changes PSNR by -0.002 dB
-    ssim_lambda: float = 0.2
-    lr_scale: float = 5.0  # every learning rate times this (gsplat's defaults at 1.0, see train.default_lrs)
-    means_lr_scale: float = 2.0  # the means' learning rate times this, on top of lr_scale
-    lr_final: float = 1.0  # every learning rate but the means' decays to this fraction of its start
-    means_lr_final: float = 0.1  # the means' learning rate decays to this fraction of its start
-    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    threads: int | None = None
-    init_opacity: float = 0.1
 
 
 @dataclass
@@ -85,42 +61,6 @@ class TrainOutcome:
         return {k: _thin(self.curves.get(k, []), n) for k in ("loss", "psnr")}
 
 
-def _read_align(align_dir: Path) -> tuple[list[str], np.ndarray, list[Camera], np.ndarray, np.ndarray,
-                                          np.ndarray | None, dict]:
-    d = Path(align_dir)
-    if not d.is_dir():
-        raise InputError(f"--points {d}: alignment folder not found")
-    for f in ("transforms.json", "points.ply"):
-        if not (d / f).is_file():
-            raise InputError(f"--points {d}: no {f} (is this an `exploregs align` output folder?)")
-    meta = {}
-    if (d / "align.json").is_file():
-        try:
-            meta = json.loads((d / "align.json").read_text())
-        except ValueError as e:
-            raise InputError(f"{d / 'align.json'}: not valid JSON ({e})") from e
-    ds = read_transforms(d / "transforms.json")
-    try:
-        raw = json.loads((d / "transforms.json").read_text())
-        names = [fr["file_path"] for fr in raw["frames"]]
-    except (ValueError, KeyError) as e:
-        raise InputError(f"{d / 'transforms.json'}: malformed ({e})") from e
-    v = read_ply_vertices(d / "points.ply")
-    fields = v.dtype.names or ()
-    if not {"x", "y", "z"} <= set(fields):
-        raise InputError(f"{d / 'points.ply'}: PLY has no x/y/z")
-    pts = np.stack([v["x"], v["y"], v["z"]], 1).astype(np.float64)
-    cols = (np.stack([v["red"], v["green"], v["blue"]], 1).astype(np.float64) / 255.0
-            if {"red", "green", "blue"} <= set(fields) else np.full((len(pts), 3), 0.5))
-    conf = np.asarray(v["confidence"], np.float64) if "confidence" in fields else None
-    if len(pts) == 0:
-        raise InputError(f"{d / 'points.ply'}: the point cloud is empty (nothing to initialise the Gaussians)")
-    bad = int((~np.isfinite(pts)).any(1).sum())
-    if bad:
-        raise InputError(f"{d / 'points.ply'}: {bad} of {len(pts)} points contain NaN or infinite coordinates")
-    return names, ds.poses(), [f.camera for f in ds.frames], pts, cols, conf, meta
-
-
 def _view(dataset: Dataset, i: int, cam: Camera, c2w: np.ndarray, max_size: int | None, where: str) -> View:
     img = dataset.image(i, max_size, undistort=True)
     h, w = img.shape[:2]
@@ -134,7 +74,9 @@ def _view(dataset: Dataset, i: int, cam: Camera, c2w: np.ndarray, max_size: int 
 
 def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> SplatScene:
     """Read ALIGN_DIR and the dataset images; split train/test; place every test view (see evaluate.py)."""
-    names, c2w, cams, pts, cols, conf, meta = _read_align(Path(align_dir))
+    al = read_alignment(Path(align_dir))
+    names, c2w, cams, pts, cols, conf, meta = al.names, al.c2w, al.cameras, al.points, al.colors, al.confidence, \
+        al.stats
     where = str(Path(align_dir) / "transforms.json")
     reg: dict[int, int] = {}
     for k, nm in enumerate(names):
@@ -146,7 +88,8 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
             except InputError as e:
                 raise InputError(f"{where}: frame {nm!r} is not an image of dataset {dataset.root}") from e
     te = config.test_every
-    is_test = [te > 0 and i % te == 0 for i in range(len(dataset))]
+    test_ids = set(held_out(len(dataset), te))
+    is_test = [i in test_ids for i in range(len(dataset))]
     train_ids = [i for i in range(len(dataset)) if not is_test[i] and i in reg]
     if not train_ids:
         raise InputError(f"{where}: no registered training views (test_every={te}, {len(reg)} registered)")
@@ -201,7 +144,7 @@ def _set_threads(config: TrainConfig) -> None:
 def train(scene: SplatScene, config: TrainConfig, progress: bool = True) -> TrainOutcome:
     """Initialise Gaussians from the cloud and optimise them on the training views."""
     _set_threads(config)
-    backend = pick_backend(config.backend)
+    backend = pick_backend(config.rasterizer)
     g = init_from_points(scene.points, scene.colors, scene.confidence, config.max_gaussians, config.sh_degree,
                          config.init_opacity, config.seed)
     n0 = len(g)
@@ -286,7 +229,7 @@ def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: Trai
     out = {"psnr": ev["psnr"], "ssim": ev["ssim"], "iterations": outcome.iterations,
            "seconds": round(outcome.seconds, 3), "gaussians": len(outcome.gaussians),
            "it_per_s": round(outcome.it_per_s, 3), "test_images": ev["test_images"],
-           "initial_gaussians": outcome.initial_gaussians, "backend": outcome.backend,
+           "initial_gaussians": outcome.initial_gaussians, "rasterizer": outcome.backend,
            "resolution": scene.notes["resolution"], "train_views": scene.notes["train_views"],
            "pose_source": scene.notes["pose_source"], "test_view_registration": ev["test_view_registration"],
            "registration": ev["registration"],

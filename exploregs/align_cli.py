@@ -1,31 +1,25 @@
 """``exploregs align`` and ``exploregs export-onnx``: thin layers over :mod:`server.align.api` and
-:mod:`server.pointmaps.export` (heavy imports inside the handlers)."""
+:mod:`server.pointmaps.export` (heavy imports inside the handlers). The CLI layer may import both sides: pairs
+for ``align`` come from the edge's selector when none are given."""
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
-
-def _select_pairs(dataset, max_size: int | None):  # noqa: ANN001, ANN202
-    """The edge selector through the CLI layer (the server library never imports edge); swin-5 until it exists."""
-    try:
-        from edge.select import select_pairs
-    except ImportError:
-        print("exploregs align: the edge selector (edge.select.select_pairs) is not available; "
-              "using a sliding window of 5", file=sys.stderr)
-        return None, None
-    ps = select_pairs(dataset, "bow", max_size)
-    return ps, "selector (bow)"
+from server.align.config import AlignConfig
+from shared.config import add_config_args, from_args
 
 
 def _align(args: argparse.Namespace) -> int:
-    from server.align.api import AlignConfig, align_dataset, write_alignment
+    from server.align.api import align_dataset, write_alignment
+    from shared.config import write_config
     from shared.datasets import open_dataset
     from shared.pairs import PairSet
+    from shared.selection import SelectConfig
 
+    cfg = from_args(AlignConfig, args)
     ds = open_dataset(args.dataset, args.intrinsics)
     source = None
     if args.pairs:
@@ -34,13 +28,16 @@ def _align(args: argparse.Namespace) -> int:
     elif (Path(ds.root) / "pairs.json").is_file():
         pairs = None
     else:
-        pairs, source = _select_pairs(ds, args.max_size)
-    cfg = AlignConfig(solver=args.solver)
-    res = align_dataset(ds, pairs, args.route, args.backend, args.poses, args.max_size, cfg,
-                        progress=not args.quiet, mapper=args.mapper)
+        from edge.select import select_pairs
+
+        sc = SelectConfig()
+        pairs, source = select_pairs(ds, sc.strategy, sc.max_size, sc.selector, progress=not args.quiet), \
+            f"selector ({sc.strategy})"
+    res = align_dataset(ds, pairs, cfg, progress=not args.quiet)
     if source:
         res.stats["pairs_source"] = source
     write_alignment(res, Path(args.out), ds)
+    write_config(cfg, args.out)
     s = res.stats
     keys = ("n_views", "n_registered", "n_pairs", "ate", "rre_deg", "seconds", "route", "backend", "poses")
     print(json.dumps({k: s.get(k) for k in keys}))
@@ -69,15 +66,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dataset", help="dataset folder or transforms.json")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--pairs", help="pairs.json from `exploregs select` (default: DATASET/pairs.json, else the "
-                                   "selector)")
-    p.add_argument("--route", default="sfm", choices=["sfm", "pointmaps"])
-    p.add_argument("--backend", default="stereo", help="stereo | depth | onnx:MODEL.onnx (route pointmaps)")
-    p.add_argument("--poses", default="none", choices=["none", "prior", "given"])
-    p.add_argument("--max-size", type=int, default=512)
-    p.add_argument("--solver", default="closed", choices=["closed", "adam"], help="Eq. 10 solver")
-    p.add_argument("--mapper", default="incremental", choices=["incremental", "global"], help="route sfm")
+                                   "selector with its default settings)")
     p.add_argument("--intrinsics", help="fx,fy,cx,cy[,k1,k2,p1,p2] for a plain image folder")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    add_config_args(p, AlignConfig)
     p.set_defaults(func=_align)
     e = sub.add_parser("export-onnx", help="export DUSt3R/MASt3R (your own install and checkpoint) to ONNX")
     e.add_argument("--checkpoint", required=True)

@@ -1,0 +1,136 @@
+"""Settings of the alignment stage, by concern: the Eq. 10 solver, the pair gates, the pose priors, fusion and
+the SfM route (standard library only: the command line is built from these without importing numpy)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from shared.config import DEFAULT_MAX_SIZE
+
+
+@dataclass
+class SolverConfig:
+    """Global alignment of the pairwise pointmaps (the paper's Eq. 10, :mod:`server.align.global_align`)."""
+
+    method: Literal["closed", "adam"] = "closed"
+    """Eq. 10 solver: closed-form block coordinate descent (fast) or DUSt3R's Adam (the reference, slow)"""
+    iters: int = 60
+    """closed: sweeps at most (stops earlier at tol)"""
+    tol: float = 1e-6
+    """closed: relative cost change that stops the sweeps"""
+    adam_steps: int = 300
+    """adam: optimisation steps (cosine schedule)"""
+    adam_lr: float = 0.01
+    """adam: learning rate"""
+    stride: int | None = None
+    """pixel subsampling of the pointmaps inside the aligner; none: 8 when every pair is metric (depth), else 4.
+    Scale-free stereo pointmaps converge only at fine strides (fox, stereo, ATE at stride 8/5/4/2, 40 frames
+    swin-5: 8.1/0.80/0.41/0.41%) for 2.5-4x the align time"""
+    robust: bool = True
+    """IRLS for the non-squared norm of Eq. 10 (off: the squared norm)"""
+    init_rotations: Literal["pairs", "points"] = "pairs"
+    """spanning-tree init: rotations chained from the pairs' relative poses, or fitted to the points"""
+    cam_weight: float = 1.0
+    """camera centres as extra pointmap points with this weight (the pair's relative pose enters Eq. 10)"""
+
+
+@dataclass
+class PairGateConfig:
+    """Pairs dropped before the alignment because they contradict the others or the pose priors."""
+
+    cycle_deg: float = 5.0
+    """drop pairs whose rotation breaks most of their triangles by more than this (0: off)"""
+    prior: bool = True
+    """with pose priors: drop pairs whose relative pose contradicts the priors'"""
+    prior_deg: float = 5.0
+    """prior gate: rotation off by more than this plus 3x the priors' rotation noise and drift"""
+    prior_share: float = 0.02
+    """prior gate: metric pairs' translation off by more than this share of the priors' centre bbox diagonal
+    plus 3x their position noise and drift (scale-free pairs: direction off by more than 30 deg)"""
+
+
+@dataclass
+class PriorConfig:
+    """Pose priors (``--poses prior|given``): their weights, and the stand-in odometry of ``prior``."""
+
+    weight: float = 1.0
+    """prior pseudo-points get this share of a pair's (IRLS-weighted) point mass"""
+    rot_share: float = 0.1
+    """weight of the prior's axis points relative to its centre points"""
+    given_weight: float = 50.0
+    """the prior weight for --poses given (trusted poses)"""
+    noise_pos: float = 0.005
+    """poses prior: white noise on the camera centres, share of the centres' bbox diagonal"""
+    noise_rot_deg: float = 0.5
+    """poses prior: white noise on the rotations, degrees"""
+    drift_pos: float = 0.02
+    """poses prior: random-walk drift of the centres over the whole sequence, share of the bbox diagonal"""
+    drift_rot_deg: float = 1.0
+    """poses prior: random-walk drift of the rotations over the whole sequence, degrees"""
+    seed: int = 0
+    """poses prior: seed of the noise and drift"""
+
+
+@dataclass
+class FusionConfig:
+    """Fusion of the aligned pointmaps into one cloud (:mod:`server.align.fusion`)."""
+
+    conf_threshold: float = 0.3
+    """pointmap confidence a point needs to be kept"""
+    voxel: float = 0.004
+    """voxel size, share of the scene bbox diagonal"""
+    stride: int = 2
+    """pixel subsampling of the full pointmaps"""
+    outlier_neighbors: int = 20
+    """statistical outlier removal: neighbours considered"""
+    outlier_std: float = 2.0
+    """statistical outlier removal: standard deviations kept"""
+    max_points: int = 400_000
+    """points in the fused cloud at most"""
+
+
+@dataclass
+class SfmConfig:
+    """The sfm route: pycolmap SIFT matching on the selected pairs, mapping, dense stereo."""
+
+    mapper: Literal["incremental", "global"] = "incremental"
+    """pycolmap mapper"""
+    max_features: int = 4096
+    """SIFT features per image"""
+    first_octave: int | None = None
+    """SIFT's first octave; -1 (COLMAP's default) upsamples first: ~3x slower, more features. none: -1 with
+    priors (fox every 10th + priors: ATE 0.59% -> 0.16%), else 0, and again at -1 if under half the views
+    register"""
+    bridge: int = 5
+    """retrieval pairs per unregistered view, then map again (0: off)"""
+    prior_mode: Literal["triangulate", "mapper"] = "triangulate"
+    """with priors: triangulate at the priors + pose-prior bundle adjustment, or the mapper with priors"""
+    dense_pairs: Literal["per-view", "all"] = "per-view"
+    """dense stereo on each view's best pair, or on all pairs"""
+
+
+@dataclass
+class AlignConfig:
+    """The alignment stage: which route and pointmap backend, which poses, and each part's settings."""
+
+    route: Literal["auto", "sfm", "pointmaps"] = "auto"
+    """sfm: pycolmap on the selected pairs + dense stereo; pointmaps: per-pair pointmaps + Eq. 10; auto:
+    pointmaps when the backend is depth or ONNX, else sfm"""
+    backend: str = "auto"
+    """pointmap backend (route pointmaps): stereo | depth | onnx:MODEL.onnx; auto: depth when the dataset has
+    depth, else stereo"""
+    poses: Literal["none", "prior", "given"] = "none"
+    """the dataset's poses: ignored (none), noisy drifting odometry priors (prior), trusted (given)"""
+    max_size: int | None = DEFAULT_MAX_SIZE
+    """long image side (pixels) the geometry is computed at"""
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    """Eq. 10 solver"""
+    gates: PairGateConfig = field(default_factory=PairGateConfig)
+    """pair gates"""
+    priors: PriorConfig = field(default_factory=PriorConfig)
+    """pose priors"""
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    """fusion"""
+    sfm: SfmConfig = field(default_factory=SfmConfig)
+    """the sfm route"""

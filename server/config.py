@@ -1,0 +1,45 @@
+"""The run's settings: one tree of the stages' dataclasses, shared by ``exploregs run``, the Prefect flow, the
+local engine and the streaming server (standard library only).
+
+    RunConfig
+      dataset, intrinsics, views, engine
+      select: shared.selection.SelectConfig   (strategy, max_size, selector: SelectorConfig)
+      align:  server.align.config.AlignConfig  (route, backend, poses, max_size, solver, gates, priors, fusion, sfm)
+      train:  server.splat.config.TrainConfig  (iterations, test_every, rasterizer, max_size, ...)
+
+On the command line every leaf is a flag named by its path (``--align.solver.method adam``,
+``--train.iterations 800``); every run folder records the tree in ``config.json`` (:func:`shared.config.
+write_config`) and ``--config FILE`` reruns from one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from server.align.config import AlignConfig
+from server.splat.config import TrainConfig
+from shared.selection import SelectConfig
+
+
+@dataclass
+class RunConfig:
+    """The whole chain: select, pointmaps, align, train, evaluate."""
+
+    dataset: str = ""
+    """the dataset: transforms.json (or its folder), a COLMAP model folder, or a folder of images"""
+    intrinsics: str | None = None
+    """fx,fy,cx,cy[,k1,k2,p1,p2] for a plain image folder"""
+    views: Literal["all", "keyframes"] = "all"
+    """all: the selector's keyframes and pairs, plus every other frame posed by pairing it with its neighbouring
+    keyframes (every frame trains the splats; linear extra pairs); keyframes: reconstruct and train on the
+    keyframes only (the edge's minimal set)"""
+    engine: Literal["prefect", "local"] = "prefect"
+    """prefect: Prefect flows (ephemeral unless PREFECT_API_URL is set), cached per task; local: one process, no
+    Prefect (results are the same)"""
+    select: SelectConfig = field(default_factory=SelectConfig)
+    """pair selection"""
+    align: AlignConfig = field(default_factory=AlignConfig)
+    """alignment"""
+    train: TrainConfig = field(default_factory=TrainConfig)
+    """training and evaluation"""

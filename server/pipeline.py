@@ -1,0 +1,356 @@
+"""The reconstruction as one list of stages over files in a run folder, and the policy between them.
+
+:data:`STAGES` is the chain every engine runs: the Prefect flow (:mod:`flows.pipeline`, one task per stage and
+one per pair), the local engine (:func:`run_stages`, one process) and the streaming server (per mission, as
+its inputs arrive). Each stage is a plain function
+
+    stage(config: RunConfig, run_dir: Path, **hooks) -> dict   (small, JSON-able: what the stage did)
+
+that reads what the stages before it wrote under ``run_dir`` and writes its own files there (intermediate
+files under ``run_dir/.cache``), so a stage can run in another process than the one before it:
+
+    select     pairs.json                       (``selector=`` hook: the Match Selector, see below)
+    pointmaps  .cache/pointmaps/<pair>.npz      (route pointmaps only; per pair: :func:`pointmap`)
+    align      points.ply, sparse/0/, transforms.json, align.json
+    train      .cache/trained.pkl
+    evaluate   renders/{test,gt}/, splat.ply, splat.splat, train.json
+
+then :func:`write_summary` writes ``summary.json`` (engines add the report). The streaming server runs
+``pointmap(config, run_dir, i, j)`` for each pair of :func:`pointmap_pairs` as pairs arrive, then the rest.
+
+Policy lives here, once: which views are held out (:func:`shared.pairs.held_out` on ``train.test_every``),
+how frames are attached to keyframes (``views``), how a mission's onboard pairs are kept (less the held-out
+views), and which route and backend "auto" means (:func:`server.align.api.resolve_route`).
+
+The server never imports ``edge``: strategy ``bow`` on a dataset without the onboard selector's pairs.json needs
+the Match Selector, passed in as ``select(..., selector=edge.select.select_pairs)`` by the caller (the CLI and
+flows do); the fixed strategies (complete, swin-K) need none.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import pickle
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from server.config import RunConfig
+from shared.datasets import Dataset, open_dataset
+from shared.errors import InputError
+from shared.pairs import PairSet, attach_frames, bridge_components, held_out, strategy_pairs
+from shared.selection import SelectorConfig
+
+Selector = Callable[..., PairSet]
+"""``selector(dataset, strategy, max_size, config: SelectorConfig, progress=True) -> PairSet`` (the signature of
+:func:`edge.select.select_pairs`)."""
+
+
+def log(msg: str) -> None:
+    """One progress line on stderr (readable in a terminal and in a log file)."""
+    print(f"[exploregs] {msg}", file=sys.stderr, flush=True)
+
+
+def cache_dir(run_dir: Path) -> Path:
+    """Where a run keeps its intermediate files (pointmaps, the trained model, Prefect's results)."""
+    return Path(run_dir) / ".cache"
+
+
+def open_run_dataset(config: RunConfig) -> Dataset:
+    """Open the dataset, failing at once with a message naming it when it is missing or empty."""
+    p = Path(config.dataset)
+    if not config.dataset or not p.exists():
+        raise InputError(f"dataset not found: {config.dataset or '(none given)'}")
+    if p.is_dir() and not any(p.iterdir()):
+        raise InputError(f"dataset folder is empty: {p}")
+    ds = open_dataset(p, config.intrinsics)
+    if len(ds) < 2:
+        raise InputError(f"dataset {p} has {len(ds)} image(s); a reconstruction needs at least 2")
+    return ds
+
+
+def resolve(config: RunConfig, ds: Dataset) -> tuple[str, str]:
+    """``(route, backend)`` the run uses (``auto`` resolved for this dataset)."""
+    from server.align.api import resolve_route
+
+    return resolve_route(config.align.route, config.align.backend, ds.has_depth)
+
+
+def dataset_fingerprint(config: RunConfig) -> str:
+    """Hash of the dataset's file list, sizes and mtimes and of the settings that change results (all but
+    ``engine``)."""
+    from shared.config import to_dict
+
+    ds = open_run_dataset(config)
+    h = hashlib.sha1()
+    for f in ds.frames:
+        st = f.path.stat()
+        h.update(f"{f.name}:{st.st_size}:{int(st.st_mtime)};".encode())
+    opts = to_dict(config)
+    opts.pop("engine")
+    h.update(json.dumps(opts, sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+# ------------------------------------------------------------------------------------------- select
+
+
+def _bridge(ps: PairSet) -> tuple[PairSet, int]:
+    out = bridge_components(ps)
+    return out, len(out.pairs) - len(ps.pairs)
+
+
+def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -> dict:
+    """Keyframes and pairs over the training frames, plus the frames ``views`` attaches; writes pairs.json."""
+    ds = open_run_dataset(config)
+    sc = config.select
+    t0 = time.perf_counter()
+    test = held_out(len(ds), config.train.test_every)
+    test_names = [ds.frames[i].name for i in test]
+    train = [i for i in range(len(ds)) if i not in set(test)]
+    note = None
+    given = Path(config.dataset) / "pairs.json"
+    fixed = strategy_pairs([ds.frames[i].name for i in train], sc.strategy)
+    if fixed is not None:
+        ps = fixed
+    elif given.is_file():
+        # A mission dataset carries the pairs its onboard selector emitted: keep them, less the test views.
+        ps = PairSet.load(given).without(test_names)
+        ps.extra = {"source": "onboard selector (dataset pairs.json)"}
+        note = "pairs from the dataset's onboard selector"
+    elif selector is None:
+        raise InputError(f"dataset {config.dataset}: strategy {sc.strategy!r} needs the Match Selector (the edge's) "
+                         "and the dataset has no pairs.json from an onboard selector")
+    else:
+        ps = selector(ds.subset(train), sc.strategy, sc.max_size, sc.selector or SelectorConfig(), progress=True)
+    if len(ps.keyframes) < 2:
+        raise InputError(f"dataset {config.dataset}: the {sc.strategy!r} pair selection kept {len(ps.keyframes)} "
+                         f"keyframe(s) of {len(train)} training images, a reconstruction needs at least 2 (images "
+                         "too small or without texture for FAST corners? try --select.strategy swin-2)")
+    selected, n_selected_pairs = list(ps.keyframes), len(ps.pairs)
+    order = [f.name for f in ds.frames]
+    if config.views == "all":
+        # every frame gets a pose from the alignment: the training frames the selector skipped (for the splats)
+        # and the test views (registered like the peer's SfM does), each paired with its neighbouring keyframes
+        ps, bridged = _bridge(attach_frames(ps, order, order))
+        note = (note or sc.strategy) + "; all frames attached to their neighbouring keyframes"
+    elif ds.has_poses or not test_names:
+        ps, bridged = _bridge(ps)
+    else:  # no ground truth to place the test views: the alignment poses them (their pixels never train)
+        ps, bridged = _bridge(attach_frames(ps, order, test_names))
+    ps.extra["test_views"] = test_names
+    ps.extra["selector"] = {"keyframes": selected}  # before any frame was attached
+    ps.save(Path(run_dir) / "pairs.json")
+    log(f"select: {len(ds)} images -> {len(selected)} keyframes, {n_selected_pairs} pairs ({note or sc.strategy}); "
+        f"{len(ps.keyframes)} views and {len(ps.pairs)} pairs go to the alignment, {len(test)} held out for "
+        "evaluation")
+    return {"n_images": len(ds), "n_keyframes": len(selected), "n_views": len(ps.keyframes), "n_pairs": len(ps.pairs),
+            "seconds": time.perf_counter() - t0, "ms_per_frame": ps.ms_per_frame, "bridged": bridged}
+
+
+# ---------------------------------------------------------------------------------------- pointmaps
+
+
+def pointmap_path(run_dir: Path, a: str, b: str) -> Path:
+    """The cache file of the pointmaps of the pair of views named ``a`` and ``b``."""
+    safe = hashlib.sha1(f"{a}|{b}".encode()).hexdigest()[:12]
+    return cache_dir(run_dir) / "pointmaps" / f"{safe}.npz"
+
+
+def pointmap_pairs(config: RunConfig, run_dir: Path) -> list[tuple[int, int]]:
+    """The pairs (indices into pairs.json's keyframes) the pointmaps stage infers: all of them on the pointmaps
+    route, none on the sfm route (it matches features itself)."""
+    route, _ = resolve(config, open_run_dataset(config))
+    if route != "pointmaps":
+        return []
+    return list(PairSet.load(Path(run_dir) / "pairs.json").pairs)
+
+
+def pointmap(config: RunConfig, run_dir: Path, i: int, j: int) -> str:
+    """Pointmaps of one pair (keyframe indices into pairs.json), saved to the cache; returns the file."""
+    from server.pointmaps.base import get_backend
+    from server.views import load_views
+
+    ds = open_run_dataset(config)
+    ps = PairSet.load(Path(run_dir) / "pairs.json")
+    _, backend = resolve(config, ds)
+    vi, vj = load_views(ds, [ps.keyframes[i], ps.keyframes[j]], config.align.max_size, progress=False)
+    pm = get_backend(backend).infer(vi, vj, i, j)
+    out = pointmap_path(run_dir, ps.keyframes[i], ps.keyframes[j])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    pm.save(out)  # keeps the backend's relative pose and pair score, which the aligner needs
+    return str(out)
+
+
+def pointmaps(config: RunConfig, run_dir: Path) -> dict:
+    """Every pair's pointmaps, in this process (the Prefect flow maps :func:`pointmap` over the pairs)."""
+    t0 = time.perf_counter()
+    todo = pointmap_pairs(config, run_dir)
+    for k, (i, j) in enumerate(todo, 1):
+        pointmap(config, run_dir, i, j)
+        if k % max(1, len(todo) // 10) == 0 or k == len(todo):
+            log(f"pointmaps: {k}/{len(todo)} pairs")
+    return {"n_pairs": len(todo), "seconds": time.perf_counter() - t0}
+
+
+# -------------------------------------------------------------------------------------------- align
+
+
+def align(config: RunConfig, run_dir: Path) -> dict:
+    """Global alignment and fusion; writes points.ply, sparse/0, transforms.json, align.json."""
+    from server.align import api
+
+    ds = open_run_dataset(config)
+    ps = PairSet.load(Path(run_dir) / "pairs.json")
+    route, backend = resolve(config, ds)
+    t0 = time.perf_counter()
+    if route == "pointmaps":
+        from server.pointmaps.base import PairPointmap
+        from server.views import load_views
+
+        files = [pointmap_path(run_dir, ps.keyframes[i], ps.keyframes[j]) for i, j in ps.pairs]
+        missing = [f for f in files if not f.is_file()]
+        if missing:
+            raise InputError(f"{run_dir}: {len(missing)} of {len(files)} pairs have no pointmaps (run the pointmaps "
+                             f"stage first), e.g. {missing[0]}")
+        views = load_views(ds, ps.keyframes, config.align.max_size, progress=False)
+        result = api.align_pointmaps(views, [PairPointmap.load(f) for f in files], poses=config.align.poses,
+                                     config=config.align, progress=True)
+        result.stats.update({"route": route, "backend": backend})
+    else:
+        result = api.align_dataset(ds, ps, config.align, progress=True)
+    if len(result.names) < 2 or len(result.points) == 0:
+        raise InputError(f"dataset {config.dataset}: the alignment ({route}, {backend}) registered "
+                         f"{len(result.names)} of {len(ps.keyframes)} views and {len(result.points)} points; a splat "
+                         "needs at least 2 posed views and a cloud (images too small or too few overlapping pairs? "
+                         "try a larger --align.max-size or --select.strategy swin-2)")
+    api.write_alignment(result, run_dir)
+    stats = dict(result.stats)
+    stats["wall_seconds"] = time.perf_counter() - t0
+    log(f"align: {stats.get('n_registered')}/{stats.get('n_views')} views registered, "
+        f"{len(result.points)} points, ATE {stats.get('ate')}")
+    return json.loads(json.dumps(stats, default=json_default))
+
+
+# ---------------------------------------------------------------------------------------- train/eval
+
+
+def trained_path(run_dir: Path) -> Path:
+    """The trained model between the train and evaluate stages."""
+    return cache_dir(run_dir) / "trained.pkl"
+
+
+def train(config: RunConfig, run_dir: Path) -> dict:
+    """Train the splats from the fused cloud; saves the trained model to :func:`trained_path`."""
+    from server.splat import api
+
+    ds = open_run_dataset(config)
+    t0 = time.perf_counter()
+    scene = api.prepare_scene(ds, run_dir, config.train)
+    outcome = api.train(scene, config.train, progress=True)
+    path = trained_path(run_dir)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        pickle.dump(outcome, f)
+    return {"trained": str(path), "iterations": outcome.iterations, "gaussians": len(outcome.gaussians),
+            "seconds": time.perf_counter() - t0}
+
+
+def evaluate(config: RunConfig, run_dir: Path) -> dict:
+    """Held-out evaluation and export: renders/{test,gt}, splat.ply, splat.splat, train.json (returned)."""
+    from server.splat import api
+
+    ds = open_run_dataset(config)
+    scene = api.prepare_scene(ds, run_dir, config.train)
+    path = trained_path(run_dir)
+    if not path.is_file():
+        raise InputError(f"{run_dir}: no trained model at {path} (run the train stage first)")
+    with open(path, "rb") as f:
+        outcome = pickle.load(f)
+    t0 = time.perf_counter()
+    metrics = api.evaluate(scene, outcome, run_dir, config.train)
+    api.export(outcome, run_dir)
+    metrics["eval_seconds"] = time.perf_counter() - t0
+    metrics.update({"iterations": outcome.iterations, "seconds": outcome.seconds, "gaussians": len(outcome.gaussians),
+                    "it_per_s": outcome.it_per_s, "rasterizer": outcome.backend, "history": outcome.history()})
+    (Path(run_dir) / "train.json").write_text(json.dumps(metrics, indent=2, default=json_default))
+    log(f"eval: PSNR {metrics.get('psnr')} dB, SSIM {metrics.get('ssim')} on {len(metrics.get('test_images', []))} "
+        "held-out views")
+    return json.loads(json.dumps(metrics, default=json_default))
+
+
+# -------------------------------------------------------------------------------------------- the list
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of the chain: ``run(config, run_dir, **hooks) -> dict``."""
+
+    name: str
+    run: Callable[..., dict]
+    writes: str
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("select", select, "pairs.json"),
+    Stage("pointmaps", pointmaps, ".cache/pointmaps/*.npz"),
+    Stage("align", align, "points.ply, sparse/0/, transforms.json, align.json"),
+    Stage("train", train, ".cache/trained.pkl"),
+    Stage("evaluate", evaluate, "renders/, splat.ply, splat.splat, train.json"),
+)
+"""The chain, in order (see the module docs)."""
+
+
+def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], seconds: dict[str, float]) -> dict:
+    """``summary.json`` from the stages' results (keyed by stage name) and their wall times (``seconds``: by stage,
+    ``evaluate`` written as ``eval``, plus ``total``); returns it."""
+    ds = open_run_dataset(config)
+    route, backend = resolve(config, ds)
+    sel, al, ev = results["select"], results["align"], results["evaluate"]
+    summary = {
+        "dataset": str(config.dataset),
+        "n_images": sel["n_images"],
+        "n_keyframes": sel["n_keyframes"],  # the selector's
+        "n_views": sel.get("n_views", sel["n_keyframes"]),  # views in the pair graph (all frames with views all)
+        "n_pairs": sel["n_pairs"],
+        "route": route,
+        "backend": backend,
+        "poses": config.align.poses,
+        "psnr": ev.get("psnr"),
+        "ssim": ev.get("ssim"),
+        "ate": al.get("ate"),
+        "n_registered": al.get("n_registered"),
+        "gaussians": ev.get("gaussians"),
+        "test_images": len(ev.get("test_images", [])),
+        # the output contract names the evaluate stage's time "eval"
+        "seconds": {("eval" if k == "evaluate" else k): round(float(v), 3) for k, v in seconds.items()},
+    }
+    if isinstance(ev.get("per_view"), dict):
+        summary["per_view"] = ev["per_view"]
+    (Path(run_dir) / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
+    return summary
+
+
+def run_stages(config: RunConfig, run_dir: Path, selector: Selector | None = None) -> tuple[dict, dict]:
+    """Every stage in order in this process; returns ``(results by stage, seconds by stage)``."""
+    results, seconds = {}, {}
+    for stage in STAGES:
+        t = time.perf_counter()
+        results[stage.name] = stage.run(config, run_dir, selector=selector) if stage.name == "select" else \
+            stage.run(config, run_dir)
+        seconds[stage.name] = time.perf_counter() - t
+    return results, seconds
+
+
+def json_default(o: object) -> object:
+    """``json.dumps(default=...)`` for numpy values and paths."""
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)

@@ -1,0 +1,57 @@
+"""Settings of splat training and evaluation (standard library only, so commands build their options from it
+without importing torch)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from shared.config import DEFAULT_MAX_SIZE
+
+
+@dataclass
+class TrainConfig:
+    """Settings of a training run (defaults chosen by measurement on fox, see benchmarks/splat.py): 400
+    iterations with gsplat's learning rates x5 (the means' x10, decaying to a tenth instead of a hundredth) end
+    within 0.4 dB of a 5x run; gsplat's own rates at 300 iterations ended 1.4 dB short (README, "Splats")."""
+
+    iterations: int = 400
+    """optimisation steps"""
+    test_every: int = 8
+    """hold out every N-th image in file order (i % N == 0) for evaluation, never trained on; 0: none"""
+    sh_degree: Literal[0, 1, 2, 3] = 1
+    """spherical-harmonics degree of the colours"""
+    seed: int = 0
+    """seed of the initialisation and of the training order"""
+    rasterizer: Literal["auto", "cpu", "torch", "gsplat"] = "auto"
+    """splat rasterizer: cpu (numba tiles), torch (the dense reference), gsplat (CUDA); auto: gsplat on a CUDA
+    device, else cpu"""
+    max_gaussians: int = 50_000
+    """Gaussians initialised from the fused cloud at most (and the densification budget)"""
+    max_size: int | None = DEFAULT_MAX_SIZE
+    """long image side (pixels) of training and evaluation"""
+    densify: bool = False
+    """adaptive density control (clone, split, prune)"""
+    refine_cameras: bool = False
+    """optimise the training poses too"""
+    test_pose_refinement: Literal["auto", "on", "off"] = "auto"
+    """refine each held-out view's pose with the Gaussians frozen before scoring it; auto: where poses were
+    estimated"""
+    refine_steps: int = 40
+    """Adam steps of test-time pose refinement (fox: 60 -> 40 steps changes PSNR by -0.002 dB)"""
+    ssim_lambda: float = 0.2
+    """weight of the D-SSIM term in the loss (1 - lambda on L1)"""
+    lr_scale: float = 5.0
+    """every learning rate times this (gsplat's defaults at 1.0, see train.default_lrs)"""
+    means_lr_scale: float = 2.0
+    """the means' learning rate times this, on top of lr_scale"""
+    lr_final: float = 1.0
+    """every learning rate but the means' decays to this fraction of its start"""
+    means_lr_final: float = 0.1
+    """the means' learning rate decays to this fraction of its start"""
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """background colour, RGB in [0, 1]"""
+    threads: int | None = None
+    """CPU threads of torch and the numba kernels; none: torch's default"""
+    init_opacity: float = 0.1
+    """opacity of the initial Gaussians"""

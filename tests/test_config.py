@@ -1,0 +1,139 @@
+"""The settings tree: every field documented in the help of each command that takes it, config.json read
+back strictly, ``--config`` + flags, and a run's config.json rerunning to the same outputs."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+
+from exploregs.cli import main
+from server.align.config import AlignConfig
+from server.config import RunConfig
+from server.splat.config import TrainConfig
+from shared.config import _show, flag, from_dict, leaves, read_config, to_dict, write_config
+from shared.errors import InputError
+from shared.selection import SelectConfig
+from tests.contract import check_contract
+from tests.synthetic import make_plane_dataset
+
+COMMANDS = [("select", SelectConfig, ()), ("align", AlignConfig, ()), ("train", TrainConfig, ()),
+            ("run", RunConfig, ("dataset",)), ("demo", RunConfig, ("dataset",)),
+            ("reprocess", RunConfig, ("dataset", "engine"))]
+
+
+def _squash(text: str) -> str:
+    return "".join(text.split())
+
+
+def _help(command: str, capsys) -> str:  # noqa: ANN001
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    return capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command,cls,exclude", COMMANDS, ids=[c[0] for c in COMMANDS])
+def test_every_setting_is_in_the_help_with_its_meaning_and_default(command, cls, exclude, capsys):
+    text = _squash(_help(command, capsys))
+    n = 0
+    for path, _tp, default, doc in leaves(cls):
+        if path in exclude:
+            continue
+        assert doc, f"{cls.__name__}.{path} has no docstring"
+        start = text.find(_squash(flag(path)), text.index("options:"))
+        assert start >= 0, f"{command} --help lacks {flag(path)}"
+        after = text[start:]
+        assert after.find(_squash(doc)) >= 0, f"{command} --help: {flag(path)} lacks its meaning {doc!r}"
+        assert _squash(f"(default: {_show(default)})") in after[:len(_squash(doc)) + 400], (command, path)
+        n += 1
+    assert n >= 8
+    assert "--config" in text
+
+
+def test_every_dataclass_of_the_tree_documents_its_fields():
+    from shared.config import _hints, _is_config, field_docs
+
+    todo, seen = [RunConfig], set()
+    while todo:
+        cls = todo.pop()
+        seen.add(cls)
+        docs = field_docs(cls)
+        for f in fields(cls):
+            assert docs.get(f.name), f"{cls.__name__}.{f.name} has no docstring"
+            tp = _hints(cls)[f.name]
+            if _is_config(tp) and tp not in seen:
+                todo.append(tp)
+    assert len(seen) >= 9  # run, select, selector, align (+5 parts), train
+
+
+def test_config_json_round_trip_and_strict_reading(tmp_path):
+    cfg = from_dict(RunConfig, {"dataset": "d", "align": {"solver": {"method": "adam"}}, "train": {
+        "background": [1, 1, 1]}})
+    assert cfg.align.solver.method == "adam" and cfg.train.background == (1.0, 1.0, 1.0)
+    write_config(cfg, tmp_path)
+    assert read_config(tmp_path / "config.json", RunConfig) == cfg
+    assert read_config(tmp_path, TrainConfig) == cfg.train  # a part of a larger tree
+    assert read_config(tmp_path, AlignConfig) == cfg.align
+    for bad, where in (({"align": {"solvr": {}}}, "solvr"), ({"train": {"iterations": "many"}}, "iterations"),
+                       ({"align": {"poses": "guess"}}, "poses"), ({"views": None}, "views")):
+        with pytest.raises(InputError, match=where):
+            from_dict(RunConfig, bad)
+    (tmp_path / "x.json").write_text(json.dumps({"type": "SelectConfig", "config": {}}))
+    with pytest.raises(InputError, match="SelectConfig"):
+        read_config(tmp_path / "x.json", TrainConfig)
+    with pytest.raises(InputError, match="nope"):
+        read_config(tmp_path / "nope.json", TrainConfig)
+
+
+def test_config_file_then_flags(tmp_path):
+    from exploregs.cli import build_parser
+    from flows.cli import run_config
+
+    base = from_dict(RunConfig, {"dataset": "d1", "views": "keyframes", "train": {"iterations": 7}})
+    write_config(base, tmp_path)
+    args = build_parser().parse_args(["run", "--out", "o", "--config", str(tmp_path / "config.json"),
+                                      "--train.iterations", "9", "--align.max-size", "none",
+                                      "--no-align.solver.robust"])
+    cfg = run_config(args)
+    assert (cfg.dataset, cfg.views, cfg.train.iterations, cfg.align.max_size) == ("d1", "keyframes", 9, None)
+    assert cfg.align.solver.robust is False and cfg.train.max_size == TrainConfig().max_size
+    args = build_parser().parse_args(["run", "d2", "--out", "o"])
+    assert run_config(args) == RunConfig(dataset="d2")
+
+
+def test_one_default_image_size_and_route():
+    import inspect
+
+    from server.align.api import align_dataset
+
+    assert TrainConfig().max_size == AlignConfig().max_size == RunConfig().align.max_size
+    assert AlignConfig().route == "auto" and "route" not in inspect.signature(align_dataset).parameters
+
+
+@pytest.fixture(scope="module")
+def plane(tmp_path_factory) -> Path:
+    return make_plane_dataset(tmp_path_factory.mktemp("plane"), n=9, width=64, height=48)
+
+
+TINY = ["--engine", "local", "--select.strategy", "swin-2", "--align.backend", "depth", "--align.route", "pointmaps",
+        "--align.poses", "given", "--align.max-size", "none", "--train.max-size", "none", "--train.iterations", "30",
+        "--train.test-every", "4"]
+
+
+def test_a_runs_config_json_reruns_to_the_same_outputs(plane, tmp_path):
+    first, again = tmp_path / "first", tmp_path / "again"
+    assert main(["run", str(plane), "--out", str(first), *TINY]) == 0
+    assert main(["run", "--config", str(first / "config.json"), "--out", str(again)]) == 0
+    check_contract("run", again)
+    doc = json.loads((first / "config.json").read_text())
+    assert doc["type"] == "RunConfig" and doc["config"] == to_dict(read_config(again, RunConfig))
+    assert doc["config"]["train"]["iterations"] == 30 and doc["config"]["dataset"] == str(plane)
+    assert (first / "pairs.json").read_text() == (again / "pairs.json").read_text()
+    a1, a2 = (json.loads((d / "align.json").read_text()) for d in (first, again))
+    assert (a1["n_registered"], a1["n_pairs"]) == (a2["n_registered"], a2["n_pairs"])
+    assert a1["ate"] == pytest.approx(a2["ate"], rel=1e-6, abs=1e-9)
+    t1, t2 = (json.loads((d / "train.json").read_text()) for d in (first, again))
+    assert t1["test_images"] == t2["test_images"] and t1["iterations"] == t2["iterations"] == 30
+    assert t1["psnr"] == pytest.approx(t2["psnr"], abs=1e-3) and t1["gaussians"] == t2["gaussians"]
