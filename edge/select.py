@@ -25,7 +25,9 @@ def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None =
     fixed = strategy_pairs(names, strategy)
     if not names:
         raise InputError(f"dataset {dataset.root} has no frames")
+    extra = {"skipped_files": list(dataset.skipped)}  # the broken files the dataset reader left out
     if fixed is not None:
+        fixed.extra.update(extra)
         return fixed
     sel = MatchSelector(config, vocabulary)
     it = range(len(dataset))
@@ -49,4 +51,5 @@ def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None =
     ps = sel.pair_set()
     ps.params["max_size"] = max_size
     ps.extra["wall_s"] = time.perf_counter() - t0
+    ps.extra.update(extra)
     return ps

@@ -7,6 +7,7 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from shared.cli import add_strict_arg
     from shared.config import add_config_args
     from shared.selection import SelectConfig
 
@@ -16,6 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output folder (pairs.json is written there)")
     p.add_argument("--vocab", default=None, help="vocabulary .npz (default: the shipped edge/data/vocab.npz)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_strict_arg(p)
     add_config_args(p, SelectConfig)
     p.set_defaults(func=_select)
 
@@ -39,17 +41,19 @@ def _select(args: argparse.Namespace) -> int:
     from edge.vocabulary import Vocabulary
     from shared.config import from_args, write_config
     from shared.datasets import open_dataset
+    from shared.files import out_dir
     from shared.selection import SelectConfig
 
     cfg = from_args(SelectConfig, args)
-    ds = open_dataset(args.dataset, args.intrinsics)
+    ds = open_dataset(args.dataset, args.intrinsics, args.strict)
+    out = out_dir(args.out)
     voc = Vocabulary.load(args.vocab) if args.vocab else None
     ps = select_pairs(ds, cfg.strategy, cfg.max_size, cfg.selector, progress=not args.quiet, vocabulary=voc)
-    out = Path(args.out)
     ps.save(out / "pairs.json")
     write_config(cfg, out)
+    skipped = f", {len(ds.skipped)} broken file(s) skipped (pairs.json: skipped_files)" if ds.skipped else ""
     print(f"{ps.strategy}: {len(ps.keyframes)} keyframes of {len(ds)} frames, {len(ps.pairs)} pairs, "
-          f"{ps.ms_per_frame:.1f} ms/frame -> {out / 'pairs.json'}")
+          f"{ps.ms_per_frame:.1f} ms/frame{skipped} -> {out / 'pairs.json'}")
     return 0
 
 

@@ -16,11 +16,13 @@ def _align(args: argparse.Namespace) -> int:
     from server.align.api import align_dataset, write_alignment
     from shared.config import write_config
     from shared.datasets import open_dataset
+    from shared.files import out_dir
     from shared.pairs import PairSet
     from shared.selection import SelectConfig
 
     cfg = from_args(AlignConfig, args)
-    ds = open_dataset(args.dataset, args.intrinsics)
+    ds = open_dataset(args.dataset, args.intrinsics, args.strict)
+    out = out_dir(args.out)
     source = None
     if args.pairs:
         pairs = PairSet.load(args.pairs)
@@ -36,8 +38,8 @@ def _align(args: argparse.Namespace) -> int:
     res = align_dataset(ds, pairs, cfg, progress=not args.quiet)
     if source:
         res.stats["pairs_source"] = source
-    write_alignment(res, Path(args.out), ds)
-    write_config(cfg, args.out)
+    write_alignment(res, out, ds)
+    write_config(cfg, out)
     s = res.stats
     keys = ("n_views", "n_registered", "n_pairs", "ate", "rre_deg", "seconds", "route", "backend", "poses")
     print(json.dumps({k: s.get(k) for k in keys}))
@@ -62,6 +64,8 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from shared.cli import add_strict_arg
+
     p = sub.add_parser("align", help="camera poses and a fused point cloud from the selected pairs")
     p.add_argument("dataset", help="dataset folder or transforms.json")
     p.add_argument("--out", required=True, help="output folder")
@@ -69,6 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "selector with its default settings)")
     p.add_argument("--intrinsics", help="fx,fy,cx,cy[,k1,k2,p1,p2] for a plain image folder")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    add_strict_arg(p)
     add_config_args(p, AlignConfig)
     p.set_defaults(func=_align)
     e = sub.add_parser("export-onnx", help="export DUSt3R/MASt3R (your own install and checkpoint) to ONNX")

@@ -18,7 +18,7 @@ from shared.runtime import passive_openmp
 
 passive_openmp()  # before any subcommand loads torch
 
-AREAS = ("shared.cli", "edge.cli", "exploregs.align_cli", "exploregs.train_cli", "flows.cli")
+AREAS = ("shared.cli", "edge.cli", "exploregs.align_cli", "exploregs.train_cli", "flows.cli", "exploregs.edge_cli")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"exploregs {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a file system refusal (permission, space, a file where a folder goes): it names the path
+        print(f"exploregs {args.command}: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

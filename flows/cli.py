@@ -48,8 +48,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(cfg: RunConfig, out: str | Path) -> dict:
     """Run the chain with the chosen engine into ``out``; returns summary.json's content."""
     from server.pipeline import cache_dir, open_run_dataset
+    from shared.files import out_dir
 
-    open_run_dataset(cfg)  # fail at once on a missing or empty dataset
+    open_run_dataset(cfg)  # fail at once on a missing, empty or (with --strict) broken dataset
+    out_dir(out)
     if cfg.engine == "local":
         from flows.local import run_local
 
@@ -102,7 +104,13 @@ def _reprocess(args: argparse.Namespace) -> int:
     import os
 
     from flows.env import configure_prefect
+    from shared.errors import InputError
+    from shared.files import out_dir
 
+    if not Path(args.store).is_dir():  # before Prefect starts: its flow run would log a traceback first
+        raise InputError(f"mission store not found: {args.store}" if not Path(args.store).exists()
+                         else f"mission store {args.store}: is a file, not a folder")
+    out_dir(args.results, "--results")
     configure_prefect(Path(args.results) / ".cache")
     from flows.deployments import reprocess_missions, serve_reprocessing
 

@@ -18,9 +18,12 @@ from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from exploregs import __version__
+from flows.env import quiet_input_errors
 from flows.summary import finish_run, selector, start_run
 from server import pipeline
 from server.config import RunConfig
+
+quiet_input_errors()
 
 
 def cache_key(stage: str, cfg: RunConfig, *extra: object) -> str:

@@ -10,12 +10,13 @@ from flows.report import write_report
 from server import pipeline
 from server.config import RunConfig
 from shared.config import write_config
+from shared.files import out_dir
 
 
 def start_run(cfg: RunConfig, run_dir: Path) -> None:
     """Check the dataset (fail at once on a missing or empty one) and write ``run_dir/config.json``."""
     pipeline.open_run_dataset(cfg)
-    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    out_dir(run_dir)
     write_config(cfg, run_dir)
 
 

@@ -2,7 +2,7 @@
 local engine and the streaming server (standard library only).
 
     RunConfig
-      dataset, intrinsics, views, engine
+      dataset, intrinsics, views, strict, engine
       select: shared.selection.SelectConfig   (strategy, max_size, selector: SelectorConfig)
       align:  server.align.config.AlignConfig  (route, backend, poses, max_size, solver, gates, priors, fusion, sfm)
       train:  server.splat.config.TrainConfig  (iterations, test_every, rasterizer, max_size, ...)
@@ -34,6 +34,9 @@ class RunConfig:
     """all: the selector's keyframes and pairs, plus every other frame posed by pairing it with its neighbouring
     keyframes (every frame trains the splats; linear extra pairs); keyframes: reconstruct and train on the
     keyframes only (the edge's minimal set)"""
+    strict: bool = False
+    """a broken image file fails the run at once, naming every one (default: skipped and listed in the outputs'
+    skipped_files)"""
     engine: Literal["prefect", "local"] = "prefect"
     """prefect: Prefect flows (ephemeral unless PREFECT_API_URL is set), cached per task; local: one process, no
     Prefect (results are the same)"""

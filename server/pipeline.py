@@ -43,6 +43,7 @@ import numpy as np
 from server.config import RunConfig
 from shared.datasets import Dataset, open_dataset
 from shared.errors import InputError
+from shared.files import write_bytes, write_json
 from shared.pairs import PairSet, attach_frames, bridge_components, held_out, strategy_pairs
 from shared.selection import SelectorConfig
 
@@ -62,13 +63,14 @@ def cache_dir(run_dir: Path) -> Path:
 
 
 def open_run_dataset(config: RunConfig) -> Dataset:
-    """Open the dataset, failing at once with a message naming it when it is missing or empty."""
+    """Open the dataset, failing at once with a message naming it when it is missing, empty or (``strict``)
+    holds broken image files."""
     p = Path(config.dataset)
     if not config.dataset or not p.exists():
         raise InputError(f"dataset not found: {config.dataset or '(none given)'}")
     if p.is_dir() and not any(p.iterdir()):
         raise InputError(f"dataset folder is empty: {p}")
-    ds = open_dataset(p, config.intrinsics)
+    ds = open_dataset(p, config.intrinsics, config.strict)
     if len(ds) < 2:
         raise InputError(f"dataset {p} has {len(ds)} image(s); a reconstruction needs at least 2")
     return ds
@@ -120,8 +122,9 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
         ps = fixed
     elif given.is_file():
         # A mission dataset carries the pairs its onboard selector emitted: keep them, less the test views.
-        ps = PairSet.load(given).without(test_names)
-        ps.extra = {"source": "onboard selector (dataset pairs.json)"}
+        ps = PairSet.load(given).without(test_names + [s["name"] for s in ds.skipped])
+        ps = PairSet(ps.keyframes, ps.pairs, ps.strategy, ps.params, ps.ms_per_frame,
+                     {"source": "onboard selector (dataset pairs.json)"})
         note = "pairs from the dataset's onboard selector"
     elif selector is None:
         raise InputError(f"dataset {config.dataset}: strategy {sc.strategy!r} needs the Match Selector (the edge's) "
@@ -144,13 +147,16 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
     else:  # no ground truth to place the test views: the alignment poses them (their pixels never train)
         ps, bridged = _bridge(attach_frames(ps, order, test_names))
     ps.extra["test_views"] = test_names
+    ps.extra["skipped_files"] = list(ds.skipped)
     ps.extra["selector"] = {"keyframes": selected}  # before any frame was attached
     ps.save(Path(run_dir) / "pairs.json")
     log(f"select: {len(ds)} images -> {len(selected)} keyframes, {n_selected_pairs} pairs ({note or sc.strategy}); "
         f"{len(ps.keyframes)} views and {len(ps.pairs)} pairs go to the alignment, {len(test)} held out for "
-        "evaluation")
-    return {"n_images": len(ds), "n_keyframes": len(selected), "n_views": len(ps.keyframes), "n_pairs": len(ps.pairs),
-            "seconds": time.perf_counter() - t0, "ms_per_frame": ps.ms_per_frame, "bridged": bridged}
+        "evaluation" + (f"; {len(ds.skipped)} broken image file(s) skipped: "
+                        f"{', '.join(s['name'] for s in ds.skipped)}" if ds.skipped else ""))
+    return {"n_images": len(ds), "skipped_files": list(ds.skipped), "n_keyframes": len(selected),
+            "n_views": len(ps.keyframes), "n_pairs": len(ps.pairs), "seconds": time.perf_counter() - t0,
+            "ms_per_frame": ps.ms_per_frame, "bridged": bridged}
 
 
 # ---------------------------------------------------------------------------------------- pointmaps
@@ -221,7 +227,7 @@ def align(config: RunConfig, run_dir: Path) -> dict:
         views = load_views(ds, ps.keyframes, config.align.max_size, progress=False)
         result = api.align_pointmaps(views, [PairPointmap.load(f) for f in files], poses=config.align.poses,
                                      config=config.align, progress=True)
-        result.stats.update({"route": route, "backend": backend})
+        result.stats.update({"route": route, "backend": backend, "skipped_files": list(ds.skipped)})
     else:
         result = api.align_dataset(ds, ps, config.align, progress=True)
     if len(result.names) < 2 or len(result.points) == 0:
@@ -254,9 +260,7 @@ def train(config: RunConfig, run_dir: Path) -> dict:
     scene = api.prepare_scene(ds, run_dir, config.train)
     outcome = api.train(scene, config.train, progress=True)
     path = trained_path(run_dir)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as f:
-        pickle.dump(outcome, f)
+    write_bytes(path, pickle.dumps(outcome))
     return {"trained": str(path), "iterations": outcome.iterations, "gaussians": len(outcome.gaussians),
             "seconds": time.perf_counter() - t0}
 
@@ -277,8 +281,9 @@ def evaluate(config: RunConfig, run_dir: Path) -> dict:
     api.export(outcome, run_dir)
     metrics["eval_seconds"] = time.perf_counter() - t0
     metrics.update({"iterations": outcome.iterations, "seconds": outcome.seconds, "gaussians": len(outcome.gaussians),
-                    "it_per_s": outcome.it_per_s, "rasterizer": outcome.backend, "history": outcome.history()})
-    (Path(run_dir) / "train.json").write_text(json.dumps(metrics, indent=2, default=json_default))
+                    "it_per_s": outcome.it_per_s, "rasterizer": outcome.backend, "history": outcome.history(),
+                    "skipped_files": list(ds.skipped)})
+    write_json(Path(run_dir) / "train.json", metrics, default=json_default)
     log(f"eval: PSNR {metrics.get('psnr')} dB, SSIM {metrics.get('ssim')} on {len(metrics.get('test_images', []))} "
         "held-out views")
     return json.loads(json.dumps(metrics, default=json_default))
@@ -315,6 +320,7 @@ def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], se
     summary = {
         "dataset": str(config.dataset),
         "n_images": sel["n_images"],
+        "skipped_files": sel.get("skipped_files", []),  # broken image files left out of the run (name, reason)
         "n_keyframes": sel["n_keyframes"],  # the selector's
         "n_views": sel.get("n_views", sel["n_keyframes"]),  # views in the pair graph (all frames with views all)
         "n_pairs": sel["n_pairs"],
@@ -332,7 +338,7 @@ def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], se
     }
     if isinstance(ev.get("per_view"), dict):
         summary["per_view"] = ev["per_view"]
-    (Path(run_dir) / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
+    write_json(Path(run_dir) / "summary.json", summary, default=json_default)
     return summary
 
 

@@ -257,14 +257,13 @@ def _value(tp: Any, v: Any, where: str) -> Any:
 def write_config(cfg: Any, out_dir: str | Path) -> Path:
     """``OUT/config.json``: the full settings an output folder was made with (``--config`` reruns from it)."""
     from exploregs import __version__
+    from shared.files import write_json
 
     p = Path(out_dir) / "config.json"
-    p.parent.mkdir(parents=True, exist_ok=True)
     parts = {f.name: _hints(type(cfg))[f.name].__name__ for f in dataclasses.fields(cfg)
              if _is_config(_hints(type(cfg))[f.name])}
     doc = {"type": type(cfg).__name__, "version": __version__, "parts": parts, "config": to_dict(cfg)}
-    p.write_text(json.dumps(doc, indent=2) + "\n")
-    return p
+    return write_json(p, doc)
 
 
 def read_config(path: str | Path, cls: type[T]) -> T:

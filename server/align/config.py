@@ -52,7 +52,9 @@ class PairGateConfig:
 
 @dataclass
 class PriorConfig:
-    """Pose priors (``--poses prior|given``): their weights, and the stand-in odometry of ``prior``."""
+    """Pose priors (``--poses prior|given``): their weights, and how noisy recorded odometry is expected to be (the
+    tolerance of the prior gates and of pose-prior bundle adjustment; ``benchmarks/priors.py`` makes stand-in
+    odometry for posed photo sets with the same numbers)."""
 
     weight: float = 1.0
     """prior pseudo-points get this share of a pair's (IRLS-weighted) point mass"""
@@ -61,15 +63,15 @@ class PriorConfig:
     given_weight: float = 50.0
     """the prior weight for --poses given (trusted poses)"""
     noise_pos: float = 0.005
-    """poses prior: white noise on the camera centres, share of the centres' bbox diagonal"""
+    """poses prior: white noise of the odometry's camera centres, share of the centres' bbox diagonal"""
     noise_rot_deg: float = 0.5
-    """poses prior: white noise on the rotations, degrees"""
+    """poses prior: white noise of the odometry's rotations, degrees"""
     drift_pos: float = 0.02
-    """poses prior: random-walk drift of the centres over the whole sequence, share of the bbox diagonal"""
+    """poses prior: random-walk drift of the odometry's centres over the whole sequence, share of the bbox diagonal"""
     drift_rot_deg: float = 1.0
-    """poses prior: random-walk drift of the rotations over the whole sequence, degrees"""
+    """poses prior: random-walk drift of the odometry's rotations over the whole sequence, degrees"""
     seed: int = 0
-    """poses prior: seed of the noise and drift"""
+    """seed of the stand-in odometry's noise and drift (benchmarks/priors.py)"""
 
 
 @dataclass
@@ -121,7 +123,8 @@ class AlignConfig:
     """pointmap backend (route pointmaps): stereo | depth | onnx:MODEL.onnx; auto: depth when the dataset has
     depth, else stereo"""
     poses: Literal["none", "prior", "given"] = "none"
-    """the dataset's poses: ignored (none), noisy drifting odometry priors (prior), trusted (given)"""
+    """the dataset's poses: ignored except for the metrics (none), a drone's recorded odometry as weighted priors
+    (prior), trusted (given)"""
     max_size: int | None = DEFAULT_MAX_SIZE
     """long image side (pixels) the geometry is computed at"""
     solver: SolverConfig = field(default_factory=SolverConfig)

@@ -10,7 +10,6 @@ the densification thresholds scale with the camera spread (the 3DGS "scene exten
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -28,6 +27,7 @@ from server.splat.train import DensifyStrategy, View, default_lrs, fit
 from shared.camera import Camera
 from shared.datasets import Dataset
 from shared.errors import InputError
+from shared.files import write_json
 from shared.pairs import held_out
 
 __all__ = ["TrainConfig", "SplatScene", "TrainOutcome", "prepare_scene", "train", "evaluate", "export",
@@ -102,7 +102,7 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
     tests, refine, reg_notes = [], [], {}
     sim = None
     if dataset.has_poses and len(train_ids) >= 3:
-        gt = dataset.poses()
+        gt = dataset.true_poses()
         est_tr = np.stack([c2w[reg[i]] for i in train_ids])
         gt_tr = gt[train_ids]
         sim = sim3_gt_to_est(est_tr, gt_tr) + (est_tr, gt_tr)
@@ -115,7 +115,7 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
             how = "aligned"
         elif sim is not None:
             s, r, t, est_tr, gt_tr = sim
-            pose = map_pose(dataset.poses()[i], s, r, t, est_tr, gt_tr)
+            pose = map_pose(dataset.true_poses()[i], s, r, t, est_tr, gt_tr)
             tests.append(_view(dataset, i, cams[0], pose, config.max_size, where))
             how = "sim3 from ground truth"
         else:
@@ -235,7 +235,7 @@ def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: Trai
            "registration": ev["registration"],
            "per_view": ev["per_view"], "lpips": ev["lpips"], "eval_seconds": round(time.perf_counter() - t_train, 3),
            "total_seconds": round(time.perf_counter() - t0, 3), "loss_curve": outcome.history()["loss"],
-           "densify_events": outcome.curves["events"], "config": asdict(config)}
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    (Path(out_dir) / "train.json").write_text(json.dumps(out, indent=2, default=float))
+           "densify_events": outcome.curves["events"], "config": asdict(config),
+           "skipped_files": list(dataset.skipped)}
+    write_json(Path(out_dir) / "train.json", out, default=float)
     return out
