@@ -42,6 +42,8 @@ def configure_prefect(cache_dir: Path) -> dict[str, str]:
         "PREFECT_RESULTS_PERSIST_BY_DEFAULT": "true",
         "PREFECT_LOGGING_LEVEL": os.environ.get("PREFECT_LOGGING_LEVEL", "WARNING"),
         "PREFECT_SERVER_API_HOST": "127.0.0.1",
+        # the ephemeral API starts in a subprocess; Prefect's 20 s timed out on a loaded 2-core machine
+        "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
     }
     if not os.environ.get("PREFECT_API_URL"):
         url = profile_api_url()
@@ -50,7 +52,8 @@ def configure_prefect(cache_dir: Path) -> dict[str, str]:
         else:
             env["PREFECT_HOME"] = os.environ.get("PREFECT_HOME") or str(cache_dir / "prefect-home")
     for k, v in env.items():
-        if k in ("PREFECT_HOME", "PREFECT_LOGGING_LEVEL") and os.environ.get(k):
+        if k in ("PREFECT_HOME", "PREFECT_LOGGING_LEVEL", "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS") and \
+                os.environ.get(k):
             continue
         os.environ[k] = v
     if "PREFECT_HOME" in env:
