@@ -47,10 +47,11 @@ FOX = REPO.parent / "shared" / "data" / "fox"
 
 def ours(dataset: Path, out: Path, strategy: str, max_size: int, iterations: int | None,
          views: str = "all") -> dict:
-    changes = {"select.strategy": strategy, "align.max_size": max_size, "train.max_size": max_size}
+    changes = {"select.strategy": strategy, "align.max_size": max_size, "train.max_size": max_size,
+               "align.views": views}
     if iterations is not None:
         changes["train.iterations"] = iterations
-    cfg = override(RunConfig(dataset=str(dataset), engine="local", views=views), changes)
+    cfg = override(RunConfig(dataset=str(dataset), engine="local"), changes)
     t0 = time.perf_counter()
     s = run_local(cfg, out)
     sec = s["seconds"]

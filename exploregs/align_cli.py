@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from server.align.config import AlignConfig
@@ -35,13 +36,32 @@ def _align(args: argparse.Namespace) -> int:
         sc = SelectConfig()
         pairs, source = select_pairs(ds, sc.strategy, sc.max_size, sc.selector, progress=not args.quiet), \
             f"selector ({sc.strategy})"
+    n_keyframes = None
+    if cfg.views == "all":
+        # every image gets a pose, as in `exploregs run`'s views all: the frames outside the pair graph are
+        # attached to their neighbouring keyframes in file order (the same policy code as run's)
+        from server.align.api import resolve_pairs
+        from shared.pairs import attach_frames, bridge_components
+
+        pairs, found = resolve_pairs(ds, pairs)
+        source = source or found
+        n_keyframes = len(pairs.keyframes)
+        pairs = bridge_components(attach_frames(pairs, ds.names, ds.names))
     res = align_dataset(ds, pairs, cfg, progress=not args.quiet)
     if source:
         res.stats["pairs_source"] = source
+    res.stats["views"] = cfg.views
+    if n_keyframes is not None:
+        res.stats["n_keyframes"] = n_keyframes
     write_alignment(res, out, ds)
     write_config(cfg, out)
     s = res.stats
-    keys = ("n_views", "n_registered", "n_pairs", "ate", "rre_deg", "seconds", "route", "backend", "poses")
+    if s.get("views_unposed"):
+        bad = s["views_unposed"]
+        print(f"exploregs align: {len(bad)} of {s['n_views']} views got no pose: {', '.join(bad[:10])}"
+              + (", ..." if len(bad) > 10 else "") + " (listed in align.json, views_unposed)", file=sys.stderr)
+    keys = ("n_views", "n_registered", "n_placed_by_prior", "n_pairs", "ate", "ate_estimated", "ate_all", "rre_deg",
+            "points_source", "seconds", "route", "backend", "poses")
     print(json.dumps({k: s.get(k) for k in keys}))
     return 0
 

@@ -18,7 +18,8 @@ from shared.runtime import passive_openmp
 
 passive_openmp()  # before any subcommand loads torch
 
-AREAS = ("shared.cli", "edge.cli", "exploregs.align_cli", "exploregs.train_cli", "flows.cli", "exploregs.edge_cli")
+AREAS = ("shared.cli", "edge.cli", "exploregs.align_cli", "exploregs.train_cli", "flows.cli", "exploregs.edge_cli",
+         "exploregs.view.cli")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,9 +2,9 @@
 local engine and the streaming server (standard library only).
 
     RunConfig
-      dataset, intrinsics, views, strict, engine
+      dataset, intrinsics, strict, engine
       select: shared.selection.SelectConfig   (strategy, max_size, selector: SelectorConfig)
-      align:  server.align.config.AlignConfig  (route, backend, poses, max_size, solver, gates, priors, fusion, sfm)
+      align:  server.align.config.AlignConfig  (route, backend, poses, max_size, views, solver, gates, ...)
       train:  server.splat.config.TrainConfig  (iterations, test_every, rasterizer, max_size, ...)
 
 On the command line every leaf is a flag named by its path (``--align.solver.method adam``,
@@ -30,10 +30,6 @@ class RunConfig:
     """the dataset: transforms.json (or its folder), a COLMAP model folder, or a folder of images"""
     intrinsics: str | None = None
     """fx,fy,cx,cy[,k1,k2,p1,p2] for a plain image folder"""
-    views: Literal["all", "keyframes"] = "all"
-    """all: the selector's keyframes and pairs, plus every other frame posed by pairing it with its neighbouring
-    keyframes (every frame trains the splats; linear extra pairs); keyframes: reconstruct and train on the
-    keyframes only (the edge's minimal set)"""
     strict: bool = False
     """a broken image file fails the run at once, naming every one (default: skipped and listed in the outputs'
     skipped_files)"""

@@ -19,7 +19,7 @@ then :func:`write_summary` writes ``summary.json`` (engines add the report). The
 ``pointmap(config, run_dir, i, j)`` for each pair of :func:`pointmap_pairs` as pairs arrive, then the rest.
 
 Policy lives here, once: which views are held out (:func:`shared.pairs.held_out` on ``train.test_every``),
-how frames are attached to keyframes (``views``), how a mission's onboard pairs are kept (less the held-out
+how frames are attached to keyframes (``align.views``), how a mission's onboard pairs are kept (less the held-out
 views), and which route and backend "auto" means (:func:`server.align.api.resolve_route`).
 
 The server never imports ``edge``: strategy ``bow`` on a dataset without the onboard selector's pairs.json needs
@@ -137,7 +137,7 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
                          "too small or without texture for FAST corners? try --select.strategy swin-2)")
     selected, n_selected_pairs = list(ps.keyframes), len(ps.pairs)
     order = [f.name for f in ds.frames]
-    if config.views == "all":
+    if config.align.views == "all":
         # every frame gets a pose from the alignment: the training frames the selector skipped (for the splats)
         # and the test views (registered like the peer's SfM does), each paired with its neighbouring keyframes
         ps, bridged = _bridge(attach_frames(ps, order, order))
@@ -239,7 +239,9 @@ def align(config: RunConfig, run_dir: Path) -> dict:
     stats = dict(result.stats)
     stats["wall_seconds"] = time.perf_counter() - t0
     log(f"align: {stats.get('n_registered')}/{stats.get('n_views')} views registered, "
-        f"{len(result.points)} points, ATE {stats.get('ate')}")
+        f"{stats.get('n_placed_by_prior', 0)} placed by their prior, {len(result.points)} points "
+        f"({stats.get('points_source')}), ATE {_pct(stats.get('ate_estimated'))} over the estimated views, "
+        f"{_pct(stats.get('ate_all'))} over all")
     return json.loads(json.dumps(stats, default=json_default))
 
 
@@ -329,8 +331,12 @@ def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], se
         "poses": config.align.poses,
         "psnr": ev.get("psnr"),
         "ssim": ev.get("ssim"),
-        "ate": al.get("ate"),
-        "n_registered": al.get("n_registered"),
+        "ate": al.get("ate"),  # over every posed view (= ate_all)
+        "ate_estimated": al.get("ate_estimated"),  # over the views the geometry estimated
+        "ate_all": al.get("ate_all"),
+        "n_registered": al.get("n_registered"),  # posed by the geometry
+        "n_placed_by_prior": al.get("n_placed_by_prior", 0),  # kept their prior pose
+        "points_source": al.get("points_source"),
         "gaussians": ev.get("gaussians"),
         "test_images": len(ev.get("test_images", [])),
         # the output contract names the evaluate stage's time "eval"
@@ -351,6 +357,10 @@ def run_stages(config: RunConfig, run_dir: Path, selector: Selector | None = Non
             stage.run(config, run_dir)
         seconds[stage.name] = time.perf_counter() - t
     return results, seconds
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None else f"{100 * x:.3f}%"
 
 
 def json_default(o: object) -> object:

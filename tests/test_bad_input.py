@@ -205,8 +205,8 @@ def test_mission_pairs_lose_the_keyframes_whose_files_are_broken(plane, tmp_path
     names = open_dataset(plane).names
     PairSet(names, sliding_window_pairs(len(names), 2), "bow").save(data / "pairs.json")
     truncate(data / names[3])
-    cfg = override(RunConfig(dataset=str(data), views="keyframes"), {"select.strategy": "bow",
-                                                                    "train.test_every": 0})
+    cfg = override(RunConfig(dataset=str(data)), {"select.strategy": "bow", "align.views": "keyframes",
+                                                  "train.test_every": 0})
     sel = pipeline.select(cfg, tmp_path / "o")
     ps = PairSet.load(tmp_path / "o" / "pairs.json")
     assert ps.keyframes == names[:3] + names[4:] and sel["skipped_files"][0]["name"] == names[3]

@@ -77,7 +77,7 @@ def test_config_json_round_trip_and_strict_reading(tmp_path):
     assert read_config(tmp_path, TrainConfig) == cfg.train  # a part of a larger tree
     assert read_config(tmp_path, AlignConfig) == cfg.align
     for bad, where in (({"align": {"solvr": {}}}, "solvr"), ({"train": {"iterations": "many"}}, "iterations"),
-                       ({"align": {"poses": "guess"}}, "poses"), ({"views": None}, "views")):
+                       ({"align": {"poses": "guess"}}, "poses"), ({"align": {"views": None}}, "views")):
         with pytest.raises(InputError, match=where):
             from_dict(RunConfig, bad)
     (tmp_path / "x.json").write_text(json.dumps({"type": "SelectConfig", "config": {}}))
@@ -91,13 +91,13 @@ def test_config_file_then_flags(tmp_path):
     from exploregs.cli import build_parser
     from flows.cli import run_config
 
-    base = from_dict(RunConfig, {"dataset": "d1", "views": "keyframes", "train": {"iterations": 7}})
+    base = from_dict(RunConfig, {"dataset": "d1", "align": {"views": "keyframes"}, "train": {"iterations": 7}})
     write_config(base, tmp_path)
     args = build_parser().parse_args(["run", "--out", "o", "--config", str(tmp_path / "config.json"),
                                       "--train.iterations", "9", "--align.max-size", "none",
                                       "--no-align.solver.robust"])
     cfg = run_config(args)
-    assert (cfg.dataset, cfg.views, cfg.train.iterations, cfg.align.max_size) == ("d1", "keyframes", 9, None)
+    assert (cfg.dataset, cfg.align.views, cfg.train.iterations, cfg.align.max_size) == ("d1", "keyframes", 9, None)
     assert cfg.align.solver.robust is False and cfg.train.max_size == TrainConfig().max_size
     args = build_parser().parse_args(["run", "d2", "--out", "o"])
     assert run_config(args) == RunConfig(dataset="d2")

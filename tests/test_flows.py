@@ -79,6 +79,7 @@ def check_outputs(out: Path) -> None:
             assert (out / ref).is_file(), f"report references missing {ref}"
     assert html.count("<div class=pair>") == summary["test_images"] > 0
     assert "<h2>Training curves</h2>" in html and "training loss" in html and "train PSNR (dB)" in html
+    assert f"<code>exploregs view {out.resolve()}</code>" in html  # how to open the interactive viewer
 
 
 def test_flow_end_to_end_and_resume(harness, plane, tmp_path, monkeypatch):
@@ -137,8 +138,8 @@ def test_views_all_poses_every_frame_through_the_alignment(plane, tmp_path):
     from shared.datasets import open_dataset
     from shared.pairs import PairSet
 
-    cfg, out = tiny_config(plane, {"select.strategy": "swin-1", "views": "all"}), tmp_path / "all"
-    keyframes_only = tiny_config(plane, {"select.strategy": "swin-1", "views": "keyframes"})
+    cfg, out = tiny_config(plane, {"select.strategy": "swin-1", "align.views": "all"}), tmp_path / "all"
+    keyframes_only = tiny_config(plane, {"select.strategy": "swin-1", "align.views": "keyframes"})
     names = [f.name for f in open_dataset(plane).frames]
     pipeline.select(keyframes_only, tmp_path / "kf")
     kf = PairSet.load(tmp_path / "kf" / "pairs.json")
@@ -338,10 +339,10 @@ def test_reprocess_passes_its_options_to_every_run(tmp_path, monkeypatch):
                         lambda store, results, template: seen.setdefault("template", template) and [])
     (tmp_path / "store").mkdir()
     assert main(["reprocess", str(tmp_path / "store"), "--results", str(tmp_path / "res"), "--select.strategy",
-                 "swin-3", "--align.poses", "prior", "--views", "keyframes", "--align.backend", "depth",
+                 "swin-3", "--align.poses", "prior", "--align.views", "keyframes", "--align.backend", "depth",
                  "--train.iterations", "7"]) == 0
     t = seen["template"]
-    assert (t.select.strategy, t.align.poses, t.views, t.align.backend, t.train.iterations) == (
+    assert (t.select.strategy, t.align.poses, t.align.views, t.align.backend, t.train.iterations) == (
         "swin-3", "prior", "keyframes", "depth", 7)
 
 

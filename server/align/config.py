@@ -127,6 +127,10 @@ class AlignConfig:
     (prior), trusted (given)"""
     max_size: int | None = DEFAULT_MAX_SIZE
     """long image side (pixels) the geometry is computed at"""
+    views: Literal["all", "keyframes"] = "all"
+    """all: pose every image, each frame outside the selector's pair graph paired with its neighbouring keyframes
+    in file order (every frame trains the splats; linear extra pairs); keyframes: only the pair graph's (the
+    edge's minimal set)"""
     solver: SolverConfig = field(default_factory=SolverConfig)
     """Eq. 10 solver"""
     gates: PairGateConfig = field(default_factory=PairGateConfig)
