@@ -312,8 +312,8 @@ def test_sfm_priors_unregistered_views_are_placed_not_registered(fox_dir, tmp_pa
         save_image(path, rng.random((cam.height, cam.width, 3)).astype(np.float32))
         frames[k] = dataclasses.replace(frames[k], path=path)
     ds = dataclasses.replace(ds, frames=frames)
-    res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)), route="sfm", poses="prior",
-                        progress=False)
+    res = align_dataset(ds, PairSet(ds.names, sliding_window_pairs(len(ds), 5)),
+                        AlignConfig(route="sfm", poses="prior"), progress=False)
     s = res.stats
     assert s["n_views"] == 7 and s["n_registered"] + s["n_placed_by_prior"] == 7, s
     assert {ds.names[2], ds.names[5]} <= set(s["views_placed_by_prior"]), s
