@@ -34,6 +34,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=_run)
     d = sub.add_parser("demo", help="`run` on the built-in dataset (a simulated mission: --align.poses prior)")
     d.add_argument("--out", required=True, help="output folder")
+    d.add_argument("--fleet", type=int, default=None, metavar="N",
+                   help="the distributed system instead: a router, a server and N simulated drones as processes on "
+                        "loopback, each drone's splat and summary back in OUT/droneK (flows/fleet_demo.py)")
+    d.add_argument("--max-time", type=float, default=20.0, help="--fleet: each drone's flight time, s (20)")
     add_config_args(d, RunConfig, exclude=("dataset",))
     d.set_defaults(func=_demo)
     rp = sub.add_parser("reprocess", help="reconstruct the stored missions that have no current results")
@@ -95,6 +99,16 @@ def _demo(args: argparse.Namespace) -> int:
 
     base = read_config(args.config, RunConfig) if args.config else demo_config()
     cfg = run_config(args, base)
+    if args.fleet is not None:
+        from flows.fleet_demo import run_fleet_demo
+
+        # the server's own options (exploregs server), from this run's settings
+        extra = ["--poses", cfg.align.poses, "--test-every", str(cfg.train.test_every), "--engine", cfg.engine,
+                 "--views", cfg.align.views, "--iterations", str(cfg.train.iterations)]
+        if cfg.align.max_size is not None:
+            extra += ["--max-size", str(cfg.align.max_size)]
+        run_fleet_demo(Path(args.out), args.fleet, args.max_time, tuple(extra))
+        return 0
     print(f"demo dataset: {cfg.dataset}")
     _report(run(cfg, args.out), args.out)
     return 0

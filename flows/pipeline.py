@@ -86,11 +86,18 @@ def reconstruct(cfg: RunConfig, run_dir: str, workers: int = 2) -> dict:
     return finish_run(cfg, Path(run_dir), results, seconds, t0)
 
 
-def run_flow(cfg: RunConfig, run_dir: str | Path, workers: int = 2) -> dict:
-    """Run :func:`reconstruct` into ``run_dir`` with results persisted under ``run_dir/.cache``."""
+def run_flow(cfg: RunConfig, run_dir: str | Path, workers: int = 2, result_storage: str | None = None) -> dict:
+    """Run :func:`reconstruct` into ``run_dir`` with results persisted under ``run_dir/.cache``, or in
+    ``result_storage`` (a path or an fsspec URL, e.g. one that several workers share)."""
     start_run(cfg, Path(run_dir))
+    opts: dict = {"task_runner": ThreadPoolTaskRunner(max_workers=workers)}
     storage = pipeline.cache_dir(Path(run_dir)) / "results"
+    if result_storage and "://" in result_storage:
+        from prefect.filesystems import RemoteFileSystem
+
+        opts["result_storage"] = RemoteFileSystem(basepath=result_storage)
+    elif result_storage:
+        storage = Path(result_storage)
     storage.mkdir(parents=True, exist_ok=True)
     with temporary_settings(updates={PREFECT_LOCAL_STORAGE_PATH: str(storage)}):
-        return reconstruct.with_options(task_runner=ThreadPoolTaskRunner(max_workers=workers))(
-            cfg, str(run_dir), workers)
+        return reconstruct.with_options(**opts)(cfg, str(run_dir), workers)

@@ -15,7 +15,8 @@ files under ``run_dir/.cache``), so a stage can run in another process than the 
     train      .cache/trained.pkl
     evaluate   renders/{test,gt}/, splat.ply, splat.splat, train.json
 
-then :func:`write_summary` writes ``summary.json`` (engines add the report). The streaming server runs
+then :func:`write_summary` writes ``summary.json`` (engines add the report). :func:`listen` routes the stages'
+messages (``"<stage>: started"`` and every :func:`log` line) to a callback in this context. The streaming server runs
 ``pointmap(config, run_dir, i, j)`` for each pair of :func:`pointmap_pairs` as pairs arrive, then the rest.
 
 Policy lives here, once: which views are held out (:func:`shared.pairs.held_out` on ``train.test_every``),
@@ -29,6 +30,7 @@ flows do); the fixed strategies (complete, swin-K) need none.
 
 from __future__ import annotations
 
+import contextvars
 import hashlib
 import json
 import pickle
@@ -52,9 +54,37 @@ Selector = Callable[..., PairSet]
 :func:`edge.select.select_pairs`)."""
 
 
+_LISTENER: contextvars.ContextVar[Callable[[str], None] | None] = contextvars.ContextVar("exploregs_stage_listener",
+                                                                                       default=None)
+
+
+def listen(callback: Callable[[str], None] | None) -> contextvars.Token:
+    """Route this context's stage messages (:func:`log` lines and ``"<stage>: started"``) to ``callback`` too
+    (the streaming server publishes them as progress); Prefect task threads inherit the context. Undo with
+    :func:`unlisten`."""
+    return _LISTENER.set(callback)
+
+
+def unlisten(token: contextvars.Token) -> None:
+    """Stop what :func:`listen` started."""
+    _LISTENER.reset(token)
+
+
+def _notify(msg: str) -> None:
+    cb = _LISTENER.get()
+    if cb is not None:
+        cb(msg)
+
+
 def log(msg: str) -> None:
-    """One progress line on stderr (readable in a terminal and in a log file)."""
+    """One progress line on stderr (readable in a terminal and in a log file), also to a :func:`listen` callback."""
     print(f"[exploregs] {msg}", file=sys.stderr, flush=True)
+    _notify(msg)
+
+
+def started(stage: str) -> None:
+    """Tell a :func:`listen` callback that ``stage`` began."""
+    _notify(f"{stage}: started")
 
 
 def cache_dir(run_dir: Path) -> Path:
@@ -109,6 +139,7 @@ def _bridge(ps: PairSet) -> tuple[PairSet, int]:
 
 def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -> dict:
     """Keyframes and pairs over the training frames, plus the frames ``views`` attaches; writes pairs.json."""
+    started("select")
     ds = open_run_dataset(config)
     sc = config.select
     t0 = time.perf_counter()
@@ -162,9 +193,14 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
 # ---------------------------------------------------------------------------------------- pointmaps
 
 
-def pointmap_path(run_dir: Path, a: str, b: str) -> Path:
-    """The cache file of the pointmaps of the pair of views named ``a`` and ``b``."""
-    safe = hashlib.sha1(f"{a}|{b}".encode()).hexdigest()[:12]
+def pointmap_path(config: RunConfig, run_dir: Path, ds: Dataset, a: str, b: str) -> Path:
+    """Where the pointmaps of pair (a, b) are cached: keyed by both images' files, the backend and the size, so
+    a file there was made from these very images (the streaming server computes them while the drone flies)."""
+    key = [a, b, config.align.backend, str(config.align.max_size)]
+    for n in (a, b):
+        st = ds.frames[ds.index_of(n)].path.stat()
+        key.append(f"{st.st_size}:{st.st_mtime_ns}")
+    safe = hashlib.sha1("|".join(key).encode()).hexdigest()[:16]
     return cache_dir(run_dir) / "pointmaps" / f"{safe}.npz"
 
 
@@ -179,15 +215,22 @@ def pointmap_pairs(config: RunConfig, run_dir: Path) -> list[tuple[int, int]]:
 
 def pointmap(config: RunConfig, run_dir: Path, i: int, j: int) -> str:
     """Pointmaps of one pair (keyframe indices into pairs.json), saved to the cache; returns the file."""
-    from server.pointmaps.base import get_backend
+    from server.pointmaps.base import PairPointmap, get_backend
     from server.views import load_views
 
+    started("pointmaps")
     ds = open_run_dataset(config)
     ps = PairSet.load(Path(run_dir) / "pairs.json")
+    out = pointmap_path(config, run_dir, ds, ps.keyframes[i], ps.keyframes[j])
+    if out.is_file():  # made earlier from the same two image files (e.g. in flight), same backend and size
+        pm = PairPointmap.load(out)
+        if (pm.i, pm.j) != (i, j):  # the pair graph grew since: the same views sit at other indices now
+            pm.i, pm.j = i, j
+            pm.save(out)
+        return str(out)
     _, backend = resolve(config, ds)
     vi, vj = load_views(ds, [ps.keyframes[i], ps.keyframes[j]], config.align.max_size, progress=False)
     pm = get_backend(backend).infer(vi, vj, i, j)
-    out = pointmap_path(run_dir, ps.keyframes[i], ps.keyframes[j])
     out.parent.mkdir(parents=True, exist_ok=True)
     pm.save(out)  # keeps the backend's relative pose and pair score, which the aligner needs
     return str(out)
@@ -211,6 +254,7 @@ def align(config: RunConfig, run_dir: Path) -> dict:
     """Global alignment and fusion; writes points.ply, sparse/0, transforms.json, align.json."""
     from server.align import api
 
+    started("align")
     ds = open_run_dataset(config)
     ps = PairSet.load(Path(run_dir) / "pairs.json")
     route, backend = resolve(config, ds)
@@ -219,7 +263,7 @@ def align(config: RunConfig, run_dir: Path) -> dict:
         from server.pointmaps.base import PairPointmap
         from server.views import load_views
 
-        files = [pointmap_path(run_dir, ps.keyframes[i], ps.keyframes[j]) for i, j in ps.pairs]
+        files = [pointmap_path(config, run_dir, ds, ps.keyframes[i], ps.keyframes[j]) for i, j in ps.pairs]
         missing = [f for f in files if not f.is_file()]
         if missing:
             raise InputError(f"{run_dir}: {len(missing)} of {len(files)} pairs have no pointmaps (run the pointmaps "
@@ -257,6 +301,7 @@ def train(config: RunConfig, run_dir: Path) -> dict:
     """Train the splats from the fused cloud; saves the trained model to :func:`trained_path`."""
     from server.splat import api
 
+    started("train")
     ds = open_run_dataset(config)
     t0 = time.perf_counter()
     scene = api.prepare_scene(ds, run_dir, config.train)
@@ -271,6 +316,7 @@ def evaluate(config: RunConfig, run_dir: Path) -> dict:
     """Held-out evaluation and export: renders/{test,gt}, splat.ply, splat.splat, train.json (returned)."""
     from server.splat import api
 
+    started("evaluate")
     ds = open_run_dataset(config)
     scene = api.prepare_scene(ds, run_dir, config.train)
     path = trained_path(run_dir)
