@@ -74,11 +74,16 @@ def reconstruct(cfg: RunConfig, run_dir: str, workers: int = 2) -> dict:
         if stage.name == "pointmaps":
             t = time.perf_counter()
             todo = pipeline.pointmap_pairs(cfg, Path(run_dir))
-            futures = [pointmap_task.submit(cfg, run_dir, i=i, j=j) for i, j in todo]
-            for k, fut in enumerate(futures, 1):
-                fut.result()
-                if k % max(1, len(futures) // 10) == 0 or k == len(futures):
-                    pipeline.log(f"pointmaps: {k}/{len(futures)} pairs")
+            slots = pipeline.cached_pointmaps(cfg, Path(run_dir), todo)
+            futures = {k: pointmap_task.submit(cfg, run_dir, i=i, j=j) for k, (i, j) in enumerate(todo)
+                       if slots[k] is None}
+            if len(futures) < len(slots):
+                pipeline.log(f"pointmaps: {len(slots) - len(futures)} of {len(slots)} pairs made earlier from the "
+                             "same images (in flight, or a run before), reused without a task")
+            for n, (k, fut) in enumerate(futures.items(), 1):
+                slots[k] = fut.result()
+                if n % max(1, len(futures) // 10) == 0 or n == len(futures):
+                    pipeline.log(f"pointmaps: {n}/{len(futures)} pairs")
             results["pointmaps"], seconds["pointmaps"] = {"n_pairs": len(todo)}, time.perf_counter() - t
             continue
         out = TASKS[stage.name](cfg, run_dir)

@@ -213,21 +213,39 @@ def pointmap_pairs(config: RunConfig, run_dir: Path) -> list[tuple[int, int]]:
     return list(PairSet.load(Path(run_dir) / "pairs.json").pairs)
 
 
+def _cached(config: RunConfig, run_dir: Path, ds: Dataset, ps: PairSet, i: int, j: int) -> str | None:
+    out = pointmap_path(config, run_dir, ds, ps.keyframes[i], ps.keyframes[j])
+    if not out.is_file():
+        return None
+    from server.pointmaps.base import PairPointmap
+
+    pm = PairPointmap.load(out)
+    if (pm.i, pm.j) != (i, j):  # the pair graph grew since: the same views sit at other indices now
+        pm.i, pm.j = i, j
+        pm.save(out)
+    return str(out)
+
+
+def cached_pointmaps(config: RunConfig, run_dir: Path, pairs: list[tuple[int, int]]) -> list[str | None]:
+    """For each pair (indices into pairs.json), its file when it was made earlier from the same two image files
+    (e.g. while the drone flew) with the same backend and size; None where it must be computed."""
+    ds = open_run_dataset(config)
+    ps = PairSet.load(Path(run_dir) / "pairs.json")
+    return [_cached(config, run_dir, ds, ps, i, j) for i, j in pairs]
+
+
 def pointmap(config: RunConfig, run_dir: Path, i: int, j: int) -> str:
     """Pointmaps of one pair (keyframe indices into pairs.json), saved to the cache; returns the file."""
-    from server.pointmaps.base import PairPointmap, get_backend
+    from server.pointmaps.base import get_backend
     from server.views import load_views
 
     started("pointmaps")
     ds = open_run_dataset(config)
     ps = PairSet.load(Path(run_dir) / "pairs.json")
+    cached = _cached(config, run_dir, ds, ps, i, j)
+    if cached is not None:
+        return cached
     out = pointmap_path(config, run_dir, ds, ps.keyframes[i], ps.keyframes[j])
-    if out.is_file():  # made earlier from the same two image files (e.g. in flight), same backend and size
-        pm = PairPointmap.load(out)
-        if (pm.i, pm.j) != (i, j):  # the pair graph grew since: the same views sit at other indices now
-            pm.i, pm.j = i, j
-            pm.save(out)
-        return str(out)
     _, backend = resolve(config, ds)
     vi, vj = load_views(ds, [ps.keyframes[i], ps.keyframes[j]], config.align.max_size, progress=False)
     pm = get_backend(backend).infer(vi, vj, i, j)

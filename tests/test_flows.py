@@ -104,10 +104,11 @@ def test_flow_end_to_end_and_resume(harness, plane, tmp_path, monkeypatch):
     assert first["pointmap"] == ["Completed"] * n_pm and n_pm > 0
     assert first["train"] == ["Failed"] and "evaluate" not in first
     summary = run_flow(cfg, out)
-    resumed = task_runs(n_pm + 4)
-    # finished tasks came from the persisted cache: only train and evaluate ran again
+    resumed = task_runs(4)
+    # finished tasks came from the persisted cache: only train and evaluate ran again; the pairs' pointmap files,
+    # made from the same images, are reused without a task
     assert resumed["select"] == ["Cached"] and resumed["align"] == ["Cached"], resumed
-    assert resumed["pointmap"] == ["Cached"] * n_pm
+    assert "pointmap" not in resumed
     assert resumed["train"] == ["Completed"] and resumed["evaluate"] == ["Completed"]
     assert summary["ate"] is not None and summary["ate"] < 0.05
     check_outputs(out)
