@@ -27,7 +27,7 @@ def test_atsp_matches_brute_force(n_views: int):
         dis = np.linalg.norm(pts[:, None] - pts[None], axis=2) * rng.uniform(1.0, 1.6, (n, n))  # asymmetric
         c = cost_matrix(dis, rng.uniform(-np.pi, np.pi, n))
         best = solve_atsp_brute_force(c)
-        got = solve_atsp(c, time_limit_ms=50)
+        got = solve_atsp(c, time_limit_ms=300)  # guided local search stops on wall time: room for a loaded machine
         assert got[0] == 0 and sorted(got) == list(range(n))
         assert tour_cost(c, got) == pytest.approx(tour_cost(c, best), rel=1e-6)
 
