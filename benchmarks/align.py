@@ -55,8 +55,8 @@ def ours(ds, pairs: PairSet, route: str, poses: str, max_size: int, label: str) 
     try:
         if poses == "prior" and not ds.has_ground_truth:  # a posed photo set: its noisy poses stand in for odometry
             ds = with_noisy_odometry(ds, AlignConfig())
-        r = align_dataset(ds, pairs, route=route, backend="stereo", poses=poses, max_size=max_size,
-                          config=AlignConfig(), progress=False)
+        r = align_dataset(ds, pairs, AlignConfig(route=route, backend="stereo", poses=poses, max_size=max_size),
+                          progress=False)
     except InputError as e:
         print(f"{label:<34} {len(pairs.keyframes):>3} failed: {e}", flush=True)
         return None

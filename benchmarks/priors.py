@@ -13,26 +13,26 @@ import numpy as np
 
 
 def noisy_priors(gt_c2w: np.ndarray, config=None) -> np.ndarray:  # noqa: ANN001 - server.align.AlignConfig
-    """Ground-truth poses with white noise plus a random-walk drift, seeded by ``config.prior_seed``.
+    """Ground-truth poses with white noise plus a random-walk drift, seeded by ``config.priors.seed``.
 
     Noise and drift of the centres are shares of the ground-truth camera-centre bbox diagonal
-    (``prior_noise_pos``, ``prior_drift_pos``: the drift's standard deviation at the end of the sequence);
-    rotations likewise in degrees (``prior_noise_rot_deg``, ``prior_drift_rot_deg``)."""
+    (``priors.noise_pos``, ``priors.drift_pos``: the drift's standard deviation at the end of the sequence);
+    rotations likewise in degrees (``priors.noise_rot_deg``, ``priors.drift_rot_deg``)."""
     import cv2
 
-    from server.align.global_align import AlignConfig
+    from server.align.config import AlignConfig
 
     cfg = config or AlignConfig()
     gt = np.asarray(gt_c2w, np.float64)
     n = len(gt)
-    rng = np.random.default_rng(cfg.prior_seed)
+    rng = np.random.default_rng(cfg.priors.seed)
     c = gt[:, :3, 3]
     diag = float(np.linalg.norm(c.max(0) - c.min(0))) or 1.0
-    steps = rng.normal(0, cfg.prior_drift_pos * diag / np.sqrt(max(n, 1)), (n, 3))
+    steps = rng.normal(0, cfg.priors.drift_pos * diag / np.sqrt(max(n, 1)), (n, 3))
     drift = np.cumsum(steps, 0)
-    noise = rng.normal(0, cfg.prior_noise_pos * diag, (n, 3))
-    rsteps = rng.normal(0, np.radians(cfg.prior_drift_rot_deg) / np.sqrt(max(n, 1)), (n, 3))
-    rdrift = np.cumsum(rsteps, 0) + rng.normal(0, np.radians(cfg.prior_noise_rot_deg), (n, 3))
+    noise = rng.normal(0, cfg.priors.noise_pos * diag, (n, 3))
+    rsteps = rng.normal(0, np.radians(cfg.priors.drift_rot_deg) / np.sqrt(max(n, 1)), (n, 3))
+    rdrift = np.cumsum(rsteps, 0) + rng.normal(0, np.radians(cfg.priors.noise_rot_deg), (n, 3))
     out = gt.copy()
     for k in range(n):
         out[k, :3, :3] = cv2.Rodrigues(rdrift[k])[0] @ gt[k, :3, :3]

@@ -7,7 +7,7 @@ restarted server resumes) and answers ``.../stored`` queries with the seqs store
 logged and published on the drone's ``result/refusal``; the mission goes on.
 
 Each mission has a worker thread. While the drone flies it runs the batch chain's own stage functions on the
-views so far (:mod:`flows.stages`: the pair graph, and each pair's pointmaps, cached by image files so the final
+views so far (:mod:`server.pipeline`: the pair graph, and each pair's pointmaps, cached by image files so the final
 run reuses them; every ``points_every`` keyframes a provisional alignment whose cloud goes out on
 ``result/points``). When the edge's status says ``finished`` and every seq up to its ``last_seq`` is stored,
 the mission's reconstruction runs as a Prefect flow run (:func:`flows.pipeline.run_flow`), or with a Prefect
@@ -31,9 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-from flows.config import RunConfig
+from server import pipeline
+from server.config import RunConfig
 from server.store import Mission, MissionStore
 from shared import wire
+from shared.config import override
 from shared.errors import InputError
 from shared.transport import TLS, open_session
 
@@ -66,8 +68,11 @@ class StationConfig:
     lease_ms: int | None = None
 
     def run_config(self, m: Mission) -> RunConfig:
-        return RunConfig(dataset=str(m.root), out=str(m.root / "run"), poses=self.poses, iterations=self.iterations,
-                         max_size=self.max_size, test_every=self.test_every, views=self.views, engine=self.engine)
+        changes = {"align.poses": self.poses, "align.max_size": self.max_size, "train.max_size": self.max_size,
+                   "train.test_every": self.test_every, "align.views": self.views}
+        if self.iterations is not None:
+            changes["train.iterations"] = self.iterations
+        return override(RunConfig(dataset=str(m.root), engine=self.engine), changes)
 
 
 class Station:
@@ -228,6 +233,7 @@ class MissionWorker(threading.Thread):
         self.station, self.m = station, m
         self.wake = threading.Event()
         self.cfg = station.cfg.run_config(m)
+        self.run_dir = m.root / "run"
         self.done_flag = m.root / "run" / ".done"
         self._kf_at_align = 0
         self._tables_t = 0.0
@@ -284,26 +290,26 @@ class MissionWorker(threading.Thread):
     def in_flight(self) -> None:
         """The stage functions on the views so far: pair graph, every new pair's pointmaps, and every
         ``points_every`` keyframes a provisional alignment whose cloud goes out on ``result/points``."""
-        from flows import stages
+        from flows.summary import selector
 
-        m, cfg = self.m, self.cfg
+        m, cfg, run_dir = self.m, self.cfg, self.run_dir
         if len(m.keyframe_indices()) < 2:
             return
         with self.station.heavy:
-            cfg.out_dir.mkdir(parents=True, exist_ok=True)
-            ds = stages.open_run_dataset(cfg)
-            route, _ = stages.resolve_backend(cfg, ds)
-            stages.select(cfg)
+            run_dir.mkdir(parents=True, exist_ok=True)
+            ds = pipeline.open_run_dataset(cfg)
+            route, _ = pipeline.resolve(cfg, ds)
+            pipeline.select(cfg, run_dir, selector=selector)
             from shared.pairs import PairSet
 
-            ps = PairSet.load(cfg.out_dir / "pairs.json")
+            ps = PairSet.load(run_dir / "pairs.json")
             files, new = [], 0
             if route == "pointmaps":
                 for i, j in ps.pairs:
                     if self.station.stop.is_set() or self.wake.is_set() and m.state == "finished":
                         return
-                    before = stages.pointmap_path(cfg, ds, ps.keyframes[i], ps.keyframes[j]).is_file()
-                    files.append(stages.pointmap(cfg, i, j))
+                    before = pipeline.pointmap_path(cfg, run_dir, ds, ps.keyframes[i], ps.keyframes[j]).is_file()
+                    files.append(pipeline.pointmap(cfg, run_dir, i, j))
                     new += not before
             nkf = len(m.keyframe_indices())
             self.progress("in flight", len(files), len(ps.pairs),
@@ -312,13 +318,13 @@ class MissionWorker(threading.Thread):
                           "the pair work runs at landing")
             if nkf - self._kf_at_align >= self.station.cfg.points_every and (route != "pointmaps" or files):
                 self._kf_at_align = nkf
-                stages.align(cfg, files)
+                pipeline.align(cfg, run_dir)
                 self.send_points("provisional alignment")
 
     def send_points(self, stage: str) -> None:
         from shared.datasets import read_points_ply
 
-        p = self.cfg.out_dir / "points.ply"
+        p = self.run_dir / "points.ply"
         if not p.is_file():
             return
         pts, cols = read_points_ply(p)
@@ -353,8 +359,8 @@ class MissionWorker(threading.Thread):
                 if self.station.cfg.deployment:
                     from flows.fleet import emit_mission_finished, wait_for_summary
 
-                    emit_mission_finished(self.station.cfg, m, cfg)
-                    summary = wait_for_summary(cfg, self.on_stage, self.station.stop)
+                    emit_mission_finished(self.station.cfg, m, cfg, self.run_dir)
+                    summary = wait_for_summary(self.run_dir, self.on_stage, self.station.stop)
                 else:
                     summary = self._run_here()
             if summary is None:
@@ -363,7 +369,7 @@ class MissionWorker(threading.Thread):
             summary["mission"] = {"fleet": m.fleet, "drone": m.drone, "mission": m.mission,
                                   "complete": not incomplete, "missing_seqs": len(m.missing()),
                                   "server_seconds_after_finished": round(time.time() - t0, 3)}
-            (cfg.out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+            (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
             self._beat.update(stage="report", msg="sending results")
             self.send_results(summary)
         finally:
@@ -373,26 +379,24 @@ class MissionWorker(threading.Thread):
         LOG.info("%s: done in %.1f s: PSNR %s dB", m.name, time.time() - t0, summary.get("psnr"))
 
     def _run_here(self) -> dict:
-        from flows import stages
-
         cfg = self.cfg
-        cfg.out_dir.mkdir(parents=True, exist_ok=True)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
         from shared.progress import _OBSERVER, observe
 
-        token = stages.listen(self.on_stage)
+        token = pipeline.listen(self.on_stage)
         ptoken = observe(self.on_progress)
         try:
             if cfg.engine == "local":
                 from flows.local import run_local
 
-                return run_local(cfg)
+                return run_local(cfg, self.run_dir)
             self.station.prefect_ready.wait(timeout=180)
             from flows.pipeline import run_flow
 
-            return run_flow(replace(cfg), result_storage=self.station.cfg.result_storage)
+            return run_flow(replace(cfg), self.run_dir, result_storage=self.station.cfg.result_storage)
         finally:
             _OBSERVER.reset(ptoken)
-            stages._LISTENER.reset(token)
+            pipeline.unlisten(token)
 
     def on_progress(self, desc: str, n: float, total: float | None, line: str) -> None:
         """A progress bar's update inside a stage (training iterations, pairs, views): the heartbeat's message."""
@@ -428,16 +432,16 @@ class MissionWorker(threading.Thread):
 
         from server.splat.export import save_splat
 
-        path = self.cfg.cache_dir / "trained.pkl"
+        path = pipeline.trained_path(self.run_dir)
         if not path.is_file():
             return
         with open(path, "rb") as f:
             outcome = pickle.load(f)
-        save_splat(outcome.gaussians, self.cfg.out_dir / "splat.splat")
+        save_splat(outcome.gaussians, self.run_dir / "splat.splat")
         self.send_splat("trained; evaluation follows")
 
     def send_splat(self, note: str) -> None:
-        splat = self.cfg.out_dir / "splat.splat"
+        splat = self.run_dir / "splat.splat"
         if splat.is_file():
             data = splat.read_bytes()
             self.station.publish(self.m.key, "result/splat", {"format": "splat", "data": data,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -157,6 +158,31 @@ def bridge_components(ps: PairSet) -> PairSet:
     return PairSet(list(ps.keyframes), list(ps.pairs) + added, ps.strategy, ps.params, ps.ms_per_frame, extra)
 
 
+STRATEGIES = "bow | complete | swin-K"
+
+
+def parse_strategy(strategy: str) -> tuple[str, int]:
+    """``"bow"``, ``"complete"`` or ``"swin-K"`` (K >= 1) to ``(kind, K)``."""
+    s = strategy.strip().lower()
+    if s in ("bow", "complete"):
+        return s, 0
+    m = re.fullmatch(r"swin-(\d+)", s)
+    if m and int(m.group(1)) >= 1:
+        return "swin", int(m.group(1))
+    raise InputError(f"--strategy {strategy!r}: expected {STRATEGIES}")
+
+
+def strategy_pairs(names: list[str], strategy: str) -> PairSet | None:
+    """The pair graph of a fixed strategy over frames ``names`` (every frame a keyframe): ``complete`` or
+    ``swin-K``; None for ``bow``, which needs the Match Selector (images, :mod:`edge.select`)."""
+    kind, k = parse_strategy(strategy)
+    if kind == "complete":
+        return PairSet(list(names), complete_pairs(len(names)), "complete", {}, 0.0)
+    if kind == "swin":
+        return PairSet(list(names), sliding_window_pairs(len(names), k), f"swin-{k}", {"window": k}, 0.0)
+    return None
+
+
 def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
     """Add the frames ``frames`` (names) to the graph, each (unless it is a keyframe already) paired with the
     keyframes just before and after it in flight order ``order`` (every frame's name, in order); keyframes stay in
@@ -183,3 +209,11 @@ def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
                   ps.ms_per_frame, dict(ps.extra))
     out.extra["registered_test_views"] = True
     return out
+
+
+def held_out(n: int, test_every: int) -> list[int]:
+    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0);
+    none when ``test_every`` is 0 or there are fewer than ``test_every + 2`` frames (so something trains)."""
+    if test_every and test_every > 0 and n >= test_every + 2:
+        return [i for i in range(n) if i % test_every == 0]
+    return []

@@ -143,7 +143,7 @@ def test_strict_fails_at_once_naming_every_broken_file(command, photos, tmp_path
 def test_out_naming_a_file_is_a_clear_error(command, plane, tmp_path):
     f = tmp_path / "result.txt"
     f.write_text("keep me")
-    extra = {"select": ("--strategy", "swin-2"), "run": ("--strategy", "swin-2"), "align": (),
+    extra = {"select": ("--strategy", "swin-2"), "run": ("--select.strategy", "swin-2"), "align": (),
              "train": ("--points", tmp_path)}[command]
     for out in (f, f / "sub"):
         r = cli(command, plane, "--out", out, *extra)
@@ -165,7 +165,7 @@ def test_bad_input_inside_a_prefect_flow_shows_no_traceback(plane, tmp_path):
     data = tmp_path / "plane"
     shutil.copytree(plane, data)
     truncate(data / "images" / "0005.png")
-    r = cli("run", data, "--out", tmp_path / "run", "--strategy", "bow", "--iterations", "5")
+    r = cli("run", data, "--out", tmp_path / "run", "--select.strategy", "bow", "--train.iterations", "5")
     no_traceback(r)
     assert r.returncode == 2 and f"exploregs run: error: dataset {data}" in r.stderr and "keyframe" in r.stderr
     assert "skipping" in r.stderr and "0005.png" in r.stderr
@@ -173,15 +173,17 @@ def test_bad_input_inside_a_prefect_flow_shows_no_traceback(plane, tmp_path):
 
 
 def test_a_run_lists_its_skipped_files_in_every_output(plane, tmp_path):
-    from flows.config import RunConfig
     from flows.local import run_local
+    from server.config import RunConfig
+    from shared.config import override
 
     data = tmp_path / "plane"
     shutil.copytree(plane, data)
     truncate(data / "images" / "0003.png")
-    cfg = RunConfig(dataset=str(data), out=str(tmp_path / "run"), strategy="swin-2", backend="depth",
-                    route="pointmaps", poses="given", max_size=None, iterations=10, test_every=4, engine="local")
-    summary = run_local(cfg)
+    cfg = override(RunConfig(dataset=str(data), engine="local"), {
+        "select.strategy": "swin-2", "align.backend": "depth", "align.route": "pointmaps", "align.poses": "given",
+        "align.max_size": None, "train.max_size": None, "train.iterations": 10, "train.test_every": 4})
+    summary = run_local(cfg, tmp_path / "run")
     assert summary["n_images"] == 8
     for name in ("summary.json", "pairs.json", "align.json", "train.json"):
         doc = json.loads((tmp_path / "run" / name).read_text())
@@ -193,8 +195,9 @@ def test_a_run_lists_its_skipped_files_in_every_output(plane, tmp_path):
 
 def test_mission_pairs_lose_the_keyframes_whose_files_are_broken(plane, tmp_path):
     """A mission dataset carries the onboard selector's pairs.json; a broken keyframe leaves it with its pairs."""
-    from flows import stages
-    from flows.config import RunConfig
+    from server import pipeline
+    from server.config import RunConfig
+    from shared.config import override
     from shared.pairs import PairSet, sliding_window_pairs
 
     data = tmp_path / "mission"
@@ -202,9 +205,10 @@ def test_mission_pairs_lose_the_keyframes_whose_files_are_broken(plane, tmp_path
     names = open_dataset(plane).names
     PairSet(names, sliding_window_pairs(len(names), 2), "bow").save(data / "pairs.json")
     truncate(data / names[3])
-    cfg = RunConfig(dataset=str(data), out=str(tmp_path / "o"), strategy="bow", views="keyframes", test_every=0)
-    sel = stages.select(cfg)
-    ps = PairSet.load(cfg.out_dir / "pairs.json")
+    cfg = override(RunConfig(dataset=str(data)), {"select.strategy": "bow", "align.views": "keyframes",
+                                                  "train.test_every": 0})
+    sel = pipeline.select(cfg, tmp_path / "o")
+    ps = PairSet.load(tmp_path / "o" / "pairs.json")
     assert ps.keyframes == names[:3] + names[4:] and sel["skipped_files"][0]["name"] == names[3]
     kept = {(ps.keyframes[i], ps.keyframes[j]) for i, j in ps.pairs}
     assert kept == {(names[i], names[j]) for i, j in sliding_window_pairs(len(names), 2) if 3 not in (i, j)}

@@ -167,7 +167,8 @@ def test_local_gives_the_outputs_of_run(tmp_path):
     assert "no router, no server" in (tmp_path / "local" / "edge.log").read_text()
     check_contract("run", tmp_path / "local")
     r = subprocess.run([sys.executable, "-m", "exploregs", "run", str(plane), "--out", str(tmp_path / "run"),
-                        "--poses", "prior", "--engine", "local", *opts],
+                        "--align.poses", "prior", "--engine", "local", "--select.strategy", "swin-2",
+                        "--align.backend", "depth", "--train.iterations", "20", "--train.test-every", "4"],
                        cwd=REPO, env=ENV, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
 

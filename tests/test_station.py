@@ -78,8 +78,8 @@ def test_a_mission_streams_in_and_its_results_come_back(fleet_factory, tmp_path)
     assert tables["telemetry"].num_rows == 10 and tables["features"].num_rows == n_kf
     assert json.loads((root / "mission.json").read_text())["state"] == "finished"
     assert "9000" not in {str(i) for i in tables["keyframes"].column("index").to_pylist()}
-    ran = (root / "run" / ".cache" / "executions.log").read_text().split()
-    assert {"select", "pointmaps", "align", "train", "eval"} <= set(ran) and ran.count("train") == 1
+    ran = json.loads((root / "run" / "summary.json").read_text())["seconds"]
+    assert {"select", "pointmaps", "align", "train", "eval"} <= set(ran)
     assert (root / "run" / "report.html").is_file()
     # presence: the publisher left, the server saw it go
     wait_for(fleet.server_log, "drone f1/d1 offline", 15)
@@ -166,7 +166,8 @@ def test_fleet_demo_brings_each_drones_results_back(tmp_path):
     from tests.procs import REPO, env
 
     r = subprocess.run([sys.executable, "-m", "exploregs", "demo", "--fleet", "2", "--max-time", "8", "--out",
-                        str(tmp_path / "demo"), "--iterations", "20", "--max-size", "128", "--engine", "local"],
+                        str(tmp_path / "demo"), "--train.iterations", "20", "--align.max-size", "128", "--engine",
+                        "local"],
                        cwd=REPO, env=env(), capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     for d in ("drone1", "drone2"):
