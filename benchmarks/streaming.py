@@ -121,9 +121,9 @@ def main() -> int:
     a = ap.parse_args()
     tmp = a.keep or Path(tempfile.mkdtemp(prefix="exploregs-streaming-"))
     tmp.mkdir(parents=True, exist_ok=True)
-    common = ["--poses", "prior"] + (["--iterations", str(a.iterations)] if a.iterations else [])  # the server's
-    b = batch(a.mission, tmp, ["--align.poses", "prior"] + (["--train.iterations", str(a.iterations)]
-                                                            if a.iterations else []))
+    # one set of flags: `exploregs server` takes every RunConfig setting as `exploregs run` does
+    common = ["--align.poses", "prior"] + (["--train.iterations", str(a.iterations)] if a.iterations else [])
+    b = batch(a.mission, tmp, common)
     st = streaming(a.mission, tmp, common, a.speed)
     ratio = st["splat_after_last_keyframe_s"] / b["wall_s"]
     dpsnr = st["psnr"] - b["psnr"]

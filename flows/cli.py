@@ -9,7 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from server.config import RunConfig
-from shared.config import add_config_args, from_args
+from shared.config import add_config_args, flag, from_args
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / "exploregs" / "data"
 
@@ -103,10 +103,12 @@ def _demo(args: argparse.Namespace) -> int:
         from flows.fleet_demo import run_fleet_demo
 
         # the server's own options (exploregs server), from this run's settings
-        extra = ["--poses", cfg.align.poses, "--test-every", str(cfg.train.test_every), "--engine", cfg.engine,
-                 "--views", cfg.align.views, "--iterations", str(cfg.train.iterations)]
-        if cfg.align.max_size is not None:
-            extra += ["--max-size", str(cfg.align.max_size)]
+        extra = ["--engine", cfg.engine]
+        for path in ("align.poses", "align.views", "align.max_size", "train.max_size", "train.test_every",
+                     "train.iterations"):
+            head, name = path.split(".")
+            v = getattr(getattr(cfg, head), name)
+            extra += [flag(path), "none" if v is None else str(v)]
         run_fleet_demo(Path(args.out), args.fleet, args.max_time, tuple(extra))
         return 0
     print(f"demo dataset: {cfg.dataset}")

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from server import pipeline
-from server.config import RunConfig
+from server.config import MISSION_RUN_DEFAULTS, RunConfig
 from server.store import Mission, MissionStore
 from shared import wire
 from shared.config import override
@@ -54,12 +54,8 @@ class StationConfig:
     tls: TLS | None = None
     server_id: str = field(default_factory=lambda: f"{socket.gethostname()}-{os.getpid()}".replace(".", "-"))
     workers: int = 1  # missions doing heavy work at once
-    engine: str = "prefect"  # prefect | local
-    poses: str = "prior"  # the drone's odometry as weighted priors
-    iterations: int | None = None
-    max_size: int | None = 512
-    test_every: int = 8
-    views: str = "all"
+    run: RunConfig = field(default_factory=lambda: override(RunConfig(), MISSION_RUN_DEFAULTS))
+    """every mission's reconstruction settings (its ``dataset`` is the mission's folder in the store)"""
     points_every: int = 8  # a provisional alignment (and result/points) every N new keyframes in flight
     in_flight: bool = True  # pair graph + pointmaps while the drone flies
     complete_timeout: float = 120.0  # s after `finished` to wait for missing seqs before running anyway
@@ -68,11 +64,7 @@ class StationConfig:
     lease_ms: int | None = None
 
     def run_config(self, m: Mission) -> RunConfig:
-        changes = {"align.poses": self.poses, "align.max_size": self.max_size, "train.max_size": self.max_size,
-                   "train.test_every": self.test_every, "align.views": self.views}
-        if self.iterations is not None:
-            changes["train.iterations"] = self.iterations
-        return override(RunConfig(dataset=str(m.root), engine=self.engine), changes)
+        return replace(self.run, dataset=str(m.root))
 
 
 class Station:
@@ -501,7 +493,7 @@ def run_station(cfg: StationConfig) -> int:
     store.mkdir(parents=True, exist_ok=True)
     configure_prefect(store / ".prefect")
     st = Station(cfg)
-    if cfg.engine == "prefect" and not cfg.deployment:
+    if cfg.run.engine == "prefect" and not cfg.deployment:
         st.prefect_ready.clear()
         threading.Thread(target=_warm_prefect, args=(st.prefect_ready,), name="prefect-warm-up", daemon=True).start()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+RUN_EXCLUDE = ("dataset", "intrinsics")  # a mission's own folder and camera
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     from shared.transport import add_arguments
@@ -17,13 +19,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--store", required=True, help="mission store: STORE/<fleet>/<drone>/<mission>/")
     s.add_argument("--server-id", default=None, help="name of this server's presence token (default host-pid)")
     s.add_argument("--workers", type=int, default=1, help="missions doing heavy work at once (default 1)")
-    s.add_argument("--engine", default="prefect", choices=["prefect", "local"])
-    s.add_argument("--poses", default="prior", choices=["given", "prior", "none"],
-                   help="prior (default): the drone's odometry enters the alignment as weighted priors")
-    s.add_argument("--iterations", type=int, default=None, help="splat training iterations (trainer default)")
-    s.add_argument("--max-size", type=int, default=512)
-    s.add_argument("--test-every", type=int, default=8)
-    s.add_argument("--views", default="all", choices=["all", "keyframes"])
+    from server.config import MISSION_RUN_DEFAULTS, RunConfig
+    from shared.config import add_dataclass_args
+
+    add_dataclass_args(s.add_argument_group("every mission's reconstruction (as `exploregs run`)"), RunConfig,
+                       exclude=RUN_EXCLUDE, defaults=MISSION_RUN_DEFAULTS)
     s.add_argument("--points-every", type=int, default=8,
                    help="a provisional alignment and result/points every N keyframes in flight")
     s.add_argument("--no-in-flight", action="store_true", help="no work before the mission is finished")
@@ -54,6 +54,8 @@ def _server(args: argparse.Namespace) -> int:
     import os
 
     from flows.station import StationConfig, configure_logging, run_station
+    from server.config import MISSION_RUN_DEFAULTS, RunConfig
+    from shared.config import from_args, override
     from shared.errors import InputError
     from shared.transport import tls_from_args
 
@@ -62,10 +64,11 @@ def _server(args: argparse.Namespace) -> int:
     if args.deployment and not os.environ.get("PREFECT_API_URL"):
         raise InputError("server --deployment needs a Prefect server: set PREFECT_API_URL")
     configure_logging(args.log)
+    run = from_args(RunConfig, args, override(RunConfig(), MISSION_RUN_DEFAULTS), exclude=RUN_EXCLUDE)
     cfg = StationConfig(store=args.store, connect=args.connect or [], zenoh_config=args.zenoh_config,
-                        tls=tls_from_args(args), workers=args.workers, engine=args.engine, poses=args.poses,
-                        iterations=args.iterations, max_size=args.max_size, test_every=args.test_every,
-                        views=args.views, points_every=args.points_every, in_flight=not args.no_in_flight,
+                        tls=tls_from_args(args), workers=args.workers,
+                        run=run,
+                        points_every=args.points_every, in_flight=not args.no_in_flight,
                         complete_timeout=args.complete_timeout, deployment=args.deployment,
                         result_storage=args.result_storage, lease_ms=args.lease_ms)
     if args.server_id:

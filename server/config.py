@@ -42,3 +42,8 @@ class RunConfig:
     """alignment"""
     train: TrainConfig = field(default_factory=TrainConfig)
     """training and evaluation"""
+
+
+MISSION_RUN_DEFAULTS: dict[str, object] = {"align.poses": "prior"}
+"""Where the streaming server's mission runs differ from :class:`RunConfig`'s defaults: a streamed mission carries
+the drone's recorded odometry, which enters the alignment as weighted priors."""

@@ -129,9 +129,11 @@ def _scalar(tp: Any, optional: bool, path: str):  # noqa: ANN202
 
 
 def add_dataclass_args(parser: argparse.ArgumentParser | argparse._ArgumentGroup, cls: type, prefix: str = "",
-                       exclude: tuple[str, ...] = ()) -> None:
+                       exclude: tuple[str, ...] = (), defaults: dict[str, Any] | None = None) -> None:
     """One option per leaf field of ``cls`` (see the module docs); ``exclude`` names dotted paths (without
-    ``prefix``) the command supplies otherwise (e.g. a positional ``dataset``). Values default to "not given"."""
+    ``prefix``) the command supplies otherwise (e.g. a positional ``dataset``). Values default to "not given";
+    ``defaults`` ({dotted path: value}) are the defaults the help shows where the command's base config differs
+    from ``cls()`` (pass the same dict to :func:`override` for the base given to :func:`from_args`)."""
     groups: dict[str, Any] = {}
     for path, tp, default, doc in leaves(cls):
         if path in exclude or any(path.startswith(e + ".") for e in exclude):
@@ -145,6 +147,8 @@ def add_dataclass_args(parser: argparse.ArgumentParser | argparse._ArgumentGroup
                 parser, "add_argument_group") else parser
         g = groups[head]
         text = doc.replace("%", "%%")
+        if defaults and path in defaults:
+            default = defaults[path]
         if default is not dataclasses.MISSING:
             text += f" (default: {_show(default)})".replace("%", "%%")
         kw: dict[str, Any] = {"dest": full, "default": argparse.SUPPRESS, "help": text}

@@ -151,8 +151,8 @@ def test_a_mission_over_the_secure_router(tmp_path):
         del ENV["RUST_LOG"]
     store = tmp_path / "store"
     server = start(["exploregs", "server", "--connect", endpoint, *tls(certs.server), "--store", str(store),
-                    "--server-id", "s1", "--engine", "local", "--no-in-flight", "--iterations", "5", "--max-size",
-                    "64"], tmp_path / "server.log", "server ready")
+                    "--server-id", "s1", "--engine", "local", "--no-in-flight", "--train.iterations", "5",
+                    "--align.max-size", "64", "--train.max-size", "64"], tmp_path / "server.log", "server ready")
     try:
         runs = {}
         for name, drone, ident, mission in (("good", "drone1", certs.drones["drone1"], "m1"),

@@ -15,7 +15,7 @@ from shared.pairs import PairSet
 from tests.procs import WAREHOUSE, Fleet, stop, wait_for
 from tests.test_flows import prefect_server  # noqa: F401 - a real Prefect server fixture
 
-FAST = ("--iterations", "20", "--max-size", "128")
+FAST = ("--train.iterations", "20", "--align.max-size", "128", "--train.max-size", "128")
 
 
 def _keyframes_among(n: int) -> int:
