@@ -13,9 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -26,49 +23,23 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _start(args: list[str], log: Path) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "PASSIVE"))
-    return subprocess.Popen([sys.executable, "-m", "exploregs", *args], stdout=open(log, "ab"),
-                            stderr=subprocess.STDOUT, env=env, start_new_session=True, cwd=REPO)
-
-
-def _wait_line(log: Path, text: str, timeout: float = 120) -> None:
-    deadline = time.monotonic() + timeout
-    while text not in (log.read_text(errors="replace") if log.exists() else ""):
-        if time.monotonic() > deadline:
-            raise SystemExit(f"{text!r} not in {log}")
-        time.sleep(0.2)
-
-
-def _stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        os.killpg(p.pid, signal.SIGTERM)
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+from flows.fleet_demo import free_port, start_exploregs, stop_process, wait_line  # noqa: E402
 
 
 def streaming(mission: Path, tmp: Path, opts: list[str], speed: float) -> dict:
     from shared import wire
     from shared.transport import open_session
 
-    ep = f"tcp/127.0.0.1:{_port()}"
-    procs = [_start(["router", "--listen", ep], tmp / "router.log")]
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    router = start_exploregs(["router", "--listen", ep], tmp / "router.log")
+    procs = [router]
     try:
-        _wait_line(tmp / "router.log", "router ready")
-        procs.append(_start(["server", "--connect", ep, "--store", str(tmp / "store"), "--log",
-                             str(tmp / "server.log"), *opts], tmp / "server.out"))
-        _wait_line(tmp / "server.out", "server ready")
-        _wait_line(tmp / "server.log", "Prefect API up", 180)  # as on a ground station that has been up a while
+        wait_line(tmp / "router.log", "router ready", router, 120)
+        server = start_exploregs(["server", "--connect", ep, "--store", str(tmp / "store"), "--log",
+                                  str(tmp / "server.log"), *opts], tmp / "server.out")
+        procs.append(server)
+        wait_line(tmp / "server.out", "server ready", server, 120)
+        wait_line(tmp / "server.log", "Prefect API up", server, 180)  # as on a ground station that has been up a while
         times: dict[str, float] = {}
         lock = threading.Lock()
 
@@ -82,9 +53,9 @@ def streaming(mission: Path, tmp: Path, opts: list[str], speed: float) -> dict:
                                                    pattern=True), seen)
                 for t in ("keyframe", "result/splat", "result/summary")]
         t0 = time.time()
-        edge = _start(["edge", "--connect", ep, "--fleet", "bench", "--drone", "drone1", "--mission", "m1",
-                       "--replay", str(mission), "--speed", str(speed), "--out", str(tmp / "edge"), "--quiet",
-                       "--timeout", "1200"], tmp / "edge.log")
+        edge = start_exploregs(["edge", "--connect", ep, "--fleet", "bench", "--drone", "drone1", "--mission", "m1",
+                                "--replay", str(mission), "--speed", str(speed), "--out", str(tmp / "edge"),
+                                "--quiet", "--timeout", "1200"], tmp / "edge.log")
         rc = edge.wait(timeout=1800)
         for sub in subs:
             sub.undeclare()
@@ -97,7 +68,7 @@ def streaming(mission: Path, tmp: Path, opts: list[str], speed: float) -> dict:
                 "psnr": summary.get("psnr"), "seconds": summary.get("seconds"), "n_views": summary.get("n_views")}
     finally:
         for p in reversed(procs):
-            _stop(p)
+            stop_process(p)
 
 
 def batch(mission: Path, tmp: Path, opts: list[str]) -> dict:

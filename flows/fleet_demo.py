@@ -19,19 +19,22 @@ from pathlib import Path
 from shared.errors import InputError
 
 
-def _free_port() -> int:
+def free_port() -> int:
+    """A free TCP port on loopback."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
-def _start(args: list[str], log: Path) -> subprocess.Popen:
+def start_exploregs(args: list[str], log: Path) -> subprocess.Popen:
+    """``exploregs ARGS`` in its own process group, stdout and stderr appended to ``log``."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen([sys.executable, "-m", "exploregs", *args], stdout=open(log, "ab"),
                             stderr=subprocess.STDOUT, env=env, start_new_session=True)
 
 
-def _wait_line(log: Path, text: str, proc: subprocess.Popen, timeout: float) -> None:
+def wait_line(log: Path, text: str, proc: subprocess.Popen, timeout: float) -> None:
+    """Wait until ``text`` appears in ``log``; InputError when ``proc`` exits first or at ``timeout``."""
     deadline = time.monotonic() + timeout
     while text not in (log.read_text(errors="replace") if log.exists() else ""):
         if proc.poll() is not None or time.monotonic() > deadline:
@@ -39,7 +42,8 @@ def _wait_line(log: Path, text: str, proc: subprocess.Popen, timeout: float) -> 
         time.sleep(0.2)
 
 
-def _stop(proc: subprocess.Popen) -> None:
+def stop_process(proc: subprocess.Popen) -> None:
+    """SIGTERM to its process group, SIGKILL after 20 s."""
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGTERM)
         try:
@@ -57,24 +61,24 @@ def run_fleet_demo(out: Path, n: int, max_time: float = 20.0, server_args: tuple
     out = Path(out)
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    ep = f"tcp/127.0.0.1:{_free_port()}"
+    ep = f"tcp/127.0.0.1:{free_port()}"
     procs: list[subprocess.Popen] = []
     t0 = time.perf_counter()
     try:
-        router = _start(["router", "--listen", ep], logs / "router.log")
+        router = start_exploregs(["router", "--listen", ep], logs / "router.log")
         procs.append(router)
-        _wait_line(logs / "router.log", "router ready", router, 60)
-        server = _start(["server", "--connect", ep, "--store", str(out / "store"), "--log",
+        wait_line(logs / "router.log", "router ready", router, 60)
+        server = start_exploregs(["server", "--connect", ep, "--store", str(out / "store"), "--log",
                          str(logs / "server.log"), *server_args], logs / "server.out")
         procs.append(server)
-        _wait_line(logs / "server.out", "server ready", server, 120)
+        wait_line(logs / "server.out", "server ready", server, 120)
         print(f"demo: router {ep}, server up; {n} drone(s) take off (logs in {logs})", flush=True)
         drones = {}
         for k in range(n):
             d = f"drone{k + 1}"
-            drones[d] = _start(["edge", "--connect", ep, "--fleet", "demo", "--drone", d, "--world", "warehouse",
-                                "--seed", str(k), "--max-time", str(max_time), "--out", str(out / d),
-                                "--timeout", str(timeout), "--quiet"], logs / f"{d}.log")
+            drones[d] = start_exploregs(["edge", "--connect", ep, "--fleet", "demo", "--drone", d, "--world",
+                                         "warehouse", "--seed", str(k), "--max-time", str(max_time), "--out",
+                                         str(out / d), "--timeout", str(timeout), "--quiet"], logs / f"{d}.log")
             procs.append(drones[d])
         results = {}
         for d, p in drones.items():
@@ -89,4 +93,4 @@ def run_fleet_demo(out: Path, n: int, max_time: float = 20.0, server_args: tuple
         return results
     finally:
         for p in reversed(procs):
-            _stop(p)
+            stop_process(p)
