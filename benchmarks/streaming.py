@@ -30,6 +30,7 @@ def streaming(mission: Path, tmp: Path, opts: list[str], speed: float) -> dict:
     from shared import wire
     from shared.transport import open_session
 
+    tmp.mkdir(parents=True, exist_ok=True)
     ep = f"tcp/127.0.0.1:{free_port()}"
     router = start_exploregs(["router", "--listen", ep], tmp / "router.log")
     procs = [router]
@@ -65,7 +66,8 @@ def streaming(mission: Path, tmp: Path, opts: list[str], speed: float) -> dict:
         summary = json.loads((tmp / "edge" / "summary.json").read_text())
         return {"flight_s": times["keyframe"] - t0, "splat_after_last_keyframe_s": times["result/splat"] -
                 times["keyframe"], "summary_after_last_keyframe_s": times["result/summary"] - times["keyframe"],
-                "psnr": summary.get("psnr"), "seconds": summary.get("seconds"), "n_views": summary.get("n_views")}
+                "psnr": summary.get("psnr"), "seconds": summary.get("seconds"), "n_views": summary.get("n_views"),
+                "warm_start": summary.get("warm_start")}
     finally:
         for p in reversed(procs):
             stop_process(p)
@@ -89,13 +91,17 @@ def main() -> int:
     ap.add_argument("--speed", type=float, default=1.0, help="replay speed (1: the recorded frame rate)")
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--keep", type=Path, default=None, help="keep the outputs here")
+    ap.add_argument("--ablate", action="store_true",
+                    help="also stream with no training in flight (`exploregs server --train-steps 0`), in the same run")
     a = ap.parse_args()
     tmp = a.keep or Path(tempfile.mkdtemp(prefix="exploregs-streaming-"))
     tmp.mkdir(parents=True, exist_ok=True)
     # one set of flags: `exploregs server` takes every RunConfig setting as `exploregs run` does
     common = ["--align.poses", "prior"] + (["--train.iterations", str(a.iterations)] if a.iterations else [])
     b = batch(a.mission, tmp, common)
-    st = streaming(a.mission, tmp, common, a.speed)
+    st = streaming(a.mission, tmp / "streaming", common, a.speed)
+    st0 = streaming(a.mission, tmp / "streaming-no-train", [*common, "--train-steps", "0"], a.speed) if a.ablate \
+        else None
     ratio = st["splat_after_last_keyframe_s"] / b["wall_s"]
     dpsnr = st["psnr"] - b["psnr"]
     print(f"mission {a.mission} ({b['n_views']} views), 2-core CPU, same run")
@@ -105,12 +111,17 @@ def main() -> int:
     print(f"| streaming: last keyframe -> splat at the edge | {st['splat_after_last_keyframe_s']:.1f} | "
           f"{st['psnr']:.2f} |")
     print(f"| streaming: last keyframe -> summary at the edge | {st['summary_after_last_keyframe_s']:.1f} | |")
+    if st0:
+        print(f"| streaming, no training in flight (`--train-steps 0`): last keyframe -> splat | "
+              f"{st0['splat_after_last_keyframe_s']:.1f} ({st0['splat_after_last_keyframe_s'] / b['wall_s']:.2f}x) | "
+              f"{st0['psnr']:.2f} |")
+    print(f"in-flight training: {st.get('warm_start')}")
     print(f"latency / batch = {ratio:.2f}x (target <= 0.5x: {'met' if ratio <= 0.5 else 'NOT met'}); "
           f"PSNR streaming - batch = {dpsnr:+.2f} dB (target >= -0.2: {'met' if dpsnr >= -0.2 else 'NOT met'})")
     print(f"batch stages s: {b['seconds']}")
     print(f"streaming stages after landing s: {st['seconds']}")
     (tmp / "streaming.json").write_text(json.dumps({"batch": b, "streaming": st, "ratio": ratio,
-                                                    "dpsnr": dpsnr}, indent=1))
+                                                    "dpsnr": dpsnr, "streaming_no_train": st0}, indent=1))
     print(f"outputs: {tmp}")
     return 0
 

@@ -58,6 +58,7 @@ class StationConfig:
     """every mission's reconstruction settings (its ``dataset`` is the mission's folder in the store)"""
     points_every: int = 8  # a provisional alignment (and result/points) every N new keyframes in flight
     in_flight: bool = True  # pair graph + pointmaps while the drone flies
+    train_steps: int = 25  # training steps per in-flight pass once the pairs so far are done (0: none in flight)
     complete_timeout: float = 120.0  # s after `finished` to wait for missing seqs before running anyway
     deployment: str | None = None  # "flow/deployment": emit an event instead of running the flow here
     result_storage: str | None = None  # Prefect result storage several workers share (path or fsspec URL)
@@ -228,6 +229,8 @@ class MissionWorker(threading.Thread):
         self.run_dir = m.root / "run"
         self.done_flag = m.root / "run" / ".done"
         self._kf_at_align = 0
+        self._aligned = 0  # provisional alignments so far
+        self._scene: tuple[int, object] | None = None  # (alignment number, its training scene)
         self._tables_t = 0.0
         self._finished_seen: float | None = None
         self._progress = {"stage": "waiting", "done": 0, "total": len(STAGES), "message": ""}
@@ -280,8 +283,10 @@ class MissionWorker(threading.Thread):
     # ------------------------------------------------------------------ in flight
 
     def in_flight(self) -> None:
-        """The stage functions on the views so far: pair graph, every new pair's pointmaps, and every
-        ``points_every`` keyframes a provisional alignment whose cloud goes out on ``result/points``."""
+        """The stage functions on the views so far: pair graph, every new pair's pointmaps, every
+        ``points_every`` keyframes a provisional alignment whose cloud goes out on ``result/points``, and when
+        no pair waits, ``train_steps`` steps of the in-flight model on the views aligned so far, which the final
+        train stage starts from (:func:`server.pipeline.train_in_flight`)."""
         from flows.summary import selector
 
         m, cfg, run_dir = self.m, self.cfg, self.run_dir
@@ -311,7 +316,18 @@ class MissionWorker(threading.Thread):
             if nkf - self._kf_at_align >= self.station.cfg.points_every and (route != "pointmaps" or files):
                 self._kf_at_align = nkf
                 pipeline.align(cfg, run_dir)
+                self._aligned += 1
                 self.send_points("provisional alignment")
+            elif new == 0 and self._aligned and self.station.cfg.train_steps > 0 and pipeline.anchored(cfg, ds):
+                if self.wake.is_set() and m.state == "finished":
+                    return
+                scene = self._scene[1] if self._scene and self._scene[0] == self._aligned else None
+                done, scene = pipeline.train_in_flight(cfg, run_dir, self.station.cfg.train_steps, scene)
+                self._scene = (self._aligned, scene)
+                LOG.debug("%s: in-flight training: %s", m.name, done)
+                self.progress("in flight", done["iterations"], cfg.train.iterations,
+                              f"{nkf} keyframes; in-flight model: {done['iterations']} steps on {done['views']} "
+                              f"views, {done['gaussians']} Gaussians")
 
     def send_points(self, stage: str) -> None:
         from shared.datasets import read_points_ply

@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--points-every", type=int, default=8,
                    help="a provisional alignment and result/points every N keyframes in flight")
     s.add_argument("--no-in-flight", action="store_true", help="no work before the mission is finished")
+    s.add_argument("--train-steps", type=int, default=25,
+                   help="in flight, once the pairs so far are done: training steps per pass on the views aligned so "
+                        "far, which the final training starts from (--train.warm-start); 0: no training in flight")
     s.add_argument("--complete-timeout", type=float, default=120.0,
                    help="seconds after `finished` to wait for missing messages before reconstructing anyway")
     s.add_argument("--deployment", default=None, metavar="FLOW/DEPLOYMENT",
@@ -69,6 +72,7 @@ def _server(args: argparse.Namespace) -> int:
                         tls=tls_from_args(args), workers=args.workers,
                         run=run,
                         points_every=args.points_every, in_flight=not args.no_in_flight,
+                        train_steps=args.train_steps,
                         complete_timeout=args.complete_timeout, deployment=args.deployment,
                         result_storage=args.result_storage, lease_ms=args.lease_ms)
     if args.server_id:

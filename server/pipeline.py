@@ -12,7 +12,7 @@ files under ``run_dir/.cache``), so a stage can run in another process than the 
     select     pairs.json                       (``selector=`` hook: the Match Selector, see below)
     pointmaps  .cache/pointmaps/<pair>.npz      (route pointmaps only; per pair: :func:`pointmap`)
     align      points.ply, sparse/0/, transforms.json, align.json
-    train      .cache/trained.pkl
+    train      .cache/trained.pkl               (from .cache/in_flight.pkl where the streaming server made one)
     evaluate   renders/{test,gt}/, splat.ply, splat.splat, train.json
 
 then :func:`write_summary` writes ``summary.json`` (engines add the report). :func:`listen` routes the stages'
@@ -315,19 +315,91 @@ def trained_path(run_dir: Path) -> Path:
     return cache_dir(run_dir) / "trained.pkl"
 
 
+def in_flight_path(run_dir: Path) -> Path:
+    """The model the streaming server trains on the views so far while the drone flies (a
+    :class:`server.splat.api.WarmStart`), which the train stage starts from (``train.warm_start``)."""
+    return cache_dir(run_dir) / "in_flight.pkl"
+
+
+WARM_START_MAX_DRIFT = 0.05
+"""Largest median camera move (a fraction of the scene's extent) between the in-flight model's alignment and the
+final one at which the train stage still starts from that model (beyond it the frames differ)."""
+
+
+def _warm_start(config: RunConfig, run_dir: Path, scene):  # noqa: ANN001, ANN202 - api.WarmStart | None
+    from server.splat.api import warm_start_drift
+
+    path = in_flight_path(run_dir)
+    if not (config.train.warm_start and path.is_file()):
+        return None
+    with open(path, "rb") as f:
+        warm = pickle.load(f)
+    drift = warm_start_drift(warm, scene)
+    if drift is None or drift > WARM_START_MAX_DRIFT:
+        log(f"train: the in-flight model is not used: the final alignment moved its cameras by "
+            f"{'an unknown amount' if drift is None else f'{100 * drift:.1f}% of the scene'} (more than "
+            f"{100 * WARM_START_MAX_DRIFT:.0f}%); training from the cloud")
+        return None
+    return warm
+
+
 def train(config: RunConfig, run_dir: Path) -> dict:
-    """Train the splats from the fused cloud; saves the trained model to :func:`trained_path`."""
+    """Train the splats from the fused cloud (or from the in-flight model, see :func:`in_flight_path`); saves the
+    trained model to :func:`trained_path`."""
     from server.splat import api
 
     started("train")
     ds = open_run_dataset(config)
     t0 = time.perf_counter()
     scene = api.prepare_scene(ds, run_dir, config.train)
-    outcome = api.train(scene, config.train, progress=True)
+    warm = _warm_start(config, run_dir, scene)
+    outcome = api.train(scene, config.train, progress=True, warm=warm)
+    if outcome.warm_start:
+        w = outcome.warm_start
+        log(f"train: warm start from the in-flight model ({w['from_iterations']} steps on {w['from_views']} views, "
+            f"{w['kept']} Gaussians, {w['added']} added from the final cloud), {outcome.iterations} steps on "
+            f"{len(scene.train_views)} views from step {w['schedule_step']} of {config.train.iterations}")
     path = trained_path(run_dir)
     write_bytes(path, pickle.dumps(outcome))
     return {"trained": str(path), "iterations": outcome.iterations, "gaussians": len(outcome.gaussians),
-            "seconds": time.perf_counter() - t0}
+            "seconds": time.perf_counter() - t0, "warm_start": outcome.warm_start}
+
+
+def anchored(config: RunConfig, ds: Dataset) -> bool:
+    """Whether the alignment's frame is fixed by the views' own poses (priors or given), so that provisional
+    alignments and the final one share it and a model trained in flight carries over."""
+    poses = config.align.poses
+    return poses in ("prior", "given") or (poses == "auto" and ds.has_poses)
+
+
+def train_in_flight(config: RunConfig, run_dir: Path, iterations: int, scene=None) -> tuple[dict, object]:  # noqa: ANN001
+    """``iterations`` training steps on the views aligned so far, continuing the in-flight model (the streaming
+    server runs this between keyframes, after a provisional alignment); saves it to :func:`in_flight_path`.
+    ``scene``: the :class:`server.splat.api.SplatScene` of the current alignment when the caller kept it (pass
+    ``None`` after a new alignment). Returns what it did and the scene."""
+    from server.splat import api
+
+    t0 = time.perf_counter()
+    new_scene = scene is None
+    if new_scene:
+        scene = api.prepare_scene(open_run_dataset(config), run_dir, config.train)
+    path = in_flight_path(run_dir)
+    warm = None
+    if path.is_file():
+        with open(path, "rb") as f:
+            warm = pickle.load(f)
+    if warm is not None and (new_scene and api.warm_start_drift(warm, scene) or 0.0) > WARM_START_MAX_DRIFT:
+        warm = None  # the provisional alignment moved: start again from its cloud
+    if warm is None:
+        g = api.train(scene, config.train, progress=False, iterations=iterations).gaussians
+        done = iterations
+    else:  # on the views so far; the schedule holds where the after-landing run takes over
+        g = api.train(scene, config.train, progress=False, warm=warm, iterations=iterations,
+                      extend=new_scene).gaussians
+        done = warm.iterations + iterations
+    write_bytes(path, pickle.dumps(api.WarmStart(g, done, len(scene.train_views), api.view_centres(scene))))
+    return {"iterations": done, "views": len(scene.train_views), "gaussians": len(g),
+            "seconds": time.perf_counter() - t0}, scene
 
 
 def evaluate(config: RunConfig, run_dir: Path) -> dict:
@@ -348,6 +420,7 @@ def evaluate(config: RunConfig, run_dir: Path) -> dict:
     metrics["eval_seconds"] = time.perf_counter() - t0
     metrics.update({"iterations": outcome.iterations, "seconds": outcome.seconds, "gaussians": len(outcome.gaussians),
                     "it_per_s": outcome.it_per_s, "rasterizer": outcome.backend, "history": outcome.history(),
+                    "warm_start": getattr(outcome, "warm_start", None),
                     "skipped_files": list(ds.skipped)})
     write_json(Path(run_dir) / "train.json", metrics, default=json_default)
     log(f"eval: PSNR {metrics.get('psnr')} dB, SSIM {metrics.get('ssim')} on {len(metrics.get('test_images', []))} "
@@ -402,6 +475,7 @@ def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], se
         "n_placed_by_prior": al.get("n_placed_by_prior", 0),  # kept their prior pose
         "points_source": al.get("points_source"),
         "gaussians": ev.get("gaussians"),
+        "warm_start": (results.get("train") or {}).get("warm_start"),  # trained on in flight first (streaming)
         "test_images": len(ev.get("test_images", [])),
         # the output contract names the evaluate stage's time "eval"
         "seconds": {("eval" if k == "evaluate" else k): round(float(v), 3) for k, v in seconds.items()},

@@ -21,7 +21,7 @@ import torch
 from server.align.api import read_alignment
 from server.splat.config import TrainConfig
 from server.splat.evaluate import evaluate_views, map_pose, sim3_gt_to_est, stem_png
-from server.splat.model import Gaussians, init_from_points
+from server.splat.model import PARAM_NAMES, Gaussians, init_from_points
 from server.splat.rasterize import pick_backend
 from server.splat.train import DensifyStrategy, View, default_lrs, fit
 from shared.camera import Camera
@@ -30,8 +30,8 @@ from shared.errors import InputError
 from shared.files import write_json
 from shared.pairs import held_out
 
-__all__ = ["TrainConfig", "SplatScene", "TrainOutcome", "prepare_scene", "train", "evaluate", "export",
-           "train_dataset"]
+__all__ = ["TrainConfig", "SplatScene", "TrainOutcome", "WarmStart", "prepare_scene", "train", "evaluate",
+           "export", "train_dataset"]
 
 
 @dataclass
@@ -55,10 +55,66 @@ class TrainOutcome:
     curves: dict
     initial_gaussians: int
     backend: str
+    warm_start: dict | None = None
+    """what a warm start began from (see :class:`WarmStart`); none: the Gaussians came from the cloud alone"""
 
     def history(self, n: int = 100) -> dict[str, list[float]]:
         """The training loss and training-view PSNR per step, averaged down to at most ``n`` points each."""
         return {k: _thin(self.curves.get(k, []), n) for k in ("loss", "psnr")}
+
+
+@dataclass
+class WarmStart:
+    """A model to continue from: the streaming server's in-flight model, trained on the views so far while the
+    drone flew (``server.pipeline.in_flight_path``), and the optimisation steps it has had."""
+
+    gaussians: Gaussians
+    iterations: int
+    n_views: int = 0
+    centres: dict[str, list[float]] = field(default_factory=dict)
+    """camera centre of each view it was trained on, by name: a final alignment that moved them is another
+    frame, where the model does not apply (:func:`warm_start_drift`)"""
+
+
+def warm_start_drift(warm: WarmStart, scene: SplatScene) -> float | None:
+    """Median distance between the camera centres ``warm`` was trained with and ``scene``'s, over the views both
+    have, relative to the scene's extent; none when they share fewer than two views."""
+    now = {v.name: v.c2w[:3, 3].numpy() for v in scene.train_views}
+    common = [n for n in warm.centres if n in now]
+    if len(common) < 2:
+        return None
+    d = [np.linalg.norm(np.asarray(warm.centres[n]) - now[n]) for n in common]
+    return float(np.median(d) / scene.scene_scale)
+
+
+def view_centres(scene: SplatScene) -> dict[str, list[float]]:
+    """Camera centre of each training view of ``scene``, by name (:attr:`WarmStart.centres`)."""
+    return {v.name: v.c2w[:3, 3].tolist() for v in scene.train_views}
+
+
+def extend_model(prior: Gaussians, points: np.ndarray, colors: np.ndarray | None, confidence: np.ndarray | None,
+                 config: TrainConfig) -> tuple[Gaussians, int]:
+    """``prior`` plus new Gaussians where the cloud reaches parts the prior does not cover: the cloud's Gaussians
+    (as :func:`init_from_points` places them, within the budget) whose nearest prior mean is more than 1.5 of
+    their own scales (the cloud's local spacing) away; returns the model and how many were added."""
+    from scipy.spatial import cKDTree
+
+    room = config.max_gaussians - len(prior)
+    if room <= 0 or len(points) == 0:
+        return prior, 0
+    cand = init_from_points(points, colors, confidence, config.max_gaussians, config.sh_degree, config.init_opacity,
+                            config.seed)
+    dist, _ = cKDTree(prior.means.detach().numpy()).query(cand.means.numpy())
+    far = np.flatnonzero(dist > 1.5 * np.exp(cand.scales.numpy()).max(1))
+    if len(far) > room:  # the farthest first
+        far = far[np.argsort(-dist[far], kind="stable")[:room]]
+    if len(far) == 0:
+        return prior, 0
+    add = cand.subset(torch.from_numpy(np.sort(far)))
+    d = min(prior.shN.shape[1], add.shN.shape[1])
+    merged = {k: torch.cat([getattr(prior, k).detach(), getattr(add, k)], 0) for k in PARAM_NAMES if k != "shN"}
+    merged["shN"] = torch.cat([prior.shN.detach()[:, :d], add.shN[:, :d]], 0)
+    return Gaussians(**merged), len(far)
 
 
 def _view(dataset: Dataset, i: int, cam: Camera, c2w: np.ndarray, max_size: int | None, where: str) -> View:
@@ -141,23 +197,38 @@ def _set_threads(config: TrainConfig) -> None:
     set_threads(torch.get_num_threads())
 
 
-def train(scene: SplatScene, config: TrainConfig, progress: bool = True) -> TrainOutcome:
-    """Initialise Gaussians from the cloud and optimise them on the training views."""
+def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: WarmStart | None = None,
+          iterations: int | None = None, extend: bool = True) -> TrainOutcome:
+    """Initialise Gaussians from the cloud and optimise them on the training views.
+
+    ``warm``: start from that model instead, extended where the cloud reaches further (:func:`extend_model`),
+    at step ``min(warm.iterations, (1 - warm_min_fraction) * config.iterations)`` of the schedule, and train
+    ``iterations`` steps (default: to the schedule's end, at least ``warm_min_fraction`` of it); ``extend``
+    false: the model as it is (the scene's cloud is the one it was extended with already)."""
     _set_threads(config)
     backend = pick_backend(config.rasterizer)
-    g = init_from_points(scene.points, scene.colors, scene.confidence, config.max_gaussians, config.sh_degree,
-                         config.init_opacity, config.seed)
+    step0, warm_notes = 0, None
+    if warm is not None:
+        g, added = extend_model(warm.gaussians, scene.points, scene.colors, scene.confidence, config) if extend \
+            else (warm.gaussians.detach(), 0)
+        step0 = min(warm.iterations, int((1.0 - config.warm_min_fraction) * config.iterations))
+        warm_notes = {"from_iterations": warm.iterations, "from_views": warm.n_views, "kept": len(warm.gaussians),
+                      "added": added, "schedule_step": step0}
+    else:
+        g = init_from_points(scene.points, scene.colors, scene.confidence, config.max_gaussians, config.sh_degree,
+                             config.init_opacity, config.seed)
+    n_it = config.iterations - step0 if iterations is None else iterations
     n0 = len(g)
     lrs = {k: v * config.lr_scale * (config.means_lr_scale if k == "means" else 1.0)
            for k, v in default_lrs(scene.scene_scale).items()}
     strategy = DensifyStrategy(max_gaussians=max(config.max_gaussians, n0), refine_stop=config.iterations // 2,
                                reset_every=0) if config.densify else None
     bg = torch.tensor(config.background, dtype=torch.float32)
-    res = fit(g, scene.train_views, config.iterations, lrs, scene.scene_scale, seed=config.seed,
+    res = fit(g, scene.train_views, n_it, lrs, scene.scene_scale, seed=config.seed + step0,
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
-              means_lr_final=config.means_lr_final,
-              refine_cameras=config.refine_cameras, background=bg, backend=backend, progress=progress)
-    return TrainOutcome(g, config.iterations, res["seconds"], res["it_per_s"], res, n0, backend)
+              means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras, background=bg,
+              backend=backend, progress=progress, step0=step0, schedule=config.iterations)
+    return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes)
 
 
 def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: TrainConfig,

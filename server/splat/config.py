@@ -55,3 +55,8 @@ class TrainConfig:
     """CPU threads of torch and the numba kernels; none: torch's default"""
     init_opacity: float = 0.1
     """opacity of the initial Gaussians"""
+    warm_start: bool = True
+    """where the run folder holds a model trained while the drone flew (the streaming server's), start from it,
+    extended where the final cloud reaches further, instead of from the cloud alone"""
+    warm_min_fraction: float = 0.5
+    """a warm start trains at least this fraction of ``iterations`` after landing, on every view"""

@@ -256,11 +256,13 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         seed: int = 0, ssim_lambda: float = 0.2, sh_degree: int | None = None, sh_every: int | None = None,
         strategy: DensifyStrategy | None = None, refine_cameras: bool = False, camera_lr: float = 1e-4,
         means_lr_final: float = 0.01, lr_final: float = 1.0, background: torch.Tensor | None = None,
-        backend: str = "auto", progress: bool = True) -> dict:
+        backend: str = "auto", progress: bool = True, step0: int = 0, schedule: int | None = None) -> dict:
     """Optimise ``g`` in place on ``views``; returns curves, timings and (when refined) the camera corrections.
 
     Learning rates decay exponentially over the run: the means' to ``means_lr_final`` of their start (as 3DGS),
-    every other group's to ``lr_final`` of its start (1.0: constant, as 3DGS)."""
+    every other group's to ``lr_final`` of its start (1.0: constant, as 3DGS). A run that continues an earlier one
+    (a warm start) runs ``iterations`` steps from step ``step0`` of a ``schedule``-step run (default
+    ``step0 + iterations``): its learning rates and SH degree start where that run's would be at ``step0``."""
     from shared.progress import progress as make_bar
 
     torch.manual_seed(seed)
@@ -281,9 +283,12 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     deltas = torch.zeros(len(views), 6, dtype=torch.float64, requires_grad=True, device=dev)
     cam_opt = torch.optim.Adam([deltas], lr=camera_lr) if refine_cameras else None
     max_deg = g.sh_degree if sh_degree is None else min(sh_degree, g.sh_degree)
-    sh_every = sh_every or max(1, iterations // (max_deg + 1))
-    decay = means_lr_final ** (1.0 / max(1, iterations))
-    decay_rest = lr_final ** (1.0 / max(1, iterations))
+    total = schedule or step0 + iterations
+    sh_every = sh_every or max(1, total // (max_deg + 1))
+    decay = means_lr_final ** (1.0 / max(1, total))
+    decay_rest = lr_final ** (1.0 / max(1, total))
+    for group in opt.param_groups:
+        group["lr"] *= (decay if group["name"] == "means" else decay_rest) ** step0
     losses, psnrs, t_render, events = [], [], 0.0, []
     order: list[int] = []
     t0 = time.perf_counter()
@@ -292,7 +297,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         if not order:
             order = list(rng.permutation(len(views)))
         v = views[order.pop()]
-        deg = min(max_deg, step // sh_every)
+        deg = min(max_deg, (step0 + step) // sh_every)
         c2w = refine_c2w(v.c2w, deltas[v_index(views, v)]) if refine_cameras else None
         t1 = time.perf_counter()
         res = render_view(g, v, c2w, deg, background, backend)
@@ -308,9 +313,9 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         for group in opt.param_groups:
             group["lr"] *= decay if group["name"] == "means" else decay_rest
         if strategy is not None:
-            ev = strategy.step_post_backward(step + 1, g, opt, res.info, v.width, v.height, scene_scale, gen)
+            ev = strategy.step_post_backward(step0 + step + 1, g, opt, res.info, v.width, v.height, scene_scale, gen)
             if ev:
-                events.append({"step": step + 1, **ev})
+                events.append({"step": step0 + step + 1, **ev})
         losses.append(float(loss.detach()))
         with torch.no_grad():  # the training view's PSNR at this step (before the update), for the curves
             mse = float(((res.image.clamp(0, 1) - v.image) ** 2).mean())
