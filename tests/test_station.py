@@ -85,6 +85,24 @@ def test_a_mission_streams_in_and_its_results_come_back(fleet_factory, tmp_path)
     wait_for(fleet.server_log, "drone f1/d1 offline", 15)
 
 
+def test_training_starts_in_flight_and_the_final_run_continues_it(fleet_factory, tmp_path):
+    """The drone holds its ``finished`` until the server has trained in flight: the final train stage starts from
+    that model, says so in the summary, and trains only the rest of the schedule."""
+    fleet = fleet_factory(*FAST, "--engine", "local", "--points-every", "2", "--train-steps", "5")
+    edge = tmp_path / "edge"
+    model = fleet.store / "f1" / "d1" / "m1" / "run" / ".cache" / "in_flight.pkl"
+    pub = fleet.publisher(edge, frames=10, extra=("--finish-when", str(model), "--timeout", "240"))
+    assert pub.wait(timeout=280) == 0, (edge / "publisher.log").read_text()[-3000:]
+    summary = json.loads((edge / "summary.json").read_text())
+    w = summary["warm_start"]
+    assert w is not None and w["from_iterations"] >= 5 and w["kept"] > 0, summary
+    train = json.loads((fleet.store / "f1" / "d1" / "m1" / "run" / "train.json").read_text())
+    assert train["warm_start"] == w and train["iterations"] == 20 - w["schedule_step"]
+    assert w["schedule_step"] == min(w["from_iterations"], 10)  # at least half the steps after landing
+    assert np.isfinite(summary["psnr"])
+    assert "warm start from the in-flight model" in fleet.server_log.read_text()
+
+
 def test_three_drones_at_once_are_kept_apart(fleet_factory, tmp_path):
     fleet = fleet_factory(*FAST, "--engine", "local", "--workers", "2")
     who = [("f1", "d1"), ("f1", "d2"), ("f2", "d1")]

@@ -103,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--malformed", action="store_true", help="also send a forged keyframe and garbage bytes")
     ap.add_argument("--timeout", type=float, default=300.0)
     ap.add_argument("--no-wait", action="store_true", help="leave once everything is acknowledged")
+    ap.add_argument("--finish-when", default=None, metavar="PATH",
+                    help="hold the finished status until PATH exists (e.g. the server's in-flight model)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -146,7 +148,13 @@ def main(argv: list[str] | None = None) -> int:
                 return {s for s0, s1 in zip(rec["start"], rec["end"], strict=True) for s in range(s0, s1 + 1)}
         return set()
 
-    for k, (_seq, (key, data)) in enumerate(sorted(payloads.items())):
+    last = max(payloads)
+    for k, (seq, (key, data)) in enumerate(sorted(payloads.items())):
+        while seq == last and a.finish_when and not Path(a.finish_when).exists():
+            if time.time() - t0 > a.timeout:
+                print(f"timeout: {a.finish_when} never appeared", file=sys.stderr)
+                return 1
+            time.sleep(0.2)
         put(key, data)
         if a.malformed and k == 3:
             put(wire.key_expr(a.fleet, a.drone, a.mission, "keyframe", 9000), forged_keyframe(9000, 9000))
