@@ -31,7 +31,7 @@ from server.views import load_views  # noqa: E402
 from shared.datasets import open_dataset  # noqa: E402
 from shared.errors import InputError  # noqa: E402
 from shared.metrics import ate  # noqa: E402
-from shared.pairs import PairSet, sliding_window_pairs  # noqa: E402
+from shared.pairs import PairSet, strategy_pairs  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "fox"
 
@@ -116,19 +116,19 @@ def main() -> int:
         ds = ds_all.subset(list(range(min(n, len(ds_all)))))
         names = ds.names
         emit(peer(ds, names, args.max_size), n)
-        emit(ours(ds, PairSet(names, sliding_window_pairs(len(names), 5), "swin-5"), "sfm", "none", args.max_size,
+        emit(ours(ds, strategy_pairs(names, "swin-5"), "sfm", "none", args.max_size,
                   "ours sfm, swin-5"), n)
         sel = selector_pairs(ds, args.max_size)
         if sel is not None:
             emit(ours(ds, sel, "sfm", "none", args.max_size, "ours sfm, selector pairs"), n)
         if n <= args.pointmaps_max:
-            emit(ours(ds, PairSet(names, sliding_window_pairs(len(names), 5), "swin-5"), "pointmaps", "none",
+            emit(ours(ds, strategy_pairs(names, "swin-5"), "pointmaps", "none",
                       args.max_size, "ours pointmaps (stereo), swin-5"), n)
         if sel is not None:
             emit(ours(ds, sel, "pointmaps", "none", args.max_size, "ours pointmaps (stereo), selector"), n)
     ds = ds_all.subset(list(range(0, len(ds_all), 10)))
     names = ds.names
-    ps = PairSet(names, sliding_window_pairs(len(names), 5), "swin-5")
+    ps = strategy_pairs(names, "swin-5")
     print(f"-- every 10th frame ({len(names)} frames, low overlap)")
     emit(peer(ds, names, args.max_size), 0)
     for route in ("sfm", "pointmaps"):

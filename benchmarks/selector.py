@@ -29,7 +29,7 @@ from edge.selector import MatchSelector, SelectorConfig  # noqa: E402
 from edge.vocabulary import default_vocabulary  # noqa: E402
 from shared.covisibility import evaluate_pairs, sift_covisibility  # noqa: E402
 from shared.datasets import open_dataset  # noqa: E402
-from shared.pairs import complete_pairs, sliding_window_pairs  # noqa: E402
+from shared.pairs import PairSet, strategy_pairs  # noqa: E402
 
 CLOCK = time.thread_time  # CPU time of this thread: what one core spends, whatever else runs on the machine
 VARIANTS = {
@@ -54,8 +54,6 @@ def row(label: str, names: list[str], kf: list[str], pairs: list[tuple[int, int]
         out += (f"  precision {m['precision']:.3f}  nbr-recall {m['neighbour_recall']:.3f}  "
                 f"connected {'yes' if m['connected'] else 'NO '}")
     else:
-        from shared.pairs import PairSet
-
         out += f"  connected {'yes' if PairSet(kf, pairs).is_connected() else 'NO '}"
     if ms:
         out += "  ms/frame " + " ".join(f"{k} {ms[k]:.2f}" for k in ("fast", "brief", "bow", "verify", "total"))
@@ -75,8 +73,8 @@ def bench(label: str, ds, cov, max_size: int, repeats: int) -> None:
             t = s.mean_timings_ms()
             best = t if best is None or t["total"] < best["total"] else best
         print(row(v, names, s.keyframes, s.pairs, cov, best))
-    print(row("complete", names, names, complete_pairs(len(names)), cov, None))
-    print(row("swin-5", names, names, sliding_window_pairs(len(names), 5), cov, None))
+    for strategy in ("complete", "swin-5"):
+        print(row(strategy, names, names, strategy_pairs(names, strategy).pairs, cov, None))
 
 
 def ratios(ds, max_size: int) -> None:

@@ -3,7 +3,7 @@
 ``DIR/images/NNNNNN.png`` and ``depth/NNNNNN.png`` (16-bit mm) as frames arrive; at the end ``transforms.json``
 (nerfstudio, with depth, poses = the vehicle's *estimated* odometry), ``ground_truth.json`` (the true poses,
 when the frame source knows them: the simulator; evaluation only), ``pairs.json`` (the onboard selector's
-keyframes and pairs, components bridged along the flight; a sliding window without the selector),
+keyframes and pairs, components bridged along the flight; ``swin-2`` without the selector),
 ``mission.json`` ``{coverage, path_length_m, flight_time_s, n_frames, n_keyframes, collisions, replan_ms_p95,
 ...}`` and ``map.png`` (the onboard map, the track and the viewpoints).
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from edge.mission import Capture, Flight
-from shared.pairs import PairSet, bridge_components
+from shared.pairs import bridge_components, strategy_pairs
 
 
 class MissionWriter:
@@ -36,8 +36,6 @@ class MissionWriter:
 
     def finish(self, flight: Flight, summary: dict, track: np.ndarray, extra: dict | None = None) -> None:
         from shared.datasets import GROUND_TRUTH, write_ground_truth, write_transforms
-        from shared.pairs import sliding_window_pairs
-
         out = self.out
         out.mkdir(parents=True, exist_ok=True)
         names = flight.names
@@ -51,7 +49,7 @@ class MissionWriter:
         if flight.selector is not None:
             ps = bridge_components(flight.selector.pair_set())
         else:
-            ps = PairSet(list(names), sliding_window_pairs(len(names), 2), "sequential", {})
+            ps = strategy_pairs(list(names), "swin-2")
         summary["n_pairs"] = len(ps.pairs)
         summary["pairs_per_keyframe"] = round(len(ps.pairs) / max(len(ps.keyframes), 1), 3)
         summary["bridged_pairs"] = len(ps.extra.get("bridged_pairs", []))

@@ -41,18 +41,19 @@ def _align(args: argparse.Namespace) -> int:
         # every image gets a pose, as in `exploregs run`'s views all: the frames outside the pair graph are
         # attached to their neighbouring keyframes in file order (the same policy code as run's)
         from server.align.api import resolve_pairs
-        from shared.pairs import attach_frames, bridge_components
+        from shared.pairs import pose_graph
 
         pairs, found = resolve_pairs(ds, pairs)
         source = source or found
         n_keyframes = len(pairs.keyframes)
-        pairs = bridge_components(attach_frames(pairs, ds.names, ds.names))
+        pairs, n_bridged = pose_graph(pairs, ds.names, ds.names)
     res = align_dataset(ds, pairs, cfg, progress=not args.quiet)
     if source:
         res.stats["pairs_source"] = source
     res.stats["views"] = cfg.views
     if n_keyframes is not None:
         res.stats["n_keyframes"] = n_keyframes
+        res.stats["bridged_pairs"] = n_bridged
     write_alignment(res, out, ds)
     write_config(cfg, out)
     s = res.stats

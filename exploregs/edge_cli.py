@@ -41,21 +41,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no flight progress bar")
     p.add_argument("--local", action="store_true",
                    help="no link: fly, then reconstruct here (the outputs of `exploregs run`)")
-    loc = p.add_argument_group("--local", "options of the reconstruction run onboard (as `exploregs run`)")
-    loc.add_argument("--engine", default="local", choices=["prefect", "local"], help="flow engine (local)")
-    loc.add_argument("--strategy", default=None, help="pair selection: bow | complete | swin-K")
-    loc.add_argument("--backend", default=None, help="auto | stereo | depth | onnx:MODEL.onnx")
-    loc.add_argument("--max-size", type=int, default=None, help="long image side in pixels")
-    loc.add_argument("--iterations", type=int, default=None, help="training iterations")
-    loc.add_argument("--test-every", type=int, default=None, help="hold out every N-th image")
+    from server.config import ONBOARD_RUN_DEFAULTS, add_mission_run_args
+
+    add_mission_run_args(p, "--local", ONBOARD_RUN_DEFAULTS,
+                         "the reconstruction run onboard: every setting of `exploregs run` (only with --local)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.local and args.drain:
-        from shared.errors import InputError
+    from shared.errors import InputError
 
+    if args.local and args.drain:
         raise InputError("--drain publishes the spool over a link; it cannot be --local")
+    if not args.local:
+        from server.config import given_mission_run_flags
+
+        if given := given_mission_run_flags(args):
+            raise InputError(f"{', '.join(given)}: settings of the onboard reconstruction, only with --local (the "
+                             "ground station's `exploregs server` takes them for streamed missions)")
     if args.local:
         from exploregs.edge_local import run_local_edge
 

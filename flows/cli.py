@@ -9,7 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from server.config import RunConfig
-from shared.config import add_config_args, flag, from_args
+from shared.config import add_config_args, from_args
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / "exploregs" / "data"
 
@@ -77,11 +77,12 @@ def run_config(args: argparse.Namespace, base: RunConfig | None = None) -> RunCo
 
 
 def _run(args: argparse.Namespace) -> int:
-    _report(run(run_config(args), args.out), args.out)
+    report(run(run_config(args), args.out), args.out)
     return 0
 
 
-def _report(s: dict, out: str) -> None:
+def report(s: dict, out: str | Path) -> None:
+    """The two lines ``run`` prints at the end: the figures and the report's path."""
     print(f"done: PSNR {s.get('psnr')} dB, {s['n_keyframes']} keyframes, {s['n_views']} views, "
           f"{s['n_pairs']} pairs, {s['seconds']['total']:.0f} s")
     print(f"report: {Path(out).resolve() / 'report.html'}")
@@ -101,18 +102,15 @@ def _demo(args: argparse.Namespace) -> int:
     cfg = run_config(args, base)
     if args.fleet is not None:
         from flows.fleet_demo import run_fleet_demo
+        from server.config import MISSION_RUN_DEFAULTS, MISSION_RUN_EXCLUDE
+        from shared.config import override, to_flags
 
-        # the server's own options (exploregs server), from this run's settings
-        extra = ["--engine", cfg.engine]
-        for path in ("align.poses", "align.views", "align.max_size", "train.max_size", "train.test_every",
-                     "train.iterations"):
-            head, name = path.split(".")
-            v = getattr(getattr(cfg, head), name)
-            extra += [flag(path), "none" if v is None else str(v)]
+        # every setting of this run, as `exploregs server` flags (those that differ from the server's defaults)
+        extra = to_flags(cfg, override(RunConfig(), MISSION_RUN_DEFAULTS), MISSION_RUN_EXCLUDE)
         run_fleet_demo(Path(args.out), args.fleet, args.max_time, tuple(extra))
         return 0
     print(f"demo dataset: {cfg.dataset}")
-    _report(run(cfg, args.out), args.out)
+    report(run(cfg, args.out), args.out)
     return 0
 
 

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-RUN_EXCLUDE = ("dataset", "intrinsics")  # a mission's own folder and camera
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     from shared.transport import add_arguments
@@ -19,11 +17,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--store", required=True, help="mission store: STORE/<fleet>/<drone>/<mission>/")
     s.add_argument("--server-id", default=None, help="name of this server's presence token (default host-pid)")
     s.add_argument("--workers", type=int, default=1, help="missions doing heavy work at once (default 1)")
-    from server.config import MISSION_RUN_DEFAULTS, RunConfig
-    from shared.config import add_dataclass_args
+    from server.config import add_mission_run_args
 
-    add_dataclass_args(s.add_argument_group("every mission's reconstruction (as `exploregs run`)"), RunConfig,
-                       exclude=RUN_EXCLUDE, defaults=MISSION_RUN_DEFAULTS)
+    add_mission_run_args(s, "every mission's reconstruction (as `exploregs run`)")
     s.add_argument("--points-every", type=int, default=8,
                    help="a provisional alignment and result/points every N keyframes in flight")
     s.add_argument("--no-in-flight", action="store_true", help="no work before the mission is finished")
@@ -54,8 +50,7 @@ def _server(args: argparse.Namespace) -> int:
     import os
 
     from flows.station import StationConfig, configure_logging, run_station
-    from server.config import MISSION_RUN_DEFAULTS, RunConfig
-    from shared.config import from_args, override
+    from server.config import mission_run_config
     from shared.errors import InputError
     from shared.transport import tls_from_args
 
@@ -64,7 +59,7 @@ def _server(args: argparse.Namespace) -> int:
     if args.deployment and not os.environ.get("PREFECT_API_URL"):
         raise InputError("server --deployment needs a Prefect server: set PREFECT_API_URL")
     configure_logging(args.log)
-    run = from_args(RunConfig, args, override(RunConfig(), MISSION_RUN_DEFAULTS), exclude=RUN_EXCLUDE)
+    run = mission_run_config(args)
     cfg = StationConfig(store=args.store, connect=args.connect or [], zenoh_config=args.zenoh_config,
                         tls=tls_from_args(args), workers=args.workers,
                         run=run,

@@ -1,5 +1,5 @@
 """The run's settings: one tree of the stages' dataclasses, shared by ``exploregs run``, the Prefect flow, the
-local engine and the streaming server (standard library only).
+local engine, the streaming server and ``exploregs edge --local`` (standard library only).
 
     RunConfig
       dataset, intrinsics, strict, engine
@@ -14,11 +14,13 @@ write_config`) and ``--config FILE`` reruns from one.
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass, field
 from typing import Literal
 
 from server.align.config import AlignConfig
 from server.splat.config import TrainConfig
+from shared.config import add_dataclass_args, from_args, override
 from shared.selection import SelectConfig
 
 
@@ -47,3 +49,32 @@ class RunConfig:
 MISSION_RUN_DEFAULTS: dict[str, object] = {"align.poses": "prior"}
 """Where the streaming server's mission runs differ from :class:`RunConfig`'s defaults: a streamed mission carries
 the drone's recorded odometry, which enters the alignment as weighted priors."""
+
+MISSION_RUN_EXCLUDE = ("dataset", "intrinsics")
+"""The settings a mission's run takes from the mission itself (its folder and its camera), not from flags."""
+
+ONBOARD_RUN_DEFAULTS: dict[str, object] = {**MISSION_RUN_DEFAULTS, "engine": "local"}
+"""``exploregs edge --local``: a mission's run in the drone's own process, without a Prefect server."""
+
+
+def add_mission_run_args(parser: argparse.ArgumentParser, title: str,
+                         defaults: dict[str, object] = MISSION_RUN_DEFAULTS, description: str | None = None) -> None:
+    """The flags of a mission's reconstruction (``exploregs server``, ``exploregs edge --local``) in help section
+    ``title``: every :class:`RunConfig` setting as in ``exploregs run`` less :data:`MISSION_RUN_EXCLUDE`, with
+    ``defaults`` shown (and used by :func:`mission_run_config`)."""
+    add_dataclass_args(parser, RunConfig, exclude=MISSION_RUN_EXCLUDE, defaults=defaults, title=title,
+                       description=description)
+
+
+def mission_run_config(args: argparse.Namespace, defaults: dict[str, object] = MISSION_RUN_DEFAULTS,
+                       dataset: str = "") -> RunConfig:
+    """The :class:`RunConfig` of :func:`add_mission_run_args`' flags (the same ``defaults``) over ``dataset``."""
+    return from_args(RunConfig, args, override(RunConfig(dataset=dataset), defaults), exclude=MISSION_RUN_EXCLUDE)
+
+
+def given_mission_run_flags(args: argparse.Namespace) -> list[str]:
+    """The :func:`add_mission_run_args` flags present in ``args`` (given on the command line), as flags."""
+    from shared.config import flag, leaves
+
+    return [flag(p) for p, *_ in leaves(RunConfig)
+            if p not in MISSION_RUN_EXCLUDE and hasattr(args, p)]

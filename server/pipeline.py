@@ -46,7 +46,7 @@ from server.config import RunConfig
 from shared.datasets import Dataset, open_dataset
 from shared.errors import InputError
 from shared.files import write_bytes, write_json
-from shared.pairs import PairSet, attach_frames, bridge_components, held_out, strategy_pairs
+from shared.pairs import PairSet, held_out, pose_graph, strategy_pairs
 from shared.selection import SelectorConfig
 
 Selector = Callable[..., PairSet]
@@ -132,11 +132,6 @@ def dataset_fingerprint(config: RunConfig) -> str:
 # ------------------------------------------------------------------------------------------- select
 
 
-def _bridge(ps: PairSet) -> tuple[PairSet, int]:
-    out = bridge_components(ps)
-    return out, len(out.pairs) - len(ps.pairs)
-
-
 def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -> dict:
     """Keyframes and pairs over the training frames, plus the frames ``views`` attaches; writes pairs.json."""
     started("select")
@@ -149,14 +144,17 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
     note = None
     given = Path(config.dataset) / "pairs.json"
     fixed = strategy_pairs([ds.frames[i].name for i in train], sc.strategy)
+    pairs_source = sc.strategy  # what made the pairs (said in summary.json: no silent stand-in for the asked one)
     if fixed is not None:
         ps = fixed
     elif given.is_file():
         # A mission dataset carries the pairs its onboard selector emitted: keep them, less the test views.
         ps = PairSet.load(given).without(test_names + [s["name"] for s in ds.skipped])
+        source = "onboard selector" if ps.strategy == "bow" else f"onboard {ps.strategy}"
         ps = PairSet(ps.keyframes, ps.pairs, ps.strategy, ps.params, ps.ms_per_frame,
-                     {"source": "onboard selector (dataset pairs.json)"})
-        note = "pairs from the dataset's onboard selector"
+                     {"source": f"{source} (dataset pairs.json)"})
+        note = f"pairs from the dataset's pairs.json ({source}), not computed here"
+        pairs_source = f"{source} (dataset pairs.json)"
     elif selector is None:
         raise InputError(f"dataset {config.dataset}: strategy {sc.strategy!r} needs the Match Selector (the edge's) "
                          "and the dataset has no pairs.json from an onboard selector")
@@ -171,12 +169,12 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
     if config.align.views == "all":
         # every frame gets a pose from the alignment: the training frames the selector skipped (for the splats)
         # and the test views (registered like the peer's SfM does), each paired with its neighbouring keyframes
-        ps, bridged = _bridge(attach_frames(ps, order, order))
+        ps, bridged = pose_graph(ps, order, order)
         note = (note or sc.strategy) + "; all frames attached to their neighbouring keyframes"
     elif ds.has_poses or not test_names:
-        ps, bridged = _bridge(ps)
+        ps, bridged = pose_graph(ps, order)
     else:  # no ground truth to place the test views: the alignment poses them (their pixels never train)
-        ps, bridged = _bridge(attach_frames(ps, order, test_names))
+        ps, bridged = pose_graph(ps, order, test_names)
     ps.extra["test_views"] = test_names
     ps.extra["skipped_files"] = list(ds.skipped)
     ps.extra["selector"] = {"keyframes": selected}  # before any frame was attached
@@ -187,7 +185,7 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
                         f"{', '.join(s['name'] for s in ds.skipped)}" if ds.skipped else ""))
     return {"n_images": len(ds), "skipped_files": list(ds.skipped), "n_keyframes": len(selected),
             "n_views": len(ps.keyframes), "n_pairs": len(ps.pairs), "seconds": time.perf_counter() - t0,
-            "ms_per_frame": ps.ms_per_frame, "bridged": bridged}
+            "ms_per_frame": ps.ms_per_frame, "bridged": bridged, "pairs_source": pairs_source}
 
 
 # ---------------------------------------------------------------------------------------- pointmaps
@@ -390,6 +388,8 @@ def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], se
         "n_keyframes": sel["n_keyframes"],  # the selector's
         "n_views": sel.get("n_views", sel["n_keyframes"]),  # views in the pair graph (all frames with views all)
         "n_pairs": sel["n_pairs"],
+        "pairs_source": sel.get("pairs_source"),  # the strategy asked, or the dataset's pairs.json that stood in
+        "bridged_pairs": sel.get("bridged", 0),  # pairs added to join the graph's components along the flight
         "route": route,
         "backend": backend,
         "poses": config.align.poses,

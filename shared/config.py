@@ -128,12 +128,18 @@ def _scalar(tp: Any, optional: bool, path: str):  # noqa: ANN202
     return conv
 
 
-def add_dataclass_args(parser: argparse.ArgumentParser | argparse._ArgumentGroup, cls: type, prefix: str = "",
-                       exclude: tuple[str, ...] = (), defaults: dict[str, Any] | None = None) -> None:
+def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str = "",
+                       exclude: tuple[str, ...] = (), defaults: dict[str, Any] | None = None,
+                       title: str | None = None, description: str | None = None) -> None:
     """One option per leaf field of ``cls`` (see the module docs); ``exclude`` names dotted paths (without
     ``prefix``) the command supplies otherwise (e.g. a positional ``dataset``). Values default to "not given";
     ``defaults`` ({dotted path: value}) are the defaults the help shows where the command's base config differs
-    from ``cls()`` (pass the same dict to :func:`override` for the base given to :func:`from_args`)."""
+    from ``cls()`` (pass the same dict to :func:`override` for the base given to :func:`from_args`). With
+    ``title`` the top-level settings form a help section of that name (and ``description``), each nested group
+    one titled ``TITLE: HEAD settings``; without, they join the parser's options."""
+    if not isinstance(parser, argparse.ArgumentParser):
+        # argparse never prints a group nested in a group: the nested settings would vanish from --help
+        raise TypeError("add_dataclass_args takes the parser itself (name its section with title=)")
     groups: dict[str, Any] = {}
     for path, tp, default, doc in leaves(cls):
         if path in exclude or any(path.startswith(e + ".") for e in exclude):
@@ -143,8 +149,10 @@ def add_dataclass_args(parser: argparse.ArgumentParser | argparse._ArgumentGroup
         full = prefix + path
         head = full.rsplit(".", 1)[0] if "." in full else ""
         if head not in groups:
-            groups[head] = parser.add_argument_group(f"{head} settings") if head and hasattr(
-                parser, "add_argument_group") else parser
+            if head:
+                groups[head] = parser.add_argument_group(f"{title}: {head} settings" if title else f"{head} settings")
+            else:
+                groups[head] = parser.add_argument_group(title, description) if title else parser
         g = groups[head]
         text = doc.replace("%", "%%")
         if defaults and path in defaults:
@@ -186,6 +194,32 @@ def from_args(cls: type[T], args: argparse.Namespace, base: T | None = None, pre
 
 
 _NOT_GIVEN = object()
+
+
+def setting(cfg: Any, path: str) -> Any:
+    """The value of the dotted settings path ``path`` in ``cfg`` (``"align.solver.method"``)."""
+    for name in path.split("."):
+        cfg = getattr(cfg, name)
+    return cfg
+
+
+def to_flags(cfg: T, base: T, exclude: tuple[str, ...] = ()) -> list[str]:
+    """The command line that turns ``base`` into ``cfg`` (:func:`add_dataclass_args`' flags, no prefix): one flag
+    per leaf setting whose value differs, so a command started with them makes the same settings."""
+    argv: list[str] = []
+    for path, tp, *_ in leaves(type(cfg)):
+        if path in exclude or any(path.startswith(e + ".") for e in exclude):
+            continue
+        v = setting(cfg, path)
+        if v == setting(base, path):
+            continue
+        if _unwrap_optional(tp)[0] is bool and v is not None:
+            argv.append(flag(path) if v else "--no-" + flag(path)[2:])
+        elif isinstance(v, tuple):
+            argv += [flag(path), *(_show(x) for x in v)]
+        else:
+            argv += [flag(path), _show(v)]
+    return argv
 
 
 def override(cfg: T, changes: dict[str, Any]) -> T:

@@ -1,4 +1,9 @@
-"""The pair graph the selector emits and the server consumes (``pairs.json``)."""
+"""The pair graph the selector emits and the server consumes: :class:`PairSet` (``pairs.json``, its one reader
+and writer) and every builder of pairs, so each policy lives here once: the fixed strategies
+(:func:`strategy_pairs`: ``complete``, ``swin-K``), joining components along the flight
+(:func:`bridge_components`), attaching frames to their keyframes (:func:`attach_frames`), the graph the alignment
+poses (:func:`pose_graph`) and the SfM mapper's retrieval pairs for unregistered views (:func:`retrieval_pairs`).
+The Match Selector (``edge.selector``) makes the ``bow`` graph from images."""
 
 from __future__ import annotations
 
@@ -7,9 +12,13 @@ import re
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from shared.errors import InputError
 from shared.files import write_json
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class _DisjointSets:
@@ -209,6 +218,40 @@ def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
                   ps.ms_per_frame, dict(ps.extra))
     out.extra["registered_test_views"] = True
     return out
+
+
+def pose_graph(ps: PairSet, order: list[str], attach: list[str] | None = None) -> tuple[PairSet, int]:
+    """The graph the alignment poses: ``ps`` with the frames ``attach`` (names) attached to their neighbouring
+    keyframes in flight order ``order`` (:func:`attach_frames`; none when ``attach`` is None), then its components
+    bridged along the flight (:func:`bridge_components`). Returns it and the number of bridging pairs added.
+    The one policy of ``exploregs run``'s select stage and ``exploregs align --align.views all``."""
+    out = attach_frames(ps, order, attach) if attach is not None else ps
+    bridged = bridge_components(out)
+    return bridged, len(bridged.pairs) - len(out.pairs)
+
+
+def retrieval_pairs(sim: np.ndarray, queries: list[int], pairs: list[tuple[int, int]], k: int
+                    ) -> list[tuple[int, int]]:
+    """Retrieval pairs for views the mapper could not register: each query view with its ``k`` most similar
+    other views (row ``a`` of the similarity matrix ``sim`` scores query ``queries[a]`` against every view),
+    skipping pairs already in ``pairs``; sorted unordered pairs ``(i, j)``, ``i < j``."""
+    import numpy as np
+
+    have = {tuple(sorted(q)) for q in pairs}
+    out: set[tuple[int, int]] = set()
+    for a, u in enumerate(queries):
+        added = 0
+        for x in (int(x) for x in np.argsort(-sim[a], kind="stable")):
+            if x == u:
+                continue
+            q = (min(u, x), max(u, x))
+            if q in have or q in out:
+                continue
+            out.add(q)
+            added += 1
+            if added >= k:
+                break
+    return sorted(out)
 
 
 def held_out(n: int, test_every: int) -> list[int]:

@@ -321,8 +321,9 @@ def test_sfm_priors_unregistered_views_are_placed_not_registered(fox_dir, tmp_pa
     assert s["ate"] == s["ate_all"] and s["ate_estimated"] is not None and s["ate_estimated"] != s["ate_all"], s
 
 
-def test_bridge_pairs_and_retrieval():
-    from server.align.sfm import bridge_pairs, retrieval_similarity, retrieval_similarity_reference
+def test_retrieval_pairs_and_similarity():
+    from server.align.sfm import retrieval_similarity, retrieval_similarity_reference
+    from shared.pairs import retrieval_pairs
 
     rng = np.random.default_rng(0)
     base = rng.normal(size=(400, 128)).astype(np.float32)
@@ -330,7 +331,7 @@ def test_bridge_pairs_and_retrieval():
     noisy = base + rng.normal(0, 0.05, base.shape).astype(np.float32)
     sim = retrieval_similarity([base, other, noisy, other + 1], [0], n_top=300)
     assert sim[0, 2] > 250 and sim[0, 1] < 30 and sim[0, 0] == 0
-    assert bridge_pairs(sim, [0], [(0, 3)], 2) == [(0, 1), (0, 2)]
+    assert retrieval_pairs(sim, [0], [(0, 3)], 2) == [(0, 1), (0, 2)]
     # the one-product-per-query form against OpenCV's brute-force matcher, on descriptors with near-duplicates
     descs = [base, other, noisy, other + 1, base[:1], np.zeros((0, 128), np.float32),
              np.vstack([noisy[:150], other[:150]]),

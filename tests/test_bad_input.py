@@ -212,6 +212,8 @@ def test_mission_pairs_lose_the_keyframes_whose_files_are_broken(plane, tmp_path
     assert ps.keyframes == names[:3] + names[4:] and sel["skipped_files"][0]["name"] == names[3]
     kept = {(ps.keyframes[i], ps.keyframes[j]) for i, j in ps.pairs}
     assert kept == {(names[i], names[j]) for i, j in sliding_window_pairs(len(names), 2) if 3 not in (i, j)}
+    # the pairs came from the dataset, not from the selector asked for: said in pairs.json and the stage's result
+    assert sel["pairs_source"] == ps.extra["source"] == "onboard selector (dataset pairs.json)"
 
 
 # ------------------------------------------------------------------------------------------- atomic writes

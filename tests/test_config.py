@@ -11,7 +11,7 @@ import pytest
 
 from exploregs.cli import main
 from server.align.config import AlignConfig
-from server.config import RunConfig
+from server.config import MISSION_RUN_DEFAULTS, MISSION_RUN_EXCLUDE, ONBOARD_RUN_DEFAULTS, RunConfig
 from server.splat.config import TrainConfig
 from shared.config import _show, flag, from_dict, leaves, read_config, to_dict, write_config
 from shared.errors import InputError
@@ -19,9 +19,11 @@ from shared.selection import SelectConfig
 from tests.contract import check_contract
 from tests.synthetic import make_plane_dataset
 
-COMMANDS = [("select", SelectConfig, ()), ("align", AlignConfig, ()), ("train", TrainConfig, ()),
-            ("run", RunConfig, ("dataset",)), ("demo", RunConfig, ("dataset",)),
-            ("reprocess", RunConfig, ("dataset", "engine"))]
+COMMANDS = [("select", SelectConfig, (), {}), ("align", AlignConfig, (), {}), ("train", TrainConfig, (), {}),
+            ("run", RunConfig, ("dataset",), {}), ("demo", RunConfig, ("dataset",), {}),
+            ("reprocess", RunConfig, ("dataset", "engine"), {}),
+            ("server", RunConfig, MISSION_RUN_EXCLUDE, MISSION_RUN_DEFAULTS),
+            ("edge", RunConfig, MISSION_RUN_EXCLUDE, ONBOARD_RUN_DEFAULTS)]  # edge --local
 
 
 def _squash(text: str) -> str:
@@ -34,8 +36,8 @@ def _help(command: str, capsys) -> str:  # noqa: ANN001
     return capsys.readouterr().out
 
 
-@pytest.mark.parametrize("command,cls,exclude", COMMANDS, ids=[c[0] for c in COMMANDS])
-def test_every_setting_is_in_the_help_with_its_meaning_and_default(command, cls, exclude, capsys):
+@pytest.mark.parametrize("command,cls,exclude,defaults", COMMANDS, ids=[c[0] for c in COMMANDS])
+def test_every_setting_is_in_the_help_with_its_meaning_and_default(command, cls, exclude, defaults, capsys):
     text = _squash(_help(command, capsys))
     n = 0
     for path, _tp, default, doc in leaves(cls):
@@ -45,11 +47,48 @@ def test_every_setting_is_in_the_help_with_its_meaning_and_default(command, cls,
         start = text.find(_squash(flag(path)), text.index("options:"))
         assert start >= 0, f"{command} --help lacks {flag(path)}"
         after = text[start:]
-        assert after.find(_squash(doc)) >= 0, f"{command} --help: {flag(path)} lacks its meaning {doc!r}"
-        assert _squash(f"(default: {_show(default)})") in after[:len(_squash(doc)) + 400], (command, path)
+        assert 0 <= after.find(_squash(doc)) < 300, f"{command} --help: {flag(path)} lacks its meaning {doc!r}"
+        shown = defaults.get(path, default)
+        assert _squash(f"(default: {_show(shown)})") in after[:len(_squash(doc)) + 400], (command, path)
         n += 1
     assert n >= 8
     assert "--config" in text
+
+
+def test_the_mission_commands_run_with_the_defaults_their_help_shows(tmp_path):
+    """``server`` and ``edge --local`` build their RunConfig from the same flags and shown defaults; a flag given
+    changes that setting alone, and a run setting without ``--local`` is refused by name."""
+    from exploregs.cli import build_parser
+    from server.config import mission_run_config
+    from shared.config import override
+
+    p = build_parser()
+    server = p.parse_args(["server", "--connect", "tcp/127.0.0.1:1", "--store", "s"])
+    assert mission_run_config(server) == override(RunConfig(), MISSION_RUN_DEFAULTS)
+    edge = ["edge", "--local", "--replay", "m", "--out", "o"]
+    assert mission_run_config(p.parse_args(edge), ONBOARD_RUN_DEFAULTS) == override(RunConfig(), ONBOARD_RUN_DEFAULTS)
+    got = mission_run_config(p.parse_args([*edge, "--train.iterations", "7", "--no-align.solver.robust",
+                                           "--engine", "prefect"]), ONBOARD_RUN_DEFAULTS)
+    assert got == override(RunConfig(), {**ONBOARD_RUN_DEFAULTS, "train.iterations": 7,
+                                         "align.solver.robust": False, "engine": "prefect"})
+    assert main(["edge", "--replay", "m", "--out", str(tmp_path / "o"), "--connect", "tcp/127.0.0.1:1",
+                 "--train.iterations", "7"]) == 2
+    assert not (tmp_path / "o").exists()
+
+
+def test_to_flags_remakes_the_settings():
+    """``demo --fleet`` hands its settings to ``exploregs server`` as flags: they parse back to the same tree."""
+    from exploregs.cli import build_parser
+    from server.config import mission_run_config
+    from shared.config import override, to_flags
+
+    base = override(RunConfig(), MISSION_RUN_DEFAULTS)
+    cfg = override(base, {"select.strategy": "swin-3", "align.max_size": None, "align.solver.robust": False,
+                          "train.background": (0.5, 0.5, 0.5), "train.iterations": 11, "engine": "local"})
+    argv = to_flags(cfg, base, MISSION_RUN_EXCLUDE)
+    assert len(argv) == 2 * 5 + 1 + 2  # five valued flags, one switch, one tuple of three
+    args = build_parser().parse_args(["server", "--connect", "tcp/127.0.0.1:1", "--store", "s", *argv])
+    assert mission_run_config(args) == cfg and to_flags(base, base) == []
 
 
 def test_every_dataclass_of_the_tree_documents_its_fields():
@@ -131,6 +170,7 @@ def test_a_runs_config_json_reruns_to_the_same_outputs(plane, tmp_path):
     assert doc["type"] == "RunConfig" and doc["config"] == to_dict(read_config(again, RunConfig))
     assert doc["config"]["train"]["iterations"] == 30 and doc["config"]["dataset"] == str(plane)
     assert (first / "pairs.json").read_text() == (again / "pairs.json").read_text()
+    assert json.loads((first / "summary.json").read_text())["pairs_source"] == "swin-2"  # the strategy asked ran
     a1, a2 = (json.loads((d / "align.json").read_text()) for d in (first, again))
     assert (a1["n_registered"], a1["n_pairs"]) == (a2["n_registered"], a2["n_pairs"])
     assert a1["ate"] == pytest.approx(a2["ate"], rel=1e-6, abs=1e-9)

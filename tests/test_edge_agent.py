@@ -159,7 +159,8 @@ def test_local_gives_the_outputs_of_run(tmp_path):
     from tests.synthetic import make_plane_dataset
 
     plane = make_plane_dataset(tmp_path / "plane", n=9, width=64, height=48)
-    opts = ["--strategy", "swin-2", "--backend", "depth", "--iterations", "20", "--test-every", "4"]
+    opts = ["--select.strategy", "swin-2", "--align.backend", "depth", "--train.iterations", "20",
+            "--train.test-every", "4"]  # the flags of `exploregs run` (the same generated options)
     r = subprocess.run([sys.executable, "-m", "exploregs", "edge", "--local", "--replay", str(plane), "--speed", "0",
                         "--out", str(tmp_path / "local"), "--quiet", *opts],
                        cwd=REPO, env=ENV, capture_output=True, text=True, timeout=300)
@@ -167,8 +168,7 @@ def test_local_gives_the_outputs_of_run(tmp_path):
     assert "no router, no server" in (tmp_path / "local" / "edge.log").read_text()
     check_contract("run", tmp_path / "local")
     r = subprocess.run([sys.executable, "-m", "exploregs", "run", str(plane), "--out", str(tmp_path / "run"),
-                        "--align.poses", "prior", "--engine", "local", "--select.strategy", "swin-2",
-                        "--align.backend", "depth", "--train.iterations", "20", "--train.test-every", "4"],
+                        "--align.poses", "prior", "--engine", "local", *opts],
                        cwd=REPO, env=ENV, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
 

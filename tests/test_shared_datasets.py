@@ -113,3 +113,19 @@ def test_ply_and_pairs_round_trip(tmp_path):
     assert back.pairs == ps.pairs and back.keyframes == ps.keyframes and back.params == {"tau": 0.03}
     with pytest.raises(InputError, match="out of range"):
         PairSet(["a"], [(0, 3)])
+
+
+def test_pose_graph_attaches_frames_then_bridges():
+    """The one policy of run's select stage and ``align --align.views all``: frames attached to the keyframes
+    beside them in flight order, then the components joined along the flight (the bridging pairs counted)."""
+    from shared.pairs import pose_graph, strategy_pairs
+
+    order = [f"f{i}" for i in range(7)]
+    ps = PairSet(["f0", "f2", "f5", "f6"], [(0, 1), (2, 3)], "bow", {})  # two components: f0-f2, f5-f6
+    out, bridged = pose_graph(ps, order)
+    assert bridged == 1 and out.keyframes == ps.keyframes and out.pairs == [(0, 1), (1, 2), (2, 3)]
+    out, bridged = pose_graph(ps, order, ["f1", "f3"])  # f1 between f0 and f2; f3 between f2 and f5: joins them
+    assert out.keyframes == ["f0", "f1", "f2", "f3", "f5", "f6"] and bridged == 0 and out.is_connected()
+    assert out.pairs == [(0, 1), (0, 2), (1, 2), (2, 3), (3, 4), (4, 5)] and out.extra["registered_test_views"]
+    swin = strategy_pairs(order, "swin-2")
+    assert pose_graph(swin, order) == (swin, 0)

@@ -39,7 +39,7 @@ from shared.errors import InputError
 from shared.files import write_json
 from shared.images import fit_size
 from shared.metrics import ate as ate_metric
-from shared.pairs import PairSet, sliding_window_pairs
+from shared.pairs import PairSet, strategy_pairs
 
 __all__ = ["AlignConfig", "AlignResult", "align_dataset", "align_pointmaps", "write_alignment", "read_alignment",
            "resolve_pairs", "resolve_route", "check_pair_graph"]
@@ -70,8 +70,7 @@ def resolve_pairs(dataset: Dataset, pairs: PairSet | None) -> tuple[PairSet, str
     p = Path(dataset.root) / "pairs.json"
     if p.is_file():
         return PairSet.load(p).without(skipped), str(p)
-    n = len(dataset)
-    return PairSet(list(dataset.names), sliding_window_pairs(n, 5), "swin-5", {"k": 5}), "swin-5 (no pairs given)"
+    return strategy_pairs(list(dataset.names), "swin-5"), "swin-5 (no pairs given)"
 
 
 def check_pair_graph(pairs: PairSet, allow_disconnected: bool = False) -> None:

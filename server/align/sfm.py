@@ -17,6 +17,7 @@ from server.views import View
 from shared.camera import colmap_to_c2w
 from shared.errors import InputError
 from shared.images import save_image
+from shared.pairs import retrieval_pairs
 
 
 @dataclass
@@ -78,27 +79,6 @@ def retrieval_similarity_reference(descriptors: list[np.ndarray], queries: list[
             knn = bf.knnMatch(d[u], d[x], k=2)
             sim[a, x] = sum(1 for m in knn if len(m) == 2 and m[0].distance < ratio * m[1].distance)
     return sim
-
-
-def bridge_pairs(sim: np.ndarray, queries: list[int], pairs: list[tuple[int, int]], k: int
-                 ) -> list[tuple[int, int]]:
-    """Retrieval pairs for views the mapper could not register: each query with its ``k`` most similar other
-    views (rows of ``sim``), skipping pairs already matched."""
-    have = {tuple(sorted(q)) for q in pairs}
-    out: set[tuple[int, int]] = set()
-    for a, u in enumerate(queries):
-        added = 0
-        for x in (int(x) for x in np.argsort(-sim[a], kind="stable")):
-            if x == u:
-                continue
-            q = (min(u, x), max(u, x))
-            if q in have or q in out:
-                continue
-            out.add(q)
-            added += 1
-            if added >= k:
-                break
-    return sorted(out)
 
 
 def _log(msg: str, progress: bool) -> None:
@@ -274,7 +254,7 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
             db.close()
             # only the registered views are candidates: a bridge between two unregistered views joins nothing
             sim = retrieval_similarity(desc, unreg, candidates=[k for k in range(len(names)) if k not in unreg])
-            extra = bridge_pairs(sim, unreg, pairs, bridge)
+            extra = retrieval_pairs(sim, unreg, pairs, bridge)
             n_bridge = len(extra)
             t0 = time.perf_counter()
             match(extra, "bridge")
