@@ -106,7 +106,12 @@ class Station:
             n, secs = m.loaded
             LOG.info("resumed %s from its journal: %d messages, state %s, %d seqs stored (%.2f s)", m.name, n,
                      m.state, len(m.seqs), secs)
-            self._worker(m)
+            w = self._worker(m)
+            if m.state == "finished" and not w.done_flag.is_file():
+                how = "every stage runs again (--engine local keeps no task results)" if self.cfg.run.engine == \
+                    "local" else "the tasks a run before finished come from their persisted results (" + \
+                    str(self.cfg.result_storage or pipeline.cache_dir(w.run_dir) / "results") + ")"
+                LOG.info("%s: finished, no summary sent yet: its reconstruction runs again; %s", m.name, how)
         LOG.info("server %s ready: store %s, connected to %s", self.cfg.server_id, self.store.root,
                  ", ".join(self.cfg.connect) or self.cfg.zenoh_config)
 
@@ -244,6 +249,7 @@ class MissionWorker(threading.Thread):
         while not self.station.stop.is_set():
             self.wake.wait(timeout=1.0)
             self.wake.clear()
+            final = False  # an error of the final run fails the mission; one of the in-flight work waits
             try:
                 # the Parquet tables at most every 5 s while messages stream in (and whenever the state settles)
                 tables = time.time() - self._tables_t > 5.0 or m.state in ("landed", "finished", "aborted")
@@ -255,6 +261,7 @@ class MissionWorker(threading.Thread):
                     self._finished_seen = self._finished_seen or time.time()
                     waited = time.time() - self._finished_seen
                     if m.complete() or waited > self.station.cfg.complete_timeout:
+                        final = True
                         self.finish(incomplete=not m.complete())
                         continue
                     self.progress("waiting", 0, len(STAGES),
@@ -264,18 +271,26 @@ class MissionWorker(threading.Thread):
                 elif self.station.cfg.in_flight and time.time() - self._last_pass > 1.0:
                     self.in_flight()
                     self._last_pass = time.time()
-            except InputError as e:  # not enough yet (e.g. fewer than 2 keyframes): wait for more
-                LOG.debug("%s: in-flight work waits: %s", m.name, e)
+            except InputError as e:
+                if not final:  # in flight, not enough yet (e.g. fewer than 2 keyframes): wait for more
+                    LOG.debug("%s: in-flight work waits: %s", m.name, e)
+                    continue
+                LOG.error("%s: failed: %s", m.name, e)  # the final run: the data cannot make a splat; said once
+                self.failed(str(e))
             except Exception as e:  # noqa: BLE001 - the mission failed, the server goes on
                 LOG.exception("%s: failed: %s", m.name, e)
-                if m.state != "finished":
+                if not final:
                     continue  # in-flight work failed: the final run will say more
-                reason = f"{type(e).__name__}: {e}"
-                self.progress("failed", 0, len(STAGES), reason)
-                self.station.publish(m.key, "result/summary", {"text": json.dumps({"error": reason, "mission": {
-                    "fleet": m.fleet, "drone": m.drone, "mission": m.mission}})})
-                self.done_flag.parent.mkdir(parents=True, exist_ok=True)
-                self.done_flag.write_text(json.dumps({"failed": reason}))
+                self.failed(f"{type(e).__name__}: {e}")
+
+    def failed(self, reason: str) -> None:
+        """The final run failed: tell the drone (progress ``failed``, a summary with the error) and never retry."""
+        m = self.m
+        self.progress("failed", 0, len(STAGES), reason)
+        self.station.publish(m.key, "result/summary", {"text": json.dumps({"error": reason, "mission": {
+            "fleet": m.fleet, "drone": m.drone, "mission": m.mission}})})
+        self.done_flag.parent.mkdir(parents=True, exist_ok=True)
+        self.done_flag.write_text(json.dumps({"failed": reason}))
 
     # ------------------------------------------------------------------ in flight
 

@@ -2,7 +2,8 @@
 
 ``STORE/<fleet>/<drone>/<mission>/`` is a mission dataset every command reads (``images/NNNNNN.<ext>``,
 ``depth/`` for RGB-D, ``transforms.json`` with the drone's odometry, ``pairs.json``, ``mission.json``) plus
-``tables/*.parquet`` (keyframes, frames, features, pairs, telemetry, status: what arrived, one row a message).
+``tables/*.parquet`` (keyframes, frames, features, pairs, telemetry, status: what arrived, one row a message, the
+drone's ``stamp`` as sent and ``received``, the arrival time by this server's clock).
 
 The journal ``.wire/<topic>/<id>.arrow`` holds each accepted message as it came (written, fsynced and renamed
 before it counts as stored), so a message is stored at most once per (fleet, drone, mission, topic, id) and a
@@ -106,7 +107,7 @@ class Mission:
             elif topic in ("pairs", "telemetry") and int(rec["seq"]) != int(item):
                 raise InputError(f"{key}: payload seq {rec['seq']} differs from the key's id {item}")
             _atomic_write(self.journal / topic / f"{ident}.arrow", payload)
-            self._apply(topic, ident, rec)
+            self._apply(topic, ident, rec, time.time())
             return True
 
     def _write_view(self, topic: str, rec: dict) -> None:
@@ -115,8 +116,11 @@ class Mission:
         if rec["depth"]:
             _atomic_write(self.root / "depth" / f"{idx:06d}.png", rec["depth"])
 
-    def _apply(self, topic: str, ident: str, rec: dict) -> None:
+    def _apply(self, topic: str, ident: str, rec: dict, received: float) -> None:
+        """Index a stored message; ``received`` is when it arrived by this server's clock (the drone's ``stamp``
+        stays as sent: ordering goes by seq and frame index, never by either clock)."""
         seq = int(rec["seq"])
+        rec = {**rec, "received": received}
         self.stored[(topic, ident)] = seq
         self.seqs.add(seq)
         self._ranges = wire.to_ranges(self.seqs)
@@ -126,7 +130,7 @@ class Mission:
                         has_depth=bool(rec["depth"]), image_bytes=len(rec["image"]))
             self.views[int(rec["index"])] = meta
         elif topic == "features":
-            self.features[int(rec["index"])] = {"seq": seq, "index": int(rec["index"]),
+            self.features[int(rec["index"])] = {"seq": seq, "index": int(rec["index"]), "received": received,
                                                 "n_keypoints": len(rec["keypoints"]),
                                                 "n_words": len(rec["bow_words"])}
         elif topic == "pairs":
@@ -147,7 +151,7 @@ class Mission:
             for f in sorted(self.journal.glob("*/*.arrow")):
                 topic = f.parent.name
                 rec = wire.decode(topic, f.read_bytes())
-                self._apply(topic, f.stem, rec)
+                self._apply(topic, f.stem, rec, f.stat().st_mtime)  # the journal file was written on arrival
                 n += 1
             self.dirty = True
         return n
@@ -248,7 +252,8 @@ class Mission:
             "frames": [{k: v for k, v in r.items() if k != "topic"} for i, r in sorted(self.views.items())
                        if r["topic"] == "frame"],
             "features": [self.features[i] for i in sorted(self.features)],
-            "pairs": [{"seq": s, "i": i, "j": j, "score": sc} for s in sorted(self.pairs)
+            "pairs": [{"seq": s, "i": i, "j": j, "score": sc, "received": self.pairs[s]["received"]}
+                      for s in sorted(self.pairs)
                       for i, j, sc in zip(self.pairs[s]["i"], self.pairs[s]["j"], self.pairs[s]["score"],
                                           strict=True)],
             "telemetry": [self.telemetry[s] for s in sorted(self.telemetry)],

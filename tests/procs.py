@@ -96,3 +96,27 @@ class Fleet:
         if self.server is not None:
             stop(self.server)
         stop(self.router)
+
+
+def short_flight(dst: Path, n: int, src: Path = WAREHOUSE) -> Path:
+    """The first ``n`` frames of the recorded mission ``src`` as a mission folder of their own (images, depth,
+    transforms.json, mission.json with their frame times, ground truth), for a quicker replay."""
+    import json
+    import shutil
+
+    t = json.loads((src / "transforms.json").read_text())
+    t["frames"] = t["frames"][:n]
+    for f in t["frames"]:
+        for k in ("file_path", "depth_file_path"):
+            if k in f:
+                (dst / f[k]).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(src / f[k], dst / f[k])
+    (dst / "transforms.json").write_text(json.dumps(t, indent=1))
+    m = json.loads((src / "mission.json").read_text())
+    m.update(frame_stamps=m["frame_stamps"][:n], n_frames=n)
+    (dst / "mission.json").write_text(json.dumps(m, indent=1))
+    gt = json.loads((src / "ground_truth.json").read_text())
+    if isinstance(gt.get("frames"), list):
+        gt["frames"] = gt["frames"][:n]
+    (dst / "ground_truth.json").write_text(json.dumps(gt, indent=1))
+    return dst

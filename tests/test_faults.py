@@ -2,12 +2,16 @@
 the mission's last seq stored exactly once), and a whole mission over the secure router (mutual TLS, access
 control) with the real edge agent and server, including a drone that claims another drone's name.
 
-The router is ``exploregs router``; the store is ``exploregs server`` in the secure mission and the storing
-subscriber ``tests/wire_sink.py`` in the router restart (it answers the ``stored`` acknowledgement and publishes
-a summary once a mission is complete, so the edge can wait for it without a reconstruction). The edge killed
+The router is ``exploregs router``, the store ``exploregs server`` (a tiny local reconstruction, so the edge
+gets its summary), and what is stored is read from the store's Parquet tables and journal. The edge killed
 mid-mission (its spool replayed on the next start) is
 ``tests/test_edge_agent.py::test_spool_survives_kill_9_and_is_replayed``; the server killed mid-mission is
 ``tests/test_station.py::test_server_restarted_mid_mission_stores_every_message_once``.
+
+The server killed mid-flow (SIGKILL while the mission's Prefect flow trains) resumes from the tasks' persisted
+results, read from Prefect's own task-run records; duplicated, reordered and late messages and drones whose
+clocks are 5 minutes off are published at the real server (``tests/wire_publisher.py``) and stored once each,
+in index order.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from shared import wire
@@ -62,68 +67,85 @@ def stop(p: subprocess.Popen, sig: int = signal.SIGINT) -> None:
             p.wait()
 
 
-def stored(store: Path, fleet: str, drone: str, mission: str) -> dict[str, list[dict]]:
-    folder = store / fleet / drone / mission
-    out = {}
-    for t in wire.EDGE_TOPICS:
-        path = folder / f"{t}.jsonl"
-        out[t] = [json.loads(x) for x in path.read_text().splitlines()] if path.is_file() else []
-    return out
+def stored_tables(store: Path, fleet: str, drone: str, mission: str) -> dict[str, list[dict]]:
+    """The mission's Parquet tables in the store of ``exploregs server`` (``{}`` for a table not written yet)."""
+    import pyarrow.parquet as pq
+
+    folder = store / fleet / drone / mission / "tables"
+    return {t: pq.read_table(folder / f"{t}.parquet").to_pylist() if (folder / f"{t}.parquet").is_file() else []
+            for t in ("keyframes", "frames", "features", "pairs", "telemetry", "status")}
+
+
+def journal_count(store: Path, fleet: str, drone: str, mission: str, topic: str) -> int:
+    return len(list((store / fleet / drone / mission / ".wire" / topic).glob("*.arrow")))
 
 
 def check_complete(got: dict[str, list[dict]]) -> dict:
-    """Every seq up to the finished status's last_seq stored exactly once (the status itself comes after it),
-    every keyframe once."""
+    """From the store's tables: every seq up to the finished status's last_seq stored (the status itself comes
+    after it), each message once, every keyframe once."""
     status = [x for x in got["status"] if x["state"] == "finished"]
     assert status, "no finished status stored"
     last = status[-1]["last_seq"]
-    seqs = [x["seq"] for t in got for x in got[t]]
+    per_message = [x["seq"] for t in ("keyframes", "frames", "features", "telemetry", "status") for x in got[t]]
+    pair_seqs = {x["seq"] for x in got["pairs"]}  # one row a pair, one seq a message
+    seqs = per_message + sorted(pair_seqs)
     assert len(seqs) == len(set(seqs)), "a message was stored twice"
     assert set(range(last + 1)) <= set(seqs), f"missing seqs {sorted(set(range(last + 1)) - set(seqs))[:20]}"
     assert set(seqs) - set(range(last + 1)) == {x["seq"] for x in status}
-    keys = [x["key"] for x in got["keyframe"]]
-    assert keys and len(keys) == len(set(keys))
-    return {"last_seq": last, "keyframes": len(keys)}
+    index = [x["index"] for x in got["keyframes"]]
+    assert index and index == sorted(set(index)), "keyframes not once each, in index order"
+    return {"last_seq": last, "keyframes": len(index)}
 
 
-def edge_args(connect: str, out: Path, fleet: str, drone: str, mission: str, *extra: str) -> list[str]:
+TINY_RUN = ("--train.iterations", "5", "--align.max-size", "96", "--train.max-size", "96")
+
+
+def edge_args(connect: str, out: Path, fleet: str, drone: str, mission: str, *extra: str,
+              replay: Path = DEMO) -> list[str]:
     return ["exploregs", "edge", "--connect", connect, "--fleet", fleet, "--drone", drone, "--mission", mission,
-            "--replay", str(DEMO), "--out", str(out), "--quiet", *extra]
+            "--replay", str(replay), "--out", str(out), "--quiet", *extra]
 
 
-def _router_restart(tmp_path: Path, outage_s: float) -> None:
+def _router_restart(tmp_path: Path, outage_s: float, flight: Path = DEMO, speed: str = "2") -> None:
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     router_cmd = ["exploregs", "router", "--listen", endpoint]
     router = start(router_cmd, tmp_path / "router.log", "router ready")
-    sink = start(["tests.wire_sink", "--connect", endpoint, "--out", str(tmp_path / "store"), "--summary"],
-                 tmp_path / "sink.log", "sink ready")
-    edge = start(edge_args(endpoint, tmp_path / "edge", "f1", "d1", "m1", "--speed", "2", "--timeout", "120"),
-                 tmp_path / "edge.log")
+    store = tmp_path / "store"
+    server = start(["exploregs", "server", "--connect", endpoint, "--store", str(store), "--engine", "local",
+                    "--no-in-flight", *TINY_RUN], tmp_path / "server.log", "server ready")
+    edge = start(edge_args(endpoint, tmp_path / "edge", "f1", "d1", "m1", "--speed", speed, "--timeout", "300",
+                           replay=flight), tmp_path / "edge.log")
     try:
         deadline = time.monotonic() + 90
-        while len(stored(tmp_path / "store", "f1", "d1", "m1")["keyframe"]) < 3:
+        while journal_count(store, "f1", "d1", "m1", "keyframe") < 3:
             assert time.monotonic() < deadline and edge.poll() is None, (tmp_path / "edge.log").read_text()[-3000:]
             time.sleep(0.1)
         stop(router, signal.SIGKILL)  # mid-mission: the link to the ground station is gone
-        before = len(stored(tmp_path / "store", "f1", "d1", "m1")["keyframe"])
+        before = journal_count(store, "f1", "d1", "m1", "keyframe")
         time.sleep(outage_s)
         assert edge.poll() is None, "the edge gave up while the router was down"
         router = start(router_cmd, tmp_path / "router.log", "router ready")
-        rc = edge.wait(240)
+        rc = edge.wait(360)
     finally:
-        for p in (edge, sink, router):
+        for p in (edge, server, router):
             stop(p, signal.SIGKILL)
     assert rc == 0, (tmp_path / "edge.log").read_text()[-3000:]
-    got = stored(tmp_path / "store", "f1", "d1", "m1")
-    done = check_complete(got)
-    assert done["keyframes"] > before  # keyframes flown while the router was down arrived afterwards
+    summary = json.loads((tmp_path / "edge" / "summary.json").read_text())
+    assert summary["mission"]["complete"] and summary["mission"]["missing_seqs"] == 0, summary["mission"]
+    done = check_complete(stored_tables(store, "f1", "d1", "m1"))
     link = json.loads((tmp_path / "edge" / "link.json").read_text())
-    assert link["in_spool"] == 0
+    assert link["in_spool"] == 0 and link["acknowledged"] == link["published"], link
+    assert done["keyframes"] == link["keyframes"] > before  # keyframes flown while the router was down came later
+    assert journal_count(store, "f1", "d1", "m1", "keyframe") == done["keyframes"]
+    assert sum(journal_count(store, "f1", "d1", "m1", t) for t in wire.EDGE_TOPICS) == link["published"]
 
 
 def test_router_restart_mid_mission_stores_every_message_once(tmp_path):
-    _router_restart(tmp_path, outage_s=4.0)
+    from tests.procs import short_flight
+
+    # 24 frames at their recorded rate (12 s): the router goes down after the third keyframe is stored
+    _router_restart(tmp_path, outage_s=4.0, flight=short_flight(tmp_path / "flight", 24), speed="1")
 
 
 @pytest.mark.slow
@@ -180,3 +202,171 @@ def test_a_mission_over_the_secure_router(tmp_path):
     refused = [ln for ln in log.splitlines() if "CertCommonName(exploregs-server)" in ln and "unauthorized" in ln
                and "(ingress)" in ln and ("Subscriber" in ln or "Queryable" in ln) and not ln.endswith(" exploregs")]
     assert not refused, refused[:3]
+
+
+# ---------------------------------------------------------------------------- the server killed mid-flow
+
+RESUME_FLOW = "exploregs-reconstruct"
+
+
+def flow_task_runs(home: Path) -> list[dict[str, list[str]]]:
+    """Prefect's own records of the server's mission flow runs (the database of the ephemeral API the server runs
+    with ``PREFECT_HOME`` ``home``), oldest run first: ``{task name: [state names]}`` per flow run."""
+    import sqlite3
+
+    db = home / "prefect.db"
+    if not db.is_file():
+        return []
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)
+        try:
+            runs = [r[0] for r in con.execute(
+                "SELECT fr.id FROM flow_run fr JOIN flow f ON fr.flow_id = f.id WHERE f.name = ? ORDER BY fr.created",
+                (RESUME_FLOW,))]
+            out = []
+            for rid in runs:
+                tasks: dict[str, list[str]] = {}
+                for name, state in con.execute("SELECT name, state_name FROM task_run WHERE flow_run_id = ? "
+                                               "ORDER BY name", (rid,)):
+                    tasks.setdefault(name.rsplit("-", 1)[0], []).append(state)
+                out.append(tasks)
+            return out
+        finally:
+            con.close()
+    except sqlite3.Error:  # the API is migrating or writing: ask again
+        return []
+
+
+def _wait_runs(home: Path, ok, timeout: float, what: str, log: Path) -> list[dict[str, list[str]]]:
+    deadline = time.monotonic() + timeout
+    while True:
+        runs = flow_task_runs(home)
+        if ok(runs):
+            return runs
+        assert time.monotonic() < deadline, f"{what} within {timeout} s: {runs}\n{log.read_text()[-3000:]}"
+        time.sleep(0.3)
+
+
+def _server_killed_mid_flow(tmp_path: Path, flight: Path, server_args: tuple[str, ...]) -> None:
+    """Router, server (Prefect engine) and edge replaying ``flight``; the server is SIGKILLed (its process group,
+    the ephemeral Prefect API with it) while the flow trains, then started again on the same store: the edge gets
+    its summary, and Prefect's task-run records show that the second flow run took every task the first had
+    finished from its persisted result (state Cached) and ran only what had not finished."""
+    from tests.procs import Fleet
+
+    home = tmp_path / "prefect-home"  # the server's own (the tests' shared home holds other tests' runs)
+    fleet = Fleet(tmp_path, server_args, {"PREFECT_HOME": str(home)})
+    out = tmp_path / "edge"
+    edge = start(edge_args(fleet.endpoint, out, "f1", "d1", "m1", "--speed", "0", "--timeout", "900",
+                                replay=flight), tmp_path / "edge.log")
+    try:
+        first = _wait_runs(home, lambda r: r and "Running" in r[-1].get("train", []), 600,
+                           "the flow's train task never ran", fleet.server_log)[-1]
+        stop(fleet.server, signal.SIGKILL)  # mid-flow: nothing flushed, the Prefect API gone with it
+        assert not (out / "summary.json").exists() and edge.poll() is None
+        fleet.start_server()
+        rc = edge.wait(600)
+        runs = _wait_runs(home, lambda r: len(r) >= 2 and r[-1].get("evaluate") == ["Completed"], 60,
+                          "the resumed flow run's records", fleet.server_log)
+    finally:
+        stop(edge, signal.SIGKILL)
+        fleet.stop()
+    assert rc == 0, (tmp_path / "edge.log").read_text()[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["mission"]["complete"] and summary["psnr"] is not None, summary
+    assert len(runs) == 2, runs  # the killed run and the resumed one, nothing else
+    first, resumed = runs
+    done_before = {t for t, states in first.items() if states and all(s == "Completed" for s in states)}
+    assert {"select", "align"} <= done_before and "evaluate" not in first, first
+    for t in done_before - {"pointmap"}:
+        assert resumed[t] == ["Cached"], (t, first, resumed)  # taken from its persisted result, not run again
+    assert all(s == "Cached" for s in resumed.get("pointmap", [])), resumed  # (pair files are reused without one)
+    assert resumed["train"] == ["Completed"] and resumed["evaluate"] == ["Completed"], resumed
+    log = fleet.server_log.read_text()
+    assert "f1/d1/m1: finished, no summary sent yet: its reconstruction runs again" in log
+    assert log.count("reconstruction starts") == 2
+
+
+def test_server_killed_mid_flow_resumes_from_persisted_task_results(tmp_path):
+    from tests.procs import short_flight
+
+    flight = short_flight(tmp_path / "flight", 10)  # 10 frames, 1 held out; training long enough to be killed in
+    _server_killed_mid_flow(tmp_path, flight, ("--no-in-flight", "--train.iterations", "150", "--align.max-size",
+                                               "96", "--train.max-size", "96"))
+
+
+@pytest.mark.slow
+def test_server_killed_mid_flow_of_the_whole_flight_resumes(tmp_path):
+    _server_killed_mid_flow(tmp_path, DEMO, ("--train.iterations", "200", "--align.max-size", "128",
+                                             "--train.max-size", "128"))
+
+
+# ------------------------------------------------- duplicated, reordered, late messages; a drone's clock off
+
+def _journal_mtime(root: Path, key: str, seq: int) -> float:
+    k = wire.parse_key(key)
+    return (root / ".wire" / k.topic / f"{k.id if k.id is not None else seq}.arrow").stat().st_mtime
+
+
+def test_duplicated_reordered_late_and_skewed_messages_are_stored_once_in_order(tmp_path):
+    """Four drones at one ``exploregs server``: one puts every message 3 times in a shuffled order, one sends its
+    last messages after its ``finished`` status, two have clocks 5 minutes ahead and behind. Every message is
+    stored exactly once, keyframes in index order in the dataset and its tables; nothing is dropped for its stamp
+    (the drone's stamps are stored as sent, the server's own clock gives ``received``), and the drones'
+    publish-to-acknowledged latencies, timed on each drone's own clock, are not shifted by its offset."""
+    import pyarrow.parquet as pq
+
+    from shared.datasets import open_dataset
+    from shared.pairs import PairSet
+    from tests.procs import WAREHOUSE, Fleet
+
+    n = 10
+    ps, ds = PairSet.load(WAREHOUSE / "pairs.json"), open_dataset(WAREHOUSE)
+    keyframes = [k for k, f in enumerate(ds.frames[:n]) if f.name in set(ps.keyframes)]
+    cases = {"dup": ("--duplicate", "3", "--shuffle", "7"), "late": ("--late", "6", "--late-after", "4"),
+             "ahead": ("--clock-offset", "300"), "behind": ("--clock-offset", "-300")}
+    fleet = Fleet(tmp_path, ("--engine", "local", "--no-in-flight", "--complete-timeout", "300",
+                             *TINY_RUN))
+    try:
+        t0 = time.time()
+        pubs = {d: fleet.publisher(tmp_path / d, drone=d, frames=n, extra=("--no-wait", "--timeout", "150", *x))
+                for d, x in cases.items()}
+        for d, p in pubs.items():
+            assert p.wait(timeout=200) == 0, (tmp_path / d / "publisher.log").read_text()[-3000:]
+        t1 = time.time()
+        got = {d: json.loads((tmp_path / d / "publisher.json").read_text()) for d in cases}
+        for d in cases:  # the tables are rewritten once the mission is complete
+            path = fleet.store / "f1" / d / "m1" / "tables" / "telemetry.parquet"
+            deadline = time.monotonic() + 60
+            while not (path.is_file() and pq.read_table(path).num_rows == n):
+                assert time.monotonic() < deadline, f"{d}: tables not complete: {fleet.server_log.read_text()[-3000:]}"
+                time.sleep(0.3)
+        log = fleet.server_log.read_text()
+    finally:
+        fleet.stop()
+    counts = json.loads(fleet.server_log.read_text().split("stopping: ")[-1].splitlines()[0].replace("'", '"'))
+    assert counts["stored"] == sum(g["messages"] for g in got.values()), counts  # each message once, none twice
+    assert counts["duplicates"] >= 2 * got["dup"]["messages"] and counts["refused"] == 0, counts
+    for d, g in got.items():
+        root = fleet.store / "f1" / d / "m1"
+        assert len(list((root / ".wire").glob("*/*.arrow"))) == g["messages"], d
+        tables = {t: pq.read_table(root / "tables" / f"{t}.parquet").to_pylist()
+                  for t in ("keyframes", "frames", "telemetry", "status")}
+        assert [r["index"] for r in tables["keyframes"]] == keyframes, d  # each keyframe once, in index order
+        assert sorted(r["index"] for r in tables["keyframes"] + tables["frames"]) == list(range(n)), d
+        names = [f.name for f in open_dataset(root).frames]
+        assert names == sorted(names) and len(names) == n, d  # the dataset in flight order, whatever the arrival
+        assert len(PairSet.load(root / "pairs.json").keyframes) == len(keyframes), d
+        assert f"f1/{d}/m1: complete ({len(keyframes)} keyframes, {n} views)" in log, d
+        # time: the drone's stamps as it sent them; arrival by the server's clock; latency on the drone's clock
+        rows = tables["keyframes"] + tables["frames"] + tables["telemetry"] + tables["status"]
+        assert all(t0 - 1 <= r["received"] <= t1 + 1 for r in rows), d
+        assert all(r["stamp"] == g["stamps"][str(r["seq"])] for r in rows), d  # stored as the drone sent them
+        skew = np.median([r["stamp"] - r["received"] for r in tables["keyframes"]])
+        assert abs(skew - g["clock_offset"]) < 30, (d, skew)
+        assert 0 <= g["ack_latency_ms_p50"] <= g["ack_latency_ms_max"] < 30_000, (d, g["ack_latency_ms_max"])
+    late = got["late"]
+    assert late["late"] and any("/keyframe/" in k or "/frame/" in k for k in late["late"]), late["late"]
+    root = fleet.store / "f1" / "late" / "m1"
+    t_finished = _journal_mtime(root, "exploregs/f1/late/m1/status", late["finished_seq"])
+    assert all(_journal_mtime(root, k, -1) > t_finished for k in late["late"])  # they did arrive after `finished`

@@ -6,6 +6,11 @@ sends status ``started``, then per frame in flight order a ``keyframe`` (the fra
 ``finished`` status; it keeps every message (its spool, in memory) until the server's ``stored`` queryable
 acknowledges it and re-publishes what is not, then waits for ``result/splat`` and ``result/summary`` and writes
 them (and every refusal and progress message) into OUT. Not the product's edge (``exploregs edge``).
+
+Faults a flaky link or a drone makes, for the server's tests: ``--duplicate N`` puts every message N times,
+``--shuffle SEED`` sends them in a random order, ``--late K --late-after S`` holds the last K data messages back
+until S seconds after the ``finished`` status went out, ``--clock-offset S`` is a drone whose clock is S seconds
+off (every stamp it sends is wall time + S, and it times its acknowledgements by that clock too).
 """
 
 from __future__ import annotations
@@ -40,8 +45,9 @@ def forged_keyframe(index: int, seq: int) -> bytes:
     return sink.getvalue().to_pybytes()
 
 
-def build_messages(dataset: Path, n_frames: int | None) -> list[tuple[str, str | None, dict]]:
-    """(topic, id, record) in sending order, seqs assigned 0.. (the last one the finished status)."""
+def build_messages(dataset: Path, n_frames: int | None, t0: float = 0.0) -> list[tuple[str, str | None, dict]]:
+    """(topic, id, record) in sending order, seqs assigned 0.. (the last one the finished status); stamps are
+    ``t0`` + 0.25 s a frame."""
     ds = open_dataset(dataset)
     n = min(len(ds), n_frames or len(ds))
     ps = PairSet.load(dataset / "pairs.json") if (dataset / "pairs.json").is_file() else None
@@ -57,7 +63,7 @@ def build_messages(dataset: Path, n_frames: int | None) -> list[tuple[str, str |
         msgs.append((topic, None if item is None else str(item), rec))
 
     add("status", None, {"state": "started", "n_frames": 0, "n_keyframes": 0, "n_pairs": 0, "last_seq": -1,
-                         "stamp": 0.0, "message": "test publisher"})
+                         "stamp": t0, "message": "test publisher"})
     sent_kf: set[int] = set()
     n_pairs = 0
     for k in range(n):
@@ -67,7 +73,7 @@ def build_messages(dataset: Path, n_frames: int | None) -> list[tuple[str, str |
         enc = "png" if raw[:4] == b"\x89PNG" else "jpeg"
         depth = fr.depth_path.read_bytes() if fr.depth_path is not None else b""
         topic = "keyframe" if fr.name in kf_names else "frame"
-        add(topic, k, {"index": k, "stamp": 0.25 * k, "width": cam.width, "height": cam.height,
+        add(topic, k, {"index": k, "stamp": t0 + 0.25 * k, "width": cam.width, "height": cam.height,
                        "intrinsics": (cam.fx, cam.fy, cam.cx, cam.cy), "c2w": fr.c2w, "encoding": enc,
                        "image": raw, "depth": depth, "depth_scale": fr.depth_scale})
         if topic == "keyframe":
@@ -83,10 +89,10 @@ def build_messages(dataset: Path, n_frames: int | None) -> list[tuple[str, str |
                 add("pairs", len(msgs), {"i": [p[0] for p in new], "j": [p[1] for p in new],
                                          "score": [1.0] * len(new)})
         pos = fr.c2w[:3, 3]
-        add("telemetry", len(msgs), {"stamp": 0.25 * k, "position": pos, "yaw": 0.0, "velocity": [0.0, 0.0, 0.0],
+        add("telemetry", len(msgs), {"stamp": t0 + 0.25 * k, "position": pos, "yaw": 0.0, "velocity": [0.0, 0.0, 0.0],
                                      "coverage": float("nan"), "mode": "replay"})
     add("status", None, {"state": "finished", "n_frames": n, "n_keyframes": len(sent_kf), "n_pairs": n_pairs,
-                         "last_seq": len(msgs), "stamp": 0.25 * n, "message": "replayed"})
+                         "last_seq": len(msgs), "stamp": t0 + 0.25 * n, "message": "replayed"})
     return msgs
 
 
@@ -103,10 +109,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--malformed", action="store_true", help="also send a forged keyframe and garbage bytes")
     ap.add_argument("--timeout", type=float, default=300.0)
     ap.add_argument("--no-wait", action="store_true", help="leave once everything is acknowledged")
+    ap.add_argument("--duplicate", type=int, default=1, help="put every message this many times")
+    ap.add_argument("--shuffle", type=int, default=None, metavar="SEED", help="send the messages in a random order")
+    ap.add_argument("--late", type=int, default=0, help="hold the last K data messages back until after `finished`")
+    ap.add_argument("--late-after", type=float, default=3.0, help="seconds after `finished` the late ones go")
+    ap.add_argument("--clock-offset", type=float, default=0.0, help="this drone's clock is off by S seconds")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    msgs = build_messages(Path(a.dataset), a.frames)
+
+    def clock() -> float:  # the drone's own clock
+        return time.time() + a.clock_offset
+
+    msgs = build_messages(Path(a.dataset), a.frames, clock())
     payloads = {m[2]["seq"]: (wire.key_expr(a.fleet, a.drone, a.mission, m[0], m[1]),
                               wire.encode(m[0], m[2])) for m in msgs}
     session = open_session("client", [a.connect])
@@ -135,24 +150,46 @@ def main(argv: list[str] | None = None) -> int:
     time.sleep(0.5)
     t0 = time.time()
     block = zenoh.CongestionControl.BLOCK
+    first_put: dict[int, float] = {}  # seq -> when it first went out (the drone's clock)
+    acked_at: dict[int, float] = {}  # seq -> when an acknowledgement first covered it (the drone's clock)
+    seq_of = {key: seq for seq, (key, _) in payloads.items()}
 
     def put(key: str, data: bytes) -> None:
-        session.put(key, data, congestion_control=block)
+        if key in seq_of:
+            first_put.setdefault(seq_of[key], clock())
+        for _ in range(max(1, a.duplicate)):
+            session.put(key, data, congestion_control=block)
 
     def acked() -> set[int]:
         for reply in session.get(wire.key_expr(a.fleet, a.drone, a.mission, "stored"), timeout=2.0):
             if reply.ok is not None:
                 rec = wire.decode("stored", reply.ok.payload.to_bytes())
-                return {s for s0, s1 in zip(rec["start"], rec["end"], strict=True) for s in range(s0, s1 + 1)}
+                got = {s for s0, s1 in zip(rec["start"], rec["end"], strict=True) for s in range(s0, s1 + 1)}
+                now = clock()
+                for s in got & set(first_put):
+                    acked_at.setdefault(s, now)
+                return got
         return set()
 
-    for k, (_seq, (key, data)) in enumerate(sorted(payloads.items())):
-        put(key, data)
+    order = sorted(payloads)
+    finished = order[-1]  # the finished status
+    late = [s for s in order if payloads[s][0].split("/")[4] not in ("status",)][-a.late:] if a.late else []
+    order = [s for s in order if s not in set(late)]
+    if a.shuffle is not None:
+        import random
+
+        random.Random(a.shuffle).shuffle(order)
+    for k, seq in enumerate(order):
+        put(*payloads[seq])
         if a.malformed and k == 3:
             put(wire.key_expr(a.fleet, a.drone, a.mission, "keyframe", 9000), forged_keyframe(9000, 9000))
             put(wire.key_expr(a.fleet, a.drone, a.mission, "pairs", 9001), b"\x00garbage, not arrow")
         if a.rate:
             time.sleep(1.0 / a.rate)
+    if late:
+        time.sleep(a.late_after)
+        for seq in late:
+            put(*payloads[seq])
     resent = 0
     while True:  # the spool: re-publish what the server has not acknowledged
         missing = sorted(set(payloads) - acked())
@@ -171,8 +208,13 @@ def main(argv: list[str] | None = None) -> int:
     if not a.no_wait:
         ok = done.wait(max(1.0, a.timeout - (time.time() - t0)))
         time.sleep(0.3)
+    lat = [1e3 * (acked_at[s] - first_put[s]) for s in acked_at]
     (out / "publisher.json").write_text(json.dumps({
         "messages": len(payloads), "resent": resent, "acked_after_s": t_acked - t0, "summary": ok,
+        "late": [payloads[s][0] for s in late], "finished_seq": finished, "clock_offset": a.clock_offset,
+        "stamps": {rec["seq"]: rec["stamp"] for _, _, rec in msgs if "stamp" in rec},  # as sent, by seq
+        "ack_latency_ms_p50": float(np.percentile(lat, 50)) if lat else None,
+        "ack_latency_ms_max": max(lat) if lat else None,
         "t_last_sent": t_acked, "t_summary": time.time(), **got}, indent=1))
     sub.undeclare()
     token.undeclare()
