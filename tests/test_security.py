@@ -261,3 +261,75 @@ def test_the_viewer_watches_every_drone_and_sends_nothing(fleet):
     assert keys == {"exploregs/fleet1/drone1/m3/telemetry/0", "exploregs/fleet1/drone2/m3/telemetry/0"}
     assert not any("result/progress" in ln for ln in at_server)  # the viewer's put went nowhere
     assert fleet.router_denials("exploregs-viewer", "Put (ingress)", "exploregs/fleet1/drone1/m3/result/progress")
+
+
+def test_the_live_viewer_reads_the_fleet_with_its_certificate_and_publishes_nothing(fleet):
+    """``exploregs view --connect`` with the viewer's certificate (``exploregs-viewer``) on the secure router: its
+    page shows a drone's telemetry and the server's progress for it; without a certificate it stops with a
+    one-line error; the viewer's session (:class:`exploregs.view.live.ZenohFeed`) cannot put drone data or
+    results: the server never gets them and the router logs the denials."""
+    import json as _json
+    import urllib.request
+
+    from exploregs.view.live import Fleet, ZenohFeed
+    from shared import wire
+    from shared.transport import TLS, open_session
+
+    t, c = fleet.tmp, fleet.certs
+
+    def tls(ident) -> TLS:  # noqa: ANN001
+        return TLS(str(c.ca_cert), str(ident.key), str(ident.cert), mtls=True)
+
+    def view(*files: str) -> tuple[subprocess.Popen, Path]:
+        log = t / f"view-cli-{len(files)}.log"
+        env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1", RUST_LOG="error")
+        p = subprocess.Popen([sys.executable, "-m", "exploregs", "view", "--connect", fleet.endpoint, "--port", "0",
+                              "--tls-root-ca", str(c.ca_cert), *files], stdout=open(log, "wb"),
+                             stderr=subprocess.STDOUT, env=env, cwd=REPO, start_new_session=True)
+        return p, log
+
+    refused, refused_log = view()  # the CA only: the router asks for a certificate
+    assert refused.wait(60) != 0
+    lines = [ln for ln in read(refused_log).splitlines() if ln.strip() and not re.match(r"\d{4}-\d\d-\d\dT", ln)]
+    assert lines and "cannot open a zenoh client session" in lines[-1] and "Traceback" not in read(refused_log)
+
+    viewer, log = view("--tls-cert", str(c.viewer.cert), "--tls-key", str(c.viewer.key))
+    drone = open_session("client", [fleet.endpoint], tls=tls(c.drones["drone1"]))
+    server = open_session("client", [fleet.endpoint], tls=tls(c.server))
+    feed = ZenohFeed(Fleet(), fleet.endpoint, tls=tls(c.viewer))
+    at_server: list[str] = []
+    sub = server.declare_subscriber("exploregs/**", lambda s: at_server.append(str(s.key_expr)))
+    try:
+        url = re.search(r"viewer: (http://\S+/)", wait_for(log, "viewer: http://", 60)).group(1)
+        time.sleep(1.0)
+        telemetry = wire.encode("telemetry", {"seq": 0, "stamp": 1.0, "position": [1.0, 2.0, 1.5], "yaw": 0.0,
+                                              "velocity": [0.0, 0.0, 0.0], "coverage": 0.25, "mode": "explore"})
+        progress = wire.encode("result/progress", {"stage": "train", "done": 3, "total": 10, "message": "",
+                                                   "stamp": time.time()})
+        deadline = time.monotonic() + 30
+        while True:
+            drone.put(wire.key_expr("fleet1", "drone1", "m5", "telemetry", 0), telemetry)
+            server.put(wire.key_expr("fleet1", "drone1", "m5", "result/progress"), progress)
+            state = _json.loads(urllib.request.urlopen(url + "api/live/state", timeout=5).read())
+            m = [x for x in state["missions"] if x["id"] == "fleet1/drone1/m5"]
+            if m and m[0]["telemetry"].get("position") == [1.0, 2.0, 1.5] and m[0]["progress"]:
+                break
+            assert time.monotonic() < deadline, state
+            time.sleep(0.5)
+        assert m[0]["progress"][0]["stage"] == "train"
+        # the viewer's own session: drone telemetry and a forged result, both dropped at the router
+        feed.session.put(wire.key_expr("fleet1", "drone1", "m6", "telemetry", 1), telemetry)
+        feed.session.put(wire.key_expr("fleet1", "drone1", "m6", "result/summary"),
+                         wire.encode("result/summary", {"text": "{}"}))
+        time.sleep(1.5)
+    finally:
+        sub.undeclare()
+        feed.close()
+        drone.close()
+        server.close()
+        os.killpg(viewer.pid, signal.SIGTERM)
+        viewer.wait(20)
+    assert "exploregs/fleet1/drone1/m5/telemetry/0" in at_server  # the server hears the drone ...
+    assert not [k for k in at_server if "/m6/" in k]  # ... and nothing the viewer put
+    assert fleet.router_denials("exploregs-viewer", "Put (ingress)", "exploregs/fleet1/drone1/m6/telemetry/1")
+    assert fleet.router_denials("exploregs-viewer", "Put (ingress)", "exploregs/fleet1/drone1/m6/result/summary")

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from shared.errors import InputError
+from shared.transport import TLS
 
 TRACK_POINTS = 4000  # per mission: older telemetry is thinned (every other point) beyond this
 TOPICS = ("telemetry", "status", "result/progress", "result/points", "result/splat", "result/summary",
@@ -203,11 +204,12 @@ class ZenohFeed:
     """A Zenoh client session on ``endpoint`` that feeds ``fleet``: subscribers on :data:`TOPICS` and a
     liveliness subscriber with history (tokens already declared count at once)."""
 
-    def __init__(self, fleet: Fleet, endpoint: str, fleet_name: str = "*") -> None:
+    def __init__(self, fleet: Fleet, endpoint: str, fleet_name: str = "*", tls: TLS | None = None,
+                 config_file: str | None = None) -> None:
         from shared import wire
         from shared.transport import open_session
 
-        self.session = open_session("client", [endpoint])
+        self.session = open_session("client", [endpoint], config_file=config_file, tls=tls)
         self.decls = []
         for topic in TOPICS:
             self.decls.append(self.session.declare_subscriber(
@@ -279,14 +281,16 @@ def live_app(fleet: Fleet, endpoint: str):  # noqa: ANN201 - a FastAPI app
     return app
 
 
-def connect(endpoint: str, fleet_name: str) -> tuple[Fleet, ZenohFeed]:
-    """Check the endpoint, open the feed; an endpoint that cannot be reached raises InputError."""
+def connect(endpoint: str, fleet_name: str, tls: TLS | None = None,
+            config_file: str | None = None) -> tuple[Fleet, ZenohFeed]:
+    """Check the endpoint, open the feed (with ``tls``: the viewer's certificate, ``exploregs-viewer`` on a secure
+    router); an endpoint that cannot be reached raises InputError."""
     from shared import wire
     from shared.transport import check_endpoint
 
     check_endpoint(endpoint)
     wire.check_chunk("fleet", fleet_name, pattern=True)
     fleet = Fleet()
-    feed = ZenohFeed(fleet, endpoint, fleet_name)
+    feed = ZenohFeed(fleet, endpoint, fleet_name, tls, config_file)
     print(f"ground station: following exploregs/{fleet_name}/** on {endpoint}", file=sys.stderr, flush=True)
     return fleet, feed
