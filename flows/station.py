@@ -58,6 +58,7 @@ class StationConfig:
     """every mission's reconstruction settings (its ``dataset`` is the mission's folder in the store)"""
     points_every: int = 8  # a provisional alignment (and result/points) every N new keyframes in flight
     in_flight: bool = True  # pair graph + pointmaps while the drone flies
+    reconstruct: bool = True  # False: store and acknowledge only (reconstruct later: exploregs reprocess)
     complete_timeout: float = 120.0  # s after `finished` to wait for missing seqs before running anyway
     deployment: str | None = None  # "flow/deployment": emit an event instead of running the flow here
     result_storage: str | None = None  # Prefect result storage several workers share (path or fsspec URL)
@@ -112,6 +113,9 @@ class Station:
                     "local" else "the tasks a run before finished come from their persisted results (" + \
                     str(self.cfg.result_storage or pipeline.cache_dir(w.run_dir) / "results") + ")"
                 LOG.info("%s: finished, no summary sent yet: its reconstruction runs again; %s", m.name, how)
+        if not self.cfg.reconstruct:
+            LOG.info("--store-only: missions are stored and acknowledged, not reconstructed (exploregs reprocess "
+                     "%s later)", self.store.root)
         LOG.info("server %s ready: store %s, connected to %s", self.cfg.server_id, self.store.root,
                  ", ".join(self.cfg.connect) or self.cfg.zenoh_config)
 
@@ -255,7 +259,7 @@ class MissionWorker(threading.Thread):
                 tables = time.time() - self._tables_t > 5.0 or m.state in ("landed", "finished", "aborted")
                 if m.write_dataset(tables=tables) and tables:
                     self._tables_t = time.time()
-                if self.done_flag.is_file():
+                if self.done_flag.is_file() or not self.station.cfg.reconstruct:
                     continue
                 if m.state == "finished":
                     self._finished_seen = self._finished_seen or time.time()

@@ -27,6 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--points-every", type=int, default=8,
                    help="a provisional alignment and result/points every N keyframes in flight")
     s.add_argument("--no-in-flight", action="store_true", help="no work before the mission is finished")
+    s.add_argument("--store-only", action="store_true",
+                   help="store and acknowledge every mission, reconstruct none (later: exploregs reprocess)")
     s.add_argument("--complete-timeout", type=float, default=120.0,
                    help="seconds after `finished` to wait for missing messages before reconstructing anyway")
     s.add_argument("--deployment", default=None, metavar="FLOW/DEPLOYMENT",
@@ -68,7 +70,8 @@ def _server(args: argparse.Namespace) -> int:
     cfg = StationConfig(store=args.store, connect=args.connect or [], zenoh_config=args.zenoh_config,
                         tls=tls_from_args(args), workers=args.workers,
                         run=run,
-                        points_every=args.points_every, in_flight=not args.no_in_flight,
+                        points_every=args.points_every, in_flight=not args.no_in_flight and not args.store_only,
+                        reconstruct=not args.store_only,
                         complete_timeout=args.complete_timeout, deployment=args.deployment,
                         result_storage=args.result_storage, lease_ms=args.lease_ms)
     if args.server_id:
