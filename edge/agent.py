@@ -258,7 +258,8 @@ class EdgeLink:
     def write_stats(self, path: Path) -> dict:
         """``link.json``: what this mission sent and how fast it was acknowledged (``benchmarks/transport.py``)."""
         self._report(force=True)
-        out: dict = {"mission": self.mission, **self.counts, "in_spool": self.spool.count(self.mission)}
+        out: dict = {"mission": self.mission, **self.counts, "in_spool": self.spool.count(self.mission),
+                     "dropped_by_full_spool": dict(self.spool.dropped)}
         if self.acked:
             lat = np.array([a - s for _, s, a, _ in self.acked]) * 1e3
             kf = [(s, a, b) for t, s, a, b in self.acked if t == "keyframe"]

@@ -180,3 +180,36 @@ def test_local_gives_the_outputs_of_run(tmp_path):
     a = json.loads((tmp_path / "local" / "summary.json").read_text())
     b = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert a["n_images"] == b["n_images"] == 9 and a["poses"] == b["poses"] == "prior"
+
+
+def test_a_full_spool_drops_by_its_policy_and_says_so(router, tmp_path):
+    """A router and no server (nothing is acknowledged) and a 2 MiB spool cap under the flight's 3.2 MB: the
+    oldest telemetry goes first, then frames, keyframes last; the edge log warns, link.json and the finished
+    status count what was dropped, and the spool stays under its cap."""
+    out = tmp_path / "edge"
+    r = subprocess.run([sys.executable, *edge(router, out, "--replay", str(DEMO), "--speed", "0", "--no-wait",
+                                              "--timeout", "5", "--spool-max-mb", "2")],
+                       cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr[-3000:]
+    log = (out / "edge.log").read_text()
+    assert f"spool full ({2 << 20} bytes): dropped the oldest" in log and "keyframes last" in log
+    link = json.loads((out / "link.json").read_text())
+    dropped = link["dropped_by_full_spool"]
+    assert dropped.get("telemetry", 0) > 0 and "keyframe" not in dropped, dropped
+    db = sqlite3.connect(str(out / "spool" / "spool.sqlite"))
+    kept = dict(db.execute("SELECT topic, COUNT(*) FROM messages GROUP BY topic").fetchall())
+    size = db.execute("SELECT SUM(size) FROM messages").fetchone()[0]
+    finished = [bytes(p) for (p,) in db.execute("SELECT payload FROM messages WHERE topic = 'status'")]
+    db.close()
+    import re
+
+    from shared import wire
+
+    n_keyframes = int(re.search(r"landed: \d+ frames, (\d+) keyframes", log).group(1))
+    assert size <= 2 << 20 and kept["keyframe"] == n_keyframes > 0, (size, kept)  # every keyframe kept
+    if dropped.get("frame"):  # frames went only once no telemetry was left
+        assert "telemetry" not in kept, kept
+
+    states = {wire.decode("status", p)["state"]: wire.decode("status", p)["message"] for p in finished}
+    n = sum(dropped.values())
+    assert states["finished"] == f"{n} messages dropped by the full spool", states
