@@ -2,8 +2,8 @@
 the mission's last seq stored exactly once), and a whole mission over the secure router (mutual TLS, access
 control) with the real edge agent and server, including a drone that claims another drone's name.
 
-The router is ``exploregs router``, the store ``exploregs server`` (a tiny local reconstruction, so the edge
-gets its summary), and what is stored is read from the store's Parquet tables and journal. The edge killed
+The router is ``exploregs router``, the store ``exploregs server`` (``--store-only`` in the router restart: no
+reconstruction), and what is stored is read from the store's Parquet tables and journal. The edge killed
 mid-mission (its spool replayed on the next start) is
 ``tests/test_edge_agent.py::test_spool_survives_kill_9_and_is_replayed``; the server killed mid-mission is
 ``tests/test_station.py::test_server_restarted_mid_mission_stores_every_message_once``.
@@ -112,10 +112,10 @@ def _router_restart(tmp_path: Path, outage_s: float, flight: Path = DEMO, speed:
     router_cmd = ["exploregs", "router", "--listen", endpoint]
     router = start(router_cmd, tmp_path / "router.log", "router ready")
     store = tmp_path / "store"
-    server = start(["exploregs", "server", "--connect", endpoint, "--store", str(store), "--engine", "local",
-                    "--no-in-flight", *TINY_RUN], tmp_path / "server.log", "server ready")
+    server = start(["exploregs", "server", "--connect", endpoint, "--store", str(store), "--store-only"],
+                   tmp_path / "server.log", "server ready")
     edge = start(edge_args(endpoint, tmp_path / "edge", "f1", "d1", "m1", "--speed", speed, "--timeout", "300",
-                           replay=flight), tmp_path / "edge.log")
+                           "--no-wait", replay=flight), tmp_path / "edge.log")
     try:
         deadline = time.monotonic() + 90
         while journal_count(store, "f1", "d1", "m1", "keyframe") < 3:
@@ -127,12 +127,14 @@ def _router_restart(tmp_path: Path, outage_s: float, flight: Path = DEMO, speed:
         assert edge.poll() is None, "the edge gave up while the router was down"
         router = start(router_cmd, tmp_path / "router.log", "router ready")
         rc = edge.wait(360)
+        deadline = time.monotonic() + 30  # the tables are rewritten once the finished status is stored
+        while not any(x["state"] == "finished" for x in stored_tables(store, "f1", "d1", "m1")["status"]):
+            assert time.monotonic() < deadline, (tmp_path / "server.log").read_text()[-3000:]
+            time.sleep(0.2)
     finally:
         for p in (edge, server, router):
             stop(p, signal.SIGKILL)
     assert rc == 0, (tmp_path / "edge.log").read_text()[-3000:]
-    summary = json.loads((tmp_path / "edge" / "summary.json").read_text())
-    assert summary["mission"]["complete"] and summary["mission"]["missing_seqs"] == 0, summary["mission"]
     done = check_complete(stored_tables(store, "f1", "d1", "m1"))
     link = json.loads((tmp_path / "edge" / "link.json").read_text())
     assert link["in_spool"] == 0 and link["acknowledged"] == link["published"], link
