@@ -512,7 +512,7 @@ def run_station(cfg: StationConfig) -> int:
     store.mkdir(parents=True, exist_ok=True)
     configure_prefect(store / ".prefect")
     st = Station(cfg)
-    if cfg.run.engine == "prefect" and not cfg.deployment:
+    if cfg.run.engine == "prefect" and not cfg.deployment and cfg.reconstruct:
         st.prefect_ready.clear()
         threading.Thread(target=_warm_prefect, args=(st.prefect_ready,), name="prefect-warm-up", daemon=True).start()
     for sig in (signal.SIGINT, signal.SIGTERM):
