@@ -26,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--train-steps", type=int, default=25,
                    help="in flight, once the pairs so far are done: training steps per pass on the views aligned so "
                         "far, which the final training starts from (--train.warm-start); 0: no training in flight")
+    s.add_argument("--store-only", action="store_true",
+                   help="store and acknowledge every mission, reconstruct none (later: exploregs reprocess)")
     s.add_argument("--complete-timeout", type=float, default=120.0,
                    help="seconds after `finished` to wait for missing messages before reconstructing anyway")
     s.add_argument("--deployment", default=None, metavar="FLOW/DEPLOYMENT",
@@ -66,8 +68,8 @@ def _server(args: argparse.Namespace) -> int:
     cfg = StationConfig(store=args.store, connect=args.connect or [], zenoh_config=args.zenoh_config,
                         tls=tls_from_args(args), workers=args.workers,
                         run=run,
-                        points_every=args.points_every, in_flight=not args.no_in_flight,
-                        train_steps=args.train_steps,
+                        points_every=args.points_every, in_flight=not args.no_in_flight and not args.store_only,
+                        reconstruct=not args.store_only, train_steps=args.train_steps,
                         complete_timeout=args.complete_timeout, deployment=args.deployment,
                         result_storage=args.result_storage, lease_ms=args.lease_ms)
     if args.server_id:
