@@ -239,6 +239,7 @@ class MissionWorker(threading.Thread):
         self.done_flag = m.root / "run" / ".done"
         self._kf_at_align = 0
         self._aligned = 0  # provisional alignments so far
+        self._waits = ""  # why the in-flight work last waited
         self._scene: tuple[int, object] | None = None  # (alignment number, its training scene)
         self._tables_t = 0.0
         self._finished_seen: float | None = None
@@ -280,7 +281,9 @@ class MissionWorker(threading.Thread):
                     self._last_pass = time.time()
             except InputError as e:
                 if not final:  # in flight, not enough yet (e.g. fewer than 2 keyframes): wait for more
-                    LOG.debug("%s: in-flight work waits: %s", m.name, e)
+                    if str(e) != self._waits:  # each reason once, not once a second
+                        self._waits = str(e)
+                        LOG.info("%s: in-flight work waits: %s", m.name, e)
                     continue
                 LOG.error("%s: failed: %s", m.name, e)  # the final run: the data cannot make a splat; said once
                 self.failed(str(e))
