@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--no-in-flight", action="store_true", help="no work before the mission is finished")
     s.add_argument("--train-steps", type=int, default=25,
                    help="in flight, once the pairs so far are done: training steps per pass on the views aligned so "
-                        "far, which the final training starts from (--train.warm-start); 0: no training in flight")
+                        "far, which the final training starts from (see train.warm_start); 0: no training in flight")
     s.add_argument("--store-only", action="store_true",
                    help="store and acknowledge every mission, reconstruct none (later: exploregs reprocess)")
     s.add_argument("--complete-timeout", type=float, default=120.0,

@@ -35,10 +35,11 @@ def test_extend_model_adds_only_where_the_prior_has_nothing() -> None:
     assert added > 0.6 * (pts[:, 0] >= 0).sum(), added  # most of the uncovered half
     assert (new[:, 0] > -0.2).all(), new[:, 0].min()  # nothing where the prior already is
     torch.testing.assert_close(g.means[:len(prior)], prior.means)
-    # the budget holds: room for 10 more gives 10, the farthest from the prior
-    g2, added2 = extend_model(prior, pts, None, None, TrainConfig(max_gaussians=len(prior) + 10, sh_degree=0))
-    assert added2 == 10 and len(g2) == len(prior) + 10
-    assert g2.means[len(prior):, 0].min() > 0.3
+    # the budget holds: with the prior at the budget already, the newly seen half still gets its share
+    full = TrainConfig(max_gaussians=len(prior), sh_degree=0)
+    g2, added2 = extend_model(prior, pts, None, None, full)
+    assert len(g2) <= len(prior) and 0.3 * len(prior) < added2 < 0.7 * len(prior), (added2, len(prior))
+    assert (g2.means[len(g2) - added2:, 0] > -0.2).all()
     # a cloud the prior covers adds nothing
     assert extend_model(prior, left, None, None, cfg)[1] == 0
 

@@ -21,7 +21,7 @@ import torch
 from server.align.api import read_alignment
 from server.splat.config import TrainConfig
 from server.splat.evaluate import evaluate_views, map_pose, sim3_gt_to_est, stem_png
-from server.splat.model import PARAM_NAMES, Gaussians, init_from_points
+from server.splat.model import PARAM_NAMES, Gaussians, downsample, init_from_points
 from server.splat.rasterize import pick_backend
 from server.splat.train import DensifyStrategy, View, default_lrs, fit
 from shared.camera import Camera
@@ -95,25 +95,31 @@ def view_centres(scene: SplatScene) -> dict[str, list[float]]:
 def extend_model(prior: Gaussians, points: np.ndarray, colors: np.ndarray | None, confidence: np.ndarray | None,
                  config: TrainConfig) -> tuple[Gaussians, int]:
     """``prior`` plus new Gaussians where the cloud reaches parts the prior does not cover: the cloud's Gaussians
-    (as :func:`init_from_points` places them, within the budget) whose nearest prior mean is more than 1.5 of
-    their own scales (the cloud's local spacing) away; returns the model and how many were added."""
+    (as :func:`init_from_points` places them) whose nearest prior mean is more than 1.5 of their own scales (the
+    cloud's local spacing) away. Past the budget (``max_gaussians``) the union is thinned on a voxel grid that
+    keeps the prior's Gaussian where a cell has one (:func:`server.splat.model.downsample`), so the newly seen
+    parts get their share; returns the model and how many were added."""
     from scipy.spatial import cKDTree
 
-    room = config.max_gaussians - len(prior)
-    if room <= 0 or len(points) == 0:
+    if len(points) == 0:
         return prior, 0
     cand = init_from_points(points, colors, confidence, config.max_gaussians, config.sh_degree, config.init_opacity,
                             config.seed)
     dist, _ = cKDTree(prior.means.detach().numpy()).query(cand.means.numpy())
     far = np.flatnonzero(dist > 1.5 * np.exp(cand.scales.numpy()).max(1))
-    if len(far) > room:  # the farthest first
-        far = far[np.argsort(-dist[far], kind="stable")[:room]]
     if len(far) == 0:
         return prior, 0
+    keep_prior = np.arange(len(prior))
+    if len(prior) + len(far) > config.max_gaussians:
+        both = np.concatenate([prior.means.detach().numpy(), cand.means.numpy()[far]])
+        rank = np.concatenate([np.full(len(prior), 2.0), np.ones(len(far))])
+        kept = downsample(both.astype(np.float64), config.max_gaussians, rank, config.seed)
+        keep_prior, far = kept[kept < len(prior)], far[kept[kept >= len(prior)] - len(prior)]
+    base = prior.subset(torch.from_numpy(keep_prior))
     add = cand.subset(torch.from_numpy(np.sort(far)))
-    d = min(prior.shN.shape[1], add.shN.shape[1])
-    merged = {k: torch.cat([getattr(prior, k).detach(), getattr(add, k)], 0) for k in PARAM_NAMES if k != "shN"}
-    merged["shN"] = torch.cat([prior.shN.detach()[:, :d], add.shN[:, :d]], 0)
+    d = min(base.shN.shape[1], add.shN.shape[1])
+    merged = {k: torch.cat([getattr(base, k), getattr(add, k)], 0) for k in PARAM_NAMES if k != "shN"}
+    merged["shN"] = torch.cat([base.shN[:, :d], add.shN[:, :d]], 0)
     return Gaussians(**merged), len(far)
 
 
