@@ -277,7 +277,10 @@ def epipolar_inliers(a: Features, b: Features, ransac_px: float = 2.0, max_hammi
         return 0
     pa = a.xy[m[:, 0]].astype(np.float64)
     pb = b.xy[m[:, 1]].astype(np.float64)
-    f, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_FAST, ransac_px, 0.99, 300)
+    try:
+        f, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_FAST, ransac_px, 0.99, 300)
+    except cv2.error:  # degenerate matches (e.g. all on a line): USAC finds no model and asserts instead of saying so
+        return 0
     if f is None or mask is None:
         return 0
     return int(mask.sum())

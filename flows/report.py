@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from shared.datasets import read_points_ply, read_transforms
-from shared.files import write_text
+from shared.files import write_bytes, write_text
 from shared.images import load_image, resize, to_uint8
 
 CSS = """body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px;color:#222}
@@ -18,6 +18,41 @@ h1{margin-bottom:0}h2{border-bottom:1px solid #ddd;padding-bottom:.2em;margin-to
 table{border-collapse:collapse}td,th{padding:.25em .8em;border-bottom:1px solid #eee;text-align:left}
 .thumbs img{height:90px;margin:2px}.pair{display:inline-block;margin:4px;text-align:center;font-size:12px}
 .pair img{height:160px;display:block}.muted{color:#777}svg{background:#fafafa;border:1px solid #eee}"""
+
+
+THUMBS = 24
+"""keyframe thumbnails shown at most (evenly spread over the flight); all of them go on the contact sheet"""
+HELD_OUT_SHOWN = 12
+"""held-out views shown as ground truth / render pairs at most (the others are linked)"""
+CONTACT_SHEET = "keyframes.jpg"
+"""the contact sheet of every keyframe, written beside report.html when the report shows a sample"""
+
+
+def _spread(items: list, n: int) -> list:
+    """At most ``n`` of ``items``, evenly spread, first and last included."""
+    if len(items) <= n:
+        return list(items)
+    return [items[round(k * (len(items) - 1) / (n - 1))] for k in range(n)]
+
+
+def _contact_sheet(root: Path, names: list[str], path: Path, height: int = 60, columns: int = 16) -> Path:
+    """Every image of ``names`` (under ``root``) as a small tile, in order, on one JPEG; returns its path."""
+    import cv2
+
+    tiles = []
+    for n in names:
+        img = to_uint8(load_image(root / n))
+        w = max(1, round(img.shape[1] * height / img.shape[0]))
+        tiles.append(cv2.resize(img, (w, height), interpolation=cv2.INTER_AREA))
+    w = max(t.shape[1] for t in tiles)
+    rows = -(-len(tiles) // columns)
+    sheet = np.full((rows * (height + 2), columns * (w + 2), 3), 255, np.uint8)
+    for k, t in enumerate(tiles):
+        r, c = divmod(k, columns)
+        sheet[r * (height + 2):r * (height + 2) + height, c * (w + 2):c * (w + 2) + t.shape[1]] = t
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 80])
+    write_bytes(path, buf.tobytes())
+    return path
 
 
 def _data_uri(img: np.ndarray, fmt: str = ".jpg") -> str:
@@ -62,8 +97,9 @@ def _polyline_svg(series: dict[str, list[float]], title: str, width: int = 520, 
 
 
 def _pair_graph_svg(keyframes: list[str], pairs: list[list[int]], centers: dict[str, np.ndarray] | None,
-                    size: int = 420) -> str:
-    """Keyframes as nodes (top-down camera positions when known, else on a circle), pairs as edges."""
+                    selected: set[str] | None = None, size: int = 420) -> str:
+    """Views as nodes (top-down camera positions when known, else on a circle), pairs as edges; the selector's
+    keyframes (``selected``, default all) as blue dots, frames attached to them as small grey ones."""
     n = len(keyframes)
     if centers and all(k in centers for k in keyframes) and n > 1:
         xy = np.array([centers[k][:2] for k in keyframes], dtype=np.float64)
@@ -78,8 +114,9 @@ def _pair_graph_svg(keyframes: list[str], pairs: list[list[int]], centers: dict[
         parts.append(f'<line x1="{p[i, 0]:.1f}" y1="{p[i, 1]:.1f}" x2="{p[j, 0]:.1f}" y2="{p[j, 1]:.1f}" '
                      'stroke="#888" stroke-width="1"/>')
     for k, (x, y) in enumerate(p):
-        parts.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="4" fill="#1f77b4"><title>{k}: '
-                     f'{html.escape(keyframes[k])}</title></circle>')
+        key = selected is None or keyframes[k] in selected
+        parts.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="{4 if key else 1.5}" fill="{"#1f77b4" if key else "#999"}">'
+                     f'<title>{k}: {html.escape(keyframes[k])}</title></circle>')
     parts.append("</svg>")
     return "".join(parts)
 
@@ -154,17 +191,28 @@ def write_report(out_dir: Path, summary: dict, dataset_root: Path | None = None,
         kf = pj.get("keyframes", [])
         sel = pj.get("selector", {}).get("keyframes")
         sel = sel if isinstance(sel, list) else None  # pairs.json of older runs: no selector record
+        sec.append("<h2>Select</h2>")
         if dataset_root is not None:
-            names = sel if sel else kf
-            thumbs = "".join(f'<img title="{html.escape(n)}" src="{_thumb(Path(dataset_root) / n)}">'
-                             for n in names if (Path(dataset_root) / n).is_file())
+            names = [n for n in (sel if sel else kf) if (Path(dataset_root) / n).is_file()]
+            shown = _spread(names, THUMBS)
+            thumbs = "".join(f'<img title="{html.escape(n)}" src="{_thumb(Path(dataset_root) / n)}">' for n in shown)
             more = (f"; {len(kf) - len(sel)} more frames attached to them for the splats ({len(kf)} views in "
                     "the pair graph)") if sel and len(kf) > len(sel) else ""
-            sec.append(f"<h2>Keyframes ({len(names)})</h2><p class=muted>The Match Selector's keyframes{more}.</p>"
-                       f"<div class=thumbs>{thumbs}</div>")
-        sec.append(f"<h2>Pair graph ({len(pj.get('pairs', []))} pairs)</h2>"
-                   f"{_pair_graph_svg(kf, pj.get('pairs', []), centers)}"
-                   "<p class=muted>Nodes at the estimated camera positions seen from above (x, y).</p>")
+            sheet = ""
+            if len(names) > len(shown):
+                sheet_file = _contact_sheet(Path(dataset_root), names, out_dir / CONTACT_SHEET)
+                sheet = (f" {len(shown)} of them, evenly spread over the flight, are shown; all {len(names)} are on "
+                         f'the <a href="{sheet_file.name}">contact sheet</a>.')
+            sec.append(f"<h3>Keyframes ({len(names)})</h3><p class=muted>The Match Selector's keyframes{more}."
+                       f"{sheet}</p><div class=thumbs>{thumbs}</div>")
+            cover = Path(dataset_root) / "map.png"
+            if cover.is_file():  # a simulated mission's coverage map (the explorer's occupancy and path)
+                sec.append(f'<h3>Coverage map of the flight</h3><img style="max-width:480px" '
+                           f'src="{_data_uri(load_image(cover), ".png")}">')
+        sec.append(f"<h3>Pair graph ({len(pj.get('pairs', []))} pairs)</h3>"
+                   f"{_pair_graph_svg(kf, pj.get('pairs', []), centers, set(sel) if sel else None)}"
+                   "<p class=muted>Views at the estimated camera positions seen from above (x, y); keyframes blue, "
+                   "attached frames grey.</p>")
     ply = out_dir / "points.ply"
     if ply.is_file():
         pts, cols = read_points_ply(ply)
@@ -172,20 +220,8 @@ def write_report(out_dir: Path, summary: dict, dataset_root: Path | None = None,
             idx = np.random.default_rng(0).choice(len(pts), 200_000, replace=False)
             pts, cols = pts[idx], None if cols is None else cols[idx]
         cams = np.array(list(centers.values())) if centers else np.zeros((0, 3))
-        sec.append(f"<h2>Fused point cloud and camera path ({len(pts)} points shown)</h2>"
+        sec.append(f"<h2>Align</h2><h3>Fused point cloud and camera trajectory ({len(pts)} points shown)</h3>"
                    + "".join(_cloud_views(pts, cols, cams)))
-    test_dir, gt_dir = out_dir / "renders" / "test", out_dir / "renders" / "gt"
-    if test_dir.is_dir():
-        per_view = summary.get("per_view", {})
-        figs = []
-        for f in sorted(test_dir.glob("*.png")):
-            g = gt_dir / f.name
-            if not g.is_file():
-                continue
-            cap = html.escape(f.name) + (f" - {per_view[f.name]:.2f} dB" if f.name in per_view else "")
-            figs.append(f'<div class=pair><img src="{_data_uri(load_image(g))}"><img '
-                        f'src="{_data_uri(load_image(f))}">{cap}</div>')
-        sec.append("<h2>Held-out views: ground truth (top) and render (bottom)</h2>" + "".join(figs))
     if history:
         charts = []
         if history.get("loss"):
@@ -193,7 +229,23 @@ def write_report(out_dir: Path, summary: dict, dataset_root: Path | None = None,
         if history.get("psnr"):
             charts.append(_polyline_svg({"train PSNR (dB)": history["psnr"]}, "PSNR"))
         if charts:
-            sec.append("<h2>Training curves</h2>" + "".join(charts))
+            sec.append("<h2>Train</h2><h3>Training curves</h3>" + "".join(charts))
+    test_dir, gt_dir = out_dir / "renders" / "test", out_dir / "renders" / "gt"
+    if test_dir.is_dir():
+        per_view = summary.get("per_view", {})
+        done = [f for f in sorted(test_dir.glob("*.png")) if (gt_dir / f.name).is_file()]
+        shown = _spread(done, HELD_OUT_SHOWN)
+        figs = []
+        for f in shown:
+            cap = html.escape(f.name) + (f" - {per_view[f.name]:.2f} dB" if f.name in per_view else "")
+            figs.append(f'<div class=pair><img src="{_data_uri(load_image(gt_dir / f.name))}"><img '
+                        f'src="{_data_uri(load_image(f))}">{cap}</div>')
+        rest = [f for f in done if f not in shown]
+        links = ("<p class=muted>The other held-out views: " + ", ".join(
+            f'<a href="renders/test/{html.escape(f.name)}">{html.escape(f.name)}</a>' for f in rest) + "</p>"
+                 ) if rest else ""
+        sec.append("<h2>Evaluate</h2><h3>Held-out views: ground truth (top) and render (bottom)</h3>"
+                   + "".join(figs) + links)
     files = [n for n in ("splat.ply", "points.ply", "transforms.json", "pairs.json", "summary.json", "train.json",
                          "align.json", "config.json") if (out_dir / n).is_file()]
     sec.append("<h2>Files</h2><ul>" + "".join(f'<li><a href="{n}">{n}</a></li>' for n in files) + "</ul>")

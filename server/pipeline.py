@@ -35,6 +35,7 @@ import hashlib
 import json
 import pickle
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -113,6 +114,14 @@ def resolve(config: RunConfig, ds: Dataset) -> tuple[str, str]:
     return resolve_route(config.align.route, config.align.backend, ds.has_depth)
 
 
+def resolve_poses(config: RunConfig, ds: Dataset) -> tuple[str, str]:
+    """``(poses, why)`` the run uses (``align.poses`` auto resolved for this dataset, see
+    :func:`server.align.api.resolve_poses`)."""
+    from server.align.api import resolve_poses as resolve_dataset_poses
+
+    return resolve_dataset_poses(config.align.poses, ds)
+
+
 def dataset_fingerprint(config: RunConfig) -> str:
     """Hash of the dataset's file list, sizes and mtimes and of the settings that change results (all but
     ``engine``)."""
@@ -143,7 +152,7 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
     ds = open_run_dataset(config)
     sc = config.select
     t0 = time.perf_counter()
-    test = held_out(len(ds), config.train.test_every)
+    test = held_out(len(ds), config.train.test_every, config.train.test_views)
     test_names = [ds.frames[i].name for i in test]
     train = [i for i in range(len(ds)) if i not in set(test)]
     note = None
@@ -234,9 +243,25 @@ def cached_pointmaps(config: RunConfig, run_dir: Path, pairs: list[tuple[int, in
     return [_cached(config, run_dir, ds, ps, i, j) for i, j in pairs]
 
 
+_BACKENDS: dict[tuple, object] = {}
+_BACKENDS_LOCK = threading.Lock()
+
+
+def _backend(run_dir: Path, backend: str, max_size: int | None):  # noqa: ANN202 - a PointmapBackend
+    """The pointmap backend of this run, one per process, so what it computes per view (features, depth clouds)
+    serves every pair of that view; the previous run's is dropped."""
+    from server.pointmaps.base import get_backend
+
+    key = (str(Path(run_dir).resolve()), backend, max_size)
+    with _BACKENDS_LOCK:
+        if key not in _BACKENDS:
+            _BACKENDS.clear()
+            _BACKENDS[key] = get_backend(backend)
+        return _BACKENDS[key]
+
+
 def pointmap(config: RunConfig, run_dir: Path, i: int, j: int) -> str:
     """Pointmaps of one pair (keyframe indices into pairs.json), saved to the cache; returns the file."""
-    from server.pointmaps.base import get_backend
     from server.views import load_views
 
     started("pointmaps")
@@ -248,7 +273,7 @@ def pointmap(config: RunConfig, run_dir: Path, i: int, j: int) -> str:
     out = pointmap_path(config, run_dir, ds, ps.keyframes[i], ps.keyframes[j])
     _, backend = resolve(config, ds)
     vi, vj = load_views(ds, [ps.keyframes[i], ps.keyframes[j]], config.align.max_size, progress=False)
-    pm = get_backend(backend).infer(vi, vj, i, j)
+    pm = _backend(run_dir, backend, config.align.max_size).infer(vi, vj, i, j)
     out.parent.mkdir(parents=True, exist_ok=True)
     pm.save(out)  # keeps the backend's relative pose and pair score, which the aligner needs
     return str(out)
@@ -258,11 +283,13 @@ def pointmaps(config: RunConfig, run_dir: Path) -> dict:
     """Every pair's pointmaps, in this process (the Prefect flow maps :func:`pointmap` over the pairs)."""
     t0 = time.perf_counter()
     todo = pointmap_pairs(config, run_dir)
-    for k, (i, j) in enumerate(todo, 1):
+    # in flight order of the later view, so a view's pairs come close together and its features are reused
+    for k, (i, j) in enumerate(sorted(todo, key=lambda p: (max(p), min(p))), 1):
         pointmap(config, run_dir, i, j)
         if k % max(1, len(todo) // 10) == 0 or k == len(todo):
-            log(f"pointmaps: {k}/{len(todo)} pairs")
-    return {"n_pairs": len(todo), "seconds": time.perf_counter() - t0}
+            log(f"pointmaps: {k}/{len(todo)} pairs, {(time.perf_counter() - t0) / k:.3f} s per pair")
+    sec = time.perf_counter() - t0
+    return {"n_pairs": len(todo), "seconds": sec, "seconds_per_pair": sec / max(len(todo), 1)}
 
 
 # -------------------------------------------------------------------------------------------- align
@@ -287,9 +314,11 @@ def align(config: RunConfig, run_dir: Path) -> dict:
             raise InputError(f"{run_dir}: {len(missing)} of {len(files)} pairs have no pointmaps (run the pointmaps "
                              f"stage first), e.g. {missing[0]}")
         views = load_views(ds, ps.keyframes, config.align.max_size, progress=False)
-        result = api.align_pointmaps(views, [PairPointmap.load(f) for f in files], poses=config.align.poses,
+        poses, poses_why = resolve_poses(config, ds)
+        result = api.align_pointmaps(views, [PairPointmap.load(f) for f in files], poses=poses,
                                      config=config.align, progress=True)
-        result.stats.update({"route": route, "backend": backend, "skipped_files": list(ds.skipped)})
+        result.stats.update({"route": route, "backend": backend, "skipped_files": list(ds.skipped),
+                             "poses_source": poses_why})
     else:
         result = api.align_dataset(ds, ps, config.align, progress=True)
     if len(result.names) < 2 or len(result.points) == 0:
@@ -300,7 +329,8 @@ def align(config: RunConfig, run_dir: Path) -> dict:
     api.write_alignment(result, run_dir)
     stats = dict(result.stats)
     stats["wall_seconds"] = time.perf_counter() - t0
-    log(f"align: {stats.get('n_registered')}/{stats.get('n_views')} views registered, "
+    log(f"align (poses {stats.get('poses')}: {stats.get('poses_source')}): "
+        f"{stats.get('n_registered')}/{stats.get('n_views')} views registered, "
         f"{stats.get('n_placed_by_prior', 0)} placed by their prior, {len(result.points)} points "
         f"({stats.get('points_source')}), ATE {_pct(stats.get('ate_estimated'))} over the estimated views, "
         f"{_pct(stats.get('ate_all'))} over all")
@@ -392,7 +422,8 @@ def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], se
         "n_pairs": sel["n_pairs"],
         "route": route,
         "backend": backend,
-        "poses": config.align.poses,
+        "poses": al.get("poses", config.align.poses),  # what the alignment used (auto resolved)
+        "poses_source": al.get("poses_source"),  # why: asked for, or what auto found in the dataset
         "psnr": ev.get("psnr"),
         "ssim": ev.get("ssim"),
         "ate": al.get("ate"),  # over every posed view (= ate_all)
@@ -400,6 +431,7 @@ def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], se
         "ate_all": al.get("ate_all"),
         "n_registered": al.get("n_registered"),  # posed by the geometry
         "n_placed_by_prior": al.get("n_placed_by_prior", 0),  # kept their prior pose
+        "n_unposed": len(al.get("views_unposed", [])),  # in the pair graph but given no pose (left out)
         "points_source": al.get("points_source"),
         "gaussians": ev.get("gaussians"),
         "test_images": len(ev.get("test_images", [])),

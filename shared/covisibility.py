@@ -223,6 +223,47 @@ def depth_share(depth_i: np.ndarray, cam_i: Camera, c2w_i: np.ndarray, depth_j: 
     return float(good.sum() / len(pj))
 
 
+def depth_share_row(depths: list[np.ndarray], cams: list[Camera], c2w: np.ndarray, i: int, rel_tol: float = 0.05,
+                    stride: int = 1, chunk: int = 64) -> np.ndarray:
+    """:func:`depth_share` of frame ``i`` against every frame at once (``share[i] = 0``), vectorised over the other
+    frames in chunks of ``chunk`` (a 700-frame mission's covisibility in seconds, not an hour); frames whose camera
+    differs in size from the others fall back to :func:`depth_share`."""
+    n = len(depths)
+    out = np.zeros(n)
+    cam_i = cams[i]
+    di = np.asarray(depths[i], np.float64)[::stride, ::stride]
+    u, v = np.meshgrid(np.arange(0, cam_i.width, stride, dtype=np.float64) + PIXEL_CENTRE,
+                       np.arange(0, cam_i.height, stride, dtype=np.float64) + PIXEL_CENTRE)
+    ok = np.isfinite(di) & (di > 0)
+    if not ok.any():
+        return out
+    z = di[ok]
+    pc = np.stack([(u[ok] - cam_i.cx) / cam_i.fx * z, (v[ok] - cam_i.cy) / cam_i.fy * z, z], axis=1)
+    pw = pc @ np.asarray(c2w[i], np.float64)[:3, :3].T + np.asarray(c2w[i], np.float64)[:3, 3]
+    same = [j for j in range(n) if j != i and depths[j].shape == depths[i].shape
+            and (cams[j].width, cams[j].height, cams[j].fx, cams[j].fy, cams[j].cx, cams[j].cy)
+            == (cams[i].width, cams[i].height, cams[i].fx, cams[i].fy, cams[i].cx, cams[i].cy)]
+    for j in set(range(n)) - set(same) - {i}:
+        out[j] = depth_share(depths[i], cam_i, c2w[i], depths[j], cams[j], c2w[j], rel_tol, stride)
+    h, w = depths[i].shape
+    for k in range(0, len(same), chunk):
+        js = np.array(same[k:k + chunk])
+        w2c = np.stack([invert_pose(c2w[j]) for j in js])  # (c, 4, 4)
+        pj = np.matmul(pw[None], np.transpose(w2c[:, :3, :3], (0, 2, 1))) + w2c[:, None, :3, 3]  # (c, m, 3)
+        zj = pj[..., 2]
+        front = zj > 1e-9
+        zs = np.where(front, zj, 1.0)
+        uj = np.where(front, cam_i.fx * pj[..., 0] / zs + cam_i.cx, -1.0)
+        vj = np.where(front, cam_i.fy * pj[..., 1] / zs + cam_i.cy, -1.0)
+        ui, vi = pixel_index(uj), pixel_index(vj)
+        inside = front & (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        flat = np.concatenate([np.asarray(depths[j], np.float64).ravel() for j in js])
+        dd = flat[(np.arange(len(js))[:, None] * (h * w) + np.clip(vi, 0, h - 1) * w + np.clip(ui, 0, w - 1))]
+        good = inside & (dd > 0) & (np.abs(dd - zj) <= rel_tol * dd)
+        out[js] = good.sum(1) / len(pw)
+    return out
+
+
 def depth_covisibility(dataset, max_size: int | None = 160, rel_tol: float = 0.05, min_share: float = 0.3,
                        stride: int = 1, cache_dir: str | Path | None = None,
                        progress: bool = True) -> Covisibility:
@@ -240,10 +281,7 @@ def depth_covisibility(dataset, max_size: int | None = 160, rel_tol: float = 0.0
         poses = dataset.true_poses()
         share = np.zeros((n, n))
         for i in range(n):
-            for j in range(n):
-                if i != j:
-                    share[i, j] = depth_share(depths[i], cams[i], poses[i], depths[j], cams[j], poses[j],
-                                              rel_tol, stride)
+            share[i] = depth_share_row(depths, cams, poses, i, rel_tol, stride)
             if i % 10 == 0:
                 _progress(f"depth covisibility: frame {i + 1}/{n}", progress)
         return np.minimum(share, share.T)

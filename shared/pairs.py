@@ -211,9 +211,15 @@ def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
     return out
 
 
-def held_out(n: int, test_every: int) -> list[int]:
-    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0);
-    none when ``test_every`` is 0 or there are fewer than ``test_every + 2`` frames (so something trains)."""
-    if test_every and test_every > 0 and n >= test_every + 2:
-        return [i for i in range(n) if i % test_every == 0]
-    return []
+def held_out(n: int, test_every: int, most: int = 0) -> list[int]:
+    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0),
+    thinned evenly over the sequence to ``most`` of them when there are more (0: all); none when ``test_every`` is
+    0 or there are fewer than ``test_every + 2`` frames (so something trains)."""
+    if not (test_every and test_every > 0 and n >= test_every + 2):
+        return []
+    grid = list(range(0, n, test_every))
+    if most <= 0 or len(grid) <= most:
+        return grid
+    if most == 1:
+        return [grid[len(grid) // 2]]
+    return [grid[round(k * (len(grid) - 1) / (most - 1))] for k in range(most)]

@@ -82,7 +82,7 @@ def check_outputs(out: Path) -> None:
         if not ref.startswith("data:"):
             assert (out / ref).is_file(), f"report references missing {ref}"
     assert html.count("<div class=pair>") == summary["test_images"] > 0
-    assert "<h2>Training curves</h2>" in html and "training loss" in html and "train PSNR (dB)" in html
+    assert "<h3>Training curves</h3>" in html and "training loss" in html and "train PSNR (dB)" in html
     assert f"<code>exploregs view {out.resolve()}</code>" in html  # how to open the interactive viewer
 
 
@@ -157,7 +157,7 @@ def test_views_all_poses_every_frame_through_the_alignment(plane, tmp_path):
     from flows.report import write_report
 
     html = write_report(out, {"dataset": str(plane)}, plane, None).read_text()
-    assert f"<h2>Keyframes ({len(kf.keyframes)})</h2>" in html and f"({len(names)} views in the pair graph)" in html
+    assert f"<h3>Keyframes ({len(kf.keyframes)})</h3>" in html and f"({len(names)} views in the pair graph)" in html
     assert all(i < j for i, j in ps.pairs) and len(set(ps.pairs)) == len(ps.pairs)
 
 

@@ -42,7 +42,7 @@ from shared.metrics import ate as ate_metric
 from shared.pairs import PairSet, sliding_window_pairs
 
 __all__ = ["AlignConfig", "AlignResult", "align_dataset", "align_pointmaps", "write_alignment", "read_alignment",
-           "resolve_pairs", "resolve_route", "check_pair_graph"]
+           "resolve_pairs", "resolve_route", "resolve_poses", "check_pair_graph"]
 
 ROUTES = ("pointmaps", "sfm")
 POSES = ("none", "prior", "given")
@@ -317,15 +317,30 @@ def resolve_route(route: str, backend: str, has_depth: bool) -> tuple[str, str]:
     return route, backend
 
 
+def resolve_poses(poses: str, dataset: Dataset) -> tuple[str, str]:
+    """``(poses, why)`` with "auto" resolved: ``prior`` when every frame has a pose and the dataset says they are
+    recorded odometry (``transforms.json``'s ``poses`` field, as ``exploregs simulate`` and the mission store write
+    it), else ``none``; ``why`` is one phrase for the summary."""
+    if poses not in ("auto", *POSES):
+        raise InputError(f"--poses {poses!r}: expected auto or one of {', '.join(POSES)}")
+    said = str(dataset.meta.get("poses", ""))
+    if poses != "auto":
+        return poses, f"--poses {poses}"
+    if dataset.has_poses and "odometry" in said.lower():
+        return "prior", f"auto: the dataset's poses are recorded odometry ({said})"
+    if dataset.has_poses:
+        return "none", "auto: the dataset's poses are not marked as odometry (kept for the metrics only)"
+    return "none", "auto: the dataset has no poses"
+
+
 def align_dataset(dataset: Dataset, pairs: PairSet | None = None, config: AlignConfig | None = None,
                   progress: bool = True) -> AlignResult:
     """Poses and a fused cloud for the keyframes of ``pairs`` (see the module docs for where pairs come from);
     ``config.route``/``backend`` "auto" resolve by :func:`resolve_route`."""
     cfg = config or AlignConfig()
     route, backend = resolve_route(cfg.route, cfg.backend, dataset.has_depth)
-    poses, max_size = cfg.poses, cfg.max_size
-    if poses not in POSES:
-        raise InputError(f"--poses {poses!r}: expected one of {', '.join(POSES)}")
+    max_size = cfg.max_size
+    poses, poses_why = resolve_poses(cfg.poses, dataset)
     t_all = time.perf_counter()
     ps, source = resolve_pairs(dataset, pairs)
     check_pair_graph(ps, poses != "none")
@@ -343,6 +358,7 @@ def align_dataset(dataset: Dataset, pairs: PairSet | None = None, config: AlignC
         res.stats["seconds_detail"].update({"load": t_load, "pointmaps": t_inf})
     res.stats["seconds"] = time.perf_counter() - t_all
     res.stats["pairs_source"] = source
+    res.stats["poses_source"] = poses_why
     res.stats["max_size"] = max_size
     res.stats["dataset"] = str(dataset.root)
     res.stats["skipped_files"] = list(dataset.skipped)

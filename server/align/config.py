@@ -122,9 +122,11 @@ class AlignConfig:
     backend: str = "auto"
     """pointmap backend (route pointmaps): stereo | depth | onnx:MODEL.onnx; auto: depth when the dataset has
     depth, else stereo"""
-    poses: Literal["none", "prior", "given"] = "none"
+    poses: Literal["auto", "none", "prior", "given"] = "auto"
     """the dataset's poses: ignored except for the metrics (none), a drone's recorded odometry as weighted priors
-    (prior), trusted (given)"""
+    (prior), trusted (given); auto: prior where the dataset says its poses are recorded odometry (a mission:
+    transforms.json "poses" names odometry), else none (a posed photo set's poses are ground truth, kept for the
+    metrics)"""
     max_size: int | None = DEFAULT_MAX_SIZE
     """long image side (pixels) the geometry is computed at"""
     views: Literal["all", "keyframes"] = "all"

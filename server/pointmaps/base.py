@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,6 +84,34 @@ class PointmapBackend:
 
     def infer(self, vi, vj, i: int, j: int) -> PairPointmap:  # noqa: ANN001 - server.views.View
         raise NotImplementedError
+
+
+class ViewCache:
+    """What a backend computes once per view and reuses across that view's pairs (features, depth clouds), keyed
+    by the view's name (stable while a mission's pair graph grows and its indices shift); past ``size`` entries
+    the least recently used is dropped, so memory stays bounded on a long mission (its pairs, taken in flight
+    order, touch few views at a time). Safe to share between threads (Prefect's task runner)."""
+
+    def __init__(self, size: int = 96) -> None:
+        self.size = size
+        self._d: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: object, make: Callable[[], object]) -> object:
+        """The entry for ``key``, made by ``make()`` when missing."""
+        with self._lock:
+            if key in self._d:
+                self._d.move_to_end(key)
+                return self._d[key]
+        value = make()
+        with self._lock:
+            self._d[key] = value
+            while len(self._d) > self.size:
+                self._d.popitem(last=False)
+        return value
+
+    def __len__(self) -> int:
+        return len(self._d)
 
 
 def check_pair_views(vi, vj) -> None:  # noqa: ANN001

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from server.pointmaps.base import PairPointmap, PointmapBackend, check_pair_views
+from server.pointmaps.base import PairPointmap, PointmapBackend, ViewCache, check_pair_views
 from server.pointmaps.stereo import _sift
 from shared.camera import pixel_index
 from shared.errors import InputError
@@ -79,24 +79,21 @@ class DepthBackend(PointmapBackend):
         self.icp = icp  # refine the PnP pose by point-to-plane ICP on the two depth clouds
         self.icp_voxel = icp_voxel  # ICP voxel as a share of view i's median depth
         self.min_fitness = min_fitness  # ICP overlap below this drops the pair
-        self._feat: dict[int, tuple] = {}
-        self._clouds: dict[tuple[int, float], object] = {}
+        self._cache = ViewCache()  # per view: SIFT features and the ICP cloud, reused across its pairs
 
     def _features(self, v, idx: int) -> tuple:  # noqa: ANN001
-        if idx not in self._feat:
-            self._feat[idx] = _sift(to_gray_u8(v.image), self.n_features, self.contrast)
-        return self._feat[idx]
+        return self._cache.get(("sift", v.name), lambda: _sift(to_gray_u8(v.image), self.n_features, self.contrast))
 
     def _cloud(self, v, idx: int, voxel: float):  # noqa: ANN001, ANN202
-        import open3d as o3d
+        def make():  # noqa: ANN202
+            import open3d as o3d
 
-        key = (idx, round(voxel, 4))
-        if key not in self._clouds:
             pts = v.camera.backproject(v.depth)[v.depth > 0]
             pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64))).voxel_down_sample(voxel)
             pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel, max_nn=20))
-            self._clouds[key] = pc
-        return self._clouds[key]
+            return pc
+
+        return self._cache.get(("cloud", v.name, round(voxel, 4)), make)
 
     def refine(self, vi, vj, i: int, j: int, t_ij: np.ndarray) -> tuple[np.ndarray, float]:  # noqa: ANN001
         """Point-to-plane ICP (Tukey loss, coarse then fine) of view j's depth cloud onto view i's, from

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from server.pointmaps.base import PairPointmap, PointmapBackend, check_pair_views
+from server.pointmaps.base import PairPointmap, PointmapBackend, ViewCache, check_pair_views
 from shared.camera import PIXEL_CENTRE, Camera, pixel_index
 from shared.images import to_gray_u8
 
@@ -267,12 +267,10 @@ class StereoBackend(PointmapBackend):
 
     def __init__(self, config: StereoConfig | None = None, **kw) -> None:
         self.cfg = config or StereoConfig(**kw)
-        self._feat: dict[int, tuple] = {}
+        self._cache = ViewCache()  # per view: SIFT features, reused across its pairs
 
     def features(self, view, idx: int) -> tuple:  # noqa: ANN001
-        if idx not in self._feat:
-            self._feat[idx] = _sift(to_gray_u8(view.image), self.cfg.n_features)
-        return self._feat[idx]
+        return self._cache.get(view.name, lambda: _sift(to_gray_u8(view.image), self.cfg.n_features))
 
     def infer(self, vi, vj, i: int, j: int) -> PairPointmap:  # noqa: ANN001
         check_pair_views(vi, vj)

@@ -88,16 +88,16 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
             except InputError as e:
                 raise InputError(f"{where}: frame {nm!r} is not an image of dataset {dataset.root}") from e
     te = config.test_every
-    test_ids = set(held_out(len(dataset), te))
+    test_ids = set(held_out(len(dataset), te, config.test_views))
     is_test = [i in test_ids for i in range(len(dataset))]
     train_ids = [i for i in range(len(dataset)) if not is_test[i] and i in reg]
     if not train_ids:
         raise InputError(f"{where}: no registered training views (test_every={te}, {len(reg)} registered)")
-    estimated = meta.get("poses", "none") != "given"
+    pose_source = {"given": "given", "prior": "prior"}.get(meta.get("poses", "none"), "estimated")
     refine_mode = config.test_pose_refinement
     if refine_mode not in ("auto", "on", "off"):
         raise InputError(f"test_pose_refinement {refine_mode!r}: expected auto, on or off")
-    do_refine = refine_mode == "on" or (refine_mode == "auto" and estimated)
+    do_refine = refine_mode == "on" or (refine_mode == "auto" and pose_source == "estimated")
     trains = [_view(dataset, i, cams[reg[i]], c2w[reg[i]], config.max_size, where) for i in train_ids]
     tests, refine, reg_notes = [], [], {}
     sim = None
@@ -127,7 +127,7 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
     scale = float(1.1 * np.linalg.norm(centres - centres.mean(0), axis=1).max()) if len(trains) > 1 else 1.0
     if not scale > 0:
         scale = 1.0
-    notes = {"poses": meta.get("poses", "unknown"), "pose_source": "estimated" if estimated else "given",
+    notes = {"poses": meta.get("poses", "unknown"), "pose_source": pose_source,
              "registration": reg_notes, "train_views": len(trains), "test_views": len(tests),
              "resolution": f"{trains[0].width}x{trains[0].height}", "points": len(pts)}
     return SplatScene(trains, tests, refine, pts, cols, conf, scale, notes)
@@ -189,6 +189,9 @@ def registration_summary(scene: SplatScene, config: TrainConfig) -> str:
     n = len(scene.test_views)
     if scene.notes["pose_source"] == "estimated":
         text = f"poses were estimated ({scene.notes['poses']}), so the {n} test views were registered first: "
+    elif scene.notes["pose_source"] == "prior":
+        text = (f"poses were estimated with the dataset's odometry as priors, in its frame; the {n} test views were "
+                "registered first: ")
     else:
         text = f"poses were given (the dataset's own); the {n} test views were placed: "
     text += "; ".join(f"{k} by {how}" for how, k in counts.items())

@@ -19,6 +19,9 @@ class TrainConfig:
     """optimisation steps"""
     test_every: int = 8
     """hold out every N-th image in file order (i % N == 0) for evaluation, never trained on; 0: none"""
+    test_views: int = 24
+    """held-out views at most: the test_every grid thinned evenly over the flight to this many, so evaluation
+    costs the same on a 50-frame demo and a 700-frame mission (the frames left out of the grid train); 0: no cap"""
     sh_degree: Literal[0, 1, 2, 3] = 1
     """spherical-harmonics degree of the colours"""
     seed: int = 0
@@ -35,8 +38,9 @@ class TrainConfig:
     refine_cameras: bool = False
     """optimise the training poses too"""
     test_pose_refinement: Literal["auto", "on", "off"] = "auto"
-    """refine each held-out view's pose with the Gaussians frozen before scoring it; auto: where poses were
-    estimated"""
+    """refine each held-out view's pose with the Gaussians frozen before scoring it; auto: where the poses were
+    estimated from the images alone (``--poses none``), not where they rest on the dataset's (odometry priors or
+    given poses)"""
     refine_steps: int = 40
     """Adam steps of test-time pose refinement (fox: 60 -> 40 steps changes PSNR by -0.002 dB)"""
     ssim_lambda: float = 0.2

@@ -1,0 +1,167 @@
+"""Whole missions (issue 15): full exploration flights simulated once, then the batch pipeline on each, as a user
+would run it (``exploregs run MISSION``'s defaults, local engine so Prefect's start-up does not blur the stages).
+
+    .venv/bin/python benchmarks/mission.py [--cache /work/cache/missions] [--out out/bench_mission]
+        [--missions warehouse:0,warehouse:1,no_roof:0] [--set train.max_gaussians=200000 ...] [--json FILE]
+
+Missions are ``WORLD:SEED``: ``warehouse`` (the vendored AWS small warehouse, with its roof) and ``no_roof`` (the
+same models in the package's other world file, ``no_roof_small_warehouse.world``: open to the sky), each explored
+to the end (``exploregs simulate --world W --seed S``, at most 600 s of flight). A simulated mission is cached under
+``--cache`` (outside git) and simulated only when missing. Its pairs.json is the onboard Match Selector's; when the
+selector's defaults have changed since it was recorded, the same selector is re-run over the recorded frames (what
+the drone would now send) and the onboard file kept as ``pairs.onboard.json`` (said in the output).
+
+Each run is a child process (so its peak memory is its own, ``ru_maxrss``); printed per mission: flight time,
+frames, keyframes (share of frames), pairs, views registered + placed by their prior of all frames, seconds per
+stage, total (and its ratio to the flight time), pointmaps' s per pair and pairs per flight-second, peak memory,
+held-out PSNR / SSIM. Targets on 2 cores: every view posed, total <= 2x flight, PSNR >= 24 dB, peak <= 8 GB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+WORLDS = {"warehouse": "warehouse",
+          "no_roof": str(REPO / "edge" / "data" / "warehouse" / "worlds" / "no_roof_small_warehouse.world")}
+
+
+def mission_dir(cache: Path, spec: str) -> Path:
+    world, seed = spec.split(":")
+    return cache / f"{world}_s{seed}"
+
+
+def simulate(cache: Path, spec: str) -> Path:
+    """The cached mission of ``spec`` (``WORLD:SEED``), simulated first when missing."""
+    world, seed = spec.split(":")
+    if world not in WORLDS:
+        raise SystemExit(f"unknown world {world!r} (one of {', '.join(WORLDS)})")
+    out = mission_dir(cache, spec)
+    if (out / "mission.json").is_file():
+        return out
+    print(f"simulating {spec} -> {out} (minutes on 2 cores)", file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "exploregs", "simulate", "--world", WORLDS[world], "--seed", seed, "--out",
+                    str(out), "--quiet"], check=True, cwd=REPO)
+    print(f"simulated {spec} in {time.perf_counter() - t0:.0f} s wall", file=sys.stderr, flush=True)
+    return out
+
+
+def current_selection(mission: Path) -> str:
+    """Make sure the mission's pairs.json is what today's Match Selector defaults send; returns where it came from."""
+    from edge.select import select_pairs
+    from shared.datasets import open_dataset
+    from shared.pairs import bridge_components
+    from shared.selection import SelectorConfig
+
+    cfg = asdict(SelectorConfig())
+    pj = json.loads((mission / "pairs.json").read_text())
+    if all(pj.get("params", {}).get(k) == v for k, v in cfg.items()):
+        return "onboard selector"
+    onboard = mission / "pairs.onboard.json"
+    if not onboard.is_file():
+        onboard.write_text(json.dumps(pj))
+    ds = open_dataset(mission)
+    ps = select_pairs(ds, "bow", 640, SelectorConfig(), progress=False)
+    bridge_components(ps).save(mission / "pairs.json")
+    return "selector re-run on the recorded frames (today's defaults)"
+
+
+def one(dataset: str, out: str, sets: list[str]) -> int:
+    """Child: one run with ``exploregs run``'s defaults (plus ``sets``); prints a JSON line."""
+    from shared.runtime import passive_openmp
+
+    passive_openmp()
+    from flows.env import configure_prefect
+    from flows.local import run_local
+    from server.config import RunConfig
+    from shared.config import override
+
+    configure_prefect(Path(out) / ".cache")
+    changes = {}
+    for s in sets:
+        k, v = s.split("=", 1)
+        changes[k] = json.loads(v) if v[:1].isdigit() or v in ("true", "false", "null") else v
+    cfg = override(RunConfig(dataset=dataset, engine="local"), changes)
+    s = run_local(cfg, out)
+    pm = json.loads((Path(out) / "align.json").read_text()) if (Path(out) / "align.json").is_file() else {}
+    s["peak_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    s["n_views_aligned"] = pm.get("n_views")
+    print("RESULT " + json.dumps(s, default=str))
+    return 0
+
+
+def run(dataset: Path, out: Path, sets: list[str]) -> dict:
+    cmd = [sys.executable, __file__, "--one", str(dataset), "--out", str(out)] + [a for s in sets for a in ("--set", s)]
+    p = subprocess.run(cmd, cwd=REPO, stdout=subprocess.PIPE, text=True)
+    line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")]
+    if p.returncode or not line:
+        raise SystemExit(f"run on {dataset} failed (exit {p.returncode})")
+    return json.loads(line[-1][7:])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cache", type=Path, default=Path("/work/cache/missions"), help="simulated missions (outside git)")
+    ap.add_argument("--out", type=Path, default=REPO / "out" / "bench_mission")
+    ap.add_argument("--missions", default="warehouse:0,warehouse:1,no_roof:0")
+    ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                    help="a RunConfig setting for every run, e.g. train.max_gaussians=200000")
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.one:
+        return one(a.one, str(a.out), a.set)
+    rows = []
+    for spec in a.missions.split(","):
+        m = simulate(a.cache, spec)
+        source = current_selection(m)
+        info = json.loads((m / "mission.json").read_text())
+        t0 = time.perf_counter()
+        s = run(m, a.out / m.name, a.set)
+        s["wall"] = time.perf_counter() - t0
+        rows.append((spec, info, source, s))
+        print(f"{spec}: {json.dumps({k: s.get(k) for k in ('psnr', 'n_registered', 'n_placed_by_prior')})} "
+              f"({source})", file=sys.stderr, flush=True)
+    load = os.getloadavg()[0]
+    print(f"\nwhole missions, batch pipeline (exploregs run defaults{', ' + ', '.join(a.set) if a.set else ''}), "
+          f"local engine, {os.cpu_count()} CPUs, load average {load:.1f} at the end")
+    print(f"{'mission':<12} {'flight s':>8} {'frames':>6} {'kf':>9} {'pairs':>5} {'posed':>11} {'select':>6} "
+          f"{'pmaps':>6} {'align':>6} {'train':>6} {'eval':>6} {'total':>6} {'x flight':>8} {'s/pair':>6} "
+          f"{'pair/fs':>7} {'peak GB':>7} {'PSNR':>6} {'SSIM':>6}")
+    for spec, info, _, s in rows:
+        sec, fl, n = s["seconds"], float(info["flight_time_s"]), s["n_images"]
+        posed = (s.get("n_registered") or 0) + (s.get("n_placed_by_prior") or 0)
+        kf = f"{s['n_keyframes']} {100 * s['n_keyframes'] / n:.0f}%"
+        posed_s = f"{s.get('n_registered')}+{s.get('n_placed_by_prior')}/{n}"
+        print(f"{spec:<12} {fl:>8.1f} {n:>6} {kf:>9} {s['n_pairs']:>5} "
+              f"{posed_s:>11} "
+              f"{sec['select']:>6.1f} {sec['pointmaps']:>6.1f} {sec['align']:>6.1f} {sec['train']:>6.1f} "
+              f"{sec['eval']:>6.1f} {sec['total']:>6.1f} {sec['total'] / fl:>8.2f} "
+              f"{sec['pointmaps'] / max(s['n_pairs'], 1):>6.3f} {s['n_pairs'] / fl:>7.2f} {s['peak_gb']:>7.2f} "
+              f"{s['psnr'] or float('nan'):>6.2f} {s['ssim'] or float('nan'):>6.3f}")
+        miss = [t for t, ok in (("every view posed", posed == n), ("total <= 2x flight", sec["total"] <= 2 * fl),
+                                ("PSNR >= 24 dB", (s["psnr"] or 0) >= 24), ("peak <= 8 GB", s["peak_gb"] <= 8))
+                if not ok]
+        print(f"{'':<12} poses {s.get('poses')} ({s.get('poses_source')}); {s.get('test_images')} held-out views; "
+              f"{s.get('gaussians')} Gaussians; targets missed: {', '.join(miss) or 'none'}")
+    for spec, _, source, _ in rows:
+        print(f"{spec}: pairs.json from the {source}")
+    if a.json:
+        a.json.write_text(json.dumps([{"mission": r[0], "source": r[2], "summary": r[3]} for r in rows], indent=2,
+                                     default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
