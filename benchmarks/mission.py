@@ -2,10 +2,11 @@
 would run it (``exploregs run MISSION``'s defaults, local engine so Prefect's start-up does not blur the stages).
 
     .venv/bin/python benchmarks/mission.py [--cache /work/cache/missions] [--out out/bench_mission]
-        [--missions warehouse:0,warehouse:1,no_roof:0] [--set train.max_gaussians=200000 ...] [--json FILE]
+        [--missions warehouse:0,warehouse:1,mirrored:0] [--set train.max_gaussians=200000 ...] [--json FILE]
 
-Missions are ``WORLD:SEED``: ``warehouse`` (the vendored AWS small warehouse, with its roof) and ``no_roof`` (the
-same models in the package's other world file, ``no_roof_small_warehouse.world``: open to the sky), each explored
+Missions are ``WORLD:SEED``: ``warehouse`` (the vendored AWS small warehouse, with its roof) and ``mirrored``
+(``mirrored_small_warehouse.world``: the same building with its shelves and clutter mirrored across the x axis, a
+different layout to explore; the package's no-roof world flies the same path as ``warehouse``), each explored
 to the end (``exploregs simulate --world W --seed S``, at most 600 s of flight). A simulated mission is cached under
 ``--cache`` (outside git) and simulated only when missing. Its pairs.json is the onboard Match Selector's; when the
 selector's defaults have changed since it was recorded, the same selector is re-run over the recorded frames (what
@@ -33,7 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 WORLDS = {"warehouse": "warehouse",
-          "no_roof": str(REPO / "edge" / "data" / "warehouse" / "worlds" / "no_roof_small_warehouse.world")}
+          "mirrored": str(REPO / "edge" / "data" / "warehouse" / "worlds" / "mirrored_small_warehouse.world")}
 
 
 def mission_dir(cache: Path, spec: str) -> Path:
@@ -114,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", type=Path, default=Path("/work/cache/missions"), help="simulated missions (outside git)")
     ap.add_argument("--out", type=Path, default=REPO / "out" / "bench_mission")
-    ap.add_argument("--missions", default="warehouse:0,warehouse:1,no_roof:0")
+    ap.add_argument("--missions", default="warehouse:0,warehouse:1,mirrored:0")
     ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                     help="a RunConfig setting for every run, e.g. train.max_gaussians=200000")
     ap.add_argument("--json", type=Path, default=None)

@@ -3,6 +3,12 @@ the paper's literal reading) vs complete vs swin-5 on fox (posed: precision, nei
 against SIFT ground truth) and TUM fr3 office (counts and timing only), plus the per-frame cost split.
 
     .venv/bin/python benchmarks/selector.py            # ~2 min the first time (fox ground truth is cached)
+    .venv/bin/python benchmarks/selector.py --sim MISSION --only-sim --eta-in 0.5,0.4   # a whole mission, variants
+
+With ``--sim`` (a simulated flight: depth truth) the ground truth is computed over the union of the variants'
+keyframes only, every ``--sim-stride``-th pixel (a 700-frame mission's full matrix would take an hour); the row
+``frames`` is the keyframe share of the flight. ``--eta-in`` and ``--keep-inliers`` add variants of the default with
+other admission settings (fewer keyframes the lower eta_in, the higher keep_inliers).
 
 Timings are CPU time of one thread (OpenCV pinned to one thread, ``time.thread_time``) on frames already in
 memory, so a shared machine inflates them less than wall time; the script also prints speed ratios measured
@@ -62,21 +68,29 @@ def row(label: str, names: list[str], kf: list[str], pairs: list[tuple[int, int]
     return out
 
 
-def bench(label: str, ds, cov, max_size: int, repeats: int) -> None:
+def bench(label: str, ds, cov, max_size: int, repeats: int, truth=None, full: bool = True) -> None:  # noqa: ANN001
+    """``truth(names) -> Covisibility`` (when given) makes the ground truth once the variants ran, over their
+    keyframes; ``full``: also the complete and swin-5 graphs over every frame."""
     images = [ds.image(i, max_size) for i in range(len(ds))]
     h, w = images[0].shape[:2]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\n{label}: {len(ds)} frames at {w}x{h} (load average {load:.1f} on {os.cpu_count()} CPUs)")
     names = ds.names
+    runs = []
     for v, cfg in VARIANTS.items():
         best = None
         for _ in range(repeats):  # the fastest of a few runs: contention only ever adds time
             s = run_selector(images, names, cfg)
             t = s.mean_timings_ms()
             best = t if best is None or t["total"] < best["total"] else best
-        print(row(v, names, s.keyframes, s.pairs, cov, best))
-    print(row("complete", names, names, complete_pairs(len(names)), cov, None))
-    print(row("swin-5", names, names, sliding_window_pairs(len(names), 5), cov, None))
+        runs.append((v, s, best))
+    if truth is not None:
+        cov = truth(names if full else sorted({k for _, s, _ in runs for k in s.keyframes}, key=names.index))
+    for v, s, best in runs:
+        print(row(v, names, s.keyframes, s.pairs, cov, best) + f"  frames {100 * len(s.keyframes) / len(names):.0f}%")
+    if full:
+        print(row("complete", names, names, complete_pairs(len(names)), cov, None))
+        print(row("swin-5", names, names, sliding_window_pairs(len(names), 5), cov, None))
 
 
 def ratios(ds, max_size: int) -> None:
@@ -112,6 +126,24 @@ def ratios(ds, max_size: int) -> None:
               f"brute force {(t2 - t1) / len(vecs) * 1e3:.2f} ms -> {(t2 - t1) / (t1 - t0):.1f}x")
 
 
+def sim_bench(args: argparse.Namespace) -> int:
+    """The selector variants on a simulated flight, against depth truth over their keyframes."""
+    from shared.covisibility import depth_covisibility
+
+    sim = open_dataset(args.sim)
+
+    def truth(names: list[str]):  # noqa: ANN202
+        sub = sim.subset([sim.index_of(n) for n in names])
+        return depth_covisibility(sub, max_size=160, stride=args.sim_stride, cache_dir=args.cache)
+
+    if args.sim_no_truth:
+        bench(f"simulated flight {args.sim} (counts and connectivity only)", sim, None, args.max_size, 1, full=False)
+        return 0
+    bench(f"simulated flight {args.sim} (depth truth over the variants' keyframes, stride {args.sim_stride}: share "
+          ">= 0.3)", sim, None, args.max_size, 1, truth, full=len(sim) <= 120)
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
@@ -119,24 +151,34 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--cache", default=str(REPO / "out" / "cache"), help="ground-truth cache folder")
     ap.add_argument("--sim", default=None, help="also a simulated flight (exploregs simulate --out DIR): depth truth")
+    ap.add_argument("--sim-stride", type=int, default=4, help="pixel stride of the simulated flight's depth truth")
+    ap.add_argument("--sim-no-truth", action="store_true", help="the simulated flight's counts and connectivity only")
+    ap.add_argument("--only-sim", action="store_true", help="the simulated flight alone (no fox, TUM, ratios)")
+    ap.add_argument("--fox-only", action="store_true", help="fox alone (no 20-frame subset, TUM, ratios)")
+    ap.add_argument("--keep-inliers", default="", help="comma-separated keep_inliers values: variants of the default")
+    ap.add_argument("--eta-in", default="", help="comma-separated eta_in values: variants of the default")
     args = ap.parse_args()
+    for x in filter(None, args.eta_in.split(",")):
+        VARIANTS[f"bow eta_in {x}"] = SelectorConfig(eta_in=float(x))
+    for x in filter(None, args.keep_inliers.split(",")):
+        VARIANTS[f"bow keep {x}"] = SelectorConfig(keep_inliers=int(x))
     cv2.setNumThreads(1)
+    if args.only_sim:
+        return sim_bench(args)
     data = Path(args.data)
     fox = open_dataset(data / "fox")
     cov = sift_covisibility(fox, cache_dir=args.cache)
     print(f"fox ground truth: SIFT at 512 px, Sampson <= 2 px, covisible >= 30 matches: "
           f"{int(np.triu(cov.covisible, 1).sum())} of {len(fox) * (len(fox) - 1) // 2} pairs")
     bench("fox", fox, cov, args.max_size, args.repeats)
+    if args.fox_only:
+        return 0
     bench("fox, first 20 frames (the paper's 20-image case)", fox.subset(list(range(20))), cov, args.max_size,
           1)
     tum = open_dataset(data / "tum_fr3_office_seq", "535.4,539.2,320.1,247.6")
     bench("tum_fr3_office_seq (no poses: counts and timing)", tum, None, args.max_size, args.repeats)
     if args.sim:
-        from shared.covisibility import depth_covisibility
-
-        sim = open_dataset(args.sim)
-        sim_cov = depth_covisibility(sim, max_size=160, cache_dir=args.cache)
-        bench(f"simulated flight {args.sim} (depth truth: share >= 0.3)", sim, sim_cov, args.max_size, 1)
+        sim_bench(args)
     ratios(tum, args.max_size)
     print("\npaper (20 images): complete 380 ordered pairs, swin 100, selector < 60")
     cfg = replace(SelectorConfig())

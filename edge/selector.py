@@ -105,6 +105,7 @@ class MatchSelector:
         self._kf_features: list[tuple[Features, np.ndarray | None] | None] = []
         self._n = 0
         self._stats = _Stats()
+        self._t_hold = 0.0  # ms of this frame's keep_inliers check (counted as verify)
         self.keyframes: list[str] = []
         self.pairs: list[tuple[int, int]] = []
 
@@ -168,17 +169,17 @@ class MatchSelector:
             if cfg.reading == "literal":
                 if score(prev.bow, last_kf) < cfg.thr_in:
                     admit = cur
-            elif eta_kf is None or eta_kf < cfg.eta_in or s_kf < cfg.thr_in:
+            elif (eta_kf is None or eta_kf < cfg.eta_in or s_kf < cfg.thr_in) and not self._holds(cur):
                 use_prev = cfg.admit == "previous" and prev.index != self._kf_frames[-1]
                 admit = prev if use_prev else cur
         new_pairs: list[tuple[int, int]] = []
         kf_index = None
-        t_verify = 0.0
+        t_verify, self._t_hold = self._t_hold, 0.0
         if admit is not None:
             kf_index = len(self.keyframes)
             tv = self._clock()
             new_pairs = self._pairs_for(admit, kf_index)
-            t_verify = (self._clock() - tv) * 1e3
+            t_verify += (self._clock() - tv) * 1e3
             self._db.add(admit.bow)
             self.keyframes.append(admit.name)
             self._kf_frames.append(admit.index)
@@ -190,6 +191,18 @@ class MatchSelector:
         ref = admit if admit is not None else cur
         return Decision(ref.index, admit is not None, kf_index, new_pairs,
                         {"bow": (self._clock() - t0) * 1e3 - t_verify, "verify": t_verify}, ref.name, eta_kf)
+
+    def _holds(self, f: _Recent) -> bool:
+        """``keep_inliers``: the frame still shares that many epipolar inliers with the last keyframe, so the
+        geometry has not moved on although the BoW score says so (dense streams: 4 frames a second)."""
+        cfg = self.config
+        last = self._kf_features[-1] if self._kf_features else None
+        if cfg.keep_inliers <= 0 or not cfg.verify or f.features is None or last is None:
+            return False
+        t = self._clock()
+        n = self._inliers((f.features, f.groups), last)
+        self._t_hold += (self._clock() - t) * 1e3
+        return n >= cfg.keep_inliers
 
     def _pairs_for(self, f: _Recent, kf_index: int) -> list[tuple[int, int]]:
         cfg = self.config

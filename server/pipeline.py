@@ -177,15 +177,18 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
                          "too small or without texture for FAST corners? try --select.strategy swin-2)")
     selected, n_selected_pairs = list(ps.keyframes), len(ps.pairs)
     order = [f.name for f in ds.frames]
+    per_frame = config.align.attach_pairs
+    if per_frame not in (1, 2):
+        raise InputError(f"--align.attach-pairs {per_frame}: expected 1 or 2")
     if config.align.views == "all":
         # every frame gets a pose from the alignment: the training frames the selector skipped (for the splats)
         # and the test views (registered like the peer's SfM does), each paired with its neighbouring keyframes
-        ps, bridged = _bridge(attach_frames(ps, order, order))
-        note = (note or sc.strategy) + "; all frames attached to their neighbouring keyframes"
+        ps, bridged = _bridge(attach_frames(ps, order, order, per_frame))
+        note = (note or sc.strategy) + f"; all frames attached to their {per_frame} neighbouring view(s)"
     elif ds.has_poses or not test_names:
         ps, bridged = _bridge(ps)
     else:  # no ground truth to place the test views: the alignment poses them (their pixels never train)
-        ps, bridged = _bridge(attach_frames(ps, order, test_names))
+        ps, bridged = _bridge(attach_frames(ps, order, test_names, per_frame))
     ps.extra["test_views"] = test_names
     ps.extra["skipped_files"] = list(ds.skipped)
     ps.extra["selector"] = {"keyframes": selected}  # before any frame was attached

@@ -183,11 +183,12 @@ def strategy_pairs(names: list[str], strategy: str) -> PairSet | None:
     return None
 
 
-def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
+def attach_frames(ps: PairSet, order: list[str], frames: list[str], neighbours: int = 2) -> PairSet:
     """Add the frames ``frames`` (names) to the graph, each (unless it is a keyframe already) paired with the
-    keyframes just before and after it in flight order ``order`` (every frame's name, in order); keyframes stay in
-    flight order. Used so the alignment poses frames the selector skipped (``views="all"``) and the held-out
-    views (registered as the peer's SfM does). ``extra["registered_test_views"]`` is set."""
+    keyframes just before and after it in flight order ``order`` (every frame's name, in order; ``neighbours=1``:
+    only the nearer of the two, the earlier on a tie); keyframes stay in flight order. Used so the alignment poses
+    frames the selector skipped (``views="all"``) and the held-out views (registered as the peer's SfM does).
+    ``extra["registered_test_views"]`` is set."""
     rank = {n: k for k, n in enumerate(order)}
     kf = list(ps.keyframes)
     pairs = list(ps.pairs)
@@ -199,10 +200,11 @@ def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
         ti = len(kf) - 1
         before = [k for k, n in enumerate(kf[:-1]) if rank[n] < t]
         after = [k for k, n in enumerate(kf[:-1]) if rank[n] > t]
-        for cand in (max(before, key=lambda k: rank[kf[k]], default=None),
-                     min(after, key=lambda k: rank[kf[k]], default=None)):
-            if cand is not None:
-                pairs.append((cand, ti))
+        cands = [c for c in (max(before, key=lambda k: rank[kf[k]], default=None),
+                             min(after, key=lambda k: rank[kf[k]], default=None)) if c is not None]
+        if neighbours == 1 and len(cands) == 2:
+            cands = [min(cands, key=lambda k: (abs(rank[kf[k]] - t), rank[kf[k]]))]
+        pairs.extend((cand, ti) for cand in cands)
     new_order = sorted(range(len(kf)), key=lambda k: rank[kf[k]])
     remap = {old: new for new, old in enumerate(new_order)}
     out = PairSet([kf[k] for k in new_order], [(remap[i], remap[j]) for i, j in pairs], ps.strategy, ps.params,

@@ -43,6 +43,9 @@ class SelectorConfig:
     """normalised + verify: earlier keyframes checked per new keyframe (best eta first)"""
     min_inliers: int = 40
     """normalised + verify: RANSAC fundamental-matrix inliers that make a pair real"""
+    keep_inliers: int = 0
+    """normalised + verify: a frame the BoW score would admit is held back while it still shares this many
+    inliers with the last keyframe (0: off)"""
     ransac_px: float = 2.0
     """normalised + verify: inlier threshold in pixels (at the selector's image size)"""
     match_level: int = 2

@@ -105,3 +105,41 @@ def test_report_samples_keyframes_and_links_a_contact_sheet(tmp_path: Path) -> N
     assert page.count("<div class=pair>") == HELD_OUT_SHOWN and len(re.findall(r'href="renders/test/', page)) == 8
     for h in ("<h2>Select</h2>", "<h2>Evaluate</h2>"):
         assert page.count(h) == 1
+
+
+def test_attach_frames_to_the_nearer_neighbour() -> None:
+    from shared.pairs import PairSet, attach_frames
+
+    order = [f"f{k}" for k in range(7)]
+    ps = PairSet(["f0", "f3", "f6"], [(0, 1), (1, 2)])
+    two = attach_frames(ps, order, order)
+    one = attach_frames(ps, order, order, neighbours=1)
+    assert two.keyframes == one.keyframes == order and one.is_connected()
+    assert len(one.pairs) == 2 + 4 and len(two.pairs) == 2 + 8
+    assert len(one.pairs) == len(set(one.pairs)) and all(i < j for i, j in one.pairs)
+
+
+def test_schedule_follows_the_number_of_views() -> None:
+    from server.splat.api import schedule
+    from server.splat.config import TrainConfig
+
+    assert schedule(TrainConfig(), 700) == (400, 50_000)  # defaults: fixed, as measured on the demo and fox
+    cfg = TrainConfig(iterations_per_view=1.5, gaussians_per_view=400, max_gaussians_cap=200_000)
+    assert schedule(cfg, 40) == (400, 50_000) and schedule(cfg, 300) == (450, 120_000)
+    assert schedule(cfg, 700) == (1050, 200_000)
+
+
+def test_keep_inliers_holds_keyframes_back_on_a_dense_stream() -> None:
+    from edge.selector import MatchSelector
+    from shared.datasets import open_dataset
+    from shared.selection import SelectorConfig
+
+    ds = open_dataset(FLIGHT)
+    frames = [(ds.image(i), ds.names[i]) for i in range(len(ds))]
+    counts = {}
+    for keep in (0, 150):
+        s = MatchSelector(SelectorConfig(keep_inliers=keep))
+        for img, n in frames:
+            s.add_frame(img, n)
+        counts[keep] = (len(s.keyframes), s.pair_set().is_connected())
+    assert counts[150][0] < counts[0][0] and counts[150][1], counts

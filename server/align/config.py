@@ -133,6 +133,9 @@ class AlignConfig:
     """all: pose every image, each frame outside the selector's pair graph paired with its neighbouring keyframes
     in file order (every frame trains the splats; linear extra pairs); keyframes: only the pair graph's (the
     edge's minimal set)"""
+    attach_pairs: int = 2
+    """pairs per attached frame (views all), with its neighbouring views in flight order: 2 (before and after) or 1
+    (the nearer: half the attached pairs; with pose priors a frame whose pair fails is still placed)"""
     solver: SolverConfig = field(default_factory=SolverConfig)
     """Eq. 10 solver"""
     gates: PairGateConfig = field(default_factory=PairGateConfig)

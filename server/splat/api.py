@@ -10,6 +10,7 @@ the densification thresholds scale with the camera spread (the 3DGS "scene exten
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -141,23 +142,34 @@ def _set_threads(config: TrainConfig) -> None:
     set_threads(torch.get_num_threads())
 
 
+def schedule(config: TrainConfig, n_views: int) -> tuple[int, int]:
+    """``(iterations, Gaussian budget)`` of a run on ``n_views`` training views: at least ``iterations`` and
+    ``iterations_per_view`` per view; at least ``max_gaussians`` and ``gaussians_per_view`` per view, at most
+    ``max_gaussians_cap`` (a 50-frame demo and a 700-frame mission get what their size needs)."""
+    iterations = max(config.iterations, math.ceil(config.iterations_per_view * n_views))
+    budget = max(config.max_gaussians, min(config.gaussians_per_view * n_views, config.max_gaussians_cap))
+    return iterations, budget
+
+
 def train(scene: SplatScene, config: TrainConfig, progress: bool = True) -> TrainOutcome:
-    """Initialise Gaussians from the cloud and optimise them on the training views."""
+    """Initialise Gaussians from the cloud and optimise them on the training views (iterations and budget from
+    :func:`schedule`)."""
     _set_threads(config)
     backend = pick_backend(config.rasterizer)
-    g = init_from_points(scene.points, scene.colors, scene.confidence, config.max_gaussians, config.sh_degree,
+    iterations, budget = schedule(config, len(scene.train_views))
+    g = init_from_points(scene.points, scene.colors, scene.confidence, budget, config.sh_degree,
                          config.init_opacity, config.seed)
     n0 = len(g)
     lrs = {k: v * config.lr_scale * (config.means_lr_scale if k == "means" else 1.0)
            for k, v in default_lrs(scene.scene_scale).items()}
-    strategy = DensifyStrategy(max_gaussians=max(config.max_gaussians, n0), refine_stop=config.iterations // 2,
+    strategy = DensifyStrategy(max_gaussians=max(budget, n0), refine_stop=iterations // 2,
                                reset_every=0) if config.densify else None
     bg = torch.tensor(config.background, dtype=torch.float32)
-    res = fit(g, scene.train_views, config.iterations, lrs, scene.scene_scale, seed=config.seed,
+    res = fit(g, scene.train_views, iterations, lrs, scene.scene_scale, seed=config.seed,
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
               means_lr_final=config.means_lr_final,
               refine_cameras=config.refine_cameras, background=bg, backend=backend, progress=progress)
-    return TrainOutcome(g, config.iterations, res["seconds"], res["it_per_s"], res, n0, backend)
+    return TrainOutcome(g, iterations, res["seconds"], res["it_per_s"], res, n0, backend)
 
 
 def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: TrainConfig,

@@ -29,8 +29,15 @@ class TrainConfig:
     rasterizer: Literal["auto", "cpu", "torch", "gsplat"] = "auto"
     """splat rasterizer: cpu (numba tiles), torch (the dense reference), gsplat (CUDA); auto: gsplat on a CUDA
     device, else cpu"""
+    iterations_per_view: float = 0.0
+    """at least this many iterations per training view (0: iterations alone); one iteration trains on one view"""
     max_gaussians: int = 50_000
     """Gaussians initialised from the fused cloud at most (and the densification budget)"""
+    gaussians_per_view: int = 0
+    """the budget grows to this many Gaussians per training view, up to max_gaussians_cap (0: max_gaussians
+    alone); the fused cloud (align.fusion.max_points) bounds what initialisation can use"""
+    max_gaussians_cap: int = 500_000
+    """the most Gaussians gaussians_per_view grows the budget to"""
     max_size: int | None = DEFAULT_MAX_SIZE
     """long image side (pixels) of training and evaluation"""
     densify: bool = False
