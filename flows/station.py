@@ -401,11 +401,14 @@ class MissionWorker(threading.Thread):
         stage = {"evaluate": "eval", "pointmap": "pointmaps"}.get(stage, stage)
         if stage == "eval" and msg.endswith("started") and not self._splat_sent:
             self.send_trained_splat()  # the splat goes back as soon as it is trained; the evaluation follows
+        changed = stage in STAGES and stage != self._beat["stage"]
         if stage in STAGES:
-            if stage != self._beat["stage"]:
+            if changed:
                 self._beat.update(t=time.time(), n=None, total=None)
             self._beat["stage"] = stage
         self._beat["msg"] = msg
+        if changed:  # at once, not only on the next heartbeat: a stage shorter than 0.5 s is still reported
+            self.progress(stage, STAGES.index(stage), len(STAGES), msg)
 
     def heartbeat(self, stop: threading.Event) -> None:
         """``result/progress`` twice a second until ``stop``: the current stage, stages done, last message."""
