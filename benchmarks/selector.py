@@ -35,7 +35,7 @@ from edge.selector import MatchSelector, SelectorConfig  # noqa: E402
 from edge.vocabulary import default_vocabulary  # noqa: E402
 from shared.covisibility import evaluate_pairs, sift_covisibility  # noqa: E402
 from shared.datasets import open_dataset  # noqa: E402
-from shared.pairs import complete_pairs, sliding_window_pairs  # noqa: E402
+from shared.pairs import PairSet, strategy_pairs  # noqa: E402
 
 CLOCK = time.thread_time  # CPU time of this thread: what one core spends, whatever else runs on the machine
 VARIANTS = {
@@ -60,8 +60,6 @@ def row(label: str, names: list[str], kf: list[str], pairs: list[tuple[int, int]
         out += (f"  precision {m['precision']:.3f}  nbr-recall {m['neighbour_recall']:.3f}  "
                 f"connected {'yes' if m['connected'] else 'NO '}")
     else:
-        from shared.pairs import PairSet
-
         out += f"  connected {'yes' if PairSet(kf, pairs).is_connected() else 'NO '}"
     if ms:
         out += "  ms/frame " + " ".join(f"{k} {ms[k]:.2f}" for k in ("fast", "brief", "bow", "verify", "total"))
@@ -89,8 +87,8 @@ def bench(label: str, ds, cov, max_size: int, repeats: int, truth=None, full: bo
     for v, s, best in runs:
         print(row(v, names, s.keyframes, s.pairs, cov, best) + f"  frames {100 * len(s.keyframes) / len(names):.0f}%")
     if full:
-        print(row("complete", names, names, complete_pairs(len(names)), cov, None))
-        print(row("swin-5", names, names, sliding_window_pairs(len(names), 5), cov, None))
+        for strategy in ("complete", "swin-5"):
+            print(row(strategy, names, names, strategy_pairs(names, strategy).pairs, cov, None))
 
 
 def ratios(ds, max_size: int) -> None:
