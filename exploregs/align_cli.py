@@ -46,7 +46,7 @@ def _align(args: argparse.Namespace) -> int:
         pairs, found = resolve_pairs(ds, pairs)
         source = source or found
         n_keyframes = len(pairs.keyframes)
-        pairs, n_bridged = pose_graph(pairs, ds.names, ds.names)
+        pairs, n_bridged = pose_graph(pairs, ds.names, ds.names, cfg.attach_pairs)
     res = align_dataset(ds, pairs, cfg, progress=not args.quiet)
     if source:
         res.stats["pairs_source"] = source

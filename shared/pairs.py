@@ -192,11 +192,12 @@ def strategy_pairs(names: list[str], strategy: str) -> PairSet | None:
     return None
 
 
-def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
+def attach_frames(ps: PairSet, order: list[str], frames: list[str], neighbours: int = 2) -> PairSet:
     """Add the frames ``frames`` (names) to the graph, each (unless it is a keyframe already) paired with the
-    keyframes just before and after it in flight order ``order`` (every frame's name, in order); keyframes stay in
-    flight order. Used so the alignment poses frames the selector skipped (``views="all"``) and the held-out
-    views (registered as the peer's SfM does). ``extra["registered_test_views"]`` is set."""
+    keyframes just before and after it in flight order ``order`` (every frame's name, in order; ``neighbours=1``:
+    only the nearer of the two, the earlier on a tie); keyframes stay in flight order. Used so the alignment poses
+    frames the selector skipped (``views="all"``) and the held-out views (registered as the peer's SfM does).
+    ``extra["registered_test_views"]`` is set."""
     rank = {n: k for k, n in enumerate(order)}
     kf = list(ps.keyframes)
     pairs = list(ps.pairs)
@@ -208,10 +209,11 @@ def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
         ti = len(kf) - 1
         before = [k for k, n in enumerate(kf[:-1]) if rank[n] < t]
         after = [k for k, n in enumerate(kf[:-1]) if rank[n] > t]
-        for cand in (max(before, key=lambda k: rank[kf[k]], default=None),
-                     min(after, key=lambda k: rank[kf[k]], default=None)):
-            if cand is not None:
-                pairs.append((cand, ti))
+        cands = [c for c in (max(before, key=lambda k: rank[kf[k]], default=None),
+                             min(after, key=lambda k: rank[kf[k]], default=None)) if c is not None]
+        if neighbours == 1 and len(cands) == 2:
+            cands = [min(cands, key=lambda k: (abs(rank[kf[k]] - t), rank[kf[k]]))]
+        pairs.extend((cand, ti) for cand in cands)
     new_order = sorted(range(len(kf)), key=lambda k: rank[kf[k]])
     remap = {old: new for new, old in enumerate(new_order)}
     out = PairSet([kf[k] for k in new_order], [(remap[i], remap[j]) for i, j in pairs], ps.strategy, ps.params,
@@ -220,12 +222,13 @@ def attach_frames(ps: PairSet, order: list[str], frames: list[str]) -> PairSet:
     return out
 
 
-def pose_graph(ps: PairSet, order: list[str], attach: list[str] | None = None) -> tuple[PairSet, int]:
+def pose_graph(ps: PairSet, order: list[str], attach: list[str] | None = None, neighbours: int = 2
+               ) -> tuple[PairSet, int]:
     """The graph the alignment poses: ``ps`` with the frames ``attach`` (names) attached to their neighbouring
-    keyframes in flight order ``order`` (:func:`attach_frames`; none when ``attach`` is None), then its components
-    bridged along the flight (:func:`bridge_components`). Returns it and the number of bridging pairs added.
-    The one policy of ``exploregs run``'s select stage and ``exploregs align --align.views all``."""
-    out = attach_frames(ps, order, attach) if attach is not None else ps
+    keyframes in flight order ``order`` (:func:`attach_frames`, ``neighbours`` each; none when ``attach`` is None),
+    then its components bridged along the flight (:func:`bridge_components`). Returns it and the number of bridging
+    pairs added. The one policy of ``exploregs run``'s select stage and ``exploregs align --align.views all``."""
+    out = attach_frames(ps, order, attach, neighbours) if attach is not None else ps
     bridged = bridge_components(out)
     return bridged, len(bridged.pairs) - len(out.pairs)
 
@@ -254,9 +257,15 @@ def retrieval_pairs(sim: np.ndarray, queries: list[int], pairs: list[tuple[int, 
     return sorted(out)
 
 
-def held_out(n: int, test_every: int) -> list[int]:
-    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0);
-    none when ``test_every`` is 0 or there are fewer than ``test_every + 2`` frames (so something trains)."""
-    if test_every and test_every > 0 and n >= test_every + 2:
-        return [i for i in range(n) if i % test_every == 0]
-    return []
+def held_out(n: int, test_every: int, most: int = 0) -> list[int]:
+    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0),
+    thinned evenly over the sequence to ``most`` of them when there are more (0: all); none when ``test_every`` is
+    0 or there are fewer than ``test_every + 2`` frames (so something trains)."""
+    if not (test_every and test_every > 0 and n >= test_every + 2):
+        return []
+    grid = list(range(0, n, test_every))
+    if most <= 0 or len(grid) <= most:
+        return grid
+    if most == 1:
+        return [grid[len(grid) // 2]]
+    return [grid[round(k * (len(grid) - 1) / (most - 1))] for k in range(most)]

@@ -122,15 +122,20 @@ class AlignConfig:
     backend: str = "auto"
     """pointmap backend (route pointmaps): stereo | depth | onnx:MODEL.onnx; auto: depth when the dataset has
     depth, else stereo"""
-    poses: Literal["none", "prior", "given"] = "none"
+    poses: Literal["auto", "none", "prior", "given"] = "auto"
     """the dataset's poses: ignored except for the metrics (none), a drone's recorded odometry as weighted priors
-    (prior), trusted (given)"""
+    (prior), trusted (given); auto: prior where the dataset says its poses are recorded odometry (a mission:
+    transforms.json "poses" names odometry), else none (a posed photo set's poses are ground truth, kept for the
+    metrics)"""
     max_size: int | None = DEFAULT_MAX_SIZE
     """long image side (pixels) the geometry is computed at"""
     views: Literal["all", "keyframes"] = "all"
     """all: pose every image, each frame outside the selector's pair graph paired with its neighbouring keyframes
     in file order (every frame trains the splats; linear extra pairs); keyframes: only the pair graph's (the
     edge's minimal set)"""
+    attach_pairs: int = 2
+    """pairs per attached frame (views all), with its neighbouring views in flight order: 2 (before and after) or 1
+    (the nearer: half the attached pairs; with pose priors a frame whose pair fails is still placed)"""
     solver: SolverConfig = field(default_factory=SolverConfig)
     """Eq. 10 solver"""
     gates: PairGateConfig = field(default_factory=PairGateConfig)

@@ -10,6 +10,7 @@ the densification thresholds scale with the camera spread (the 3DGS "scene exten
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -93,27 +94,28 @@ def view_centres(scene: SplatScene) -> dict[str, list[float]]:
 
 
 def extend_model(prior: Gaussians, points: np.ndarray, colors: np.ndarray | None, confidence: np.ndarray | None,
-                 config: TrainConfig) -> tuple[Gaussians, int]:
+                 config: TrainConfig, budget: int | None = None) -> tuple[Gaussians, int]:
     """``prior`` plus new Gaussians where the cloud reaches parts the prior does not cover: the cloud's Gaussians
     (as :func:`init_from_points` places them) whose nearest prior mean is more than 1.5 of their own scales (the
     cloud's local spacing) away. Past the budget (``max_gaussians``) the union is thinned on a voxel grid that
     keeps the prior's Gaussian where a cell has one (:func:`server.splat.model.downsample`), so the newly seen
-    parts get their share; returns the model and how many were added."""
+    parts get their share (``budget``: the run's, default ``max_gaussians``); returns the model and how many were
+    added."""
     from scipy.spatial import cKDTree
 
+    budget = budget or config.max_gaussians
     if len(points) == 0:
         return prior, 0
-    cand = init_from_points(points, colors, confidence, config.max_gaussians, config.sh_degree, config.init_opacity,
-                            config.seed)
+    cand = init_from_points(points, colors, confidence, budget, config.sh_degree, config.init_opacity, config.seed)
     dist, _ = cKDTree(prior.means.detach().numpy()).query(cand.means.numpy())
     far = np.flatnonzero(dist > 1.5 * np.exp(cand.scales.numpy()).max(1))
     if len(far) == 0:
         return prior, 0
     keep_prior = np.arange(len(prior))
-    if len(prior) + len(far) > config.max_gaussians:
+    if len(prior) + len(far) > budget:
         both = np.concatenate([prior.means.detach().numpy(), cand.means.numpy()[far]])
         rank = np.concatenate([np.full(len(prior), 2.0), np.ones(len(far))])
-        kept = downsample(both.astype(np.float64), config.max_gaussians, rank, config.seed)
+        kept = downsample(both.astype(np.float64), budget, rank, config.seed)
         keep_prior, far = kept[kept < len(prior)], far[kept[kept >= len(prior)] - len(prior)]
     base = prior.subset(torch.from_numpy(keep_prior))
     add = cand.subset(torch.from_numpy(np.sort(far)))
@@ -150,16 +152,16 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
             except InputError as e:
                 raise InputError(f"{where}: frame {nm!r} is not an image of dataset {dataset.root}") from e
     te = config.test_every
-    test_ids = set(held_out(len(dataset), te))
+    test_ids = set(held_out(len(dataset), te, config.test_views))
     is_test = [i in test_ids for i in range(len(dataset))]
     train_ids = [i for i in range(len(dataset)) if not is_test[i] and i in reg]
     if not train_ids:
         raise InputError(f"{where}: no registered training views (test_every={te}, {len(reg)} registered)")
-    estimated = meta.get("poses", "none") != "given"
+    pose_source = {"given": "given", "prior": "prior"}.get(meta.get("poses", "none"), "estimated")
     refine_mode = config.test_pose_refinement
     if refine_mode not in ("auto", "on", "off"):
         raise InputError(f"test_pose_refinement {refine_mode!r}: expected auto, on or off")
-    do_refine = refine_mode == "on" or (refine_mode == "auto" and estimated)
+    do_refine = refine_mode == "on" or (refine_mode == "auto" and pose_source == "estimated")
     trains = [_view(dataset, i, cams[reg[i]], c2w[reg[i]], config.max_size, where) for i in train_ids]
     tests, refine, reg_notes = [], [], {}
     sim = None
@@ -189,7 +191,7 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
     scale = float(1.1 * np.linalg.norm(centres - centres.mean(0), axis=1).max()) if len(trains) > 1 else 1.0
     if not scale > 0:
         scale = 1.0
-    notes = {"poses": meta.get("poses", "unknown"), "pose_source": "estimated" if estimated else "given",
+    notes = {"poses": meta.get("poses", "unknown"), "pose_source": pose_source,
              "registration": reg_notes, "train_views": len(trains), "test_views": len(tests),
              "resolution": f"{trains[0].width}x{trains[0].height}", "points": len(pts)}
     return SplatScene(trains, tests, refine, pts, cols, conf, scale, notes)
@@ -203,37 +205,48 @@ def _set_threads(config: TrainConfig) -> None:
     set_threads(torch.get_num_threads())
 
 
+def schedule(config: TrainConfig, n_views: int) -> tuple[int, int]:
+    """``(iterations, Gaussian budget)`` of a run on ``n_views`` training views: at least ``iterations`` and
+    ``iterations_per_view`` per view; at least ``max_gaussians`` and ``gaussians_per_view`` per view, at most
+    ``max_gaussians_cap`` (a 50-frame demo and a 700-frame mission get what their size needs)."""
+    iterations = max(config.iterations, math.ceil(config.iterations_per_view * n_views))
+    budget = max(config.max_gaussians, min(config.gaussians_per_view * n_views, config.max_gaussians_cap))
+    return iterations, budget
+
+
 def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: WarmStart | None = None,
           iterations: int | None = None, extend: bool = True) -> TrainOutcome:
-    """Initialise Gaussians from the cloud and optimise them on the training views.
+    """Initialise Gaussians from the cloud and optimise them on the training views (the schedule's length and
+    budget from :func:`schedule`).
 
     ``warm``: start from that model instead, extended where the cloud reaches further (:func:`extend_model`),
-    at step ``min(warm.iterations, (1 - warm_min_fraction) * config.iterations)`` of the schedule, and train
+    at step ``min(warm.iterations, (1 - warm_min_fraction) * schedule)`` of the schedule, and train
     ``iterations`` steps (default: to the schedule's end, at least ``warm_min_fraction`` of it); ``extend``
     false: the model as it is (the scene's cloud is the one it was extended with already)."""
     _set_threads(config)
     backend = pick_backend(config.rasterizer)
+    total, budget = schedule(config, len(scene.train_views))
     step0, warm_notes = 0, None
     if warm is not None:
-        g, added = extend_model(warm.gaussians, scene.points, scene.colors, scene.confidence, config) if extend \
-            else (warm.gaussians.detach(), 0)
-        step0 = min(warm.iterations, int((1.0 - config.warm_min_fraction) * config.iterations))
+        g, added = extend_model(warm.gaussians, scene.points, scene.colors, scene.confidence, config, budget) \
+            if extend else (warm.gaussians.detach(), 0)
+        step0 = min(warm.iterations, int((1.0 - config.warm_min_fraction) * total))
         warm_notes = {"from_iterations": warm.iterations, "from_views": warm.n_views, "kept": len(warm.gaussians),
                       "added": added, "schedule_step": step0}
     else:
-        g = init_from_points(scene.points, scene.colors, scene.confidence, config.max_gaussians, config.sh_degree,
+        g = init_from_points(scene.points, scene.colors, scene.confidence, budget, config.sh_degree,
                              config.init_opacity, config.seed)
-    n_it = config.iterations - step0 if iterations is None else iterations
+    n_it = total - step0 if iterations is None else iterations
     n0 = len(g)
     lrs = {k: v * config.lr_scale * (config.means_lr_scale if k == "means" else 1.0)
            for k, v in default_lrs(scene.scene_scale).items()}
-    strategy = DensifyStrategy(max_gaussians=max(config.max_gaussians, n0), refine_stop=config.iterations // 2,
+    strategy = DensifyStrategy(max_gaussians=max(budget, n0), refine_stop=total // 2,
                                reset_every=0) if config.densify else None
     bg = torch.tensor(config.background, dtype=torch.float32)
     res = fit(g, scene.train_views, n_it, lrs, scene.scene_scale, seed=config.seed + step0,
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
               means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras, background=bg,
-              backend=backend, progress=progress, step0=step0, schedule=config.iterations)
+              backend=backend, progress=progress, step0=step0, schedule=total)
     return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes)
 
 
@@ -266,6 +279,9 @@ def registration_summary(scene: SplatScene, config: TrainConfig) -> str:
     n = len(scene.test_views)
     if scene.notes["pose_source"] == "estimated":
         text = f"poses were estimated ({scene.notes['poses']}), so the {n} test views were registered first: "
+    elif scene.notes["pose_source"] == "prior":
+        text = (f"poses were estimated with the dataset's odometry as priors, in its frame; the {n} test views were "
+                "registered first: ")
     else:
         text = f"poses were given (the dataset's own); the {n} test views were placed: "
     text += "; ".join(f"{k} by {how}" for how, k in counts.items())
