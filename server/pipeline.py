@@ -46,7 +46,7 @@ from server.config import RunConfig
 from shared.datasets import Dataset, open_dataset
 from shared.errors import InputError
 from shared.files import write_bytes, write_json
-from shared.pairs import PairSet, held_out, pose_graph, strategy_pairs
+from shared.pairs import PairSet, held_out, held_out_note, pose_graph, strategy_pairs
 from shared.selection import SelectorConfig
 
 Selector = Callable[..., PairSet]
@@ -183,7 +183,11 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
         f"{len(ps.keyframes)} views and {len(ps.pairs)} pairs go to the alignment, {len(test)} held out for "
         "evaluation" + (f"; {len(ds.skipped)} broken image file(s) skipped: "
                         f"{', '.join(s['name'] for s in ds.skipped)}" if ds.skipped else ""))
+    no_test = held_out_note(len(ds), config.train.test_every)
+    if no_test:
+        log(f"select: {no_test}; the run has no PSNR")
     return {"n_images": len(ds), "skipped_files": list(ds.skipped), "n_keyframes": len(selected),
+            **({"held_out_note": no_test} if no_test else {}),
             "n_views": len(ps.keyframes), "n_pairs": len(ps.pairs), "seconds": time.perf_counter() - t0,
             "ms_per_frame": ps.ms_per_frame, "bridged": bridged, "pairs_source": pairs_source}
 
@@ -406,6 +410,8 @@ def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], se
         # the output contract names the evaluate stage's time "eval"
         "seconds": {("eval" if k == "evaluate" else k): round(float(v), 3) for k, v in seconds.items()},
     }
+    if sel.get("held_out_note"):
+        summary["held_out_note"] = sel["held_out_note"]  # why psnr and ssim are null
     if isinstance(ev.get("per_view"), dict):
         summary["per_view"] = ev["per_view"]
     write_json(Path(run_dir) / "summary.json", summary, default=json_default)

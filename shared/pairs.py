@@ -255,8 +255,20 @@ def retrieval_pairs(sim: np.ndarray, queries: list[int], pairs: list[tuple[int, 
 
 
 def held_out(n: int, test_every: int) -> list[int]:
-    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0);
-    none when ``test_every`` is 0 or there are fewer than ``test_every + 2`` frames (so something trains)."""
-    if test_every and test_every > 0 and n >= test_every + 2:
-        return [i for i in range(n) if i % test_every == 0]
-    return []
+    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0,
+    as ``--train.test-every`` documents); none when ``test_every`` is 0 or fewer than 2 frames would be left to
+    train on (:func:`held_out_note` says so in the outputs)."""
+    if not test_every or test_every <= 0:
+        return []
+    test = list(range(0, n, test_every))
+    return test if n - len(test) >= 2 else []
+
+
+def held_out_note(n: int, test_every: int) -> str | None:
+    """Why :func:`held_out` holds nothing out of ``n`` frames (so the run has no PSNR), or None when it holds
+    some out."""
+    if held_out(n, test_every):
+        return None
+    if not test_every or test_every <= 0:
+        return "no held-out views: test_every is 0"
+    return f"no held-out views: holding out every {test_every}-th of {n} frames would leave fewer than 2 to train on"

@@ -115,6 +115,18 @@ def test_ply_and_pairs_round_trip(tmp_path):
         PairSet(["a"], [(0, 3)])
 
 
+def test_held_out_views_follow_test_every_while_two_frames_train():
+    """Every test_every-th frame (i % k == 0) as --train.test-every documents, down to small missions (an 8-frame
+    streamed mission under the default 8 held frame 0 out; it held nothing out before, so its summary had no
+    PSNR); none, with the reason, when fewer than 2 frames would train."""
+    from shared.pairs import held_out, held_out_note
+
+    assert held_out(8, 8) == [0] and held_out(10, 8) == [0, 8] and held_out(9, 4) == [0, 4, 8]
+    assert held_out(4, 2) == [0, 2] and held_out_note(8, 8) is None
+    for n, k in ((3, 2), (2, 8), (1, 8), (5, 1), (9, 0)):
+        assert held_out(n, k) == [] and "no held-out views" in held_out_note(n, k), (n, k)
+
+
 def test_pose_graph_attaches_frames_then_bridges():
     """The one policy of run's select stage and ``align --align.views all``: frames attached to the keyframes
     beside them in flight order, then the components joined along the flight (the bridging pairs counted)."""
