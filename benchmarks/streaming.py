@@ -23,7 +23,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from flows.fleet_demo import free_port, start_exploregs, stop_process, wait_line  # noqa: E402
+from shared.procs import free_port, start_exploregs, stop, wait_line  # noqa: E402
 
 
 def streaming(mission: Path, tmp: Path, opts: list[str], speed: float) -> dict:
@@ -68,7 +68,7 @@ def streaming(mission: Path, tmp: Path, opts: list[str], speed: float) -> dict:
                 "psnr": summary.get("psnr"), "seconds": summary.get("seconds"), "n_views": summary.get("n_views")}
     finally:
         for p in reversed(procs):
-            stop_process(p)
+            stop(p)
 
 
 def batch(mission: Path, tmp: Path, opts: list[str]) -> dict:

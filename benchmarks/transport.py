@@ -23,8 +23,6 @@ import argparse
 import json
 import shutil
 import signal
-import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -33,72 +31,45 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
 DEMO = REPO / "exploregs" / "data" / "warehouse_flight"
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start(args: list[str], log: Path, ready: str, timeout: float = 60.0) -> subprocess.Popen:
-    f = open(log, "w")  # noqa: SIM115 - the process's log
-    p = subprocess.Popen(args, cwd=REPO, stdout=f, stderr=subprocess.STDOUT, env={"PYTHONUNBUFFERED": "1",
-                                                                                 **__import__("os").environ})
-    deadline = time.monotonic() + timeout
-    while ready not in log.read_text():
-        if p.poll() is not None or time.monotonic() > deadline:
-            p.kill()
-            raise SystemExit(f"{args[:4]} did not start: {log.read_text()[-1500:]}")
-        time.sleep(0.05)
-    return p
-
-
-def stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-        try:
-            p.wait(10)
-        except subprocess.TimeoutExpired:
-            p.kill()
+from shared.procs import free_port, start, stop  # noqa: E402
 
 
 def edge_cmd(ep: str, k: int, n: int, out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "exploregs", "edge", "--connect", ep, "--fleet", "bench", "--drone", f"d{k}",
+    return ["exploregs", "edge", "--connect", ep, "--fleet", "bench", "--drone", f"d{k}",
             "--mission", f"n{n}", "--out", str(out), "--spool", str(out / "spool"), "--quiet", *extra]
 
 
 def run(n: int, replay: Path, target: str, tmp: Path, drain: bool) -> dict:
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
-    py = sys.executable
-    router = start([py, "-m", "tests.wire_sink", "--router", ep], tmp / "router.log", "router ready")
+    router = start(["tests.wire_sink", "--router", ep], tmp / "router.log", cwd=REPO, ready="router ready")
     if drain:  # fill each drone's spool first (no ground station: nothing is acknowledged), untimed
-        fill = [subprocess.Popen(edge_cmd(ep, k, n, tmp / f"edge{k}", "--replay", str(replay), "--speed", "0",
-                                          "--no-wait", "--timeout", "0.5"), cwd=REPO, stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL) for k in range(n)]
+        fill = [start(edge_cmd(ep, k, n, tmp / f"edge{k}", "--replay", str(replay), "--speed", "0", "--no-wait",
+                               "--timeout", "0.5"), tmp / f"fill{k}.log", cwd=REPO) for k in range(n)]
         for p in fill:
             p.wait(300)
     store = tmp / "store"
     if target == "server":
-        gs = start([py, "-m", "exploregs", "server", "--connect", ep, "--store", str(store), "--no-in-flight",
-                    "--complete-timeout", "1"], tmp / "server.log", "ready")
+        gs = start(["exploregs", "server", "--connect", ep, "--store", str(store), "--no-in-flight",
+                    "--complete-timeout", "1"], tmp / "server.log", cwd=REPO, ready="ready")
     else:
-        gs = start([py, "-m", "tests.wire_sink", "--connect", ep, "--out", str(store), "--summary"],
-                   tmp / "sink.log", "sink ready")
+        gs = start(["tests.wire_sink", "--connect", ep, "--out", str(store), "--summary"], tmp / "sink.log",
+                   cwd=REPO, ready="sink ready")
     edges = []
     t0 = time.perf_counter()
     for k in range(n):
         out = tmp / f"edge{k}"
         how = (["--drain", "--mission", f"drain{n}"] if drain else
                ["--replay", str(replay), "--speed", "0", *(["--no-wait"] if target == "server" else [])])
-        edges.append((out, subprocess.Popen(edge_cmd(ep, k, n, out, "--timeout", "120", *how), cwd=REPO,
-                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)))
+        edges.append((out, start(edge_cmd(ep, k, n, out, "--timeout", "120", *how), tmp / f"edge{k}.log",
+                                 cwd=REPO)))
     rcs = [p.wait(300) for _, p in edges]
     wall = time.perf_counter() - t0
-    stop(gs)
-    stop(router)
+    stop(gs, signal.SIGINT)
+    stop(router, signal.SIGINT)
     if any(rcs):
         raise SystemExit(f"edge exit codes {rcs}; see {tmp}")
     links = [json.loads((out / "link.json").read_text()) for out, _ in edges]

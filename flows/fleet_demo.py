@@ -8,49 +8,12 @@ are in ``OUT/logs/``; the store is ``OUT/store``.
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 from shared.errors import InputError
-
-
-def free_port() -> int:
-    """A free TCP port on loopback."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start_exploregs(args: list[str], log: Path) -> subprocess.Popen:
-    """``exploregs ARGS`` in its own process group, stdout and stderr appended to ``log``."""
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    return subprocess.Popen([sys.executable, "-m", "exploregs", *args], stdout=open(log, "ab"),
-                            stderr=subprocess.STDOUT, env=env, start_new_session=True)
-
-
-def wait_line(log: Path, text: str, proc: subprocess.Popen, timeout: float) -> None:
-    """Wait until ``text`` appears in ``log``; InputError when ``proc`` exits first or at ``timeout``."""
-    deadline = time.monotonic() + timeout
-    while text not in (log.read_text(errors="replace") if log.exists() else ""):
-        if proc.poll() is not None or time.monotonic() > deadline:
-            raise InputError(f"demo: {text!r} did not appear in {log} (exit code {proc.poll()})")
-        time.sleep(0.2)
-
-
-def stop_process(proc: subprocess.Popen) -> None:
-    """SIGTERM to its process group, SIGKILL after 20 s."""
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+from shared.procs import NotReady, free_port, start_exploregs, stop, wait_line
 
 
 def run_fleet_demo(out: Path, n: int, max_time: float = 20.0, server_args: tuple[str, ...] = (),
@@ -67,11 +30,11 @@ def run_fleet_demo(out: Path, n: int, max_time: float = 20.0, server_args: tuple
     try:
         router = start_exploregs(["router", "--listen", ep], logs / "router.log")
         procs.append(router)
-        wait_line(logs / "router.log", "router ready", router, 60)
+        _ready(logs / "router.log", "router ready", router, 60)
         server = start_exploregs(["server", "--connect", ep, "--store", str(out / "store"), "--log",
-                         str(logs / "server.log"), *server_args], logs / "server.out")
+                                  str(logs / "server.log"), *server_args], logs / "server.out")
         procs.append(server)
-        wait_line(logs / "server.out", "server ready", server, 120)
+        _ready(logs / "server.out", "server ready", server, 120)
         print(f"demo: router {ep}, server up; {n} drone(s) take off (logs in {logs})", flush=True)
         drones = {}
         for k in range(n):
@@ -93,4 +56,11 @@ def run_fleet_demo(out: Path, n: int, max_time: float = 20.0, server_args: tuple
         return results
     finally:
         for p in reversed(procs):
-            stop_process(p)
+            stop(p)
+
+
+def _ready(log: Path, text: str, proc: subprocess.Popen, timeout: float) -> None:
+    try:
+        wait_line(log, text, proc, timeout)
+    except NotReady as e:
+        raise InputError(f"demo: {e.message}") from None

@@ -1,64 +1,34 @@
-"""Real processes on loopback for the distributed-system tests: free ports, start, wait for a line, stop."""
+"""Real processes on loopback for the distributed-system tests: :mod:`shared.procs` (free ports, start, wait
+for a line, stop) run from this checkout with the tests' environment, and a router + server :class:`Fleet`."""
 
 from __future__ import annotations
 
 import os
-import signal
-import socket
 import subprocess
-import sys
-import time
 from pathlib import Path
+
+from shared import procs
+from shared.procs import free_port, stop, wait_line
+
+__all__ = ["REPO", "WAREHOUSE", "Fleet", "env", "free_port", "start", "stop", "wait_line"]
 
 REPO = Path(__file__).resolve().parents[1]
 WAREHOUSE = REPO / "exploregs" / "data" / "warehouse_flight"
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def env() -> dict[str, str]:
+    """The environment of the tests' processes: this checkout's code, no Prefect server unless a test names one,
+    quiet Prefect, passive OpenMP."""
     e = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_API")}
     e.update(PYTHONPATH=str(REPO), OMP_WAIT_POLICY="PASSIVE", PREFECT_LOGGING_LEVEL="WARNING",
              PREFECT_SERVER_ANALYTICS_ENABLED="false", DO_NOT_TRACK="1", PYTHONUNBUFFERED="1")
     return e
 
 
-def start(args: list[str], log: Path, extra_env: dict[str, str] | None = None, **kw) -> subprocess.Popen:
-    """``python -m ARGS`` in its own process group, stdout and stderr to ``log``."""
-    f = open(log, "ab")
-    return subprocess.Popen([sys.executable, "-m", *args], stdout=f, stderr=subprocess.STDOUT,
-                            env={**env(), **(extra_env or {})}, cwd=REPO, start_new_session=True, **kw)
-
-
-def wait_for(log: Path, text: str, timeout: float = 60.0, proc: subprocess.Popen | None = None) -> str:
-    """Wait until ``text`` appears in ``log``; returns the log. Fails naming the log when it does not."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        body = log.read_text(errors="replace") if log.exists() else ""
-        if text in body:
-            return body
-        if proc is not None and proc.poll() is not None:
-            break
-        time.sleep(0.2)
-    raise AssertionError(f"{text!r} not in {log} within {timeout} s:\n{log.read_text(errors='replace')[-3000:]}")
-
-
-def stop(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 20.0) -> int | None:
-    """Signal the process group we started, escalate to SIGKILL; returns the exit code."""
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, sig)
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=10)
-        except ProcessLookupError:
-            pass
-    return proc.returncode
+def start(args: list[str], log: Path, extra_env: dict[str, str] | None = None, ready: str | None = None,
+          timeout: float = 60.0) -> subprocess.Popen:
+    """``python -m ARGS`` from the checkout with :func:`env` (plus ``extra_env``), as :func:`shared.procs.start`."""
+    return procs.start(args, log, {**env(), **(extra_env or {})}, REPO, ready, timeout)
 
 
 class Fleet:
@@ -71,19 +41,17 @@ class Fleet:
         self.store = tmp / "store"
         self.router_log, self.server_log = tmp / "router.log", tmp / "server.log"
         self.server_args, self.server_env = server_args, server_env
-        self.router = start(["exploregs", "router", "--listen", self.endpoint], self.router_log)
-        wait_for(self.router_log, "router ready", 30, self.router)
+        self.router = start(["exploregs", "router", "--listen", self.endpoint], self.router_log, ready="router ready",
+                            timeout=30)
         self.server: subprocess.Popen | None = None
         self.start_server()
 
     def start_server(self) -> None:
+        """(Re)start the server and wait for its ``server ready`` (a restart appends to the same log)."""
+        n = self.server_log.read_text().count("server ready") if self.server_log.exists() else 0
         self.server = start(["exploregs", "server", "--connect", self.endpoint, "--store", str(self.store),
                              *self.server_args], self.server_log, self.server_env)
-        n = self.server_log.read_text().count("server ready") if self.server_log.exists() else 0
-        deadline = time.monotonic() + 60
-        while (self.server_log.read_text().count("server ready") if self.server_log.exists() else 0) <= n:
-            assert self.server.poll() is None and time.monotonic() < deadline, self.server_log.read_text()[-3000:]
-            time.sleep(0.2)
+        wait_line(self.server_log, "server ready", self.server, 60, count=n + 1)
 
     def publisher(self, out: Path, drone: str = "d1", fleet: str = "f1", mission: str = "m1", frames: int = 10,
                   extra: tuple[str, ...] = ()) -> subprocess.Popen:

@@ -5,49 +5,17 @@ never loading torch or the server."""
 from __future__ import annotations
 
 import json
-import os
 import signal
-import socket
 import sqlite3
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import pytest
+from tests.procs import REPO, WAREHOUSE, env, start, stop
 
-REPO = Path(__file__).resolve().parents[1]
-DEMO = REPO / "exploregs" / "data" / "warehouse_flight"
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start(args: list[str], log: Path, ready: str | None = None, timeout: float = 30.0) -> subprocess.Popen:
-    f = open(log, "w")  # noqa: SIM115 - kept open for the process's life
-    p = subprocess.Popen([sys.executable, *args], cwd=REPO, env=ENV, stdout=f, stderr=subprocess.STDOUT)
-    if ready is not None:
-        deadline = time.monotonic() + timeout
-        while ready not in log.read_text():
-            if p.poll() is not None or time.monotonic() > deadline:
-                p.kill()
-                raise AssertionError(f"{args} did not get ready: {log.read_text()[-2000:]}")
-            time.sleep(0.05)
-    return p
-
-
-def stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-        try:
-            p.wait(5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+DEMO = WAREHOUSE
+ENV = env()
 
 
 def lines(folder: Path, topic: str) -> list[dict]:
@@ -55,16 +23,8 @@ def lines(folder: Path, topic: str) -> list[dict]:
     return [json.loads(x) for x in path.read_text().splitlines()] if path.is_file() else []
 
 
-@pytest.fixture()
-def router(tmp_path):
-    port = free_port()
-    p = start(["-m", "tests.wire_sink", "--router", f"tcp/127.0.0.1:{port}"], tmp_path / "router.log", "router ready")
-    yield f"tcp/127.0.0.1:{port}"
-    stop(p)
-
-
 def edge(endpoint: str, out: Path, *extra: str) -> list[str]:
-    return ["-m", "exploregs", "edge", "--connect", endpoint, "--fleet", "f1", "--drone", "d1", "--out", str(out),
+    return ["exploregs", "edge", "--connect", endpoint, "--fleet", "f1", "--drone", "d1", "--out", str(out),
             "--quiet", *extra]
 
 
@@ -77,14 +37,14 @@ def test_agent_never_loads_torch_or_the_server():
 
 
 def test_replayed_mission_streams_through_the_router(router, tmp_path):
-    sink = start(["-m", "tests.wire_sink", "--connect", router, "--out", str(tmp_path / "store"), "--summary"],
-                 tmp_path / "sink.log", "sink ready")
+    sink = start(["tests.wire_sink", "--connect", router, "--out", str(tmp_path / "store"), "--summary"],
+                 tmp_path / "sink.log", ready="sink ready")
     try:
-        r = subprocess.run([sys.executable, *edge(router, tmp_path / "edge", "--replay", str(DEMO), "--speed", "0",
-                                                  "--mission", "m1", "--timeout", "60")],
+        r = subprocess.run([sys.executable, "-m", *edge(router, tmp_path / "edge", "--replay", str(DEMO), "--speed",
+                                                        "0", "--mission", "m1", "--timeout", "60")],
                            cwd=REPO, env=ENV, capture_output=True, text=True, timeout=120)
     finally:
-        stop(sink)
+        stop(sink, signal.SIGINT)
     assert r.returncode == 0, r.stderr[-3000:]
     got = tmp_path / "store" / "f1" / "d1" / "m1"
     kf, fr = lines(got, "keyframe"), lines(got, "frame")
@@ -108,8 +68,8 @@ def test_replayed_mission_streams_through_the_router(router, tmp_path):
 
 
 def test_timeout_says_what_is_missing(router, tmp_path):
-    r = subprocess.run([sys.executable, *edge(router, tmp_path / "edge", "--replay", str(DEMO), "--speed", "0",
-                                              "--timeout", "1")],
+    r = subprocess.run([sys.executable, "-m", *edge(router, tmp_path / "edge", "--replay", str(DEMO), "--speed", "0",
+                                                    "--timeout", "1")],
                        cwd=REPO, env=ENV, capture_output=True, text=True, timeout=120)
     assert r.returncode == 3
     assert "no summary or splat from the server" in r.stderr and "server never seen" in r.stderr
@@ -135,14 +95,15 @@ def test_spool_survives_kill_9_and_is_replayed(router, tmp_path):
     assert n >= 40, (tmp_path / "e1.log").read_text()[-2000:]
     left = {r[0] for r in sqlite3.connect(db_path).execute("SELECT seq FROM messages WHERE mission = 'm1'")}
     assert len(left) >= 40
-    sink = start(["-m", "tests.wire_sink", "--connect", router, "--out", str(tmp_path / "store"), "--summary"],
-                 tmp_path / "sink.log", "sink ready")
+    sink = start(["tests.wire_sink", "--connect", router, "--out", str(tmp_path / "store"), "--summary"],
+                 tmp_path / "sink.log", ready="sink ready")
     try:
-        r = subprocess.run([sys.executable, *edge(router, tmp_path / "e2", "--replay", str(DEMO), "--speed", "0",
-                                                  "--mission", "m2", "--spool", str(spool), "--timeout", "60")],
+        r = subprocess.run([sys.executable, "-m", *edge(router, tmp_path / "e2", "--replay", str(DEMO), "--speed",
+                                                        "0", "--mission", "m2", "--spool", str(spool), "--timeout",
+                                                        "60")],
                            cwd=REPO, env=ENV, capture_output=True, text=True, timeout=120)
     finally:
-        stop(sink)
+        stop(sink, signal.SIGINT)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "replaying" in r.stderr and "m1" in r.stderr
     got = tmp_path / "store" / "f1" / "d1" / "m1"

@@ -13,9 +13,7 @@ mid-mission (its spool replayed on the next start) is
 from __future__ import annotations
 
 import json
-import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -25,41 +23,11 @@ import pytest
 
 from shared import wire
 from shared.fleet_acl import write_router_config
+from tests.procs import REPO, WAREHOUSE, env, free_port, start, stop
 from tests.test_security import make_certs, read
 
-REPO = Path(__file__).resolve().parents[1]
-DEMO = REPO / "exploregs" / "data" / "warehouse_flight"
-ENV = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1", "OMP_WAIT_POLICY": "PASSIVE"}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start(args: list[str], log: Path, ready: str | None = None, timeout: float = 60.0) -> subprocess.Popen:
-    f = open(log, "ab")  # noqa: SIM115 - kept open for the process's life
-    p = subprocess.Popen([sys.executable, "-m", *args], cwd=REPO, env=ENV, stdout=f, stderr=subprocess.STDOUT,
-                         start_new_session=True)
-    if ready is not None:
-        deadline = time.monotonic() + timeout
-        while ready not in log.read_text(errors="replace"):
-            if p.poll() is not None or time.monotonic() > deadline:
-                stop(p, signal.SIGKILL)
-                raise AssertionError(f"{args} did not get ready: {log.read_text(errors='replace')[-2000:]}")
-            time.sleep(0.05)
-    return p
-
-
-def stop(p: subprocess.Popen, sig: int = signal.SIGINT) -> None:
-    if p.poll() is None:
-        os.killpg(p.pid, sig)
-        try:
-            p.wait(10)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+DEMO = WAREHOUSE
+ENV = env()
 
 
 def stored(store: Path, fleet: str, drone: str, mission: str) -> dict[str, list[dict]]:
@@ -95,9 +63,9 @@ def _router_restart(tmp_path: Path, outage_s: float) -> None:
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     router_cmd = ["exploregs", "router", "--listen", endpoint]
-    router = start(router_cmd, tmp_path / "router.log", "router ready")
+    router = start(router_cmd, tmp_path / "router.log", ready="router ready")
     sink = start(["tests.wire_sink", "--connect", endpoint, "--out", str(tmp_path / "store"), "--summary"],
-                 tmp_path / "sink.log", "sink ready")
+                 tmp_path / "sink.log", ready="sink ready")
     edge = start(edge_args(endpoint, tmp_path / "edge", "f1", "d1", "m1", "--speed", "2", "--timeout", "120"),
                  tmp_path / "edge.log")
     try:
@@ -109,7 +77,7 @@ def _router_restart(tmp_path: Path, outage_s: float) -> None:
         before = len(stored(tmp_path / "store", "f1", "d1", "m1")["keyframe"])
         time.sleep(outage_s)
         assert edge.poll() is None, "the edge gave up while the router was down"
-        router = start(router_cmd, tmp_path / "router.log", "router ready")
+        router = start(router_cmd, tmp_path / "router2.log", ready="router ready")  # its own log: a fresh line
         rc = edge.wait(240)
     finally:
         for p in (edge, sink, router):
@@ -144,15 +112,12 @@ def test_a_mission_over_the_secure_router(tmp_path):
     def tls(ident: make_certs.Identity) -> list[str]:
         return ["--tls-root-ca", str(certs.ca_cert), "--tls-cert", str(ident.cert), "--tls-key", str(ident.key)]
 
-    ENV["RUST_LOG"] = "warn,zenoh::net::routing::interceptor::access_control=trace"
-    try:
-        router = start(["exploregs", "router", "--config", str(cfg)], tmp_path / "router.log", "router ready")
-    finally:
-        del ENV["RUST_LOG"]
+    router = start(["exploregs", "router", "--config", str(cfg)], tmp_path / "router.log",
+                   {"RUST_LOG": "warn,zenoh::net::routing::interceptor::access_control=trace"}, ready="router ready")
     store = tmp_path / "store"
     server = start(["exploregs", "server", "--connect", endpoint, *tls(certs.server), "--store", str(store),
                     "--server-id", "s1", "--engine", "local", "--no-in-flight", "--train.iterations", "5",
-                    "--align.max-size", "64", "--train.max-size", "64"], tmp_path / "server.log", "server ready")
+                    "--align.max-size", "64", "--train.max-size", "64"], tmp_path / "server.log", ready="server ready")
     try:
         runs = {}
         for name, drone, ident, mission in (("good", "drone1", certs.drones["drone1"], "m1"),

@@ -115,6 +115,21 @@ def test_flow_end_to_end_and_resume(harness, plane, tmp_path, monkeypatch):
     assert read_config(out, RunConfig) == cfg
 
 
+def test_cache_keys_carry_the_version_and_the_whole_config(harness, plane, monkeypatch):
+    """A task's cache key: the project's version (new code never reuses old results), the dataset's files and
+    every setting but the engine (where it runs, not what it computes)."""
+    import flows.pipeline
+    from exploregs import __version__
+
+    cfg = tiny_config(plane)
+    key = flows.pipeline.cache_key("train", cfg)
+    assert f"-{__version__}-" in key
+    assert flows.pipeline.cache_key("train", tiny_config(plane, {"align.solver.robust": False})) != key
+    assert flows.pipeline.cache_key("train", tiny_config(plane, {"engine": "local"})) == key
+    monkeypatch.setattr(flows.pipeline, "__version__", __version__ + ".next")
+    assert flows.pipeline.cache_key("train", cfg) != key
+
+
 def test_local_engine_writes_the_same_contract(plane, tmp_path):
     from flows.local import run_local
 
@@ -225,62 +240,11 @@ def _post(url: str, body: dict | None = None):
         return json.loads(r.read())
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def prefect_server(tmp_path):
-    """A real Prefect server on a free loopback port (home under tmp_path, analytics off); yields its API URL."""
-    import time
-    import urllib.request
-
-    port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
-    env.update(PREFECT_HOME=str(tmp_path / "server-home"), PREFECT_SERVER_ANALYTICS_ENABLED="false", DO_NOT_TRACK="1")
-    log = open(tmp_path / "server.log", "wb")
-    proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1",
-                             "--port", str(port)], env=env, stdout=log, stderr=subprocess.STDOUT,
-                            start_new_session=True)
-    api = f"http://127.0.0.1:{port}/api"
-    try:
-        deadline = time.monotonic() + 90
-        while True:
-            try:
-                with urllib.request.urlopen(f"{api}/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                pytest.skip(f"the Prefect server did not come up on 127.0.0.1:{port} within 90 s "
-                            f"(exit code {proc.poll()}); see {tmp_path / 'server.log'}")
-            time.sleep(0.5)
-        yield api
-    finally:
-        _stop(proc)
-        log.close()
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    import signal
-
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=10)
-
-
 @pytest.mark.slow
 def test_runs_and_deployment_are_recorded_on_a_prefect_server(prefect_server, plane, tmp_path):
     import time
+
+    from shared.procs import start_exploregs, stop
 
     api = prefect_server
     base = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
@@ -307,17 +271,15 @@ def test_runs_and_deployment_are_recorded_on_a_prefect_server(prefect_server, pl
         assert all(t["state"]["type"] == "COMPLETED" for t in tasks)
     # the scheduled reprocessing registers its deployment, with its cron schedule
     (tmp_path / "store").mkdir()
-    serve = subprocess.Popen([sys.executable, "-m", "exploregs", "reprocess", str(tmp_path / "store"), "--results",
-                              str(tmp_path / "results"), "--serve", "--cron", "30 2 * * *"],
-                             env=dict(base, PREFECT_API_URL=api), stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL, start_new_session=True)
+    serve = start_exploregs(["reprocess", str(tmp_path / "store"), "--results", str(tmp_path / "results"), "--serve",
+                             "--cron", "30 2 * * *"], tmp_path / "serve.log", dict(base, PREFECT_API_URL=api))
     try:
         deadline, deps = time.monotonic() + 60, []
         while not deps and time.monotonic() < deadline and serve.poll() is None:
             time.sleep(1)
             deps = _post(f"{api}/deployments/filter")
     finally:
-        _stop(serve)
+        stop(serve)
     assert [d["name"] for d in deps] == ["reprocess-missions"], deps
     assert [s["schedule"].get("cron") for s in deps[0]["schedules"]] == ["30 2 * * *"]
     assert deps[0]["parameters"]["store"] == str(tmp_path / "store")

@@ -8,7 +8,7 @@ import re
 import shlex
 
 from shared.transport import zenoh_config
-from tests.procs import REPO, free_port, start, stop, wait_for
+from tests.procs import REPO, free_port, start, stop, wait_line
 
 UNITS = REPO / "infra" / "ground-station"
 
@@ -70,9 +70,9 @@ def test_router_and_server_unit_lines_run(tmp_path):
     router = start(["exploregs", *cmds["exploregs-router.service"][1:]], tmp_path / "router.log")
     server = None
     try:
-        wait_for(tmp_path / "router.log", "router ready", 30, router)
+        wait_line(tmp_path / "router.log", "router ready", router, 30)
         server = start(["exploregs", *cmds["exploregs-server.service"][1:]], tmp_path / "server.out", unit_env)
-        wait_for(tmp_path / "server.out", "server ready", 60, server)
+        wait_line(tmp_path / "server.out", "server ready", server, 60)
         assert (tmp_path / "store" / "server.log").is_file()  # the unit's --log
         pub = start(["tests.wire_publisher", "--connect", f"tcp/127.0.0.1:{port}", "--dataset",
                      str(REPO / "exploregs" / "data" / "warehouse_flight"), "--frames", "4", "--no-wait",

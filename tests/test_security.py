@@ -6,10 +6,7 @@ checks both what arrived and the router's own log of the refusal."""
 from __future__ import annotations
 
 import importlib.util
-import os
 import re
-import signal
-import socket
 import subprocess
 import sys
 import time
@@ -19,6 +16,8 @@ from pathlib import Path
 import pytest
 
 from shared.fleet_acl import ALL_MESSAGES, access_control, write_router_config
+from tests import procs
+from tests.procs import free_port, stop, wait_line
 
 REPO = Path(__file__).resolve().parents[1]
 ACL_LOG = "error,zenoh::net::routing::interceptor::access_control=trace,zenoh_link_tls=warn"
@@ -35,31 +34,14 @@ def _make_certs():
 make_certs = _make_certs()
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def start(args: list[str], log: Path, rust_log: str = "error") -> subprocess.Popen:
-    env = dict(os.environ, PYTHONPATH=str(REPO), RUST_LOG=rust_log, NO_COLOR="1", PYTHONUNBUFFERED="1")
-    return subprocess.Popen([sys.executable, "-m", "tests.zenoh_roles", *map(str, args)], stdout=open(log, "wb"),
-                            stderr=subprocess.STDOUT, env=env, cwd=REPO, start_new_session=True)
+    """A role of :mod:`tests.zenoh_roles` (``ROLE ARGS...``), its zenoh log at ``rust_log``."""
+    return procs.start(["tests.zenoh_roles", *map(str, args)], log, {"RUST_LOG": rust_log, "NO_COLOR": "1"})
 
 
 def read(log: Path) -> str:
     """A process's log without the terminal colours zenoh's logger may add."""
     return re.sub(r"\x1b\[[0-9;]*m", "", log.read_text(errors="replace")) if log.exists() else ""
-
-
-def wait_for(log: Path, text: str, timeout: float = 30.0) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        body = read(log)
-        if text in body:
-            return body
-        time.sleep(0.1)
-    raise AssertionError(f"{text!r} not in {log} within {timeout} s:\n{read(log)[-3000:]}")
 
 
 def finish(proc: subprocess.Popen, log: Path, timeout: float = 30.0) -> tuple[int, list[str]]:
@@ -102,10 +84,9 @@ def fleet(tmp_path_factory):
                               [f"tls/127.0.0.1:{port}"], certs.ca_cert, certs.router.cert, certs.router.key)
     log = tmp / "router.log"
     router = start(["router", cfg], log, ACL_LOG)
-    wait_for(log, "router ready")
+    wait_line(log, "router ready", router, 30)
     yield Setup(tmp, certs, rogue, port, log)
-    os.killpg(router.pid, signal.SIGTERM)
-    router.wait(20)
+    stop(router)
 
 
 def test_certificates_name_each_identity(fleet):
@@ -184,7 +165,7 @@ def test_a_client_without_the_fleets_certificate_is_refused(fleet):
 def test_a_drone_cannot_publish_under_another_drones_keys(fleet):
     t = fleet.tmp
     server = start(["sub", fleet.client("server"), 6, "exploregs/**"], t / "pub-server.log")
-    wait_for(t / "pub-server.log", "subscribed")
+    wait_line(t / "pub-server.log", "subscribed", server, 30)
     time.sleep(0.5)
     own = start(["pub", fleet.client("drone1"), "exploregs/fleet1/drone1/m1/keyframe/0", 3], t / "pub-own.log")
     other = start(["pub", fleet.client("drone1"), "exploregs/fleet1/drone2/m1/keyframe/0", 3], t / "pub-other.log")
@@ -207,8 +188,8 @@ def test_a_drone_reads_only_its_own_results(fleet):
     # drone2 tries drone1's results by name and by wildcard, beside its own
     two = start(["sub", fleet.client("drone2"), 5, "exploregs/fleet1/drone1/*/result/**", "exploregs/**",
                  "exploregs/fleet1/drone2/*/result/**"], t / "res-two.log")
-    for log in ("res-one.log", "res-two.log"):
-        wait_for(t / log, "subscribed")
+    for log, proc in (("res-one.log", one), ("res-two.log", two)):
+        wait_line(t / log, "subscribed", proc, 30)
     time.sleep(0.5)
     for d in ("drone1", "drone2"):
         rc, _ = finish(start(["pub", fleet.client("server"), f"exploregs/fleet1/{d}/m1/result/progress", 2],
@@ -229,7 +210,7 @@ def test_a_drone_reads_only_its_own_results(fleet):
 def test_a_drone_queries_only_its_own_acknowledgements(fleet):
     t = fleet.tmp
     serve = start(["serve", fleet.client("server"), 5, "exploregs/*/*/*/stored"], t / "ack-serve.log")
-    wait_for(t / "ack-serve.log", "serving")
+    wait_line(t / "ack-serve.log", "serving", serve, 30)
     time.sleep(0.5)
     own = start(["get", fleet.client("drone1"), "exploregs/fleet1/drone1/m1/stored"], t / "ack-own.log")
     other = start(["get", fleet.client("drone1"), "exploregs/fleet1/drone2/m1/stored"], t / "ack-other.log")
@@ -245,10 +226,10 @@ def test_a_drone_queries_only_its_own_acknowledgements(fleet):
 def test_the_viewer_watches_every_drone_and_sends_nothing(fleet):
     t = fleet.tmp
     viewer = start(["sub", fleet.client("viewer"), 5, "exploregs/**"], t / "view-sub.log")
-    wait_for(t / "view-sub.log", "subscribed")
+    wait_line(t / "view-sub.log", "subscribed", viewer, 30)
     time.sleep(0.5)
     server = start(["sub", fleet.client("server"), 4, "exploregs/**"], t / "view-server.log")
-    wait_for(t / "view-server.log", "subscribed")
+    wait_line(t / "view-server.log", "subscribed", server, 30)
     time.sleep(0.5)
     for who, key in (("drone1", "exploregs/fleet1/drone1/m3/telemetry/0"),
                      ("drone2", "exploregs/fleet1/drone2/m3/telemetry/0"),

@@ -202,13 +202,11 @@ def test_transport_config(tmp_path):
 
 
 def test_two_clients_meet_through_a_router():
-    import socket
     import time
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    ep = f"tcp/127.0.0.1:{port}"
+    from shared.procs import free_port
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
     router = open_session("router", listen=[ep])
     try:
         a, b = open_session("client", connect=[ep]), open_session("client", connect=[ep])

@@ -12,8 +12,7 @@ import pytest
 
 from shared.datasets import open_dataset
 from shared.pairs import PairSet
-from tests.procs import WAREHOUSE, Fleet, stop, wait_for
-from tests.test_flows import prefect_server  # noqa: F401 - a real Prefect server fixture
+from tests.procs import WAREHOUSE, Fleet, stop, wait_line
 
 FAST = ("--train.iterations", "20", "--align.max-size", "128", "--train.max-size", "128")
 
@@ -82,7 +81,7 @@ def test_a_mission_streams_in_and_its_results_come_back(fleet_factory, tmp_path)
     assert {"select", "pointmaps", "align", "train", "eval"} <= set(ran)
     assert (root / "run" / "report.html").is_file()
     # presence: the publisher left, the server saw it go
-    wait_for(fleet.server_log, "drone f1/d1 offline", 15)
+    wait_line(fleet.server_log, "drone f1/d1 offline", fleet.server, 15)
 
 
 def test_three_drones_at_once_are_kept_apart(fleet_factory, tmp_path):
@@ -107,7 +106,7 @@ def test_server_restarted_mid_mission_stores_every_message_once(fleet_factory, t
     fleet = fleet_factory(*FAST, "--engine", "local")
     edge = tmp_path / "edge"
     pub = fleet.publisher(edge, frames=10, extra=("--rate", "12", "--no-wait", "--timeout", "120"))
-    wait_for(fleet.server_log, "keyframe 0 stored", 60)
+    wait_line(fleet.server_log, "keyframe 0 stored", fleet.server, 60)
     stop(fleet.server, signal.SIGKILL)  # mid-mission, nothing flushed on the way out
     time.sleep(1.5)
     fleet.start_server()
@@ -119,7 +118,7 @@ def test_server_restarted_mid_mission_stores_every_message_once(fleet_factory, t
     root = fleet.store / "f1" / "d1" / "m1"
     journal = sorted((root / ".wire").glob("*/*.arrow"))
     assert len(journal) == got["messages"]  # every message once, none twice
-    wait_for(fleet.server_log, "reconstruction starts", 30)
+    wait_line(fleet.server_log, "reconstruction starts", fleet.server, 30)
     kf = pq.read_table(root / "tables" / "keyframes.parquet").column("index").to_pylist()
     assert len(kf) == len(set(kf)) == _keyframes_among(10)
     assert len(list((root / "images").iterdir())) == 10
@@ -127,7 +126,7 @@ def test_server_restarted_mid_mission_stores_every_message_once(fleet_factory, t
 
 
 @pytest.mark.slow
-def test_a_finished_mission_triggers_the_deployment_on_a_worker(prefect_server, tmp_path):  # noqa: F811
+def test_a_finished_mission_triggers_the_deployment_on_a_worker(prefect_server, tmp_path):
     """Prefect server + `exploregs deploy` + a process worker; the server only emits the event."""
     import os
     import subprocess

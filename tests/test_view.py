@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 from exploregs.cli import main
-from exploregs.view.browser import chromium_missing, launch_chromium
 from exploregs.view.run import open_run
 from shared.camera import Camera, look_at
 from shared.datasets import write_transforms
 from shared.errors import InputError
 from shared.splatfile import decode_splat, encode_splat
+from tests.procs import start, stop
 
 N_CAMERAS = 9
 KEYFRAMES = (0, 2, 4, 6, 8)  # the selector's; the others are attached frames
@@ -143,34 +143,14 @@ def test_neither_or_both_modes_is_an_error(run_dir, capsys):
 
 
 class ViewerProcess:
-    """``exploregs view ARGS --port 0`` as its own process; ``url`` from the address it prints."""
+    """``exploregs view ARGS --port 0`` as its own process (log ``log``); ``url`` from the address it prints."""
 
-    def __init__(self, *args: str) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "exploregs", "view", *args, "--port", "0"],
-                                     stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
-        line = self.proc.stderr.readline()
-        m = re.search(r"http://[\d.]+:\d+/", line)
-        if not m:
-            self.proc.kill()
-            raise AssertionError(f"viewer did not start: {line}{self.proc.stderr.read()}")
-        self.url = m.group(0)
+    def __init__(self, *args: str, log: Path) -> None:
+        self.proc = start(["exploregs", "view", *args, "--port", "0"], log, ready="viewer: http", timeout=60)
+        self.url = re.search(r"http://[\d.]+:\d+/", log.read_text()).group(0)
 
     def close(self) -> None:
-        self.proc.terminate()
-        self.proc.wait(timeout=20)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    why = chromium_missing()
-    if why:
-        pytest.skip(f"browser tests need Chromium and Playwright: {why}")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        b = launch_chromium(pw)
-        yield b
-        b.close()
+        stop(self.proc)
 
 
 def canvas_rgb(page) -> np.ndarray:
@@ -197,8 +177,8 @@ SHOWN = 0.05  # the splat covers at least this fraction of the canvas (pixels of
 MOVED = 0.05  # an orbit changes at least this fraction of the canvas' pixels
 
 
-def test_page_shows_the_splat_the_cameras_and_orbits(browser, run_dir):
-    server = ViewerProcess(str(run_dir))
+def test_page_shows_the_splat_the_cameras_and_orbits(browser, run_dir, tmp_path):
+    server = ViewerProcess(str(run_dir), log=tmp_path / "view.log")
     try:
         page = browser.new_page(viewport={"width": 1000, "height": 700})
         errors: list[str] = []

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -14,21 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exploregs.view.browser import chromium_missing, launch_chromium
 from exploregs.view.live import Fleet, ZenohFeed
 from shared import wire
 from shared.splatfile import decode_splat, encode_splat
 from shared.transport import open_session
-from tests.test_edge_agent import DEMO, ENV, REPO, free_port, start, stop
+from tests.procs import REPO, WAREHOUSE, env, free_port, start, stop
 from tests.test_view import gaussians
-
-
-@pytest.fixture()
-def router(tmp_path):
-    port = free_port()
-    p = start(["-m", "tests.wire_sink", "--router", f"tcp/127.0.0.1:{port}"], tmp_path / "router.log", "router ready")
-    yield f"tcp/127.0.0.1:{port}"
-    stop(p)
 
 
 def until(cond, timeout: float = 30.0, what: str = "condition"):  # noqa: ANN001, ANN201
@@ -112,7 +104,7 @@ def test_fleet_follows_the_wire(router, tmp_path):
 def test_unreachable_router_is_a_clear_error():
     port = free_port()
     p = subprocess.run([sys.executable, "-m", "exploregs", "view", "--connect", f"tcp/127.0.0.1:{port}",
-                        "--port", "0"], cwd=REPO, env=ENV, capture_output=True, text=True, timeout=60)
+                        "--port", "0"], cwd=REPO, env=env(), capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and f"tcp/127.0.0.1:{port}" in p.stderr and "Traceback" not in p.stderr, p.stderr
 
 
@@ -125,24 +117,11 @@ def track_pixels(page) -> int:
     return int(((r > 150) & (g > 120) & (b < 90)).sum())
 
 
-@pytest.fixture(scope="module")
-def browser():
-    why = chromium_missing()
-    if why:
-        pytest.skip(f"browser tests need Chromium and Playwright: {why}")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        b = launch_chromium(pw)
-        yield b
-        b.close()
-
-
 def test_live_page_follows_a_simulated_drone(browser, router, tmp_path):
-    sink = start(["-m", "tests.wire_sink", "--connect", router, "--out", str(tmp_path / "store"), "--summary"],
-                 tmp_path / "sink.log", "sink ready")
-    viewer = start(["-m", "exploregs", "view", "--connect", router, "--port", "0"], tmp_path / "view.log",
-                   "viewer: http")
+    sink = start(["tests.wire_sink", "--connect", router, "--out", str(tmp_path / "store"), "--summary"],
+                 tmp_path / "sink.log", ready="sink ready")
+    viewer = start(["exploregs", "view", "--connect", router, "--port", "0"], tmp_path / "view.log",
+                   ready="viewer: http")
     drone = None
     try:
         url = re.search(r"http://[\d.]+:\d+/", (tmp_path / "view.log").read_text()).group(0)
@@ -152,8 +131,8 @@ def test_live_page_follows_a_simulated_drone(browser, router, tmp_path):
         page.goto(url)
         page.wait_for_function("window.exploregs.ready", timeout=30_000)
         assert page.locator(".drone").count() == 0
-        drone = start(["-m", "exploregs", "edge", "--connect", router, "--fleet", "f1", "--drone", "d1",
-                       "--mission", "m1", "--out", str(tmp_path / "edge"), "--quiet", "--replay", str(DEMO),
+        drone = start(["exploregs", "edge", "--connect", router, "--fleet", "f1", "--drone", "d1",
+                       "--mission", "m1", "--out", str(tmp_path / "edge"), "--quiet", "--replay", str(WAREHOUSE),
                        "--speed", "4", "--timeout", "120"], tmp_path / "edge.log")
         card = page.locator('.drone[data-id="f1/d1/m1"]')
         card.wait_for(timeout=30_000)
@@ -185,10 +164,10 @@ def test_live_page_follows_a_simulated_drone(browser, router, tmp_path):
         assert drone.wait(60) == 0, (tmp_path / "edge.log").read_text()[-2000:]
         page.wait_for_function("!window.exploregs.live.missions[0].online", timeout=30_000)
         assert "offline" in card.get_attribute("class") and card.locator(".presence").inner_text() == "offline"
-        n = len(json.loads((DEMO / "transforms.json").read_text())["frames"])
+        n = len(json.loads((WAREHOUSE / "transforms.json").read_text())["frames"])
         assert len(page.evaluate("window.exploregs.live.missions[0].track")) == n  # one telemetry per frame
         assert not errors, errors
     finally:
         for p in (drone, viewer, sink):
             if p is not None:
-                stop(p)
+                stop(p, signal.SIGINT)
