@@ -41,8 +41,8 @@ import psutil
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from flows.fleet_demo import free_port, start_exploregs, stop_process, wait_line  # noqa: E402
 from shared import wire  # noqa: E402
+from shared.procs import free_port, start_exploregs, stop, wait_line  # noqa: E402
 
 DEMO = REPO / "exploregs" / "data" / "warehouse_flight"
 FLEET = "soak"
@@ -50,9 +50,7 @@ FLEET = "soak"
 
 def kill(proc) -> None:  # noqa: ANN001 - subprocess.Popen
     """SIGKILL the process group (nothing flushed, no goodbye)."""
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+    stop(proc, signal.SIGKILL)
 
 
 class Soak:
@@ -79,19 +77,17 @@ class Soak:
         print(line, flush=True)
 
     def start_router(self) -> None:
-        self.router = start_exploregs(["router", "--listen", self.endpoint], self.logs / "router.log")
-        wait_line(self.logs / "router.log", "router ready", self.router, 60)
+        log = self.logs / "router.log"
+        n = log.read_text(errors="replace").count("router ready") if log.exists() else 0
+        self.router = start_exploregs(["router", "--listen", self.endpoint], log)
+        wait_line(log, "router ready", self.router, 60, count=n + 1)  # a restart appends to the same log
 
     def start_server(self) -> None:
         log = self.logs / "server.log"
         n = log.read_text(errors="replace").count("server ready") if log.exists() else 0
         self.server = start_exploregs(["server", "--connect", self.endpoint, "--store", str(self.store),
                                        "--store-only"], log)
-        deadline = time.monotonic() + 90
-        while log.read_text(errors="replace").count("server ready") <= n:
-            if self.server.poll() is not None or time.monotonic() > deadline:
-                raise SystemExit(f"soak: the server did not start: {log}")
-            time.sleep(0.2)
+        wait_line(log, "server ready", self.server, 90, count=n + 1)
 
     def edge_args(self, drone: str, *extra: str) -> list[str]:
         return ["edge", "--connect", self.endpoint, "--fleet", FLEET, "--drone", drone, "--out",
@@ -165,8 +161,8 @@ class Soak:
         self.note(f"spools drained (exit codes {drains})")
         time.sleep(2.0)
         self.stop_sampling.set()
-        stop_process(self.server)
-        stop_process(self.router)
+        stop(self.server)
+        stop(self.router)
         return self.count()
 
     def count(self) -> dict:

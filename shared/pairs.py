@@ -258,14 +258,27 @@ def retrieval_pairs(sim: np.ndarray, queries: list[int], pairs: list[tuple[int, 
 
 
 def held_out(n: int, test_every: int, most: int = 0) -> list[int]:
-    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0),
-    thinned evenly over the sequence to ``most`` of them when there are more (0: all); none when ``test_every`` is
-    0 or there are fewer than ``test_every + 2`` frames (so something trains)."""
-    if not (test_every and test_every > 0 and n >= test_every + 2):
+    """Indices of the held-out (test) views among ``n`` frames in file order: every ``test_every``-th (i % k == 0,
+    as ``--train.test-every`` documents), thinned evenly over the sequence to ``most`` of them when there are more
+    (0: all); none when ``test_every`` is 0 or fewer than 2 frames would be left to train on
+    (:func:`held_out_note` says so in the outputs)."""
+    if not test_every or test_every <= 0:
         return []
     grid = list(range(0, n, test_every))
+    if n - len(grid) < 2:
+        return []
     if most <= 0 or len(grid) <= most:
         return grid
     if most == 1:
         return [grid[len(grid) // 2]]
     return [grid[round(k * (len(grid) - 1) / (most - 1))] for k in range(most)]
+
+
+def held_out_note(n: int, test_every: int) -> str | None:
+    """Why :func:`held_out` holds nothing out of ``n`` frames (so the run has no PSNR), or None when it holds
+    some out."""
+    if held_out(n, test_every):
+        return None
+    if not test_every or test_every <= 0:
+        return "no held-out views: test_every is 0"
+    return f"no held-out views: holding out every {test_every}-th of {n} frames would leave fewer than 2 to train on"

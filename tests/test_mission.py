@@ -24,7 +24,7 @@ def test_held_out_is_capped_and_spread_over_the_flight() -> None:
     gaps = np.diff(big)
     assert gaps.min() >= 24 and gaps.max() <= 40, gaps  # evenly over the flight, not bunched at the start
     assert held_out(722, 8, 0) == list(range(0, 722, 8)) and held_out(722, 8, 1) == [360]
-    assert held_out(9, 8, 24) == [] and held_out(100, 0, 24) == []
+    assert held_out(9, 8, 24) == [0, 8] and held_out(3, 2, 24) == [] and held_out(100, 0, 24) == []
 
 
 def test_poses_auto_reads_what_the_dataset_says() -> None:
