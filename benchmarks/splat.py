@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/splat.py                      # speed + memory table, then fox PSNR default vs 5x
     .venv/bin/python benchmarks/splat.py --no-fox             # speed + memory only
     .venv/bin/python benchmarks/splat.py --counts 50000 --reps 5
+    flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/splat.py --train      # the trainer, old vs new
 
 Speed: 320x240, a synthetic "room" (points on the inside of a box seen from within, isotropic scales from the
 3-nearest-neighbour distance as the trainer initialises them, opacity 0.5), for 10k, 50k and 200k Gaussians.
@@ -13,6 +14,13 @@ resident memory of one forward + backward above the state before it (Linux ``cle
 mark after a tiny warm-up that loads the kernels), with a straight-line fit over the counts. Backends side by
 side in the same run: ``cpu`` (numba tiles, the default) and ``torch`` (plain vectorised torch + autograd).
 Machine load changes absolute numbers a lot: compare the ratio column, measured in the same run.
+
+Train (``--train``): ``exploregs train``'s defaults (400 iterations, 512 px, 50k Gaussians from the dense fused
+cloud) on a real photo set, ``strecha_castle_p19`` (19 DSLR photos; ALIGN_DIR made once by ``exploregs align``
+and kept in ``--work``), by this checkout and by the trainer before the speed-up (``--baseline REV``, a
+``git archive`` of that commit in a temporary folder), one after the other in the same run, each in its own
+process after its kernels are compiled (numba's cache); it prints the training loop's seconds (wall and CPU),
+held-out PSNR/SSIM of both, and the ratio.
 
 Fox: ALIGN_DIR from the ground-truth poses (SIFT matches triangulated, :mod:`server.splat.scenes`), then
 ``exploregs train`` defaults and the same with 5x the iterations; held-out PSNR/SSIM of both.
@@ -31,6 +39,10 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+
+from shared.runtime import passive_openmp  # noqa: E402
+
+passive_openmp()  # before torch loads, here and in every child process (they inherit the environment)
 
 
 def room(n: int, seed: int = 0):
@@ -199,9 +211,77 @@ def run_fox(iterations: int | None, work: Path, lr_scale: float | None = None) -
           f"gap {d:.2f} dB ({'within' if d <= 0.5 else 'over'} the 0.5 dB target)")
 
 
+BASELINE = "63d34d2"  # main before the trainer's speed-up (numba kernels of 2026-12-15, torch SSIM and Adam)
+CASTLE = REPO.parent / "shared" / "data" / "strecha_castle_p19"
+
+
+def train_case(dataset: str, align: str, out: str, iterations: int, threads: int) -> dict:
+    """One ``train_dataset`` run of the checkout this process imports (``sys.path[0]``), kernels warmed first."""
+    import torch
+
+    from server.splat.api import TrainConfig, train_dataset
+    from server.splat.cpu import set_threads, warm_up
+    from shared.datasets import open_dataset
+
+    torch.set_num_threads(threads)
+    set_threads(threads)
+    warm = warm_up()
+    cfg = TrainConfig(iterations=iterations, threads=threads)
+    c0 = time.process_time()
+    res = train_dataset(open_dataset(Path(dataset)), Path(align), Path(out), cfg, progress=False)
+    return {"seconds": res["seconds"], "cpu_seconds": time.process_time() - c0, "psnr": res["psnr"],
+            "ssim": res["ssim"], "gaussians": res["initial_gaussians"], "resolution": res["resolution"],
+            "iterations": iterations, "warm_up_s": warm, "train_views": res["train_views"]}
+
+
+def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset: Path = CASTLE) -> None:
+    import shutil
+    import tempfile
+
+    if not dataset.is_dir():
+        print(f"{dataset} not present: trainer comparison skipped")
+        return
+    align = work / f"{dataset.name}_align"
+    if not (align / "align.json").is_file():
+        subprocess.run([sys.executable, "-m", "exploregs", "align", str(dataset), "--out", str(align), "--quiet"],
+                       cwd=REPO, check=True)
+    old = Path(tempfile.mkdtemp(prefix="exploregs-baseline-"))
+    try:
+        arch = subprocess.run(["git", "-C", str(REPO), "archive", baseline], capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(old)], input=arch, check=True)
+        rows = {}
+        for name, tree in ((f"before ({baseline})", old), ("this checkout", REPO)):
+            cmd = [sys.executable, str(Path(__file__).resolve()), "--train-case", str(tree), str(dataset), str(align),
+                   str(work / f"train_{tree.name}"), str(iterations), str(threads)]
+            out = subprocess.run(cmd, capture_output=True, text=True, cwd=tree)
+            if out.returncode != 0:
+                print(f"{name}: failed: {out.stderr.strip().splitlines()[-1:]}")
+                return
+            rows[name] = json.loads(out.stdout.strip().splitlines()[-1])
+            print(json.dumps({name: rows[name]}), file=sys.stderr)
+    finally:
+        shutil.rmtree(old, ignore_errors=True)
+    a, b = rows.values()
+    print(f"\ntrainer on {dataset.name}: {iterations} iterations at {b['resolution']}, {b['gaussians']} Gaussians, "
+          f"{b['train_views']} training views, {threads} threads (load avg {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores)")
+    print(f"{'trainer':<24} {'train s':>8} {'CPU s':>8} {'it/s':>6} {'PSNR':>6} {'SSIM':>6}")
+    for name, r in rows.items():
+        print(f"{name:<24} {r['seconds']:>8.1f} {r['cpu_seconds']:>8.1f} {iterations / r['seconds']:>6.2f} "
+              f"{r['psnr']:>6.2f} {r['ssim']:>6.3f}")
+    print(f"speed-up {a['seconds'] / b['seconds']:.2f}x wall, {a['cpu_seconds'] / b['cpu_seconds']:.2f}x CPU; "
+          f"PSNR {b['psnr'] - a['psnr']:+.2f} dB")
+
+
 def main() -> int:
     if len(sys.argv) >= 2 and sys.argv[1] == "--case":
         print(json.dumps(speed_case(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]))))
+        return 0
+    if len(sys.argv) >= 2 and sys.argv[1] == "--train-case":
+        sys.path.insert(0, sys.argv[2])  # the checkout under test (this one or the baseline's archive)
+        for m in [m for m in sys.modules if m.split(".")[0] in ("server", "shared")]:
+            del sys.modules[m]
+        print(json.dumps(train_case(*sys.argv[3:6], int(sys.argv[6]), int(sys.argv[7]))))
         return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--counts", type=int, nargs="+", default=[10_000, 50_000, 200_000])
@@ -215,7 +295,14 @@ def main() -> int:
     ap.add_argument("--lr-scale", type=float, default=None, help="fox runs: TrainConfig.lr_scale (default: the "
                     "trainer's own)")
     ap.add_argument("--work", type=Path, default=Path("/tmp/exploregs_splat_bench"))
+    ap.add_argument("--train", action="store_true", help="only the trainer comparison, before vs this checkout")
+    ap.add_argument("--baseline", default=BASELINE, help="the commit the trainer is compared with")
+    ap.add_argument("--train-iterations", type=int, default=400)
+    ap.add_argument("--train-dataset", type=Path, default=CASTLE)
     args = ap.parse_args()
+    if args.train:
+        run_train(args.work, args.baseline, args.train_iterations, args.threads, args.train_dataset)
+        return 0
     if not args.no_speed:
         print_speed(run_speed(args.counts, args.reps, args.backends, args.threads), args.threads)
     if not args.no_fox:

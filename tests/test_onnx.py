@@ -140,3 +140,31 @@ def test_export_without_model_code(tmp_path):
         export_onnx(ck, "dust3r")
     with pytest.raises(InputError, match="not found"):
         export_onnx(tmp_path / "none.pth", "mast3r")
+
+
+class RopeLike(torch.nn.Module):
+    """The two ops of DUSt3R's code torch's exporter has no symbolic for: CroCo's patch positions
+    (``cartesian_prod``) and the ``exp`` depth mode (``expm1``)."""
+
+    def forward(self, img1: torch.Tensor, img2: torch.Tensor):  # noqa: ANN201
+        h, w = img1.shape[-2:]
+        pos = torch.cartesian_prod(torch.arange(h), torch.arange(w)).to(img1.dtype).reshape(h, w, 2)
+        d1, d2 = torch.expm1(img1.mean(1)[0]), torch.expm1(img2.mean(1)[0])
+        p1 = torch.cat([pos, d1[..., None]], -1)
+        p2 = torch.cat([pos.flip(-1), d2[..., None]], -1)
+        return p1[None], (1 + d1.abs())[None], p2[None], (1 + d2.abs())[None]
+
+
+def test_export_writes_the_ops_dust3r_needs(tmp_path):
+    from server.pointmaps.export import export_module
+
+    path = export_module(RopeLike(), 32, 48, tmp_path / "rope.onnx")
+    be = OnnxBackend(path, size=48)
+    rng = np.random.default_rng(1)
+    x1, x2 = (rng.uniform(-1, 1, (1, 3, 32, 48)).astype(np.float32) for _ in range(2))
+    got = be.run(x1, x2)
+    with torch.no_grad():
+        ref = RopeLike()(torch.from_numpy(x1), torch.from_numpy(x2))
+    for name, r in zip(("pts3d_1", "conf_1", "pts3d_2", "conf_2"), ref, strict=True):
+        np.testing.assert_allclose(got[name], r.numpy(), rtol=1e-5, atol=1e-6, err_msg=name)
+    assert got["pts3d_1"][0, 2, 5, :2].tolist() == [2.0, 5.0]  # row-major positions: (y, x) for every patch

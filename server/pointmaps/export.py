@@ -50,6 +50,34 @@ def wrap_model(model):  # noqa: ANN001, ANN201
     return PairModel(model).eval()
 
 
+def _cartesian_prod(g, tensors):  # noqa: ANN001, ANN202
+    """ONNX for ``torch.cartesian_prod(a, b)`` of two 1D tensors (CroCo's RoPE patch positions; torch's exporter
+    has no symbolic for it): ``(len(a) * len(b), 2)``, ``a`` repeated per element, ``b`` tiled."""
+    import torch
+    from torch.onnx import symbolic_helper
+
+    parts = symbolic_helper._unpack_list(tensors)
+    if len(parts) != 2:
+        raise InputError(f"export: cartesian_prod of {len(parts)} tensors is not supported (two only)")
+    a, b = parts
+    zero, one, flat = (g.op("Constant", value_t=torch.tensor([v])) for v in (0, 1, -1))
+    grid = g.op("Concat", g.op("Shape", a), g.op("Shape", b), axis_i=0)
+    cols = [g.op("Unsqueeze", g.op("Reshape", g.op("Expand", g.op("Unsqueeze", t, ax), grid), flat), one)
+            for t, ax in ((a, one), (b, zero))]
+    return g.op("Concat", *cols, axis_i=1)
+
+
+def _expm1(g, x):  # noqa: ANN001, ANN202
+    """ONNX for ``torch.expm1`` (DUSt3R's ``exp`` depth mode; no symbolic in torch's exporter): ``exp(x) - 1``."""
+    import torch
+
+    return g.op("Sub", g.op("Exp", x), g.op("Constant", value_t=torch.tensor(1.0)))
+
+
+# ops DUSt3R's code uses that torch's TorchScript exporter cannot write (found by exporting the public model code)
+SYMBOLICS = {"aten::cartesian_prod": _cartesian_prod, "aten::expm1": _expm1}
+
+
 def export_module(module, height: int, width: int, out: str | Path, opset: int = 17) -> Path:  # noqa: ANN001
     """Export a ``(img1, img2) -> (pts3d_1, conf_1, pts3d_2, conf_2)`` module to ONNX at ``height`` x ``width``."""
     import torch
@@ -59,6 +87,8 @@ def export_module(module, height: int, width: int, out: str | Path, opset: int =
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     x = torch.zeros(1, 3, height, width)
+    for name, fn in SYMBOLICS.items():
+        torch.onnx.register_custom_op_symbolic(name, fn, opset)
     with torch.no_grad():
         torch.onnx.export(module, (x, x.clone()), str(out), input_names=list(INPUTS), output_names=list(OUTPUTS),
                           opset_version=opset, dynamo=False)

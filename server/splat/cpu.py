@@ -6,7 +6,11 @@ anyway), so the result equals dense per-pixel compositing (:mod:`server.splat.re
 parallel unit (``numba.prange``); inside a tile Gaussians are visited front to back and only the rows of
 their box are touched, each row one branch-free 16-lane loop that LLVM turns into SIMD code (``exp`` is a
 polynomial, :func:`_exp_neg`, since a libm call would stop the vectoriser; measured 3-4x faster than the
-scalar loop with per-pixel branches that this replaced). The backward pass walks each tile back to front,
+scalar loop with per-pixel branches that this replaced). A tile's per-pixel state lives in one array (planes at
+constant offsets, so LLVM proves they do not alias and drops its run-time alias checks), every lane value is in
+the kernel's dtype (an int64 counter or index would halve the vector width), and a row is skipped where the
+Gaussian's ellipse misses it (:func:`_row_span`): together 1.8x (forward) and 2-2.7x (backward) on a demo-flight
+view, CPU time of one thread. The backward pass walks each tile back to front,
 recovering the transmittance by division (as 3DGS does), writes one gradient row per (tile, Gaussian)
 instance, and a serial pass sums the rows per Gaussian. Memory is linear in the number of instances (about
 the Gaussian count times the tiles each covers). The kernels are compiled for float32 and float64 alike;
@@ -92,6 +96,27 @@ def _bin(means2d, conics, opac, order, width, height, tile):
 
 
 _F32 = np.float32
+HALF = TILE // 2  # the lanes of one 256-bit float32 vector: a row of a tile is two, each skipped where the
+# Gaussian's ellipse misses it
+
+
+@nb.njit(cache=True, inline="always")
+def _row_span(mx, dy, ha, b, hc, lo, px0):
+    """The half-rows ``h0..h1`` (of ``HALF`` pixels) of a tile row where ``sigma = ha dx^2 + b dx dy + hc dy^2 <= lo``
+    may hold, ``dx = mx - x`` at pixel centres ``x = px0 + lx + 0.5`` (``h1 < h0``: none). Solved in float64 with a
+    margin, so it never drops a pixel that the lane test would keep (the lane test stays the exact rule)."""
+    fa, fb, fd = float(ha), float(b) * float(dy), float(dy)
+    disc = fb * fb - 4.0 * fa * (float(hc) * fd * fd - float(lo))
+    if not (disc >= 0.0) or not (fa > 0.0):
+        return 1, 0
+    sq = math.sqrt(disc)
+    xlo = float(mx) - (sq - fb) / (2.0 * fa) - 0.5 - px0 - 0.01  # lx bounds of the solution, widened
+    xhi = float(mx) + (sq + fb) / (2.0 * fa) - 0.5 - px0 + 0.01
+    if xhi < 0.0 or xlo > TILE - 1.0:
+        return 1, 0
+    l0 = max(0, int(math.floor(xlo)))
+    l1 = min(TILE - 1, int(math.ceil(xhi)))
+    return l0 // HALF, l1 // HALF
 
 
 @nb.njit(cache=True, inline="always", fastmath=True)
@@ -126,17 +151,17 @@ def _forward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, 
         zero = colors[0, 0] * _F32(0.0)  # the kernel dtype (an int literal would promote float32 to float64)
         one, half = zero + _F32(1.0), zero + _F32(0.5)
         amax, tmin, smax = zero + _F32(_ALPHA_MAX), zero + _F32(_T_MIN), zero + _F32(6.0)
-        T = np.ones((TILE, TILE), dt)  # negative once the pixel has stopped (its magnitude is kept)
-        cr_ = np.zeros((TILE, TILE), dt)
-        cg_ = np.zeros((TILE, TILE), dt)
-        cb_ = np.zeros((TILE, TILE), dt)
-        lastk = np.zeros((TILE, TILE), np.int64)
+        # the tile's per-pixel state in one array (planes at constant offsets: the compiler sees they do not
+        # alias and vectorises the lane loop without run-time checks): T (negative once the pixel has stopped,
+        # its magnitude kept), the colour so far (3), 1 + the last contributor's place in the tile's list (0: none)
+        S = np.zeros((5, TILE, TILE), dt)
+        S[0] = one
         xs = np.empty(TILE, dt)  # pixel centres, in the kernel's dtype (int + float32 would promote to float64)
         ys = np.empty(TILE, dt)
         for lx in range(TILE):
             xs[lx] = px0 + lx + half
             ys[lx] = py0 + lx + half
-        ndone = 0
+        ndone = zero  # counts in the kernel dtype: an int64 lane would halve the SIMD width
         for k in range(starts[t], starts[t + 1]):
             g = inst[k]
             by0, by1 = max(box[g, 2], py0), min(box[g, 3], py0 + TILE - 1)
@@ -144,42 +169,44 @@ def _forward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, 
             a, b, c, o = half * conics[g, 0], conics[g, 1], half * conics[g, 2], opac[g]
             cr, cg, cb = colors[g, 0], colors[g, 1], colors[g, 2]
             lo = logo[g]  # alpha >= 1/255  <=>  sigma <= ln(255 o)
-            kk = k + 1
+            kk = zero + _F32(k - starts[t] + 1)
             for y in range(by0, by1 + 1):
                 ly = y - py0
                 dy = my - ys[ly]
                 cy2 = c * dy * dy
                 bdy = b * dy
-                Tr, rr, gr, br, lr = T[ly], cr_[ly], cg_[ly], cb_[ly], lastk[ly]
-                nd = 0
+                nd = zero
+                h0, h1 = _row_span(mx, dy, a, b, c, lo, px0)
+                if h1 < h0:
+                    continue
                 for lx in range(TILE):
                     dx = mx - xs[lx]
                     sigma = (a * dx + bdy) * dx + cy2
-                    tp = Tr[lx]
+                    tp = S[0, ly, lx]
                     al = min(amax, o * _exp_neg(min(max(sigma, zero), smax), one))
                     nt = tp * (one - al)
                     live = (sigma <= lo) & (tp > zero)
                     use = live & (nt >= tmin)
                     stop = live & (nt < tmin)
                     wt = al * tp if use else zero
-                    rr[lx] += wt * cr
-                    gr[lx] += wt * cg
-                    br[lx] += wt * cb
-                    Tr[lx] = nt if use else (-tp if stop else tp)
-                    lr[lx] = kk if use else lr[lx]
-                    nd += 1 if stop else 0
+                    S[1, ly, lx] += wt * cr
+                    S[2, ly, lx] += wt * cg
+                    S[3, ly, lx] += wt * cb
+                    S[0, ly, lx] = nt if use else (-tp if stop else tp)
+                    S[4, ly, lx] = kk if use else S[4, ly, lx]
+                    nd += one if stop else zero
                 ndone += nd
-            if ndone == TILE * TILE:
+            if ndone >= TILE * TILE:
                 break
         for ly in range(min(TILE, height - py0)):
             for lx in range(min(TILE, width - px0)):
                 y, x = py0 + ly, px0 + lx
-                tt = abs(T[ly, lx])
-                img[y, x, 0] = cr_[ly, lx] + tt * bg[0]
-                img[y, x, 1] = cg_[ly, lx] + tt * bg[1]
-                img[y, x, 2] = cb_[ly, lx] + tt * bg[2]
+                tt = abs(S[0, ly, lx])
+                img[y, x, 0] = S[1, ly, lx] + tt * bg[0]
+                img[y, x, 1] = S[2, ly, lx] + tt * bg[1]
+                img[y, x, 2] = S[3, ly, lx] + tt * bg[2]
                 tfinal[y, x] = tt
-                last[y, x] = lastk[ly, lx]
+                last[y, x] = S[4, ly, lx]
 
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
@@ -196,32 +223,28 @@ def _backward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width,
         zero = colors[0, 0] * _F32(0.0)  # the kernel dtype (an int literal would promote float32 to float64)
         one, half = zero + _F32(1.0), zero + _F32(0.5)
         amax, smax = zero + _F32(_ALPHA_MAX), zero + _F32(6.0)
-        T = np.zeros((TILE, TILE), dt)
-        Rr = np.zeros((TILE, TILE), dt)
-        Rg = np.zeros((TILE, TILE), dt)
-        Rb = np.zeros((TILE, TILE), dt)
-        Gr = np.zeros((TILE, TILE), dt)
-        Gg = np.zeros((TILE, TILE), dt)
-        Gb = np.zeros((TILE, TILE), dt)
-        Ga = np.zeros((TILE, TILE), dt)  # d loss / d alpha_out * T_final
-        lastk = np.zeros((TILE, TILE), np.int64)
+        # the tile's per-pixel state in one array (planes at constant offsets, so the compiler sees that the
+        # planes do not alias and vectorises the lane loop without run-time checks): T, the colour behind (3),
+        # d loss / d colour (3), d loss / d alpha_out * T_final, the place of the last contributor
+        S = np.zeros((9, TILE, TILE), dt)
         xs = np.empty(TILE, dt)  # pixel centres, in the kernel's dtype (int + float32 would promote to float64)
         ys = np.empty(TILE, dt)
         for lx in range(TILE):
             xs[lx] = px0 + lx + half
             ys[lx] = py0 + lx + half
-        kmax = starts[t]
+        nmax = 0
         for ly in range(min(TILE, height - py0)):
             for lx in range(min(TILE, width - px0)):
                 y, x = py0 + ly, px0 + lx
-                T[ly, lx] = tfinal[y, x]
-                lastk[ly, lx] = last[y, x]
-                kmax = max(kmax, last[y, x])
-                Rr[ly, lx], Rg[ly, lx], Rb[ly, lx] = bg[0], bg[1], bg[2]
-                Gr[ly, lx], Gg[ly, lx], Gb[ly, lx] = g_img[y, x, 0], g_img[y, x, 1], g_img[y, x, 2]
-                Ga[ly, lx] = g_alpha[y, x] * tfinal[y, x]
-        for k in range(kmax - 1, starts[t] - 1, -1):
+                S[0, ly, lx] = tfinal[y, x]
+                S[1, ly, lx], S[2, ly, lx], S[3, ly, lx] = bg[0], bg[1], bg[2]
+                S[4, ly, lx], S[5, ly, lx], S[6, ly, lx] = g_img[y, x, 0], g_img[y, x, 1], g_img[y, x, 2]
+                S[7, ly, lx] = g_alpha[y, x] * tfinal[y, x]
+                S[8, ly, lx] = last[y, x]
+                nmax = max(nmax, int(last[y, x]))
+        for k in range(starts[t] + nmax - 1, starts[t] - 1, -1):
             g = inst[k]
+            kf = zero + _F32(k - starts[t])
             by0, by1 = max(box[g, 2], py0), min(box[g, 3], py0 + TILE - 1)
             mx, my = means2d[g, 0], means2d[g, 1]
             a, b, c, o = conics[g, 0], conics[g, 1], conics[g, 2], opac[g]
@@ -234,27 +257,29 @@ def _backward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width,
                 dy = my - ys[ly]
                 cy2 = hc * dy * dy
                 bdy = b * dy
-                Tr, rr, rg, rb, lr = T[ly], Rr[ly], Rg[ly], Rb[ly], lastk[ly]
-                gr, gg, gb, gar = Gr[ly], Gg[ly], Gb[ly], Ga[ly]
+                h0, h1 = _row_span(mx, dy, ha, b, hc, lo, px0)
+                if h1 < h0:
+                    continue
                 for lx in range(TILE):
                     dx = mx - xs[lx]
                     sigma = (ha * dx + bdy) * dx + cy2
-                    act = (sigma <= lo) & (k < lr[lx])
+                    act = (sigma <= lo) & (kf < S[8, ly, lx])
                     G = _exp_neg(min(max(sigma, zero), smax), one)
                     al_raw = o * G
                     al = min(amax, al_raw)
                     inv = one / (one - al)
-                    tp = Tr[lx] * inv
+                    tp = S[0, ly, lx] * inv
                     w = al * tp
-                    dal = tp * ((cr - rr[lx]) * gr[lx] + (cg - rg[lx]) * gg[lx] + (cb - rb[lx]) * gb[lx]) \
-                        + gar[lx] * inv
-                    dr += w * gr[lx] if act else zero
-                    dg += w * gg[lx] if act else zero
-                    db += w * gb[lx] if act else zero
-                    rr[lx] = al * cr + (one - al) * rr[lx] if act else rr[lx]
-                    rg[lx] = al * cg + (one - al) * rg[lx] if act else rg[lx]
-                    rb[lx] = al * cb + (one - al) * rb[lx] if act else rb[lx]
-                    Tr[lx] = tp if act else Tr[lx]
+                    rr, rg, rb = S[1, ly, lx], S[2, ly, lx], S[3, ly, lx]
+                    gr, gg, gb = S[4, ly, lx], S[5, ly, lx], S[6, ly, lx]
+                    dal = tp * ((cr - rr) * gr + (cg - rg) * gg + (cb - rb) * gb) + S[7, ly, lx] * inv
+                    dr += w * gr if act else zero
+                    dg += w * gg if act else zero
+                    db += w * gb if act else zero
+                    S[1, ly, lx] = al * cr + (one - al) * rr if act else rr
+                    S[2, ly, lx] = al * cg + (one - al) * rg if act else rg
+                    S[3, ly, lx] = al * cb + (one - al) * rb if act else rb
+                    S[0, ly, lx] = tp if act else S[0, ly, lx]
                     shp = act & (al_raw <= amax)
                     go += G * dal if shp else zero
                     dsig = -al * dal if shp else zero
@@ -295,7 +320,7 @@ def forward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, colors
     box, inst, starts = _bin(means2d, conics, opac, order, width, height, TILE)
     img = np.empty((height, width, 3), dt)
     tfinal = np.empty((height, width), dt)
-    last = np.empty((height, width), np.int64)
+    last = np.empty((height, width), dt)
     _forward(means2d, conics, opac, _logo(opac), colors, bg, box, inst, starts, width, height, img, tfinal, last)
     return img, 1 - tfinal, (box, inst, starts, tfinal, last)
 
@@ -363,13 +388,14 @@ def rasterize_2d(means2d: torch.Tensor, conics: torch.Tensor, opacities: torch.T
 
 
 def warm_up(dtypes: tuple[torch.dtype, ...] = (torch.float32,)) -> float:
-    """Compile the CPU backend's kernels (projection and compositing, forward and backward) for ``dtypes`` with
-    one tiny render, or load them from numba's on-disk cache (every kernel is ``cache=True``: compiled once per
-    checkout, in ``__pycache__``); returns the seconds it took. ``make setup`` runs it, so that a fresh
-    checkout's first training step does not compile (``benchmarks/numba_cache.py`` measures both)."""
+    """Compile the CPU backend's kernels (projection, compositing and the loss, forward and backward) for
+    ``dtypes`` with one tiny render, or load them from numba's on-disk cache (every kernel is ``cache=True``:
+    compiled once per checkout, in ``__pycache__``); returns the seconds it took. ``make setup`` runs it, so that a
+    fresh checkout's first training step does not compile (``benchmarks/numba_cache.py`` measures both)."""
     import time
 
     from server.splat.rasterize import rasterize
+    from server.splat.train import photometric_loss
 
     t0 = time.perf_counter()
     for dt in dtypes:
@@ -381,5 +407,5 @@ def warm_up(dtypes: tuple[torch.dtype, ...] = (torch.float32,)) -> float:
                                                                 torch.rand(n, 3, generator=g))]
         K = torch.tensor([[20.0, 0, 16], [0, 20.0, 16], [0, 0, 1]], dtype=dt)
         r = rasterize(*params, torch.eye(4, dtype=dt), K, 32, 32, backend="cpu")
-        (r.image.sum() + r.alpha.sum()).backward()
+        (photometric_loss(r.image, torch.zeros_like(r.image)) + r.alpha.sum()).backward()
     return time.perf_counter() - t0
