@@ -10,6 +10,7 @@ the densification thresholds scale with the camera spread (the 3DGS "scene exten
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -88,16 +89,16 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
             except InputError as e:
                 raise InputError(f"{where}: frame {nm!r} is not an image of dataset {dataset.root}") from e
     te = config.test_every
-    test_ids = set(held_out(len(dataset), te))
+    test_ids = set(held_out(len(dataset), te, config.test_views))
     is_test = [i in test_ids for i in range(len(dataset))]
     train_ids = [i for i in range(len(dataset)) if not is_test[i] and i in reg]
     if not train_ids:
         raise InputError(f"{where}: no registered training views (test_every={te}, {len(reg)} registered)")
-    estimated = meta.get("poses", "none") != "given"
+    pose_source = {"given": "given", "prior": "prior"}.get(meta.get("poses", "none"), "estimated")
     refine_mode = config.test_pose_refinement
     if refine_mode not in ("auto", "on", "off"):
         raise InputError(f"test_pose_refinement {refine_mode!r}: expected auto, on or off")
-    do_refine = refine_mode == "on" or (refine_mode == "auto" and estimated)
+    do_refine = refine_mode == "on" or (refine_mode == "auto" and pose_source == "estimated")
     trains = [_view(dataset, i, cams[reg[i]], c2w[reg[i]], config.max_size, where) for i in train_ids]
     tests, refine, reg_notes = [], [], {}
     sim = None
@@ -127,7 +128,7 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
     scale = float(1.1 * np.linalg.norm(centres - centres.mean(0), axis=1).max()) if len(trains) > 1 else 1.0
     if not scale > 0:
         scale = 1.0
-    notes = {"poses": meta.get("poses", "unknown"), "pose_source": "estimated" if estimated else "given",
+    notes = {"poses": meta.get("poses", "unknown"), "pose_source": pose_source,
              "registration": reg_notes, "train_views": len(trains), "test_views": len(tests),
              "resolution": f"{trains[0].width}x{trains[0].height}", "points": len(pts)}
     return SplatScene(trains, tests, refine, pts, cols, conf, scale, notes)
@@ -141,23 +142,34 @@ def _set_threads(config: TrainConfig) -> None:
     set_threads(torch.get_num_threads())
 
 
+def schedule(config: TrainConfig, n_views: int) -> tuple[int, int]:
+    """``(iterations, Gaussian budget)`` of a run on ``n_views`` training views: at least ``iterations`` and
+    ``iterations_per_view`` per view; at least ``max_gaussians`` and ``gaussians_per_view`` per view, at most
+    ``max_gaussians_cap`` (a 50-frame demo and a 700-frame mission get what their size needs)."""
+    iterations = max(config.iterations, math.ceil(config.iterations_per_view * n_views))
+    budget = max(config.max_gaussians, min(config.gaussians_per_view * n_views, config.max_gaussians_cap))
+    return iterations, budget
+
+
 def train(scene: SplatScene, config: TrainConfig, progress: bool = True) -> TrainOutcome:
-    """Initialise Gaussians from the cloud and optimise them on the training views."""
+    """Initialise Gaussians from the cloud and optimise them on the training views (iterations and budget from
+    :func:`schedule`)."""
     _set_threads(config)
     backend = pick_backend(config.rasterizer)
-    g = init_from_points(scene.points, scene.colors, scene.confidence, config.max_gaussians, config.sh_degree,
+    iterations, budget = schedule(config, len(scene.train_views))
+    g = init_from_points(scene.points, scene.colors, scene.confidence, budget, config.sh_degree,
                          config.init_opacity, config.seed)
     n0 = len(g)
     lrs = {k: v * config.lr_scale * (config.means_lr_scale if k == "means" else 1.0)
            for k, v in default_lrs(scene.scene_scale).items()}
-    strategy = DensifyStrategy(max_gaussians=max(config.max_gaussians, n0), refine_stop=config.iterations // 2,
+    strategy = DensifyStrategy(max_gaussians=max(budget, n0), refine_stop=iterations // 2,
                                reset_every=0) if config.densify else None
     bg = torch.tensor(config.background, dtype=torch.float32)
-    res = fit(g, scene.train_views, config.iterations, lrs, scene.scene_scale, seed=config.seed,
+    res = fit(g, scene.train_views, iterations, lrs, scene.scene_scale, seed=config.seed,
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
               means_lr_final=config.means_lr_final,
               refine_cameras=config.refine_cameras, background=bg, backend=backend, progress=progress)
-    return TrainOutcome(g, config.iterations, res["seconds"], res["it_per_s"], res, n0, backend)
+    return TrainOutcome(g, iterations, res["seconds"], res["it_per_s"], res, n0, backend)
 
 
 def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: TrainConfig,
@@ -189,6 +201,9 @@ def registration_summary(scene: SplatScene, config: TrainConfig) -> str:
     n = len(scene.test_views)
     if scene.notes["pose_source"] == "estimated":
         text = f"poses were estimated ({scene.notes['poses']}), so the {n} test views were registered first: "
+    elif scene.notes["pose_source"] == "prior":
+        text = (f"poses were estimated with the dataset's odometry as priors, in its frame; the {n} test views were "
+                "registered first: ")
     else:
         text = f"poses were given (the dataset's own); the {n} test views were placed: "
     text += "; ".join(f"{k} by {how}" for how, k in counts.items())
