@@ -34,11 +34,28 @@ def gauss_window(size: int = WINDOW, sigma: float = SIGMA) -> np.ndarray:
 
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
+def _vertical(src, g, out):
+    """The window down the rows, 'valid': ``out[k, c, y] = sum_t g[t] src[k, c, y + t]`` (planar K, C, H, W)."""
+    nk, nc, ho, w = out.shape
+    r = g.shape[0]
+    for row in nb.prange(nk * nc * ho):
+        k, rest = row // (nc * ho), row % (nc * ho)
+        c, y = rest // ho, rest % ho
+        o = out[k, c, y]
+        o[:] = 0
+        for t in range(r):
+            gt = g[t]
+            s = src[k, c, y + t]
+            for x in range(w):
+                o[x] += gt * s[x]
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True)
 def _moments(a, b, g, mom):
     """``mom[k, c]`` (valid size) for the five moments of channel ``c`` of planar ``a, b`` (C, H, W)."""
     nc, h, w = a.shape
     r = g.shape[0]
-    hv, wv = h - r + 1, w - r + 1
+    wv = w - r + 1
     tmp = np.empty((5, nc, h, wv), a.dtype)
     for row in nb.prange(nc * h):
         c, y = row // h, row % h
@@ -58,16 +75,7 @@ def _moments(a, b, g, mom):
                 t2[x] += gt * u * u
                 t3[x] += gt * v * v
                 t4[x] += gt * u * v
-    for row in nb.prange(5 * nc * hv):
-        k, rest = row // (nc * hv), row % (nc * hv)
-        c, y = rest // hv, rest % hv
-        out = mom[k, c, y]
-        out[:] = 0
-        for t in range(r):
-            gt = g[t]
-            src = tmp[k, c, y + t]
-            for x in range(wv):
-                out[x] += gt * src[x]
+    _vertical(tmp, g, mom)
 
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
@@ -106,16 +114,7 @@ def _adjoint(dmaps, g, a, b, scale_ssim, scale_l1, grad):
     r = g.shape[0]
     h, w = hp - r + 1, wp - r + 1
     tmp = np.empty((3, nc, h, wp), a.dtype)
-    for row in nb.prange(3 * nc * h):
-        k, rest = row // (nc * h), row % (nc * h)
-        c, y = rest // h, rest % h
-        out = tmp[k, c, y]
-        out[:] = 0
-        for t in range(r):
-            gt = g[t]
-            src = dmaps[k, c, y + t]
-            for x in range(wp):
-                out[x] += gt * src[x]
+    _vertical(dmaps, g, tmp)
     zero = a[0, 0, 0] * _F32(0.0)
     two = zero + _F32(2.0)
     for row in nb.prange(nc * h):
