@@ -361,14 +361,20 @@ WARM_START_MAX_DRIFT = 0.05
 final one at which the train stage still starts from that model (beyond it the frames differ)."""
 
 
+def _read_in_flight(run_dir: Path):  # noqa: ANN202 - server.splat.api.WarmStart | None
+    path = in_flight_path(run_dir)
+    if not path.is_file():
+        return None
+    with open(path, "rb") as f:
+        return pickle.load(f)
+
+
 def _warm_start(config: RunConfig, run_dir: Path, scene):  # noqa: ANN001, ANN202 - api.WarmStart | None
     from server.splat.api import warm_start_drift
 
-    path = in_flight_path(run_dir)
-    if not (config.train.warm_start and path.is_file()):
+    warm = _read_in_flight(run_dir) if config.train.warm_start else None
+    if warm is None:
         return None
-    with open(path, "rb") as f:
-        warm = pickle.load(f)
     drift = warm_start_drift(warm, scene)
     if drift is None or drift > WARM_START_MAX_DRIFT:
         log(f"train: the in-flight model is not used: the final alignment moved its cameras by "
@@ -418,21 +424,14 @@ def train_in_flight(config: RunConfig, run_dir: Path, iterations: int, scene=Non
     new_scene = scene is None
     if new_scene:
         scene = api.prepare_scene(open_run_dataset(config), run_dir, config.train)
-    path = in_flight_path(run_dir)
-    warm = None
-    if path.is_file():
-        with open(path, "rb") as f:
-            warm = pickle.load(f)
+    warm = _read_in_flight(run_dir)
     if warm is not None and (new_scene and api.warm_start_drift(warm, scene) or 0.0) > WARM_START_MAX_DRIFT:
         warm = None  # the provisional alignment moved: start again from its cloud
-    if warm is None:
-        g = api.train(scene, config.train, progress=False, iterations=iterations).gaussians
-        done = iterations
-    else:  # on the views so far; the schedule holds where the after-landing run takes over
-        g = api.train(scene, config.train, progress=False, warm=warm, iterations=iterations,
-                      extend=new_scene).gaussians
-        done = warm.iterations + iterations
-    write_bytes(path, pickle.dumps(api.WarmStart(g, done, len(scene.train_views), api.view_centres(scene))))
+    # on the views so far; the schedule holds where the after-landing run takes over
+    g = api.train(scene, config.train, progress=False, warm=warm, iterations=iterations, extend=new_scene).gaussians
+    done = (warm.iterations if warm else 0) + iterations
+    model = api.WarmStart(g, done, len(scene.train_views), api.view_centres(scene))
+    write_bytes(in_flight_path(run_dir), pickle.dumps(model))
     return {"iterations": done, "views": len(scene.train_views), "gaussians": len(g),
             "seconds": time.perf_counter() - t0}, scene
 
