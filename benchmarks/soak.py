@@ -1,25 +1,33 @@
 """Soak: a bounded run of drones replaying missions through the router into the server, with faults injected.
 
-    flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/soak.py [--minutes 4] [--drones 4] [--speed 2]
+    flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/soak.py [--minutes 10] [--drones 4] [--speed 2]
 
 Processes (each its own, on loopback): ``exploregs router``, ``exploregs server --store-only`` (stores and
 acknowledges, no reconstruction: this measures the transport and the store) and per drone a loop of ``exploregs
 edge --replay`` missions (the built-in flight, ``--no-wait``), each drone keeping one spool across its missions.
-Faults on a schedule over the run: the router killed (SIGKILL) and started again 3 s later (at 20% and 60% of
-the time), the server killed (SIGKILL) and started again on the same store (40%), and an edge killed mid-mission
-(30% and 70%: a dropped link; the drone's next mission first replays what its spool kept). At 85% the missions
-stop, each drone drains its spool (``exploregs edge --drain``) and the counts are taken:
+Faults on a schedule over the run, spaced so that at ``--minutes 10`` every life of the router and of the server
+lasts about 3 minutes or more: the router killed (SIGKILL) and started again 3 s later (at 30% and 60% of the time),
+the server killed (SIGKILL) and started again on the same store (45%), and an edge killed mid-mission (15% and
+75%: a dropped link; the drone's next mission first replays what its spool kept). At 85% the missions stop, each
+drone drains its spool (``exploregs edge --drain``) and the counts are taken:
 
 - sent: every message an edge spooled (the spool's per-mission seqs, ``spool.sqlite``); stored: the distinct
   messages in the store's journal (``.wire/<topic>/<id>.arrow``, decoded for their seq); lost = sent - stored;
   duplicated = messages stored under more than one key (a seq twice, or a frame index twice); the server's own
   count of re-deliveries it dropped as duplicates is printed beside them.
 - memory: the resident set size (psutil) of every process, sampled each second; printed per role (router,
-  server, edges): the peak, the sum over the role's processes per minute, and whether it is flat after warm-up:
-  for each life of the router and the server (they are restarted), the mean of its last 30 s against the mean of
-  its 30 s after a 30 s warm-up; for the edges (one process a mission), each mission's peak in order.
+  server, edges): the peak, the sum over the role's processes per minute, and whether it is flat after warm-up.
+  For each life of the router and the server (they are restarted) that lasts ``--warm-up`` (60 s) + 100 s or
+  more: the slope of a least-squares line through its RSS over the second half of the life, and the mean of its
+  last 30 s against the mean of its 30 s after the warm-up. Flat: a slope of at most 1% of the after-warm-up
+  level per minute (:data:`MAX_SLOPE`) and the last 30 s within 5% of it (:data:`MAX_GROWTH`); a shorter life is
+  printed but not judged. For the edges (one process a mission) each mission's peak, in order: flat when the
+  last 3 are within 5% of the first 3. (What these thresholds catch: the router keeping every drone's 16 MiB
+  Zenoh shared-memory pool, ``shared.transport.SHARED_MEMORY``, was +28-31% over 92 s lives, about +20%/min.)
 
-Targets: 0 lost, 0 duplicated, memory flat after warm-up.
+Targets: 0 lost, 0 duplicated, memory flat after warm-up; the exit code is 0 only when all three hold, with at
+least one life of the router and one of the server judged (``--minutes 10`` judges every life; a shorter run fewer
+or none).
 """
 
 from __future__ import annotations
@@ -46,6 +54,9 @@ from shared.procs import free_port, start_exploregs, stop, wait_line  # noqa: E4
 
 DEMO = REPO / "exploregs" / "data" / "warehouse_flight"
 FLEET = "soak"
+MAX_SLOPE = 0.01  # per minute, of the after-warm-up level: the second half of a life's least-squares slope
+MAX_GROWTH = 0.05  # last 30 s against the 30 s after the warm-up (and the edges' last 3 peaks against the first 3)
+LATE = 100.0  # s a life must last past its warm-up to be judged
 
 
 def kill(proc) -> None:  # noqa: ANN001 - subprocess.Popen
@@ -125,7 +136,7 @@ class Soak:
         flyers = [threading.Thread(target=self.fly, args=(d,), daemon=True) for d in self.drones]
         for f in flyers:
             f.start()
-        faults = sorted([(0.2, "router"), (0.6, "router"), (0.4, "server"), (0.3, "edge"), (0.7, "edge")])
+        faults = sorted([(0.3, "router"), (0.6, "router"), (0.45, "server"), (0.15, "edge"), (0.75, "edge")])
         n_edge_kills = 0
         for at, what in faults:
             time.sleep(max(0.0, self.t0 + at * total - time.monotonic()))
@@ -199,10 +210,11 @@ class Soak:
                 "lost_by_mission": lost, "duplicated": duplicated, "left_in_spools": left,
                 "server_dropped_duplicates_last_life": counts.get("duplicates"), "events": self.events}
 
-    def memory_report(self, warm_up: float = 30.0) -> dict:
+    def memory_report(self, warm_up: float = 60.0) -> dict:
         """Per role: peak RSS, the sum over its processes per minute, and whether it is flat after warm-up: for the
-        router and the server, each life's mean over its last 30 s against its 30 s after ``warm_up``; for the edges
-        (a process a mission), each mission's peak, in order."""
+        router and the server, each life's slope over its second half and its last 30 s against its 30 s after
+        ``warm_up`` (judged for lives of ``warm_up`` + :data:`LATE` s or more); for the edges (a process a
+        mission), each mission's peak, in order. ``flat`` is True, False or None (nothing long enough)."""
         out: dict[str, dict] = {}
         for role in ("router", "server", "edges"):
             rows = [(t, pid, mb) for t, r, pid, mb in self.memory if r == role]
@@ -223,35 +235,53 @@ class Soak:
             if role == "edges":
                 peaks = [round(max(mb for _, mb in v), 1) for v in sorted(lives.values(), key=lambda v: v[0][0])]
                 rep["mission_peaks_mb"] = peaks
+                rep["flat"] = None
                 if len(peaks) >= 6:
                     rep["growth"] = round(float(np.mean(peaks[-3:]) / np.mean(peaks[:3]) - 1), 3)
+                    rep["flat"] = rep["growth"] <= MAX_GROWTH
             else:
-                rep["lives"] = []
-                for v in sorted(lives.values(), key=lambda v: v[0][0]):
-                    ts = np.array([x[0] for x in v])
-                    mb = np.array([x[1] for x in v])
-                    life = {"from_s": round(float(ts[0]), 1), "for_s": round(float(ts[-1] - ts[0]), 1),
-                            "peak_mb": round(float(mb.max()), 1)}
-                    early = mb[(ts >= ts[0] + warm_up) & (ts < ts[0] + warm_up + 30)]
-                    late = mb[ts >= ts[-1] - 30]
-                    if ts[-1] - ts[0] >= warm_up + 60 and len(early) and len(late):
-                        life.update(after_warm_up_mb=round(float(early.mean()), 1),
-                                    last_30_s_mb=round(float(late.mean()), 1),
-                                    growth=round(float(late.mean() / early.mean() - 1), 3))
-                    rep["lives"].append(life)
+                rep["lives"] = [life_report(np.array([x[0] for x in v]), np.array([x[1] for x in v]), warm_up)
+                                for v in sorted(lives.values(), key=lambda v: v[0][0])]
+                judged = [life["flat"] for life in rep["lives"] if "flat" in life]
+                rep["flat"] = all(judged) if judged else None
             out[role] = rep
         return out
 
 
+def life_report(ts: np.ndarray, mb: np.ndarray, warm_up: float) -> dict:
+    """One process life's RSS (``ts`` s, ``mb`` MiB): its span and peak, and for a life of ``warm_up`` +
+    :data:`LATE` s or more, the mean of the 30 s after the warm-up, the mean of the last 30 s, the slope over
+    the second half (MiB/min, least squares) and whether both stay under :data:`MAX_GROWTH`, :data:`MAX_SLOPE`."""
+    life = {"from_s": round(float(ts[0]), 1), "for_s": round(float(ts[-1] - ts[0]), 1),
+            "peak_mb": round(float(mb.max()), 1)}
+    early = mb[(ts >= ts[0] + warm_up) & (ts < ts[0] + warm_up + 30)]
+    late = mb[ts >= ts[-1] - 30]
+    half = ts >= (ts[0] + ts[-1]) / 2
+    if ts[-1] - ts[0] < warm_up + LATE or len(early) < 10 or len(late) < 10 or half.sum() < 20:
+        return life
+    level = float(early.mean())
+    slope = 60.0 * float(np.polyfit(ts[half], mb[half], 1)[0])
+    growth = float(late.mean()) / level - 1
+    life.update(after_warm_up_mb=round(level, 1), last_30_s_mb=round(float(late.mean()), 1),
+                growth=round(growth, 3), slope_mb_per_min=round(slope, 2),
+                slope_per_min=round(slope / level, 4),
+                flat=bool(growth <= MAX_GROWTH and slope / level <= MAX_SLOPE))
+    return life
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--minutes", type=float, default=4.0, help="length of the run (at most 10)")
+    ap.add_argument("--minutes", type=float, default=10.0,
+                    help="length of the run (at most 10, the default: the length that judges every life's memory)")
     ap.add_argument("--drones", type=int, default=4)
     ap.add_argument("--speed", type=float, default=2.0, help="replay speed of each mission (2: 12 s a mission)")
+    ap.add_argument("--warm-up", type=float, default=60.0, help="s of each life before memory is judged (60)")
     ap.add_argument("--out", type=Path, default=None, help="keep logs, spools and store here (default: a temp dir)")
     a = ap.parse_args(argv)
     if not 0 < a.minutes <= 10:
         raise SystemExit(f"--minutes {a.minutes}: between 0 and 10")
+    if not 0 <= a.warm_up <= 300:
+        raise SystemExit(f"--warm-up {a.warm_up}: between 0 and 300 s")
     out = a.out or Path(tempfile.mkdtemp(prefix="exploregs-soak-"))
     print(f"soak: {a.drones} drones replaying {DEMO.name} at speed {a.speed:g} for {a.minutes:g} min into {out}; "
           f"load average {os.getloadavg()[0]:.1f}", flush=True)
@@ -262,24 +292,35 @@ def main(argv: list[str] | None = None) -> int:
         for p in [soak.router, soak.server, *soak.edges.values(), *soak.drains]:
             if p.poll() is None:
                 kill(p)
-    mem = soak.memory_report()
+    mem = soak.memory_report(a.warm_up)
     print(f"\nmissions {res['missions']}; messages sent {res['sent']}, stored {res['stored']}, lost {res['lost']}, "
           f"duplicated {res['duplicated']}; left in the spools {res['left_in_spools']}; re-deliveries the server "
           f"dropped as duplicates (its last life) {res['server_dropped_duplicates_last_life']}")
     if res["lost_by_mission"]:
         print(f"lost by mission: {res['lost_by_mission']}")
+    verdict = {None: "not judged", True: "flat", False: "NOT flat"}
     for role, m in mem.items():
-        print(f"memory {role:6s} peak {m['peak_mb']:6.1f} MB; sum per minute {m['per_minute_mb']} MB")
+        print(f"memory {role:6s} peak {m['peak_mb']:6.1f} MB; sum per minute {m['per_minute_mb']} MB; "
+              f"{verdict[m['flat']]}")
         for life in m.get("lives", []):
-            g = (f"; {life['after_warm_up_mb']} MB after warm-up -> {life['last_30_s_mb']} MB at the end "
-                 f"({100 * life['growth']:+.1f}%)") if "growth" in life else ""
+            g = (f"; {life['after_warm_up_mb']} MB after warm-up -> {life['last_30_s_mb']} MB in its last 30 s "
+                 f"({100 * life['growth']:+.1f}%), second half {life['slope_mb_per_min']:+.2f} MB/min "
+                 f"({100 * life['slope_per_min']:+.2f}%/min): {verdict[life['flat']]}") if "flat" in life else \
+                f" (under {a.warm_up + LATE:g} s: not judged)"
             print(f"    life from {life['from_s']} s for {life['for_s']} s: peak {life['peak_mb']} MB{g}")
         if "mission_peaks_mb" in m:
             g = f" (last 3 vs first 3: {100 * m['growth']:+.1f}%)" if "growth" in m else ""
             print(f"    peak of each mission's edge process, in order: {m['mission_peaks_mb']} MB{g}")
+    flat = all(mem.get(r, {}).get("flat") for r in ("router", "server")) and mem.get("edges", {}).get("flat") \
+        is not False
+    print(f"memory flat after warm-up (each judged life: second half <= {100 * MAX_SLOPE:g}%/min, last 30 s within "
+          f"{100 * MAX_GROWTH:g}% of after warm-up; edges' peaks within {100 * MAX_GROWTH:g}%): "
+          f"{'yes' if flat else 'no'}")
+    settled = (out / "logs" / "server.log").read_text(errors="replace").count(": settled (")
+    print(f"missions the server let go of once settled: {settled}")
     print(f"load average at the end {os.getloadavg()[0]:.1f}; logs in {out / 'logs'}")
-    (out / "soak.json").write_text(json.dumps({**res, "memory": mem}, indent=1))
-    return 0 if res["lost"] == 0 and res["duplicated"] == 0 else 1
+    (out / "soak.json").write_text(json.dumps({**res, "memory": mem, "memory_flat": flat}, indent=1))
+    return 0 if res["lost"] == 0 and res["duplicated"] == 0 and flat else 1
 
 
 if __name__ == "__main__":

@@ -6,9 +6,10 @@ One Zenoh client session (through the ground station's router) subscribes to the
 restarted server resumes) and answers ``.../stored`` queries with the seqs stored. A refused message is
 logged and published on the drone's ``result/refusal``; the mission goes on.
 
-Each mission has a worker thread. While the drone flies it runs the batch chain's own stage functions on the
-views so far (:mod:`server.pipeline`: the pair graph, and each pair's pointmaps, cached by image files so the final
-run reuses them; every ``points_every`` keyframes a provisional alignment whose cloud goes out on
+Each mission under way has a worker thread (it ends, and the mission's state leaves memory, once the mission
+is settled: :attr:`StationConfig.forget_after`). While the drone flies it runs the batch chain's own stage
+functions on the views so far (:mod:`server.pipeline`: the pair graph, and each pair's pointmaps, cached by image
+files so the final run reuses them; every ``points_every`` keyframes a provisional alignment whose cloud goes out on
 ``result/points``). When the edge's status says ``finished`` and every seq up to its ``last_seq`` is stored,
 the mission's reconstruction runs as a Prefect flow run (:func:`flows.pipeline.run_flow`), or with a Prefect
 server and a deployment, as an event that the deployment's trigger turns into a run on a worker
@@ -61,6 +62,10 @@ class StationConfig:
     train_steps: int = 25  # training steps per in-flight pass once the pairs so far are done (0: none in flight)
     reconstruct: bool = True  # False: store and acknowledge only (reconstruct later: exploregs reprocess)
     complete_timeout: float = 120.0  # s after `finished` to wait for missing seqs before running anyway
+    forget_after: float = 30.0
+    """s a mission stays in memory once settled: no message for this long, its dataset written and (reconstructing)
+    its results sent or the mission aborted; then its worker ends and its state leaves memory, read back from the
+    journal by its next message or query (a server holds the missions under way, not every one it stored)"""
     deployment: str | None = None  # "flow/deployment": emit an event instead of running the flow here
     result_storage: str | None = None  # Prefect result storage several workers share (path or fsspec URL)
     lease_ms: int | None = None
@@ -82,8 +87,8 @@ class Station:
         self.prefect_ready.set()
         self.heavy = threading.Semaphore(max(1, cfg.workers))
         self.workers: dict[tuple[str, str, str], MissionWorker] = {}
-        self.presence: dict[str, bool] = {}
         self._lock = threading.Lock()
+        self._settled: queue.SimpleQueue = queue.SimpleQueue()  # (worker, generation): missions to forget
         self._inbox: queue.Queue = queue.Queue(maxsize=2000)  # a full inbox blocks the callbacks: backpressure
         self.counts = {"stored": 0, "duplicates": 0, "refused": 0}
         self.session = open_session("client", cfg.connect, config_file=cfg.zenoh_config, tls=cfg.tls,
@@ -103,7 +108,11 @@ class Station:
         self._decls.append(s.liveliness().declare_token(wire.server_presence_key(self.cfg.server_id)))
         self._ingest = threading.Thread(target=self._ingest_loop, name="ingest", daemon=True)
         self._ingest.start()
-        for k in self.store.known():  # a restarted server resumes every mission it has on disk
+        settled = 0
+        for k in self.store.known():  # a restarted server resumes every mission on disk it was not done with
+            if self.store.settled(k):
+                settled += 1
+                continue
             m = self.store.get(*k)
             n, secs = m.loaded
             LOG.info("resumed %s from its journal: %d messages, state %s, %d seqs stored (%.2f s)", m.name, n,
@@ -114,6 +123,8 @@ class Station:
                     "local" else "the tasks a run before finished come from their persisted results (" + \
                     str(self.cfg.result_storage or pipeline.cache_dir(w.run_dir) / "results") + ")"
                 LOG.info("%s: finished, no summary sent yet: its reconstruction runs again; %s", m.name, how)
+        if settled:
+            LOG.info("%d settled missions stay on disk (read back on their next message or query)", settled)
         if not self.cfg.reconstruct:
             LOG.info("--store-only: missions are stored and acknowledged, not reconstructed (exploregs reprocess "
                      "%s later)", self.store.root)
@@ -131,7 +142,10 @@ class Station:
                 d.undeclare()
             except Exception:  # noqa: BLE001 - closing anyway
                 pass
-        self.session.close()
+        try:
+            self.session.close()
+        except Exception as e:  # noqa: BLE001 - zenoh's close can time out with the router gone; we exit anyway
+            LOG.warning("zenoh session close: %s", e)
 
     # ------------------------------------------------------------------ ingest
 
@@ -140,6 +154,7 @@ class Station:
 
     def _ingest_loop(self) -> None:
         while not self.stop.is_set():
+            self._forget_settled()
             try:
                 key, payload = self._inbox.get(timeout=0.2)
             except queue.Empty:
@@ -157,6 +172,7 @@ class Station:
             if rec is None:
                 raise InputError(f"{key}: topic {k.topic!r} is not an edge topic")
             m = self.store.get(*k.mission_key)
+            w = self._worker(m)  # a re-delivery to a mission read back from its journal: it settles again
             if not m.add(k.topic, k.id, rec, payload, key):
                 self.counts["duplicates"] += 1
                 LOG.debug("duplicate dropped: %s", key)
@@ -170,7 +186,7 @@ class Station:
         elif k.topic == "keyframe" and len(m.keyframe_indices()) % 10 == 1:
             LOG.info("%s: keyframe %s stored (%d keyframes, %d messages)", m.name, k.id, len(m.keyframe_indices()),
                      len(m.stored))
-        self._worker(m).wake.set()
+        w.wake.set()
         return True
 
     def refuse(self, key: str, reason: str) -> None:
@@ -187,7 +203,7 @@ class Station:
         key = str(query.key_expr)
         try:
             k = wire.parse_key(key)
-            m = self.store.get(*k.mission_key)
+            m = self.store.get(*k.mission_key, keep=False)  # a settled mission is read, not kept
             starts, ends = m.ranges()
             query.reply(key, wire.encode("stored", {"start": starts, "end": ends, "last_seq": m.last_seq,
                                                     "state": m.state}))
@@ -197,8 +213,6 @@ class Station:
     def _on_presence(self, sample) -> None:
         key = str(sample.key_expr)
         online = sample.kind == self._zenoh.SampleKind.PUT
-        with self._lock:
-            self.presence[key] = online
         try:
             k = wire.parse_key(key)
             LOG.info("drone %s/%s %s (mission %s)", k.fleet, k.drone, "online" if online else "offline", k.mission)
@@ -221,6 +235,36 @@ class Station:
                 self.workers[(m.fleet, m.drone, m.mission)] = w
                 w.start()
             return w
+
+    def settled(self, w: MissionWorker) -> None:
+        """A worker found its mission settled (:attr:`StationConfig.forget_after`): forget it on the ingest
+        thread, between two messages."""
+        self._settled.put((w, w.m.generation))
+
+    def _forget_settled(self) -> None:
+        """Forget the missions whose workers found them settled, unless a message came since; runs on the ingest
+        thread, so no message is being added to them meanwhile."""
+        while True:
+            try:
+                w, generation = self._settled.get_nowait()
+            except queue.Empty:
+                return
+            m = w.m
+            with self._lock:
+                if self.workers.get(m.key) is not w or m.generation != generation:
+                    continue
+                del self.workers[m.key]
+                self.store.forget(m.key)
+            m.mark_settled()
+            w.retired.set()
+            w.wake.set()
+            LOG.info("%s: settled (%d messages, state %s): out of memory until its next message", m.name,
+                     len(m.stored), m.state)
+
+    def held(self) -> str:
+        """What this server holds in memory now (the memory trace's line, :mod:`shared.memtrace`)."""
+        return (f"inbox {self._inbox.qsize()} messages, {len(self.store.loaded())} missions in memory, "
+                f"{sum(w.is_alive() for w in list(self.workers.values()))} mission workers")
 
     def serve_forever(self) -> None:
         while not self.stop.wait(0.5):
@@ -247,16 +291,35 @@ class MissionWorker(threading.Thread):
         self._beat = {"stage": "select", "t": time.time(), "msg": ""}
         self._splat_sent = False
         self._last_pass = 0.0
+        self.retired = threading.Event()  # set by the station when it forgot this mission: the thread ends
+        self._idle = (m.generation, time.monotonic())  # the generation last seen and since when
+        self._asked = -1  # the generation the station was last told settled at
 
     def progress(self, stage: str, done: int, total: int, message: str) -> None:
         self._progress = {"stage": stage, "done": int(done), "total": int(total), "message": message[:500]}
         self.station.publish(self.m.key, "result/progress", {**self._progress, "stamp": time.time()})
 
+    def settled(self) -> bool:
+        """No message for ``forget_after`` s, the dataset written and (reconstructing) the results sent (its done
+        flag) or the mission aborted."""
+        m = self.m
+        if m.generation != self._idle[0]:
+            self._idle = (m.generation, time.monotonic())
+            return False
+        if time.monotonic() - self._idle[1] < self.station.cfg.forget_after or not m.written():
+            return False
+        return not self.station.cfg.reconstruct or m.state == "aborted" or self.done_flag.is_file()
+
     def run(self) -> None:
         m = self.m
-        while not self.station.stop.is_set():
+        while not self.station.stop.is_set() and not self.retired.is_set():
             self.wake.wait(timeout=1.0)
             self.wake.clear()
+            if self.retired.is_set():
+                return
+            if self._asked != m.generation and self.settled():
+                self._asked = m.generation
+                self.station.settled(self)
             final = False  # an error of the final run fails the mission; one of the in-flight work waits
             try:
                 # the Parquet tables at most every 5 s while messages stream in (and whenever the state settles)
@@ -529,11 +592,13 @@ def run_station(cfg: StationConfig) -> int:
     import signal
 
     from flows.env import configure_prefect
+    from shared.memtrace import start_from_env
 
     store = Path(cfg.store)
     store.mkdir(parents=True, exist_ok=True)
     configure_prefect(store / ".prefect")
     st = Station(cfg)
+    start_from_env("server", st.held)
     if cfg.run.engine == "prefect" and not cfg.deployment and cfg.reconstruct:
         st.prefect_ready.clear()
         threading.Thread(target=_warm_prefect, args=(st.prefect_ready,), name="prefect-warm-up", daemon=True).start()

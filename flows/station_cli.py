@@ -30,6 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="store and acknowledge every mission, reconstruct none (later: exploregs reprocess)")
     s.add_argument("--complete-timeout", type=float, default=120.0,
                    help="seconds after `finished` to wait for missing messages before reconstructing anyway")
+    s.add_argument("--forget-after", type=float, default=30.0,
+                   help="seconds a mission stays in memory once settled (no message, dataset written, results "
+                        "sent); then its state is read back from the store by its next message or query (30)")
     s.add_argument("--deployment", default=None, metavar="FLOW/DEPLOYMENT",
                    help="with PREFECT_API_URL: emit a Prefect event per finished mission for this deployment's "
                         "trigger (see `exploregs deploy`) instead of running the flow here")
@@ -63,6 +66,8 @@ def _server(args: argparse.Namespace) -> int:
         raise InputError("server: give --connect tcp/HOST:7447 (the router) or --config FILE.json5")
     if args.deployment and not os.environ.get("PREFECT_API_URL"):
         raise InputError("server --deployment needs a Prefect server: set PREFECT_API_URL")
+    if args.forget_after < 0:
+        raise InputError(f"server --forget-after {args.forget_after:g}: a number of seconds, 0 or more")
     configure_logging(args.log)
     run = mission_run_config(args)
     cfg = StationConfig(store=args.store, connect=args.connect or [], zenoh_config=args.zenoh_config,
@@ -70,7 +75,8 @@ def _server(args: argparse.Namespace) -> int:
                         run=run,
                         points_every=args.points_every, in_flight=not args.no_in_flight and not args.store_only,
                         reconstruct=not args.store_only, train_steps=args.train_steps,
-                        complete_timeout=args.complete_timeout, deployment=args.deployment,
+                        complete_timeout=args.complete_timeout, forget_after=args.forget_after,
+                        deployment=args.deployment,
                         result_storage=args.result_storage, lease_ms=args.lease_ms)
     if args.server_id:
         cfg.server_id = args.server_id

@@ -7,7 +7,10 @@ drone's ``stamp`` as sent and ``received``, the arrival time by this server's cl
 
 The journal ``.wire/<topic>/<id>.arrow`` holds each accepted message as it came (written, fsynced and renamed
 before it counts as stored), so a message is stored at most once per (fleet, drone, mission, topic, id) and a
-restarted server rebuilds every mission's state from its journal: the store *is* the server's state.
+restarted server rebuilds every mission's state from its journal: the store *is* the server's state. A mission
+the server is done with leaves its memory (:meth:`MissionStore.forget`, its ``.settled`` mark counting the
+messages stored) and is read back from its journal by its next message or query, so the server holds the missions
+under way, not every mission it ever stored.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from shared.errors import InputError
 from shared.pairs import PairSet
 
 EXT = {"jpeg": ".jpg", "png": ".png"}
+SETTLED = ".settled"  # a mission's mark: the messages its journal held when it left the server's memory
 
 
 def _atomic_write(path: Path, data: bytes, fsync: bool = True) -> None:
@@ -179,6 +183,16 @@ class Mission:
         """The edge said ``finished`` and every seq up to its last_seq is stored."""
         return self.state == "finished" and not self.missing()
 
+    def written(self) -> bool:
+        """Everything stored is in the dataset files (or there is no view yet, so nothing to write)."""
+        with self.lock:
+            return not self.views or not (self.dirty or self.tables_dirty)
+
+    def mark_settled(self) -> None:
+        """Write the settled mark (``.settled``: the number of messages stored) as the mission leaves memory."""
+        with self.lock:
+            _atomic_write(self.root / SETTLED, json.dumps({"messages": len(self.stored)}).encode(), False)
+
     def keyframe_indices(self) -> list[int]:
         with self.lock:
             return sorted(i for i, v in self.views.items() if v["topic"] == "keyframe")
@@ -280,8 +294,9 @@ class MissionStore:
         self._missions: dict[tuple[str, str, str], Mission] = {}
         self._lock = threading.Lock()
 
-    def get(self, fleet: str, drone: str, mission: str) -> Mission:
-        """The mission's state; on first use rebuilt from its journal when the folder exists."""
+    def get(self, fleet: str, drone: str, mission: str, keep: bool = True) -> Mission:
+        """The mission's state; on first use rebuilt from its journal when the folder exists. ``keep=False``: a
+        mission not in memory is read for the caller only (an answer to a query), not kept."""
         k = (fleet, drone, mission)
         with self._lock:
             m = self._missions.get(k)
@@ -293,8 +308,29 @@ class MissionStore:
                     t0 = time.perf_counter()
                     n = m.load()
                     m.loaded = (n, time.perf_counter() - t0)
-                self._missions[k] = m
+                if keep:
+                    self._missions[k] = m
             return m
+
+    def forget(self, key: tuple[str, str, str]) -> None:
+        """Drop a mission's state from memory (its journal stays: the next :meth:`get` reads it back)."""
+        with self._lock:
+            self._missions.pop(key, None)
+
+    def loaded(self) -> list[tuple[str, str, str]]:
+        """The missions whose state is in memory now."""
+        with self._lock:
+            return list(self._missions)
+
+    def settled(self, key: tuple[str, str, str]) -> bool:
+        """Whether the mission's settled mark (:meth:`Mission.mark_settled`) counts every message of its journal:
+        nothing came since it left memory, so a restarted server need not read it back."""
+        m = Mission(self.root.joinpath(*key), *key)
+        try:
+            n = json.loads((m.root / SETTLED).read_text())["messages"]
+        except (OSError, ValueError, KeyError, TypeError):
+            return False
+        return n == sum(1 for _ in m.journal.glob("*/*.arrow"))
 
     def known(self) -> list[tuple[str, str, str]]:
         """Every mission with a journal on disk (a restarted server resumes them)."""

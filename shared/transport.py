@@ -1,9 +1,11 @@
-"""Zenoh sessions, opened from one place: client, peer or router, endpoints explicit, scouting off.
+"""Zenoh sessions, opened from one place: client, peer or router, endpoints explicit, scouting and shared
+memory off.
 
 Every process of the distributed system (edge, server, router, viewer, tests) opens its session here, so
-they agree on the settings: multicast and gossip scouting are always off (endpoints are given), TLS takes
-certificate file paths, and ``--config FILE.json5`` is a full Zenoh config file whose settings this module
-overrides only where the caller gave a value (mode, endpoints, TLS paths, scouting).
+they agree on the settings: multicast and gossip scouting are always off (endpoints are given), Zenoh's shared
+memory is always off (:data:`SHARED_MEMORY`), TLS takes certificate file paths, and ``--config FILE.json5`` is a
+full Zenoh config file whose settings this module overrides only where the caller gave a value (mode,
+endpoints, TLS paths, scouting, shared memory).
 """
 
 from __future__ import annotations
@@ -16,6 +18,15 @@ from shared.errors import InputError
 
 DEFAULT_PORT = 7447
 MODES = ("client", "peer", "router")
+SHARED_MEMORY = False
+"""Zenoh's shared-memory transport (on by default in zenoh 1.x: every session that sends a message over 3 kB to
+a process on the same host makes a 16 MiB pool for it) stays off. A process that receives such buffers (the
+router, the server) maps and mlocks each sender's pool and keeps it after the sender is gone (eclipse-zenoh/zenoh
+#2787, open in 1.9 and 1.10): a router on the ground station grows 16 MiB with every mission's edge process.
+Measured (a router, 20 client sessions one after another putting 300 x 60 kB each, zenoh 1.10.2): router RSS
+64 -> 380 MiB after the 1st and the 20th session, 25 /dev/shm mappings holding 351 MiB, with it on; 30 -> 30 MiB
+off. Drones reach the ground
+station over a network, where shared memory never applies."""
 
 
 @dataclass(frozen=True)
@@ -43,7 +54,8 @@ def check_endpoint(endpoint: str) -> str:
 def zenoh_config(mode: str = "client", connect: list[str] | tuple[str, ...] = (),
                  listen: list[str] | tuple[str, ...] = (), config_file: str | Path | None = None,
                  tls: TLS | None = None, lease_ms: int | None = None):
-    """A ``zenoh.Config``: ``config_file`` (json5) first, then mode, endpoints, TLS and scouting off on top."""
+    """A ``zenoh.Config``: ``config_file`` (json5) first, then mode, endpoints, TLS, scouting and shared memory off on
+    top."""
     import zenoh
 
     if mode not in MODES:
@@ -72,6 +84,7 @@ def zenoh_config(mode: str = "client", connect: list[str] | tuple[str, ...] = ()
         put("listen/endpoints", [check_endpoint(e) for e in listen])
     put("scouting/multicast/enabled", False)
     put("scouting/gossip/enabled", False)
+    put("transport/shared_memory/enabled", SHARED_MEMORY)
     if lease_ms is not None:
         put("transport/link/tx/lease", int(lease_ms))
         put("transport/link/tx/keep_alive", 4)

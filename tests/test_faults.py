@@ -337,3 +337,120 @@ def test_duplicated_reordered_late_and_skewed_messages_are_stored_once_in_order(
     root = fleet.store / "f1" / "late" / "m1"
     t_finished = _journal_mtime(root, "exploregs/f1/late/m1/status", late["finished_seq"])
     assert all(_journal_mtime(root, k, -1) > t_finished for k in late["late"])  # they did arrive after `finished`
+
+
+# ------------------------------------------------- a settled mission leaves the server's memory, stays exactly-once
+
+def _held(log: Path, after: int) -> str:
+    """The server's last memory-trace line (``EXPLOREGS_MEMTRACE``) written after byte ``after`` of its log."""
+    lines = [x for x in log.read_text()[after:].splitlines() if x.startswith("[memtrace server]")]
+    return lines[-1] if lines else ""
+
+
+def test_a_settled_mission_leaves_memory_and_its_redeliveries_are_still_dropped(tmp_path):
+    """A store-only server with ``--forget-after 1``: once a mission is stored, written and idle for 1 s, its
+    worker ends and its state leaves memory. The same mission published again (every message a re-delivery) is
+    read back from its journal and every message dropped as a duplicate, no journal file written again; a
+    restarted server leaves the settled mission on disk and answers a ``stored`` query for it from the journal
+    without keeping it."""
+    from shared.transport import open_session
+    from tests.procs import Fleet, wait_line
+
+    fleet = Fleet(tmp_path, ("--store-only", "--forget-after", "1"), server_env={"EXPLOREGS_MEMTRACE": "0.3"})
+    root = fleet.store / "f1" / "d1" / "m1"
+    log = fleet.server_log
+    try:
+        p = fleet.publisher(tmp_path / "a", frames=6, extra=("--no-wait", "--timeout", "60"))
+        assert p.wait(timeout=120) == 0, (tmp_path / "a" / "publisher.log").read_text()[-3000:]
+        n = json.loads((tmp_path / "a" / "publisher.json").read_text())["messages"]
+        wait_line(log, "f1/d1/m1: settled", fleet.server, 60)
+        mark = len(log.read_text())
+        deadline = time.monotonic() + 20
+        while "0 missions in memory, 0 mission workers" not in _held(log, mark):
+            assert time.monotonic() < deadline, log.read_text()[-3000:]
+            time.sleep(0.2)
+        journal = {f: f.stat().st_mtime_ns for f in root.glob(".wire/*/*.arrow")}
+        assert len(journal) == n and json.loads((root / ".settled").read_text()) == {"messages": n}
+
+        p = fleet.publisher(tmp_path / "b", frames=6, extra=("--no-wait", "--timeout", "60"))
+        assert p.wait(timeout=120) == 0, (tmp_path / "b" / "publisher.log").read_text()[-3000:]
+        wait_line(log, "f1/d1/m1: settled", fleet.server, 60, count=2)
+        assert {f: f.stat().st_mtime_ns for f in root.glob(".wire/*/*.arrow")} == journal  # nothing written again
+
+        stop(fleet.server)
+        counts = json.loads(log.read_text().split("stopping: ")[-1].splitlines()[0].replace("'", '"'))
+        assert counts["stored"] == n and counts["duplicates"] >= n and counts["refused"] == 0, counts
+        fleet.start_server()
+        text = log.read_text()
+        assert "1 settled missions stay on disk" in text and "resumed f1/d1/m1" not in text
+        session = open_session("client", [fleet.endpoint])
+        try:
+            replies = list(session.get(wire.key_expr("f1", "d1", "m1", "stored"), timeout=10.0))
+        finally:
+            session.close()
+        rec = wire.decode("stored", replies[0].ok.payload.to_bytes())
+        assert (rec["start"], rec["end"], rec["state"]) == ([0], [n - 1], "finished"), rec
+        mark = len(log.read_text())
+        deadline = time.monotonic() + 20
+        while "0 missions in memory" not in _held(log, mark):  # the answer was read, not kept
+            assert time.monotonic() < deadline, log.read_text()[-3000:]
+            time.sleep(0.2)
+    finally:
+        fleet.stop()
+
+
+def test_router_memory_stays_flat_over_many_drone_sessions(tmp_path):
+    """Eight client sessions one after another (a drone's mission each), each putting 120 messages of 60 kB to a
+    subscriber through ``exploregs router``: the router's resident memory grows less than 16 MiB over them, and
+    it maps none of the senders' shared memory (Zenoh 1.x would, 16 MiB a sender, kept after the sender left:
+    ``shared.transport.SHARED_MEMORY``)."""
+    import psutil
+    import zenoh
+
+    from shared.transport import open_session
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = start(["exploregs", "router", "--listen", endpoint], tmp_path / "router.log", ready="router ready")
+    rss = psutil.Process(router.pid).memory_info
+    got = []
+    sink = open_session("client", [endpoint])
+    sub = sink.declare_subscriber("probe/**", lambda s: got.append(len(s.payload.to_bytes())))
+    payload = bytes(range(256)) * 235  # 60 kB
+    try:
+        after: list[float] = []
+        for k in range(8):
+            s = open_session("client", [endpoint])
+            for i in range(120):
+                s.put(f"probe/{k}/{i}", payload, congestion_control=zenoh.CongestionControl.BLOCK)
+            time.sleep(0.3)
+            s.close()
+            after.append(rss().rss / 2**20)
+        shm = sum("/dev/shm" in line for line in Path(f"/proc/{router.pid}/maps").read_text().splitlines())
+    finally:
+        sub.undeclare()
+        sink.close()
+        stop(router)
+    assert len(got) >= 0.9 * 8 * 120 and set(got) == {len(payload)}, len(got)
+    assert after[-1] - after[0] < 16, f"router RSS after each session, MiB: {[round(x, 1) for x in after]}"
+    assert shm <= 1, f"the router maps {shm} shared-memory segments"
+
+
+def test_soak_memory_verdict_passes_a_plateau_and_fails_a_leak():
+    """``benchmarks/soak.py``'s verdict on one life's RSS: a warm-up then a noisy plateau is flat; the same with
+    steps of 16 MiB every 48 s (one drone's Zenoh shared-memory pool a mission, the router's old leak) is not, nor
+    a slow creep of 2%/min; a life too short is not judged."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("soak", REPO / "benchmarks" / "soak.py")
+    soak = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(soak)
+    rng = np.random.default_rng(0)
+    ts = np.arange(0.0, 240.0)
+    plateau = 150 - 60 * np.exp(-ts / 15) + rng.normal(0, 1.5, len(ts))
+    flat = soak.life_report(ts, plateau, 60.0)
+    assert flat["flat"] is True and abs(flat["growth"]) < 0.03, flat
+    steps = plateau + 16 * np.floor(ts / 48)  # +16 MiB every 48 s
+    assert soak.life_report(ts, steps, 60.0)["flat"] is False
+    creep = plateau * (1 + 0.02 * ts / 60)
+    assert soak.life_report(ts, creep, 60.0)["flat"] is False
+    assert "flat" not in soak.life_report(ts[:150], plateau[:150], 60.0)

@@ -180,6 +180,7 @@ def test_transport_config(tmp_path):
     assert json.loads(cfg.get_json("mode")) == "router"
     assert json.loads(cfg.get_json("scouting/multicast/enabled")) is False
     assert json.loads(cfg.get_json("scouting/gossip/enabled")) is False
+    assert json.loads(cfg.get_json("transport/shared_memory/enabled")) is False  # see transport.SHARED_MEMORY
     f = tmp_path / "z.json5"
     f.write_text('{ // a comment\n mode: "peer", connect: { endpoints: ["tcp/127.0.0.1:9"] },\n'
                  ' transport: { link: { tx: { lease: 3000 } } } }\n')

@@ -1,0 +1,117 @@
+"""A memory trace for long-running processes (router, server), off unless ``EXPLOREGS_MEMTRACE=SECONDS`` is set.
+
+Every SECONDS it writes one ``[memtrace NAME]`` line to stderr: the resident set size and where it is
+(``/proc/self/smaps_rollup``: anonymous, file-backed, shared memory), what pyarrow's memory pool holds, the live
+threads and the caller's own counts (queued messages, missions held). With ``EXPLOREGS_MEMTRACE_FRAMES=N`` it also
+runs ``tracemalloc`` (N frames a site) and lists the Python allocation sites grown since the first trace (numpy
+arrays included; pyarrow's and Zenoh's native buffers are not Python's); that slows an allocating process
+severalfold (a store-only server behind by minutes), so it is for finding a site, not for timing.
+RSS growing while the Python heap stays flat points at native memory (an allocator, a library's buffers).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable
+
+ENV = "EXPLOREGS_MEMTRACE"
+FRAMES_ENV = "EXPLOREGS_MEMTRACE_FRAMES"
+
+
+def rss_mb() -> float:
+    """This process's resident set size, MiB (``/proc/self/statm``; 0 where there is none)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def _malloc() -> str:
+    """glibc's heap: bytes in use and bytes free but kept (``mallinfo2``, every arena), and mmapped blocks."""
+    import ctypes
+
+    class Info(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks",
+                                                    "fsmblks", "uordblks", "fordblks", "keepcost")]
+
+    try:
+        f = ctypes.CDLL("libc.so.6").mallinfo2
+    except (OSError, AttributeError):
+        return ""
+    f.restype = Info
+    i = f()
+    return (f"malloc in use {i.uordblks / 2**20:.1f}, free kept {i.fordblks / 2**20:.1f}, mmapped "
+            f"{i.hblkhd / 2**20:.1f} MiB")
+
+
+def native_mb() -> str:
+    """Where the resident memory is (anonymous, file-backed, shared memory), glibc's heap (in use, free but kept)
+    and what pyarrow's memory pool holds, when pyarrow is loaded."""
+    parts = []
+    try:
+        with open("/proc/self/smaps_rollup") as f:
+            kb = {k.rstrip(":"): int(v) for k, v, *_ in (line.split() for line in f)
+                  if k.endswith(":") and v.isdigit()}
+        parts.append(f"anon {kb.get('Anonymous', 0) / 1024:.1f}, file {kb.get('Pss_File', 0) / 1024:.1f}, "
+                     f"shmem {kb.get('Pss_Shmem', 0) / 1024:.1f} MiB")
+    except (OSError, ValueError):
+        pass
+    parts.append(_malloc())
+    pa = sys.modules.get("pyarrow")
+    if pa is not None:
+        pool = pa.default_memory_pool()
+        parts.append(f"pyarrow {pool.backend_name} pool {pool.bytes_allocated() / 2**20:.1f} MiB "
+                     f"(peak {pool.max_memory() / 2**20:.1f})")
+    return "; ".join(p for p in parts if p)
+
+
+def _positive(name: str, kind: type) -> float | int | None:
+    value = os.environ.get(name)
+    if not value:
+        return None
+    try:
+        v = kind(value)
+        if v <= 0:
+            raise ValueError
+        return v
+    except ValueError:
+        print(f"[memtrace] {name}={value!r} is not a positive {kind.__name__}: ignored", file=sys.stderr, flush=True)
+        return None
+
+
+def start_from_env(name: str, extra: Callable[[], str] | None = None, top: int = 8) -> bool:
+    """Start the trace thread when ``EXPLOREGS_MEMTRACE`` names a period in seconds; returns whether it started.
+    ``extra`` adds the caller's own counts to each line. A value that is not a positive number is said on stderr
+    and ignored."""
+    every = _positive(ENV, float)
+    if every is None:
+        return False
+    frames = _positive(FRAMES_ENV, int)
+    if frames:
+        import tracemalloc
+
+        tracemalloc.start(frames)
+        mine = [tracemalloc.Filter(False, tracemalloc.__file__), tracemalloc.Filter(False, __file__)]
+
+    def trace() -> None:
+        first = tracemalloc.take_snapshot().filter_traces(mine) if frames else None
+        t0 = time.monotonic()
+        while True:
+            time.sleep(every)
+            line = (f"[memtrace {name}] t={time.monotonic() - t0:.0f} s rss {rss_mb():.1f} MiB ({native_mb()}), "
+                    f"threads {threading.active_count()}" + (f"; {extra()}" if extra else ""))
+            if frames:
+                snap = tracemalloc.take_snapshot().filter_traces(mine)
+                line += f"; python heap {tracemalloc.get_traced_memory()[0] / 2**20:.1f} MiB, grown since the first:"
+                for s in snap.compare_to(first, "traceback")[:top]:
+                    where = " <- ".join(f"{os.path.basename(f.filename)}:{f.lineno}" for f in reversed(s.traceback)
+                                        if "threading.py" not in f.filename)
+                    line += f"\n[memtrace {name}]   {s.size_diff / 2**20:+8.2f} MiB {s.count_diff:+7d} blocks  {where}"
+            print(line, file=sys.stderr, flush=True)
+
+    threading.Thread(target=trace, name="memtrace", daemon=True).start()
+    return True
