@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 
@@ -40,31 +40,57 @@ from shared.errors import InputError
 
 @dataclass
 class MissionConfig:
+    """A simulated mission's settings: the world, the flight, and its camera, planner, vehicle and ground truth."""
+
     world: str = "warehouse"
-    max_time: float = 600.0  # simulated seconds of flight
+    """'warehouse' (the vendored AWS small warehouse) or a PATH.world (SDF); model:// URIs resolve from models/
+    beside worlds/ or GAZEBO_MODEL_PATH"""
+    max_time: float = 600.0
+    """longest flight in simulated seconds (the flight home and the landing come after it)"""
     seed: int = 0
-    start: tuple[float, float] | None = None  # (x, y); None: the reachable cell nearest the world's centre
+    """random seed (start yaw, viewpoint sampling, depth noise, ground-truth samples)"""
+    start: tuple[float, float] | None = None
+    """take-off spot (x, y) in world metres; none: the reachable cell with 1 m clearance nearest the world's
+    centre"""
     takeoff_altitude: float = 1.6
+    """climb to this height above the start, metres (at least the flight band's floor)"""
     control_dt: float = 0.1
-    frame_period: float = 0.25  # at 0.5 s neighbouring frames overlap too little (benchmarks/explore.py --pairs)
+    """control tick, simulated seconds between setpoints"""
+    frame_period: float = 0.25
+    """simulated seconds between recorded frames (at 0.5 neighbouring frames overlap too little:
+    benchmarks/explore.py --pairs)"""
     replan_check: float = 1.0
-    handover: float = 0.5  # replan this long before a trajectory ends
-    record_above: float = 0.5  # metres above the floor before frames are recorded
+    """simulated seconds between checks that the target's frontier is still there and its path free"""
+    handover: float = 0.5
+    """replan this many simulated seconds before a trajectory ends (no stop at every viewpoint)"""
+    record_above: float = 0.5
+    """record frames only this many metres above the floor (once airborne)"""
     initial_spin: bool = True
-    mode: str = "explore"  # "explore" | "sweep"
+    """turn once on the spot after take-off to map the surroundings"""
+    mode: Literal["explore", "sweep"] = "explore"
+    """frontier exploration, or the lawn-mower baseline (which reads the simulator's ground truth)"""
     sweep_spacing: float = 3.0
+    """metres between the rows of the sweep baseline"""
     selector: bool = True
+    """run the onboard Match Selector (without: pairs.json = swin-2 over the sequence)"""
     write_images: bool = True
+    """write images/ and depth/ (without: only the poses and the record)"""
     camera: CameraConfig = field(default_factory=CameraConfig)
+    """the simulated RGB-D camera"""
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """the exploration planner"""
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    """the simulated MAVLink vehicle"""
     coverage: CoverageConfig = field(default_factory=CoverageConfig)
+    """the coverage ground truth"""
 
     def __post_init__(self) -> None:
         if self.mode not in ("explore", "sweep"):
             raise InputError(f"mission mode must be 'explore' or 'sweep', got {self.mode!r}")
         if not np.isfinite(self.max_time) or self.max_time <= 0:
             raise InputError(f"--max-time must be a positive number of seconds, got {self.max_time}")
+        if not np.isfinite(self.frame_period) or self.frame_period <= 0:
+            raise InputError(f"--frame-period must be a positive number of seconds, got {self.frame_period}")
 
 
 @dataclass
@@ -456,15 +482,10 @@ class Flight:
             "coverage_per_min": round(coverage / max(t_flight / 60.0, 1e-9), 4) if np.isfinite(coverage) else None,
             "ended": ended,
             "replan_failures": self.fail_log,
-            "mode": mode,
-            "frame_period": c.frame_period,
             "frame_stamps": [round(t, 3) for t in self.stamps],
-            "seed": c.seed,
             "start": [round(float(x), 3) for x in self.start],
             "wall_s": round(time.perf_counter() - wall0, 2),
             "coverage_curve": [[round(t, 2), round(v, 4)] for t, v in self.curve[::max(1, len(self.curve) // 200)]],
-            "band": asdict(self.band),
-            "limits": asdict(c.planner.limits),
         }
         return MissionResult(summary, None, list(self.curve), track, list(self.viewpoints))
 

@@ -5,7 +5,9 @@
 when the frame source knows them: the simulator; evaluation only), ``pairs.json`` (the onboard selector's
 keyframes and pairs, components bridged along the flight; ``swin-2`` without the selector),
 ``mission.json`` ``{coverage, path_length_m, flight_time_s, n_frames, n_keyframes, collisions, replan_ms_p95,
-...}`` and ``map.png`` (the onboard map, the track and the viewpoints).
+...}`` (what the flight did), ``config.json`` (its :class:`edge.mission.MissionConfig` settings, the one record
+of them: ``exploregs simulate --config`` flies the mission again) and ``map.png`` (the onboard map, the track and
+the viewpoints).
 """
 
 from __future__ import annotations
@@ -35,7 +37,9 @@ class MissionWriter:
         save_depth(self.out / depth_name, cap.depth, 1000.0)
 
     def finish(self, flight: Flight, summary: dict, track: np.ndarray, extra: dict | None = None) -> None:
+        from shared.config import write_config
         from shared.datasets import GROUND_TRUTH, write_ground_truth, write_transforms
+
         out = self.out
         out.mkdir(parents=True, exist_ok=True)
         names = flight.names
@@ -55,6 +59,7 @@ class MissionWriter:
         summary["bridged_pairs"] = len(ps.extra.get("bridged_pairs", []))
         ps.save(out / "pairs.json")
         (out / "mission.json").write_text(json.dumps(summary, indent=2))
+        write_config(flight.config, out)
         write_map(out / "map.png", flight, track)
 
 

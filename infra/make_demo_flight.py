@@ -6,7 +6,7 @@
 Runs ``exploregs simulate`` in the vendored AWS small warehouse (MIT-0), then shrinks the mission for shipping:
 RGB as JPEG (quality 92), depth kept as 16-bit PNG in millimetres, ``transforms.json``, ``ground_truth.json`` and
 ``pairs.json`` rewritten to the new file names. Everything else (poses, the onboard selector's keyframes and pairs,
-mission.json, map.png) is the simulator's own output. Deterministic for a seed.
+mission.json, config.json, map.png) is the simulator's own output. Deterministic for a seed.
 """
 
 from __future__ import annotations
@@ -66,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         mission["world"] = tf["world"]
         (a.out / "mission.json").write_text(json.dumps(mission, indent=1))
         shutil.copy2(sim / "map.png", a.out / "map.png")
+        shutil.copy2(sim / "config.json", a.out / "config.json")
     n = len(tf["frames"])
     (a.out / "README.md").write_text(f"""# warehouse_flight: the built-in demo mission
 
@@ -79,7 +80,8 @@ vehicle on loopback, frontier planner, the onboard Match Selector), then RGB re-
   `edge.sim.vehicle.OdometryConfig`); `ground_truth.json`: the true poses, read only by evaluation;
 - `depth/*.png`: 16-bit, millimetres (`depth_unit_scale_factor` 0.001), 0 = no return (beyond 8 m);
 - `pairs.json`: the keyframes and pairs the onboard selector emitted during the flight;
-- `mission.json`, `map.png`: the flight's own record (coverage, path, replanning times).
+- `mission.json`, `map.png`: the flight's own record (coverage, path, replanning times); `config.json`: its
+  settings (`exploregs simulate --config config.json` flies it again).
 
 Licence: MIT-0, like the world it was rendered from.
 """)

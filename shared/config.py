@@ -7,8 +7,9 @@ this module makes:
 - argparse options (:func:`add_dataclass_args`): one flag per leaf field, nested fields prefixed with their
   path (``--solver.adam-steps``, ``--align.solver.adam-steps``); the help text is the field's docstring and its
   default. ``Literal[...]`` types become choices, ``bool`` a ``--x/--no-x`` pair, ``X | None`` also accepts
-  ``none``. Flags not given on the command line keep the value of the base config, so
-  ``--config FILE`` + flags means "FILE, with these flags changed" (:func:`from_args`).
+  ``none``, a tuple takes its values one after another (``tuple[X, ...]``: any number of them). Flags not
+  given on the command line keep the value of the base config, so ``--config FILE`` + flags means "FILE, with
+  these flags changed" (:func:`from_args`).
 - ``config.json`` (:func:`write_config` / :func:`read_config`): ``{"type", "version", "config"}`` with the nested
   settings as plain JSON; reading is strict (an unknown or mistyped key is an :class:`InputError` naming it).
 
@@ -172,13 +173,38 @@ def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str =
             continue
         if get_origin(base) is tuple:
             args = get_args(base)
-            g.add_argument(flag(full), type=_scalar(args[0], False, full), nargs=len(args),
-                           metavar=args[0].__name__.upper(), **kw)
+            n = None if args[1:] == (Ellipsis,) else len(args)
+            if n is not None and not optional:
+                g.add_argument(flag(full), type=_scalar(args[0], False, full), nargs=n,
+                               metavar=args[0].__name__.upper(), **kw)
+            else:  # any number of values (tuple[X, ...]), or n of them or ``none`` (tuple[...] | None)
+                g.add_argument(flag(full), type=_scalar(args[0], optional, full), nargs="+", action=_TupleAction,
+                               metavar=(args[0].__name__.upper() + ("|none" if optional else ""),
+                                        args[0].__name__.upper()), n=n, optional=optional, **kw)
             continue
         if base not in (int, float, str):
             raise TypeError(f"{cls.__name__}.{path}: type {tp} has no command-line form")
         metavar = base.__name__.upper() + ("|none" if optional else "")
         g.add_argument(flag(full), type=_scalar(base, optional, full), metavar=metavar, **kw)
+
+
+class _TupleAction(argparse.Action):
+    """The values of a tuple setting taken with ``nargs="+"``: exactly ``n`` of them (None: any number) or, for
+    an optional one, the single word ``none``."""
+
+    def __init__(self, *args: Any, n: int | None = None, optional: bool = False, **kw: Any):
+        super().__init__(*args, **kw)
+        self.n, self.optional = n, optional
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        if self.optional and values == [None]:
+            setattr(namespace, self.dest, None)
+            return
+        if None in values or (self.n is not None and len(values) != self.n):
+            want = f"{self.n} values" if self.n is not None else "values"
+            raise argparse.ArgumentError(self, f"expected {want}" + (" or none" if self.optional else ""))
+        setattr(namespace, self.dest, tuple(values))
 
 
 def from_args(cls: type[T], args: argparse.Namespace, base: T | None = None, prefix: str = "",
@@ -280,6 +306,8 @@ def _value(tp: Any, v: Any, where: str) -> Any:
         return v
     if get_origin(base) is tuple:
         args = get_args(base)
+        if args[1:] == (Ellipsis,) and isinstance(v, list):
+            args = (args[0],) * len(v)
         if not isinstance(v, list) or len(v) != len(args):
             raise InputError(f"{where}: expected a list of {len(args)} values, got {v!r}")
         return tuple(_value(a, x, where) for a, x in zip(args, v, strict=True))

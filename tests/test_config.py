@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from edge.mission import MissionConfig
 from exploregs.cli import main
 from server.align.config import AlignConfig
 from server.config import MISSION_RUN_DEFAULTS, MISSION_RUN_EXCLUDE, ONBOARD_RUN_DEFAULTS, RunConfig
@@ -23,7 +24,8 @@ COMMANDS = [("select", SelectConfig, (), {}), ("align", AlignConfig, (), {}), ("
             ("run", RunConfig, ("dataset",), {}), ("demo", RunConfig, ("dataset",), {}),
             ("reprocess", RunConfig, ("dataset", "engine"), {}),
             ("server", RunConfig, MISSION_RUN_EXCLUDE, MISSION_RUN_DEFAULTS),
-            ("edge", RunConfig, MISSION_RUN_EXCLUDE, ONBOARD_RUN_DEFAULTS)]  # edge --local
+            ("edge", RunConfig, MISSION_RUN_EXCLUDE, ONBOARD_RUN_DEFAULTS),  # edge --local
+            ("simulate", MissionConfig, (), {})]
 
 
 def _squash(text: str) -> str:
@@ -91,10 +93,11 @@ def test_to_flags_remakes_the_settings():
     assert mission_run_config(args) == cfg and to_flags(base, base) == []
 
 
-def test_every_dataclass_of_the_tree_documents_its_fields():
+@pytest.mark.parametrize("root,least", [(RunConfig, 9), (MissionConfig, 10)], ids=["run", "mission"])
+def test_every_dataclass_of_the_tree_documents_its_fields(root, least):
     from shared.config import _hints, _is_config, field_docs
 
-    todo, seen = [RunConfig], set()
+    todo, seen = [root], set()
     while todo:
         cls = todo.pop()
         seen.add(cls)
@@ -104,7 +107,49 @@ def test_every_dataclass_of_the_tree_documents_its_fields():
             tp = _hints(cls)[f.name]
             if _is_config(tp) and tp not in seen:
                 todo.append(tp)
-    assert len(seen) >= 9  # run, select, selector, align (+5 parts), train
+    # run, select, selector, align (+5 parts), train; mission, camera, planner (+4 parts), vehicle (+odometry),
+    # coverage
+    assert len(seen) >= least
+
+
+def test_simulate_builds_its_mission_from_the_flags():
+    """No flag: exactly ``MissionConfig()``; the old flags (``--no-selector``, ``--noise``) still work; tuples
+    (fixed, optional, any length) parse, and :func:`to_flags` remakes a changed tree."""
+    from exploregs.cli import build_parser
+    from shared.config import from_args, override, to_flags
+
+    def build(*argv: str) -> MissionConfig:
+        return from_args(MissionConfig, build_parser().parse_args(["simulate", "--out", "o", *argv]))
+
+    assert build() == MissionConfig()
+    got = build("--world", "w.world", "--max-time", "12", "--seed", "1", "--mode", "sweep", "--frame-period", "0.5",
+                "--no-selector", "--noise", "--start", "1.5", "-2", "--planner.view.radii", "1", "2.5",
+                "--vehicle.autopilot", "ardupilot", "--camera.cx", "none")
+    want = override(MissionConfig(), {"world": "w.world", "max_time": 12.0, "seed": 1, "mode": "sweep",
+                                      "frame_period": 0.5, "selector": False, "camera.noise": True,
+                                      "start": (1.5, -2.0), "planner.view.radii": (1.0, 2.5),
+                                      "vehicle.autopilot": "ardupilot"})
+    assert got == want and build("--camera.noise") == build("--noise")
+    assert build("--start", "1", "2", "--start", "none").start is None
+    assert build(*to_flags(got, MissionConfig())) == got
+    assert to_flags(override(got, {"start": None}), got) == ["--start", "none"]
+    for bad in (["--start", "1"], ["--start", "1", "none"], ["--mode", "fly"], ["--vehicle.autopilot", "apm"]):
+        with pytest.raises(SystemExit):
+            build(*bad)
+    with pytest.raises(InputError, match="--frame-period"):
+        build("--frame-period", "0")
+
+
+def test_mission_config_json_round_trip(tmp_path):
+    cfg = from_dict(MissionConfig, {"start": [1, 2], "planner": {"view": {"radii": [1.5, 3]}}, "mode": "sweep"})
+    assert cfg.start == (1.0, 2.0) and cfg.planner.view.radii == (1.5, 3.0)
+    write_config(cfg, tmp_path)
+    assert read_config(tmp_path, MissionConfig) == cfg
+    assert from_dict(MissionConfig, to_dict(MissionConfig())) == MissionConfig()
+    for bad, where in (({"start": [1]}, "start"), ({"mode": "fly"}, "mode"), ({"planner": {"view": {"radii": 2}}},
+                                                                              "radii")):
+        with pytest.raises(InputError, match=where):
+            from_dict(MissionConfig, bad)
 
 
 def test_config_json_round_trip_and_strict_reading(tmp_path):

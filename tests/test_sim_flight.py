@@ -35,6 +35,33 @@ def test_flight_writes_a_mission_dataset(flight: Path):
     check_contract("simulate", flight)
 
 
+def test_flight_records_its_settings_for_a_rerun(flight: Path, tmp_path: Path):
+    """config.json holds the full MissionConfig the flags made (mission.json no copy of it), and
+    ``--config OUT/config.json`` builds that same tree again."""
+    from edge.mission import MissionConfig
+    from exploregs.cli import build_parser
+    from shared.config import from_args, override, read_config
+
+    cfg = read_config(flight, MissionConfig)
+    assert cfg == override(MissionConfig(), {"world": "warehouse", "max_time": 12.0, "seed": 1})
+    args = build_parser().parse_args(["simulate", "--config", str(flight / "config.json"), "--out", str(tmp_path)])
+    assert from_args(MissionConfig, args) == cfg
+    m = json.loads((flight / "mission.json").read_text())
+    assert not {"camera", "odometry", "band", "limits", "frame_period", "seed"} & set(m)
+
+
+@pytest.mark.slow
+def test_config_json_flies_the_same_mission_again(flight: Path, tmp_path: Path):
+    """The rerun from config.json is the same flight: the same poses, frames and pairs (the lock-step simulator
+    is deterministic for a seed)."""
+    again = tmp_path / "again"
+    assert main(["simulate", "--config", str(flight / "config.json"), "--out", str(again), "--quiet"]) == 0
+    assert (again / "config.json").read_text() == (flight / "config.json").read_text()
+    assert (again / "transforms.json").read_text() == (flight / "transforms.json").read_text()
+    p1, p2 = (json.loads((d / "pairs.json").read_text()) for d in (flight, again))
+    assert (p1["keyframes"], p1["pairs"]) == (p2["keyframes"], p2["pairs"])
+
+
 def test_dataset_poses_reproduce_the_images(flight: Path):
     """Re-render at the true pose read back from ground_truth.json: same image, same depth (pose convention round
     trip); transforms.json holds the vehicle's estimate, near the truth but not it."""

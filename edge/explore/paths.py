@@ -23,9 +23,13 @@ class BandConfig:
     """Flight band and clearance."""
 
     z_lo: float = 1.0
+    """lowest flight altitude, metres"""
     z_hi: float = 2.5
+    """highest flight altitude, metres"""
     radius: float = 0.45
+    """clearance from anything occupied or unknown, metres"""
     min_known: float = 0.6
+    """fraction of a column's band voxels known free before the column is traversable"""
 
 
 def band_slice(omap: OccupancyMap, band: BandConfig) -> slice:

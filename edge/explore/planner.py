@@ -27,19 +27,34 @@ from shared.camera import Camera
 
 @dataclass
 class PlannerConfig:
+    """The exploration planner: its map, flight band, viewpoints, trajectory limits and tour."""
+
     map: MapConfig = field(default_factory=MapConfig)
+    """the occupancy map"""
     band: BandConfig = field(default_factory=BandConfig)
+    """the flight band"""
     view: ViewpointConfig = field(default_factory=ViewpointConfig)
+    """the viewpoints"""
     limits: TrajectoryLimits = field(default_factory=TrajectoryLimits)
+    """the trajectory limits"""
     max_viewpoints: int = 16
+    """viewpoints in the tour: the cheapest by Eq. 1 with straight-line distance"""
     tsp_time_ms: int = 10
-    tsp_guided: bool = False  # greedy descent: deterministic and ~2 ms; guided local search runs to the limit
+    """time limit of the tour's ATSP solver, milliseconds"""
+    tsp_guided: bool = False
+    """guided local search, which runs to the time limit (without: greedy descent, deterministic and ~2 ms)"""
     cluster_block: float = 2.0
+    """frontier components are cut into cubes of this edge, metres (one viewpoint sees a whole cluster)"""
     exhausted_radius: float = 0.8
+    """a cluster whose mean is this close to an exhausted one's (reached, still a frontier) is skipped, metres"""
     min_cluster: int = 10
+    """smallest frontier cluster kept, voxels"""
     reuse_radius: float = 0.3
-    max_new_views: int = 6  # bounds the replan time; deterministic, unlike a time budget
-    clear_radius: float = 0.5  # never-observed voxels this close to the vehicle are free (it is there)
+    """a changed cluster whose mean moved less than this (and size within 25 %) keeps its viewpoint, metres"""
+    max_new_views: int = 6
+    """new viewpoints computed per replan (bounds the replan time; deterministic, unlike a time budget)"""
+    clear_radius: float = 0.5
+    """never-observed voxels this close to the vehicle are free (it is there), metres"""
 
 
 @dataclass

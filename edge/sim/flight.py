@@ -10,7 +10,6 @@ record (:mod:`edge.record`). ``mode="sweep"`` flies the lawn-mower baseline (:mo
 
 from __future__ import annotations
 
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -107,7 +106,6 @@ def run_mission(config: MissionConfig, out_dir: str | Path | None = None, progre
     finally:
         veh.close()
     res.summary.update({"world": str(rig.world.path), "reachable_samples": int(rig.coverage.reachable.sum()),
-                        "camera": asdict(c.camera), "odometry": asdict(c.vehicle.odometry),
                         "vehicle": "simulated (lock-step)" if vehicle is None else "external autopilot"})
     if writer is not None:
         writer.finish(flight, res.summary, res.trajectory, {"source": "exploregs simulate",
