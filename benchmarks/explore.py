@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from edge.mission import MissionConfig  # noqa: E402
+from edge.sim.config import MissionConfig  # noqa: E402
 from edge.sim.flight import run_mission  # noqa: E402
 
 

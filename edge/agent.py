@@ -409,7 +409,7 @@ def fly(cfg: AgentConfig, on_frame, stop=None) -> dict:  # noqa: ANN001
         from edge.replay import replay_mission
 
         return replay_mission(cfg.replay, on_frame, cfg.speed, stop=stop, log=LOG.info)
-    from edge.mission import MissionConfig
+    from edge.sim.config import MissionConfig
     from edge.sim.flight import run_mission
 
     vehicle = None

@@ -23,74 +23,17 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, Protocol
+from typing import Protocol
 
 import numpy as np
 
 from edge.autopilot import VehicleState
 from edge.explore.paths import BandConfig, GridGraph, nearest_free, shortcut
-from edge.explore.planner import ExplorationPlanner, Plan, PlannerConfig
+from edge.explore.planner import ExplorationPlanner, Plan
 from edge.explore.trajectory import BSpline, plan_trajectory
-from edge.sim.camera import CameraConfig
-from edge.sim.coverage import CoverageConfig
-from edge.sim.vehicle import VehicleConfig
+from edge.sim.config import MissionConfig
 from shared.camera import Camera
 from shared.errors import InputError
-
-
-@dataclass
-class MissionConfig:
-    """A simulated mission's settings: the world, the flight, and its camera, planner, vehicle and ground truth."""
-
-    world: str = "warehouse"
-    """'warehouse' (the vendored AWS small warehouse) or a PATH.world (SDF); model:// URIs resolve from models/
-    beside worlds/ or GAZEBO_MODEL_PATH"""
-    max_time: float = 600.0
-    """longest flight in simulated seconds (the flight home and the landing come after it)"""
-    seed: int = 0
-    """random seed (start yaw, viewpoint sampling, depth noise, ground-truth samples)"""
-    start: tuple[float, float] | None = None
-    """take-off spot (x, y) in world metres; none: the reachable cell with 1 m clearance nearest the world's
-    centre"""
-    takeoff_altitude: float = 1.6
-    """climb to this height above the start, metres (at least the flight band's floor)"""
-    control_dt: float = 0.1
-    """control tick, simulated seconds between setpoints"""
-    frame_period: float = 0.25
-    """simulated seconds between recorded frames (at 0.5 neighbouring frames overlap too little:
-    benchmarks/explore.py --pairs)"""
-    replan_check: float = 1.0
-    """simulated seconds between checks that the target's frontier is still there and its path free"""
-    handover: float = 0.5
-    """replan this many simulated seconds before a trajectory ends (no stop at every viewpoint)"""
-    record_above: float = 0.5
-    """record frames only this many metres above the floor (once airborne)"""
-    initial_spin: bool = True
-    """turn once on the spot after take-off to map the surroundings"""
-    mode: Literal["explore", "sweep"] = "explore"
-    """frontier exploration, or the lawn-mower baseline (which reads the simulator's ground truth)"""
-    sweep_spacing: float = 3.0
-    """metres between the rows of the sweep baseline"""
-    selector: bool = True
-    """run the onboard Match Selector (without: pairs.json = swin-2 over the sequence)"""
-    write_images: bool = True
-    """write images/ and depth/ (without: only the poses and the record)"""
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    """the simulated RGB-D camera"""
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
-    """the exploration planner"""
-    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
-    """the simulated MAVLink vehicle"""
-    coverage: CoverageConfig = field(default_factory=CoverageConfig)
-    """the coverage ground truth"""
-
-    def __post_init__(self) -> None:
-        if self.mode not in ("explore", "sweep"):
-            raise InputError(f"mission mode must be 'explore' or 'sweep', got {self.mode!r}")
-        if not np.isfinite(self.max_time) or self.max_time <= 0:
-            raise InputError(f"--max-time must be a positive number of seconds, got {self.max_time}")
-        if not np.isfinite(self.frame_period) or self.frame_period <= 0:
-            raise InputError(f"--frame-period must be a positive number of seconds, got {self.frame_period}")
 
 
 @dataclass

@@ -5,7 +5,7 @@
 when the frame source knows them: the simulator; evaluation only), ``pairs.json`` (the onboard selector's
 keyframes and pairs, components bridged along the flight; ``swin-2`` without the selector),
 ``mission.json`` ``{coverage, path_length_m, flight_time_s, n_frames, n_keyframes, collisions, replan_ms_p95,
-...}`` (what the flight did), ``config.json`` (its :class:`edge.mission.MissionConfig` settings, the one record
+...}`` (what the flight did), ``config.json`` (its :class:`edge.sim.config.MissionConfig` settings, the one record
 of them: ``exploregs simulate --config`` flies the mission again) and ``map.png`` (the onboard map, the track and
 the viewpoints).
 """

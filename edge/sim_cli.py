@@ -1,6 +1,6 @@
 """``exploregs simulate``: fly the simulated drone through a Gazebo world and write a mission dataset.
 
-Its settings are :class:`edge.mission.MissionConfig` (one flag per field, :mod:`shared.config`); the output
+Its settings are :class:`edge.sim.config.MissionConfig` (one flag per field, :mod:`shared.config`); the output
 folder records them in ``config.json`` (``--config OUT/config.json`` flies the same mission again)."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from edge.mission import MissionConfig
+    from edge.sim.config import MissionConfig
     from shared.config import add_config_args
 
     p = sub.add_parser("simulate", help="explore a simulated world over MAVLink and write a mission dataset",
@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from edge.mission import MissionConfig
+    from edge.sim.config import MissionConfig
     from edge.sim.flight import run_mission
     from shared.config import from_args
 

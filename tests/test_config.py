@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from edge.mission import MissionConfig
+from edge.sim.config import MissionConfig
 from exploregs.cli import main
 from server.align.config import AlignConfig
 from server.config import MISSION_RUN_DEFAULTS, MISSION_RUN_EXCLUDE, ONBOARD_RUN_DEFAULTS, RunConfig
@@ -138,6 +138,16 @@ def test_simulate_builds_its_mission_from_the_flags():
             build(*bad)
     with pytest.raises(InputError, match="--frame-period"):
         build("--frame-period", "0")
+
+
+def test_the_command_line_loads_no_numpy():
+    """Every command's parser (simulate's MissionConfig tree included) is built from standard-library modules."""
+    import subprocess
+    import sys
+
+    code = "import sys; from exploregs.cli import build_parser; build_parser(); print('numpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
 
 
 def test_mission_config_json_round_trip(tmp_path):

@@ -19,7 +19,8 @@ from edge.autopilot import (
     yaw_enu_to_ned,
     yaw_ned_to_enu,
 )
-from edge.sim.vehicle import OdometryConfig, SimVehicle, VehicleConfig
+from edge.sim.config import OdometryConfig, VehicleConfig
+from edge.sim.vehicle import SimVehicle
 
 EXACT = OdometryConfig(0.0, 0.0, 0.0, 0.0)
 

@@ -38,7 +38,7 @@ def test_flight_writes_a_mission_dataset(flight: Path):
 def test_flight_records_its_settings_for_a_rerun(flight: Path, tmp_path: Path):
     """config.json holds the full MissionConfig the flags made (mission.json no copy of it), and
     ``--config OUT/config.json`` builds that same tree again."""
-    from edge.mission import MissionConfig
+    from edge.sim.config import MissionConfig
     from exploregs.cli import build_parser
     from shared.config import from_args, override, read_config
 

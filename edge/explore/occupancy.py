@@ -15,45 +15,13 @@ pallet jack's handle, which fall between the sparse rays, are mapped.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from edge.explore.config import MapConfig
 from shared.camera import Camera, check_pose
 from shared.errors import InputError
 
 UNKNOWN, FREE, OCCUPIED = np.int8(-1), np.int8(0), np.int8(1)
-
-
-@dataclass
-class MapConfig:
-    """Voxel size and the log-odds model."""
-
-    voxel: float = 0.2
-    """voxel edge, metres"""
-    l_hit: float = 0.85
-    """log-odds added to the voxel a ray ends in"""
-    l_miss: float = -0.4
-    """log-odds added to the voxels a ray passes"""
-    l_min: float = -2.0
-    """lowest log-odds a voxel keeps (how fast it can turn occupied again)"""
-    l_max: float = 3.5
-    """highest log-odds a voxel keeps (how fast it can turn free again)"""
-    occupied_above: float = 0.6
-    """log-odds above which an observed voxel is occupied"""
-    free_below: float = -0.3
-    """log-odds below which an observed voxel is free (between the two: unknown)"""
-    max_range: float = 8.0
-    """metres a ray is cast; a pixel with no return clears its ray this far"""
-    stride: int = 4
-    """a ray every this many pixels, in both image directions"""
-    sticky: bool = True
-    """an occupied voxel ignores later misses (rays grazing past low clutter erased it: see the module
-    docstring)"""
-    hit_stride: int = 1
-    """every this many pixels a surface point is marked occupied (rays are marched only every stride)"""
-    hit_range: float = 4.0
-    """surface points are marked within this z-depth, metres"""
 
 
 class OccupancyMap:

@@ -9,27 +9,12 @@ scipy's csgraph) plus a straight altitude ramp; ``dis`` of Eq. 1 is its length.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from edge.explore.config import BandConfig
 from edge.explore.occupancy import FREE, OCCUPIED, OccupancyMap
 
 _OFFS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
-
-
-@dataclass
-class BandConfig:
-    """Flight band and clearance."""
-
-    z_lo: float = 1.0
-    """lowest flight altitude, metres"""
-    z_hi: float = 2.5
-    """highest flight altitude, metres"""
-    radius: float = 0.45
-    """clearance from anything occupied or unknown, metres"""
-    min_known: float = 0.6
-    """fraction of a column's band voxels known free before the column is traversable"""
 
 
 def band_slice(omap: OccupancyMap, band: BandConfig) -> slice:

@@ -12,49 +12,18 @@ when no viewpoint is reachable. A cluster whose viewpoint was reached but that i
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from edge.explore.config import PlannerConfig
 from edge.explore.frontiers import FrontierCluster, cluster_frontiers, fill_holes, frontier_mask
-from edge.explore.occupancy import FREE, MapConfig, OccupancyMap
-from edge.explore.paths import BandConfig, GridGraph, nearest_free, shortcut, traversable_grid
+from edge.explore.occupancy import FREE, OccupancyMap
+from edge.explore.paths import GridGraph, nearest_free, shortcut, traversable_grid
 from edge.explore.tour import cost_matrix, eq1_cost, solve_atsp
-from edge.explore.trajectory import BSpline, TrajectoryLimits, plan_trajectory
-from edge.explore.viewpoints import Viewpoint, ViewpointConfig, best_viewpoint, known_free_at
+from edge.explore.trajectory import BSpline, plan_trajectory
+from edge.explore.viewpoints import Viewpoint, best_viewpoint, known_free_at
 from shared.camera import Camera
-
-
-@dataclass
-class PlannerConfig:
-    """The exploration planner: its map, flight band, viewpoints, trajectory limits and tour."""
-
-    map: MapConfig = field(default_factory=MapConfig)
-    """the occupancy map"""
-    band: BandConfig = field(default_factory=BandConfig)
-    """the flight band"""
-    view: ViewpointConfig = field(default_factory=ViewpointConfig)
-    """the viewpoints"""
-    limits: TrajectoryLimits = field(default_factory=TrajectoryLimits)
-    """the trajectory limits"""
-    max_viewpoints: int = 16
-    """viewpoints in the tour: the cheapest by Eq. 1 with straight-line distance"""
-    tsp_time_ms: int = 10
-    """time limit of the tour's ATSP solver, milliseconds"""
-    tsp_guided: bool = False
-    """guided local search, which runs to the time limit (without: greedy descent, deterministic and ~2 ms)"""
-    cluster_block: float = 2.0
-    """frontier components are cut into cubes of this edge, metres (one viewpoint sees a whole cluster)"""
-    exhausted_radius: float = 0.8
-    """a cluster whose mean is this close to an exhausted one's (reached, still a frontier) is skipped, metres"""
-    min_cluster: int = 10
-    """smallest frontier cluster kept, voxels"""
-    reuse_radius: float = 0.3
-    """a changed cluster whose mean moved less than this (and size within 25 %) keeps its viewpoint, metres"""
-    max_new_views: int = 6
-    """new viewpoints computed per replan (bounds the replan time; deterministic, unlike a time budget)"""
-    clear_radius: float = 0.5
-    """never-observed voxels this close to the vehicle are free (it is there), metres"""
 
 
 @dataclass

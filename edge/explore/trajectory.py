@@ -10,29 +10,12 @@ position and velocity (``Q0 = p - v dt``, ``Q1 = p``, ``Q2 = p + v dt``) and end
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from edge.explore.config import TrajectoryLimits
 from shared.errors import InputError
 
 _M = np.array([[1, 4, 1, 0], [-3, 0, 3, 0], [3, -6, 3, 0], [-1, 3, -3, 1]], dtype=np.float64) / 6.0
-
-
-@dataclass
-class TrajectoryLimits:
-    """Speed, yaw-rate and acceleration limits of the planned trajectories and their knot interval."""
-
-    v_max: float = 1.0
-    """top speed, metres per second"""
-    yaw_max: float = 1.0
-    """top yaw rate, radians per second"""
-    a_max: float = 1.0
-    """top acceleration, metres per second squared"""
-    dt: float = 0.25
-    """knot interval of the B-spline, seconds"""
-    margin: float = 0.95
-    """fraction of the limits used by the control polygon"""
 
 
 class BSpline:

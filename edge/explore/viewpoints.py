@@ -15,39 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from edge.explore.config import ViewpointConfig
 from edge.explore.frontiers import FrontierCluster
 from edge.explore.occupancy import OCCUPIED, UNKNOWN, OccupancyMap
 from edge.explore.paths import BandConfig
 
 _N6 = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)])
-
-
-@dataclass
-class ViewpointConfig:
-    """Candidate viewpoints of a frontier cluster and their utility (see the module docstring)."""
-
-    radii: tuple[float, ...] = (1.2, 2.0, 3.0, 4.0)
-    """radii of the candidate rings around a cluster's mean, metres"""
-    n_angles: int = 12
-    """candidates per ring"""
-    n_heights: int = 3
-    """candidate heights, spread over the flight band"""
-    hfov: float = np.radians(90.0)
-    """horizontal field of view a candidate sees with, radians (the camera's 90 deg)"""
-    vfov: float = np.radians(73.7)
-    """vertical field of view a candidate sees with, radians (the camera's 73.7 deg)"""
-    fov_margin: float = 0.85
-    """fraction of the fields of view counted (points at the image border are not reliably seen)"""
-    min_range: float = 0.4
-    """nearest distance a point counts as seen from, metres"""
-    max_range: float = 6.0
-    """farthest distance a point counts as seen from, metres"""
-    max_points: int = 16
-    """boundary and unknown points sampled (each) to estimate a utility"""
-    max_candidates: int = 16
-    """candidates scored per cluster (a random subset of the traversable ones)"""
-    min_utility: float = 40.0
-    """a cluster whose best candidate sees fewer points gets no viewpoint"""
 
 
 @dataclass

@@ -14,46 +14,12 @@ than ``min_depth``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from edge.sim.config import CameraConfig
 from edge.sim.world import World
-from shared.camera import Camera, check_pose
+from shared.camera import check_pose
 from shared.errors import InputError
-
-
-@dataclass
-class CameraConfig:
-    """Intrinsics and range of the simulated RGB-D camera (default: 320x240, 90 x 74 deg field of view)."""
-
-    width: int = 320
-    """image width, pixels"""
-    height: int = 240
-    """image height, pixels"""
-    fx: float = 160.0
-    """horizontal focal length, pixels"""
-    fy: float = 160.0
-    """vertical focal length, pixels"""
-    cx: float | None = None
-    """principal point x, pixels; none: the image centre"""
-    cy: float | None = None
-    """principal point y, pixels; none: the image centre"""
-    min_depth: float = 0.2
-    """nearest depth return, metres (closer: 0, no return)"""
-    max_depth: float = 8.0
-    """farthest depth return, metres (farther: 0, no return)"""
-    noise: bool = False
-    """add RealSense-D455-like depth noise (alias: --noise)"""
-    noise_coeff: float = 0.005
-    """depth noise sigma(z) = noise_coeff * z^2, 1/metres (0.005: the D455's ~2 % RMS at 4 m)"""
-    ambient: float = 0.45
-    """ambient share of the headlight shading ambient + (1 - ambient) |n . ray|, 0..1"""
-
-    def camera(self) -> Camera:
-        cx = self.width / 2 if self.cx is None else self.cx  # centred (pixel centres at +0.5, shared.camera)
-        cy = self.height / 2 if self.cy is None else self.cy
-        return Camera(self.width, self.height, self.fx, self.fy, cx, cy)
 
 
 def build_scene(world: World):

@@ -12,33 +12,13 @@ positions within range are tried per sample.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from edge.explore.paths import BandConfig
 from edge.sim.camera import RGBDCamera
+from edge.sim.config import CoverageConfig
 from edge.sim.world import sample_surface
 from shared.camera import Camera, check_pose, invert_pose
-
-
-@dataclass
-class CoverageConfig:
-    """The coverage ground truth (see the module docstring)."""
-
-    n_samples: int = 20000
-    """surface samples drawn uniformly over the world mesh's area"""
-    cell: float = 0.2
-    """cell of the ground-truth traversability grid, metres"""
-    spacing: float = 0.6
-    """metres between the candidate positions tried when testing a sample's reachability"""
-    n_candidates: int = 24
-    """reachable positions within range tried per sample"""
-    depth_tol: float = 0.06
-    """slack in metres: a sample is in sight when nothing is hit this much before it, and seen when a frame's
-    depth at it agrees within this (plus depth_tol_rel)"""
-    depth_tol_rel: float = 0.01
-    """depth tolerance growing with distance: this fraction of the depth, added to depth_tol"""
 
 
 def truth_traversable(cam: RGBDCamera, lo: np.ndarray, shape: tuple[int, int], cell: float, band: BandConfig

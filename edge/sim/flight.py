@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from edge.autopilot import VehicleState
-from edge.mission import Capture, Flight, MissionConfig, MissionResult, VehicleLink
+from edge.mission import Capture, Flight, MissionResult, VehicleLink
 from edge.sim.camera import RGBDCamera, vehicle_camera_pose
+from edge.sim.config import MissionConfig
 from edge.sim.coverage import CoverageModel
 from edge.sim.world import World, load_world
 from shared.errors import InputError

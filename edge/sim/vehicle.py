@@ -32,8 +32,6 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 
@@ -62,70 +60,11 @@ from edge.autopilot import (
     yaw_enu_to_ned,
     yaw_ned_to_enu,
 )
+from edge.sim.config import VehicleConfig
 from shared.errors import InputError
 
 GUIDED = ARDU_GUIDED  # ArduCopter's GUIDED custom mode number
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED = 0, 1, 2, 3
-
-
-@dataclass
-class OdometryConfig:
-    """What the vehicle's state estimator (visual-inertial odometry) reports against the truth.
-
-    Horizontal position error: a random walk whose step has standard deviation ``drift_pos`` metres per square
-    root of a metre travelled (0.01: ~0.1 m after 100 m); yaw error: a random walk of ``drift_yaw`` rad per
-    square root of a simulated second (0.0005: ~0.7 deg after 10 min). Altitude has no drift (range finder).
-    Every report adds white noise: ``noise_pos`` metres per axis, ``noise_yaw`` rad. Zeros give perfect odometry.
-    """
-
-    drift_pos: float = 0.01
-    """horizontal position random walk, metres per square root of a metre travelled"""
-    drift_yaw: float = 0.0005
-    """yaw random walk, radians per square root of a simulated second"""
-    noise_pos: float = 0.003
-    """white noise on every position report, metres per axis"""
-    noise_yaw: float = 0.001
-    """white noise on every yaw report, radians"""
-    seed: int = 0
-    """random seed of the odometry errors"""
-
-
-@dataclass
-class VehicleConfig:
-    """The simulated MAVLink vehicle: its autopilot's rules, motion limits, position controller and odometry."""
-
-    autopilot: Literal["px4", "ardupilot"] = "px4"
-    """which autopilot's rules and mode numbers the vehicle follows"""
-    v_max: float = 1.5
-    """top horizontal speed, metres per second"""
-    v_z_max: float = 1.0
-    """top vertical speed, metres per second"""
-    v_land: float = 0.7
-    """descent speed when landing, metres per second"""
-    a_max: float = 2.0
-    """top acceleration, metres per second squared"""
-    yaw_rate_max: float = 1.5
-    """top yaw rate, radians per second"""
-    kp: float = 1.5
-    """position gain: velocity command per metre of error, 1/s (on top of the setpoint's velocity)"""
-    k_yaw: float = 3.0
-    """yaw gain: yaw rate per radian of error, 1/s"""
-    radius: float = 0.15
-    """closer than this to the world is a collision, metres"""
-    ground_clearance: float = 0.3
-    """below this height contact (taking off, landing) is not a collision, metres"""
-    heartbeat_timeout: float = 5.0
-    """wall seconds without a companion HEARTBEAT: no arming / LAND failsafe"""
-    setpoint_timeout: float = 0.5
-    """simulated seconds without a setpoint before OFFBOARD is lost (PX4 COM_OF_LOSS_T)"""
-    offboard_min_setpoints: int = 3
-    """setpoints needed in the last simulated second before OFFBOARD is accepted"""
-    odometry: OdometryConfig = field(default_factory=OdometryConfig)
-    """the state estimator's errors"""
-
-    def __post_init__(self) -> None:
-        if self.autopilot not in ("px4", "ardupilot"):
-            raise InputError(f"vehicle autopilot must be 'px4' or 'ardupilot', got {self.autopilot!r}")
 
 
 def _wrap(a: float) -> float:
