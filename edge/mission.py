@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
@@ -29,42 +29,11 @@ import numpy as np
 
 from edge.autopilot import VehicleState
 from edge.explore.paths import BandConfig, GridGraph, nearest_free, shortcut
-from edge.explore.planner import ExplorationPlanner, Plan, PlannerConfig
+from edge.explore.planner import ExplorationPlanner, Plan
 from edge.explore.trajectory import BSpline, plan_trajectory
-from edge.sim.camera import CameraConfig
-from edge.sim.coverage import CoverageConfig
-from edge.sim.vehicle import VehicleConfig
+from edge.sim.config import MissionConfig
 from shared.camera import Camera
 from shared.errors import InputError
-
-
-@dataclass
-class MissionConfig:
-    world: str = "warehouse"
-    max_time: float = 600.0  # simulated seconds of flight
-    seed: int = 0
-    start: tuple[float, float] | None = None  # (x, y); None: the reachable cell nearest the world's centre
-    takeoff_altitude: float = 1.6
-    control_dt: float = 0.1
-    frame_period: float = 0.25  # at 0.5 s neighbouring frames overlap too little (benchmarks/explore.py --pairs)
-    replan_check: float = 1.0
-    handover: float = 0.5  # replan this long before a trajectory ends
-    record_above: float = 0.5  # metres above the floor before frames are recorded
-    initial_spin: bool = True
-    mode: str = "explore"  # "explore" | "sweep"
-    sweep_spacing: float = 3.0
-    selector: bool = True
-    write_images: bool = True
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
-    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
-    coverage: CoverageConfig = field(default_factory=CoverageConfig)
-
-    def __post_init__(self) -> None:
-        if self.mode not in ("explore", "sweep"):
-            raise InputError(f"mission mode must be 'explore' or 'sweep', got {self.mode!r}")
-        if not np.isfinite(self.max_time) or self.max_time <= 0:
-            raise InputError(f"--max-time must be a positive number of seconds, got {self.max_time}")
 
 
 @dataclass
@@ -456,15 +425,10 @@ class Flight:
             "coverage_per_min": round(coverage / max(t_flight / 60.0, 1e-9), 4) if np.isfinite(coverage) else None,
             "ended": ended,
             "replan_failures": self.fail_log,
-            "mode": mode,
-            "frame_period": c.frame_period,
             "frame_stamps": [round(t, 3) for t in self.stamps],
-            "seed": c.seed,
             "start": [round(float(x), 3) for x in self.start],
             "wall_s": round(time.perf_counter() - wall0, 2),
             "coverage_curve": [[round(t, 2), round(v, 4)] for t, v in self.curve[::max(1, len(self.curve) // 200)]],
-            "band": asdict(self.band),
-            "limits": asdict(c.planner.limits),
         }
         return MissionResult(summary, None, list(self.curve), track, list(self.viewpoints))
 

@@ -15,32 +15,13 @@ pallet jack's handle, which fall between the sparse rays, are mapped.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from edge.explore.config import MapConfig
 from shared.camera import Camera, check_pose
 from shared.errors import InputError
 
 UNKNOWN, FREE, OCCUPIED = np.int8(-1), np.int8(0), np.int8(1)
-
-
-@dataclass
-class MapConfig:
-    """Voxel size and the log-odds model."""
-
-    voxel: float = 0.2
-    l_hit: float = 0.85
-    l_miss: float = -0.4
-    l_min: float = -2.0
-    l_max: float = 3.5
-    occupied_above: float = 0.6
-    free_below: float = -0.3
-    max_range: float = 8.0
-    stride: int = 4
-    sticky: bool = True  # an OCCUPIED voxel ignores later misses (see the module docstring)
-    hit_stride: int = 1  # pixels whose surface point is marked occupied (rays are marched every ``stride``)
-    hit_range: float = 4.0  # ... within this z-depth
 
 
 class OccupancyMap:

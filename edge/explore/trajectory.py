@@ -10,22 +10,12 @@ position and velocity (``Q0 = p - v dt``, ``Q1 = p``, ``Q2 = p + v dt``) and end
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from edge.explore.config import TrajectoryLimits
 from shared.errors import InputError
 
 _M = np.array([[1, 4, 1, 0], [-3, 0, 3, 0], [3, -6, 3, 0], [-1, 3, -3, 1]], dtype=np.float64) / 6.0
-
-
-@dataclass
-class TrajectoryLimits:
-    v_max: float = 1.0
-    yaw_max: float = 1.0
-    a_max: float = 1.0
-    dt: float = 0.25
-    margin: float = 0.95  # fraction of the limits used by the control polygon
 
 
 class BSpline:

@@ -14,35 +14,12 @@ than ``min_depth``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from edge.sim.config import CameraConfig
 from edge.sim.world import World
-from shared.camera import Camera, check_pose
+from shared.camera import check_pose
 from shared.errors import InputError
-
-
-@dataclass
-class CameraConfig:
-    """Intrinsics and range of the simulated RGB-D camera (default: 320x240, 90 x 74 deg field of view)."""
-
-    width: int = 320
-    height: int = 240
-    fx: float = 160.0
-    fy: float = 160.0
-    cx: float | None = None
-    cy: float | None = None
-    min_depth: float = 0.2
-    max_depth: float = 8.0
-    noise: bool = False
-    noise_coeff: float = 0.005  # sigma(z) = noise_coeff * z^2 (D455: ~2 % RMS at 4 m)
-    ambient: float = 0.45
-
-    def camera(self) -> Camera:
-        cx = self.width / 2 if self.cx is None else self.cx  # centred (pixel centres at +0.5, shared.camera)
-        cy = self.height / 2 if self.cy is None else self.cy
-        return Camera(self.width, self.height, self.fx, self.fy, cx, cy)
 
 
 def build_scene(world: World):

@@ -12,24 +12,13 @@ positions within range are tried per sample.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from edge.explore.paths import BandConfig
 from edge.sim.camera import RGBDCamera
+from edge.sim.config import CoverageConfig
 from edge.sim.world import sample_surface
 from shared.camera import Camera, check_pose, invert_pose
-
-
-@dataclass
-class CoverageConfig:
-    n_samples: int = 20000
-    cell: float = 0.2
-    spacing: float = 0.6  # between candidate positions when testing reachability
-    n_candidates: int = 24
-    depth_tol: float = 0.06
-    depth_tol_rel: float = 0.01
 
 
 def truth_traversable(cam: RGBDCamera, lo: np.ndarray, shape: tuple[int, int], cell: float, band: BandConfig

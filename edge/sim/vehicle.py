@@ -32,7 +32,6 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -61,49 +60,11 @@ from edge.autopilot import (
     yaw_enu_to_ned,
     yaw_ned_to_enu,
 )
+from edge.sim.config import VehicleConfig
 from shared.errors import InputError
 
 GUIDED = ARDU_GUIDED  # ArduCopter's GUIDED custom mode number
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED = 0, 1, 2, 3
-
-
-@dataclass
-class OdometryConfig:
-    """What the vehicle's state estimator (visual-inertial odometry) reports against the truth.
-
-    Horizontal position error: a random walk whose step has standard deviation ``drift_pos`` metres per square
-    root of a metre travelled (0.01: ~0.1 m after 100 m); yaw error: a random walk of ``drift_yaw`` rad per
-    square root of a simulated second (0.0005: ~0.7 deg after 10 min). Altitude has no drift (range finder).
-    Every report adds white noise: ``noise_pos`` metres per axis, ``noise_yaw`` rad. Zeros give perfect odometry.
-    """
-
-    drift_pos: float = 0.01
-    drift_yaw: float = 0.0005
-    noise_pos: float = 0.003
-    noise_yaw: float = 0.001
-    seed: int = 0
-
-
-@dataclass
-class VehicleConfig:
-    autopilot: str = "px4"  # "px4" | "ardupilot": which rules and mode numbers the vehicle follows
-    v_max: float = 1.5
-    v_z_max: float = 1.0
-    v_land: float = 0.7
-    a_max: float = 2.0
-    yaw_rate_max: float = 1.5
-    kp: float = 1.5
-    k_yaw: float = 3.0
-    radius: float = 0.15
-    ground_clearance: float = 0.3
-    heartbeat_timeout: float = 5.0  # wall seconds without a companion HEARTBEAT: no arming / LAND failsafe
-    setpoint_timeout: float = 0.5  # simulated seconds (PX4 COM_OF_LOSS_T)
-    offboard_min_setpoints: int = 3  # in the last simulated second before OFFBOARD is accepted
-    odometry: OdometryConfig = field(default_factory=OdometryConfig)
-
-    def __post_init__(self) -> None:
-        if self.autopilot not in ("px4", "ardupilot"):
-            raise InputError(f"vehicle autopilot must be 'px4' or 'ardupilot', got {self.autopilot!r}")
 
 
 def _wrap(a: float) -> float:
