@@ -18,7 +18,8 @@ DATA = Path(os.environ.get("EXPLOREGS_DATA", REPO.parent / "shared" / "data"))  
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("DO_NOT_TRACK", "1")
 # one Prefect home (its SQLite database) per pytest-xdist worker: workers never share a database
-os.environ.setdefault("PREFECT_HOME", str(REPO / ".pytest_prefect_home" / os.environ.get("PYTEST_XDIST_WORKER", "main")))
+WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
+os.environ.setdefault("PREFECT_HOME", str(REPO / ".pytest_prefect_home" / WORKER))
 os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
 
 
