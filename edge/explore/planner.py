@@ -12,34 +12,18 @@ when no viewpoint is reachable. A cluster whose viewpoint was reached but that i
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from edge.explore.config import PlannerConfig
 from edge.explore.frontiers import FrontierCluster, cluster_frontiers, fill_holes, frontier_mask
-from edge.explore.occupancy import FREE, MapConfig, OccupancyMap
-from edge.explore.paths import BandConfig, GridGraph, nearest_free, shortcut, traversable_grid
+from edge.explore.occupancy import FREE, OccupancyMap
+from edge.explore.paths import GridGraph, nearest_free, shortcut, traversable_grid
 from edge.explore.tour import cost_matrix, eq1_cost, solve_atsp
-from edge.explore.trajectory import BSpline, TrajectoryLimits, plan_trajectory
-from edge.explore.viewpoints import Viewpoint, ViewpointConfig, best_viewpoint, known_free_at
+from edge.explore.trajectory import BSpline, plan_trajectory
+from edge.explore.viewpoints import Viewpoint, best_viewpoint, known_free_at
 from shared.camera import Camera
-
-
-@dataclass
-class PlannerConfig:
-    map: MapConfig = field(default_factory=MapConfig)
-    band: BandConfig = field(default_factory=BandConfig)
-    view: ViewpointConfig = field(default_factory=ViewpointConfig)
-    limits: TrajectoryLimits = field(default_factory=TrajectoryLimits)
-    max_viewpoints: int = 16
-    tsp_time_ms: int = 10
-    tsp_guided: bool = False  # greedy descent: deterministic and ~2 ms; guided local search runs to the limit
-    cluster_block: float = 2.0
-    exhausted_radius: float = 0.8
-    min_cluster: int = 10
-    reuse_radius: float = 0.3
-    max_new_views: int = 6  # bounds the replan time; deterministic, unlike a time budget
-    clear_radius: float = 0.5  # never-observed voxels this close to the vehicle are free (it is there)
 
 
 @dataclass

@@ -15,26 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from edge.explore.config import ViewpointConfig
 from edge.explore.frontiers import FrontierCluster
 from edge.explore.occupancy import OCCUPIED, UNKNOWN, OccupancyMap
 from edge.explore.paths import BandConfig
 
 _N6 = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)])
-
-
-@dataclass
-class ViewpointConfig:
-    radii: tuple[float, ...] = (1.2, 2.0, 3.0, 4.0)
-    n_angles: int = 12
-    n_heights: int = 3
-    hfov: float = np.radians(90.0)
-    vfov: float = np.radians(73.7)
-    fov_margin: float = 0.85
-    min_range: float = 0.4
-    max_range: float = 6.0
-    max_points: int = 16
-    max_candidates: int = 16
-    min_utility: float = 40.0
 
 
 @dataclass

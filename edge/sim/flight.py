@@ -10,14 +10,14 @@ record (:mod:`edge.record`). ``mode="sweep"`` flies the lawn-mower baseline (:mo
 
 from __future__ import annotations
 
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
 from edge.autopilot import VehicleState
-from edge.mission import Capture, Flight, MissionConfig, MissionResult, VehicleLink
+from edge.mission import Capture, Flight, MissionResult, VehicleLink
 from edge.sim.camera import RGBDCamera, vehicle_camera_pose
+from edge.sim.config import MissionConfig
 from edge.sim.coverage import CoverageModel
 from edge.sim.world import World, load_world
 from shared.errors import InputError
@@ -107,7 +107,6 @@ def run_mission(config: MissionConfig, out_dir: str | Path | None = None, progre
     finally:
         veh.close()
     res.summary.update({"world": str(rig.world.path), "reachable_samples": int(rig.coverage.reachable.sum()),
-                        "camera": asdict(c.camera), "odometry": asdict(c.vehicle.odometry),
                         "vehicle": "simulated (lock-step)" if vehicle is None else "external autopilot"})
     if writer is not None:
         writer.finish(flight, res.summary, res.trajectory, {"source": "exploregs simulate",
