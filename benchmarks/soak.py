@@ -319,7 +319,9 @@ def main(argv: list[str] | None = None) -> int:
     settled = (out / "logs" / "server.log").read_text(errors="replace").count(": settled (")
     print(f"missions the server let go of once settled: {settled}")
     print(f"load average at the end {os.getloadavg()[0]:.1f}; logs in {out / 'logs'}")
-    (out / "soak.json").write_text(json.dumps({**res, "memory": mem, "memory_flat": flat}, indent=1))
+    (out / "soak.json").write_text(json.dumps({**res, "memory": mem, "memory_flat": flat,  # the samples: to judge again
+                                               "rss_samples": [[round(t, 1), r, pid, round(mb, 2)]
+                                                               for t, r, pid, mb in soak.memory]}))
     return 0 if res["lost"] == 0 and res["duplicated"] == 0 and flat else 1
 
 

@@ -22,11 +22,10 @@ SHARED_MEMORY = False
 """Zenoh's shared-memory transport (on by default in zenoh 1.x: every session that sends a message over 3 kB to
 a process on the same host makes a 16 MiB pool for it) stays off. A process that receives such buffers (the
 router, the server) maps and mlocks each sender's pool and keeps it after the sender is gone (eclipse-zenoh/zenoh
-#2787, open in 1.9 and 1.10): a router on the ground station grows 16 MiB with every mission's edge process.
-Measured (a router, 20 client sessions one after another putting 300 x 60 kB each, zenoh 1.10.2): router RSS
-64 -> 380 MiB after the 1st and the 20th session, 25 /dev/shm mappings holding 351 MiB, with it on; 30 -> 30 MiB
-off. Drones reach the ground
-station over a network, where shared memory never applies."""
+#2787, reported on 1.9, seen here on 1.10.2): a router on the ground station grows 16 MiB with every mission's
+edge process. Measured (``benchmarks/router_sessions.py --sessions 20 --puts 300``): the router's RSS 29 -> 333 MiB
+over the 20 sessions, 22 /dev/shm segments mapped, with this set True; 29 -> 31 MiB and none as it is. Drones
+reach the ground station over a network, where shared memory never applies."""
 
 
 @dataclass(frozen=True)
