@@ -3,8 +3,9 @@
     flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/transport.py [--drones 1,4] [--replay DIR]
         [--target sink|server] [--modes rate,burst,drain]
 
-Per run: a router process, the ground station (``--target server``: ``exploregs server --store --no-in-flight``,
-its per-keyframe work off so that it measures the transport, edges leaving at landing once acknowledged; ``sink``,
+Per run: a router process, the ground station (``--target server``: ``exploregs server --store-only``,
+storing and acknowledging, no reconstruction, so that it measures the transport and the store, edges leaving at
+landing once acknowledged, latency and rate from the server's own tables; ``sink``,
 the default: ``tests/wire_sink.py``, a storing
 subscriber that validates and appends each message and answers ``stored``) and N ``exploregs edge --replay DIR``
 processes, in three modes: ``rate`` (``--speed 1``, the recorded frame rate: the latency a flying drone sees),
@@ -59,8 +60,8 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
             p.wait(300)
     store = tmp / "store"
     if target == "server":
-        gs = start(["exploregs", "server", "--connect", ep, "--store", str(store), "--no-in-flight",
-                    "--complete-timeout", "1"], tmp / "server.log", cwd=REPO, ready="ready")
+        gs = start(["exploregs", "server", "--connect", ep, "--store", str(store), "--store-only"],
+                   tmp / "server.log", cwd=REPO, ready="ready")
     else:
         gs = start(["tests.wire_sink", "--connect", ep, "--out", str(store), "--summary"], tmp / "sink.log",
                    cwd=REPO, ready="sink ready")
@@ -75,16 +76,20 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
                                  cwd=REPO)))
     rcs = [p.wait(300) for _, p in edges]
     wall = time.perf_counter() - t0
+    if target == "server" and not any(rcs):
+        stored = server_tables(store, [ln["keyframes"] for ln in links_of(edges)])
     stop(gs, signal.SIGINT)
     stop(router, signal.SIGINT)
     if any(rcs):
         raise SystemExit(f"edge exit codes {rcs}; see {tmp}")
-    links = [json.loads((out / "link.json").read_text()) for out, _ in edges]
+    links = links_of(edges)
     row = {"drones": n, "wall_s": wall, "kf_per_s": [ln["keyframes_per_s"] for ln in links],
            "keyframes": [ln["keyframes"] for ln in links], "kf_bytes": float(np.mean([ln["keyframe_bytes_mean"]
                                                                                    for ln in links])),
            "ack_p50": float(np.mean([ln["ack_latency_ms_p50"] for ln in links])),
            "ack_p95": float(max(ln["ack_latency_ms_p95"] for ln in links))}
+    if target == "server":  # the store's own tables: the drone's publish time beside the server's store time
+        row.update(stored)
     if target == "sink":  # keyframes/s from the first keyframe published to the last one stored, per drone
         lat, fb, kb, rates, counts = [], [], [], [], []
         for k in range(n):
@@ -107,6 +112,40 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
                    kf_feat_bytes=float(np.mean(kb) + np.mean(fb)), n_messages=len(lat), kf_per_s=rates,
                    keyframes=counts, kf_bytes=float(np.mean(kb)))
     return row
+
+
+def links_of(edges: list) -> list[dict]:
+    return [json.loads((out / "link.json").read_text()) for out, _ in edges]
+
+
+def server_tables(store: Path, expected: list[int], timeout: float = 30.0) -> dict:
+    """Latency and rate from ``exploregs server``'s Parquet tables (``published``: the drone's publish time,
+    ``received``: when the server stored it; one clock on loopback), once each drone's ``expected`` keyframes (its
+``link.json`` count) are in them."""
+    n = len(expected)
+    import pyarrow.parquet as pq
+
+    deadline = time.monotonic() + timeout
+    while True:
+        tabs = {}
+        for k in range(n):
+            folder = store / "bench" / f"d{k}" / f"n{n}" / "tables"
+            tabs[k] = {f.stem: pq.read_table(f).to_pylist() for f in folder.glob("*.parquet")} \
+                if folder.is_dir() else {}
+        if all(len(tabs[k].get("keyframes", [])) == e for k, e in enumerate(expected)):
+            break
+        if time.monotonic() > deadline:
+            raise SystemExit(f"the server's tables under {store} did not fill within {timeout} s")
+        time.sleep(0.5)
+    lat, rates, counts = [], [], []
+    for t in tabs.values():
+        for rows in t.values():
+            lat += [1e3 * (r["received"] - r["published"]) for r in rows if r.get("published") is not None]
+        kf = [(r["published"], r["received"]) for r in t["keyframes"] if r.get("published") is not None]
+        rates.append(len(kf) / (max(r for _, r in kf) - min(p for p, _ in kf)))
+        counts.append(len(kf))
+    return {"stored_p50": float(np.percentile(lat, 50)), "stored_p95": float(np.percentile(lat, 95)),
+            "n_messages": len(lat), "kf_per_s": rates, "keyframes": counts}
 
 
 def main(argv: list[str] | None = None) -> int:

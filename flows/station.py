@@ -24,6 +24,7 @@ import logging
 import os
 import queue
 import socket
+import struct
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -42,6 +43,10 @@ from shared.transport import TLS, open_session
 LOG = logging.getLogger("exploregs.server")
 STAGES = ("select", "pointmaps", "align", "train", "eval", "report")
 MAX_POINTS_SENT = 20_000
+INGEST_THREADS = 4
+DATASET_EVERY = 1.0
+"""s between rewrites of a streaming mission's dataset files (transforms.json, pairs.json: each rewrite is the whole
+mission's; the journal, not these, is what a message's acknowledgement rests on)"""
 
 
 @dataclass
@@ -101,8 +106,12 @@ class Station:
         self._decls.append(s.liveliness().declare_subscriber(wire.pattern(wire.PRESENCE), self._on_presence,
                                                              history=True))
         self._decls.append(s.liveliness().declare_token(wire.server_presence_key(self.cfg.server_id)))
-        self._ingest = threading.Thread(target=self._ingest_loop, name="ingest", daemon=True)
-        self._ingest.start()
+        # a few ingest threads: storing is mostly file writes and fsyncs, which release the GIL, so several drones'
+        # messages are stored at once (one mission's are serialised by its lock; order never matters, seq does)
+        self._ingest = [threading.Thread(target=self._ingest_loop, name=f"ingest-{k}", daemon=True)
+                        for k in range(INGEST_THREADS)]
+        for t in self._ingest:
+            t.start()
         for k in self.store.known():  # a restarted server resumes every mission it has on disk
             m = self.store.get(*k)
             n, secs = m.loaded
@@ -136,35 +145,38 @@ class Station:
     # ------------------------------------------------------------------ ingest
 
     def _on_sample(self, sample) -> None:
-        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes()))
+        att = sample.attachment
+        sent = struct.unpack("<d", att.to_bytes())[0] if att is not None and len(att.to_bytes()) == 8 else None
+        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes(), sent))
 
     def _ingest_loop(self) -> None:
         while not self.stop.is_set():
             try:
-                key, payload = self._inbox.get(timeout=0.2)
+                key, payload, sent = self._inbox.get(timeout=0.2)
             except queue.Empty:
                 continue
             try:
-                self.ingest(key, payload)
+                self.ingest(key, payload, sent)
             except Exception as e:  # noqa: BLE001 - one bad message must not stop the server
                 LOG.exception("ingest of %s failed: %s", key, e)
 
-    def ingest(self, key: str, payload: bytes) -> bool:
-        """Validate and store one message; False for a duplicate or a refusal (logged and published)."""
+    def ingest(self, key: str, payload: bytes, sent: float | None = None) -> bool:
+        """Validate and store one message; False for a duplicate or a refusal (logged and published). ``sent``:
+        the drone's publish time (its clock; the attachment the edge puts), stored beside the server's own."""
         try:
             k = wire.parse_key(key)
             rec = wire.decode(key, payload) if k.topic in wire.EDGE_TOPICS else None
             if rec is None:
                 raise InputError(f"{key}: topic {k.topic!r} is not an edge topic")
             m = self.store.get(*k.mission_key)
-            if not m.add(k.topic, k.id, rec, payload, key):
-                self.counts["duplicates"] += 1
+            if not m.add(k.topic, k.id, rec, payload, key, sent):
+                self._count("duplicates")
                 LOG.debug("duplicate dropped: %s", key)
                 return False
         except InputError as e:
             self.refuse(key, str(e))
             return False
-        self.counts["stored"] += 1
+        self._count("stored")
         if k.topic == "status":
             LOG.info("%s: status %s (last_seq %d, %s)", m.name, rec["state"], rec["last_seq"], rec["message"])
         elif k.topic == "keyframe" and len(m.keyframe_indices()) % 10 == 1:
@@ -175,13 +187,17 @@ class Station:
 
     def refuse(self, key: str, reason: str) -> None:
         """Log a refused message and tell its drone on ``result/refusal`` (when the key names a mission)."""
-        self.counts["refused"] += 1
+        self._count("refused")
         LOG.warning("refused %s: %s", key, reason)
         try:
             k = wire.parse_key(key)
         except InputError:
             return
         self.publish(k.mission_key, "result/refusal", {"key": key, "reason": reason, "stamp": time.time()})
+
+    def _count(self, what: str) -> None:
+        with self._lock:
+            self.counts[what] += 1
 
     def _on_stored_query(self, query) -> None:
         key = str(query.key_expr)
@@ -242,6 +258,7 @@ class MissionWorker(threading.Thread):
         self._waits = ""  # why the in-flight work last waited
         self._scene: tuple[int, object] | None = None  # (alignment number, its training scene)
         self._tables_t = 0.0
+        self._dataset_t = 0.0
         self._finished_seen: float | None = None
         self._progress = {"stage": "waiting", "done": 0, "total": len(STAGES), "message": ""}
         self._beat = {"stage": "select", "t": time.time(), "msg": ""}
@@ -259,10 +276,14 @@ class MissionWorker(threading.Thread):
             self.wake.clear()
             final = False  # an error of the final run fails the mission; one of the in-flight work waits
             try:
-                # the Parquet tables at most every 5 s while messages stream in (and whenever the state settles)
-                tables = time.time() - self._tables_t > 5.0 or m.state in ("landed", "finished", "aborted")
-                if m.write_dataset(tables=tables) and tables:
-                    self._tables_t = time.time()
+                # the dataset at most every DATASET_EVERY s and the Parquet tables every 5 s while messages stream
+                # in (both whenever the state settles): each rewrite costs the whole mission's size
+                settled = m.state in ("landed", "finished", "aborted")
+                tables = time.time() - self._tables_t > 5.0 or settled
+                if settled or time.time() - self._dataset_t >= DATASET_EVERY:
+                    self._dataset_t = time.time()
+                    if m.write_dataset(tables=tables) and tables:
+                        self._tables_t = time.time()
                 if self.done_flag.is_file() or not self.station.cfg.reconstruct:
                     continue
                 if m.state == "finished":
@@ -314,6 +335,7 @@ class MissionWorker(threading.Thread):
         m, cfg, run_dir = self.m, self.cfg, self.run_dir
         if len(m.keyframe_indices()) < 2:
             return
+        m.write_dataset(tables=False)  # the views stored so far (the loop rewrites it at most once a second)
         with self.station.heavy:
             run_dir.mkdir(parents=True, exist_ok=True)
             ds = pipeline.open_run_dataset(cfg)

@@ -3,7 +3,9 @@
 ``STORE/<fleet>/<drone>/<mission>/`` is a mission dataset every command reads (``images/NNNNNN.<ext>``,
 ``depth/`` for RGB-D, ``transforms.json`` with the drone's odometry, ``pairs.json``, ``mission.json``) plus
 ``tables/*.parquet`` (keyframes, frames, features, pairs, telemetry, status: what arrived, one row a message, the
-drone's ``stamp`` as sent and ``received``, the arrival time by this server's clock).
+drone's ``stamp`` as sent, ``received``, when it was stored by this server's clock, and ``published``, when the
+drone published it by the drone's clock: their difference is the link's latency where the clocks agree, and None for
+messages read back from the journal by a restarted server).
 
 The journal ``.wire/<topic>/<id>.arrow`` holds each accepted message as it came (written, fsynced and renamed
 before it counts as stored), so a message is stored at most once per (fleet, drone, mission, topic, id) and a
@@ -85,8 +87,10 @@ class Mission:
 
     # ------------------------------------------------------------------ ingest
 
-    def add(self, topic: str, item: str | None, rec: dict, payload: bytes, key: str) -> bool:
-        """Store one decoded message durably; False when (topic, id) was stored before (a duplicate).
+    def add(self, topic: str, item: str | None, rec: dict, payload: bytes, key: str,
+            sent: float | None = None) -> bool:
+        """Store one decoded message durably; False when (topic, id) was stored before (a duplicate). ``sent``:
+        when the drone published it, by the drone's clock (the tables' ``published``; None when not attached).
 
         A message that contradicts what is stored (a frame index sent as keyframe and frame) raises InputError.
         """
@@ -107,7 +111,7 @@ class Mission:
             elif topic in ("pairs", "telemetry") and int(rec["seq"]) != int(item):
                 raise InputError(f"{key}: payload seq {rec['seq']} differs from the key's id {item}")
             _atomic_write(self.journal / topic / f"{ident}.arrow", payload)
-            self._apply(topic, ident, rec, time.time())
+            self._apply(topic, ident, rec, time.time(), sent)
             return True
 
     def _write_view(self, topic: str, rec: dict) -> None:
@@ -116,11 +120,12 @@ class Mission:
         if rec["depth"]:
             _atomic_write(self.root / "depth" / f"{idx:06d}.png", rec["depth"])
 
-    def _apply(self, topic: str, ident: str, rec: dict, received: float) -> None:
-        """Index a stored message; ``received`` is when it arrived by this server's clock (the drone's ``stamp``
-        stays as sent: ordering goes by seq and frame index, never by either clock)."""
+    def _apply(self, topic: str, ident: str, rec: dict, received: float, sent: float | None = None) -> None:
+        """Index a stored message; ``received`` is when it was stored by this server's clock, ``sent`` when the
+        drone published it by the drone's (the drone's ``stamp`` stays as sent: ordering goes by seq and frame
+        index, never by either clock)."""
         seq = int(rec["seq"])
-        rec = {**rec, "received": received}
+        rec = {**rec, "received": received, "published": sent}
         self.stored[(topic, ident)] = seq
         self.seqs.add(seq)
         self._ranges = wire.to_ranges(self.seqs)
@@ -131,6 +136,7 @@ class Mission:
             self.views[int(rec["index"])] = meta
         elif topic == "features":
             self.features[int(rec["index"])] = {"seq": seq, "index": int(rec["index"]), "received": received,
+                                                "published": sent,
                                                 "n_keypoints": len(rec["keypoints"]),
                                                 "n_words": len(rec["bow_words"])}
         elif topic == "pairs":
@@ -252,7 +258,8 @@ class Mission:
             "frames": [{k: v for k, v in r.items() if k != "topic"} for i, r in sorted(self.views.items())
                        if r["topic"] == "frame"],
             "features": [self.features[i] for i in sorted(self.features)],
-            "pairs": [{"seq": s, "i": i, "j": j, "score": sc, "received": self.pairs[s]["received"]}
+            "pairs": [{"seq": s, "i": i, "j": j, "score": sc, "received": self.pairs[s]["received"],
+                       "published": self.pairs[s]["published"]}
                       for s in sorted(self.pairs)
                       for i, j, sc in zip(self.pairs[s]["i"], self.pairs[s]["j"], self.pairs[s]["score"],
                                           strict=True)],

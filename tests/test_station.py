@@ -77,6 +77,10 @@ def test_a_mission_streams_in_and_its_results_come_back(fleet_factory, tmp_path)
     assert tables["telemetry"].num_rows == 10 and tables["features"].num_rows == n_kf
     assert json.loads((root / "mission.json").read_text())["state"] == "finished"
     assert "9000" not in {str(i) for i in tables["keyframes"].column("index").to_pylist()}
+    # each message's publish time (the drone's clock, from the attachment) beside its store time (the server's)
+    for t in ("keyframes", "frames", "features", "telemetry", "pairs"):
+        rows = tables[t].select(["published", "received"]).to_pylist()
+        assert all(r["published"] is not None and 0 <= r["received"] - r["published"] < 60 for r in rows), (t, rows)
     ran = json.loads((root / "run" / "summary.json").read_text())["seconds"]
     assert {"select", "pointmaps", "align", "train", "eval"} <= set(ran)
     assert (root / "run" / "report.html").is_file()

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import struct
 import sys
 import threading
 import time
@@ -159,8 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     def put(key: str, data: bytes) -> None:
         if key in seq_of:
             first_put.setdefault(seq_of[key], clock())
-        for _ in range(max(1, a.duplicate)):
-            session.put(key, data, congestion_control=block)
+        for _ in range(max(1, a.duplicate)):  # the publish time on the drone's clock, as the edge attaches it
+            session.put(key, data, congestion_control=block, attachment=struct.pack("<d", clock()))
 
     def acked() -> set[int]:
         for reply in session.get(wire.key_expr(a.fleet, a.drone, a.mission, "stored"), timeout=2.0):
