@@ -231,4 +231,6 @@ def test_a_runs_config_json_reruns_to_the_same_outputs(plane, tmp_path):
     assert a1["ate"] == pytest.approx(a2["ate"], rel=1e-6, abs=1e-9)
     t1, t2 = (json.loads((d / "train.json").read_text()) for d in (first, again))
     assert t1["test_images"] == t2["test_images"] and t1["iterations"] == t2["iterations"] == 30
-    assert t1["psnr"] == pytest.approx(t2["psnr"], abs=1e-3) and t1["gaussians"] == t2["gaussians"]
+    # the CPU trainer's parallel float32 reductions sum in thread order: reruns agree to ~1e-3 dB, not bit for bit
+    # (0.0012 dB seen once under load)
+    assert t1["psnr"] == pytest.approx(t2["psnr"], abs=1e-2) and t1["gaussians"] == t2["gaussians"]
