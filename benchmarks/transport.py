@@ -91,10 +91,10 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
     if target == "server":  # the store's own tables: the drone's publish time beside the server's store time
         row.update(stored)
     if target == "sink":  # keyframes/s from the first keyframe published to the last one stored, per drone
-        lat, fb, kb, rates, counts = [], [], [], [], []
+        lat, fb, kb, kf_times = [], [], [], []
         for k in range(n):
             folder = store / "bench" / f"d{k}" / f"n{n}"
-            kf_times = []
+            kf_times.append([])
             for f in folder.glob("*.jsonl"):
                 for line in f.read_text().splitlines():
                     x = json.loads(line)
@@ -102,16 +102,20 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
                         lat.append(1e3 * (x["t_recv"] - x["t_pub"]))
                     if f.stem == "keyframe":
                         kb.append(x["bytes"])
-                        kf_times.append((x["t_pub"], x["t_recv"]))
+                        kf_times[-1].append((x["t_pub"], x["t_recv"]))
                     elif f.stem == "features":
                         fb.append(x["bytes"])
-            span = max(r for _, r in kf_times) - min(p for p, _ in kf_times)
-            rates.append(len(kf_times) / span)
-            counts.append(len(kf_times))
-        row.update(stored_p50=float(np.percentile(lat, 50)), stored_p95=float(np.percentile(lat, 95)),
-                   kf_feat_bytes=float(np.mean(kb) + np.mean(fb)), n_messages=len(lat), kf_per_s=rates,
-                   keyframes=counts, kf_bytes=float(np.mean(kb)))
+        row.update(stored_figures(lat, kf_times), kf_feat_bytes=float(np.mean(kb) + np.mean(fb)),
+                   kf_bytes=float(np.mean(kb)))
     return row
+
+
+def stored_figures(lat_ms: list[float], kf_times: list[list[tuple[float, float]]]) -> dict:
+    """Publish-to-stored p50/p95 over every message (``lat_ms``) and, per drone, keyframes/s from its first
+    keyframe published to its last one stored (``kf_times``: (published, stored) per keyframe)."""
+    return {"stored_p50": float(np.percentile(lat_ms, 50)), "stored_p95": float(np.percentile(lat_ms, 95)),
+            "n_messages": len(lat_ms), "keyframes": [len(kf) for kf in kf_times],
+            "kf_per_s": [len(kf) / (max(r for _, r in kf) - min(p for p, _ in kf)) for kf in kf_times]}
 
 
 def links_of(edges: list) -> list[dict]:
@@ -121,10 +125,10 @@ def links_of(edges: list) -> list[dict]:
 def server_tables(store: Path, expected: list[int], timeout: float = 30.0) -> dict:
     """Latency and rate from ``exploregs server``'s Parquet tables (``published``: the drone's publish time,
     ``received``: when the server stored it; one clock on loopback), once each drone's ``expected`` keyframes (its
-``link.json`` count) are in them."""
-    n = len(expected)
+    ``link.json`` count) are in them."""
     import pyarrow.parquet as pq
 
+    n = len(expected)
     deadline = time.monotonic() + timeout
     while True:
         tabs = {}
@@ -137,15 +141,10 @@ def server_tables(store: Path, expected: list[int], timeout: float = 30.0) -> di
         if time.monotonic() > deadline:
             raise SystemExit(f"the server's tables under {store} did not fill within {timeout} s")
         time.sleep(0.5)
-    lat, rates, counts = [], [], []
-    for t in tabs.values():
-        for rows in t.values():
-            lat += [1e3 * (r["received"] - r["published"]) for r in rows if r.get("published") is not None]
-        kf = [(r["published"], r["received"]) for r in t["keyframes"] if r.get("published") is not None]
-        rates.append(len(kf) / (max(r for _, r in kf) - min(p for p, _ in kf)))
-        counts.append(len(kf))
-    return {"stored_p50": float(np.percentile(lat, 50)), "stored_p95": float(np.percentile(lat, 95)),
-            "n_messages": len(lat), "kf_per_s": rates, "keyframes": counts}
+    lat = [1e3 * (r["received"] - r["published"]) for t in tabs.values() for rows in t.values() for r in rows
+           if r.get("published") is not None]
+    return stored_figures(lat, [[(r["published"], r["received"]) for r in t["keyframes"]
+                                 if r.get("published") is not None] for t in tabs.values()])
 
 
 def main(argv: list[str] | None = None) -> int:

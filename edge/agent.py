@@ -30,7 +30,6 @@ import json
 import logging
 import math
 import secrets
-import struct
 import sys
 import threading
 import time
@@ -189,7 +188,7 @@ class EdgeLink:
                 now = time.time()
                 try:
                     self.session.put(m.key, m.payload, congestion_control=self._z.CongestionControl.BLOCK,
-                                     attachment=struct.pack("<d", now))
+                                     attachment=wire.sent_attachment(now))
                 except Exception as e:  # noqa: BLE001 - the session is down: keep the spool, retry later
                     LOG.warning("publish of %s failed: %s", m.key, e)
                     break

@@ -25,7 +25,6 @@ import logging
 import os
 import queue
 import socket
-import struct
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -159,9 +158,7 @@ class Station:
     # ------------------------------------------------------------------ ingest
 
     def _on_sample(self, sample) -> None:
-        att = sample.attachment
-        sent = struct.unpack("<d", att.to_bytes())[0] if att is not None and len(att.to_bytes()) == 8 else None
-        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes(), sent))
+        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes(), wire.sent_time(sample.attachment)))
 
     def _ingest_loop(self) -> None:
         while not self.stop.is_set():
@@ -350,10 +347,10 @@ class MissionWorker(threading.Thread):
             final = False  # an error of the final run fails the mission; one of the in-flight work waits
             try:
                 # the dataset at most every DATASET_EVERY s and the Parquet tables every 5 s while messages stream
-                # in (both whenever the state settles): each rewrite costs the whole mission's size
-                settled = m.state in ("landed", "finished", "aborted")
-                tables = time.time() - self._tables_t > 5.0 or settled
-                if settled or time.time() - self._dataset_t >= DATASET_EVERY:
+                # in (both on every wake once the drone has landed): each rewrite costs the whole mission's size
+                flown = m.state in ("landed", "finished", "aborted")
+                tables = time.time() - self._tables_t > 5.0 or flown
+                if flown or time.time() - self._dataset_t >= DATASET_EVERY:
                     self._dataset_t = time.time()
                     if m.write_dataset(tables=tables) and tables:
                         self._tables_t = time.time()

@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -184,6 +185,17 @@ def parse_key(key: str) -> Key:
 def server_presence_key(server_id: str) -> str:
     """The liveliness token a server declares: ``exploregs/_server/<server_id>/_/presence``."""
     return f"{PREFIX}/_server/{check_chunk('server', server_id)}/_/{PRESENCE}"
+
+
+def sent_attachment(t: float) -> bytes:
+    """The attachment an edge puts on each message: its publish time (the sender's wall clock, float64 seconds)."""
+    return struct.pack("<d", t)
+
+
+def sent_time(attachment) -> float | None:  # noqa: ANN001 - a zenoh ZBytes or None
+    """The publish time of :func:`sent_attachment`, or None for a message without one (or another attachment)."""
+    raw = attachment.to_bytes() if attachment is not None else b""
+    return struct.unpack("<d", raw)[0] if len(raw) == 8 else None
 
 
 # ---------------------------------------------------------------- encode / decode

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import struct
 import sys
 import threading
 import time
@@ -161,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         if key in seq_of:
             first_put.setdefault(seq_of[key], clock())
         for _ in range(max(1, a.duplicate)):  # the publish time on the drone's clock, as the edge attaches it
-            session.put(key, data, congestion_control=block, attachment=struct.pack("<d", clock()))
+            session.put(key, data, congestion_control=block, attachment=wire.sent_attachment(clock()))
 
     def acked() -> set[int]:
         for reply in session.get(wire.key_expr(a.fleet, a.drone, a.mission, "stored"), timeout=2.0):

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import struct
 import sys
 import threading
 import time
@@ -46,8 +45,7 @@ class Sink:
         t_recv = time.time()
         key = str(sample.key_expr)
         payload = sample.payload.to_bytes()
-        att = sample.attachment
-        t_pub = struct.unpack("<d", att.to_bytes())[0] if att is not None and len(att.to_bytes()) == 8 else None
+        t_pub = wire.sent_time(sample.attachment)
         try:
             k = wire.parse_key(key)
             rec = wire.decode(k.topic, payload)
