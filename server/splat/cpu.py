@@ -1,20 +1,22 @@
 """Fast CPU backend: tile-based compositing of projected 2D Gaussians, forward and backward, in numba.
 
-The image is cut into 16x16 tiles. Each Gaussian is binned into the tiles its *exact* footprint touches:
+The image is cut into 8x8 tiles. Each Gaussian is binned into the tiles its *exact* footprint touches:
 the box of the ellipse ``sigma <= ln(255 o)`` (outside it ``alpha < 1/255`` and the Gaussian is skipped
 anyway), so the result equals dense per-pixel compositing (:mod:`server.splat.reference`). Tiles are the
 parallel unit (``numba.prange``); inside a tile Gaussians are visited front to back and only the rows of
-their box are touched, each row one branch-free 16-lane loop that LLVM turns into SIMD code (``exp`` is a
-polynomial, :func:`_exp_neg`, since a libm call would stop the vectoriser; measured 3-4x faster than the
-scalar loop with per-pixel branches that this replaced). A tile's per-pixel state lives in one array (planes at
-constant offsets, so LLVM proves they do not alias and drops its run-time alias checks), every lane value is in
-the kernel's dtype (an int64 counter or index would halve the vector width), and a row is skipped where the
-Gaussian's ellipse misses it (:func:`_row_span`): together 1.8x (forward) and 2-2.7x (backward) on a demo-flight
-view, CPU time of one thread. The backward pass walks each tile back to front,
-recovering the transmittance by division (as 3DGS does), writes one gradient row per (tile, Gaussian)
-instance, and a serial pass sums the rows per Gaussian. Memory is linear in the number of instances (about
-the Gaussian count times the tiles each covers). The kernels are compiled for float32 and float64 alike;
-tests run them in float64 against the reference.
+their box are touched, as one flat branch-free loop over those rows' pixels that LLVM turns into SIMD code
+(``exp`` is a polynomial, :func:`_exp_neg`, since a libm call would stop the vectoriser). A tile's per-pixel
+state lives in one array (planes at constant offsets, so LLVM proves they do not alias and drops its run-time
+alias checks), every lane value is in the kernel's dtype (an int64 counter or index would halve the vector
+width), and the loop index is unsigned (numba's negative-index wraparound would stop the vectoriser). Measured
+on a 512x341 castle view with 26k visible Gaussians, one thread, CPU time, against the 16x16 tiles with a
+16-lane loop per row and rows skipped by a per-row ellipse test (whose float64 scalar work cost more than the
+13 % of rows it skipped): forward 1.3x, backward 1.1-1.2x (``benchmarks/splat.py --train`` has the trainer's
+figure). The backward pass walks each tile back to front, recovering the transmittance by division (as 3DGS
+does), writes one gradient column per (tile, Gaussian) instance, and a pass parallel over the nine gradient
+components sums the columns per Gaussian. Memory is linear in the number of instances (about the Gaussian count
+times the tiles each covers). The kernels are compiled for float32 and float64 alike; tests run them in float64
+against the reference.
 
 Derivatives: ``dC/dc_i = alpha_i T_i``, ``dC/dalpha_i = T_i (c_i - R_i)`` with ``R_i`` the colour behind
 ``i`` (background included) normalised by ``T_{i+1}``, ``d(1 - T_N)/dalpha_i = T_N / (1 - alpha_i)``; where
@@ -30,7 +32,7 @@ import numba as nb
 import numpy as np
 import torch
 
-TILE = 16
+TILE = 8
 _ALPHA_MIN = 1.0 / 255.0
 _ALPHA_MAX = 0.99
 _T_MIN = 1e-4
@@ -96,27 +98,7 @@ def _bin(means2d, conics, opac, order, width, height, tile):
 
 
 _F32 = np.float32
-HALF = TILE // 2  # the lanes of one 256-bit float32 vector: a row of a tile is two, each skipped where the
-# Gaussian's ellipse misses it
-
-
-@nb.njit(cache=True, inline="always")
-def _row_span(mx, dy, ha, b, hc, lo, px0):
-    """The half-rows ``h0..h1`` (of ``HALF`` pixels) of a tile row where ``sigma = ha dx^2 + b dx dy + hc dy^2 <= lo``
-    may hold, ``dx = mx - x`` at pixel centres ``x = px0 + lx + 0.5`` (``h1 < h0``: none). Solved in float64 with a
-    margin, so it never drops a pixel that the lane test would keep (the lane test stays the exact rule)."""
-    fa, fb, fd = float(ha), float(b) * float(dy), float(dy)
-    disc = fb * fb - 4.0 * fa * (float(hc) * fd * fd - float(lo))
-    if not (disc >= 0.0) or not (fa > 0.0):
-        return 1, 0
-    sq = math.sqrt(disc)
-    xlo = float(mx) - (sq - fb) / (2.0 * fa) - 0.5 - px0 - 0.01  # lx bounds of the solution, widened
-    xhi = float(mx) + (sq + fb) / (2.0 * fa) - 0.5 - px0 + 0.01
-    if xhi < 0.0 or xlo > TILE - 1.0:
-        return 1, 0
-    l0 = max(0, int(math.floor(xlo)))
-    l1 = min(TILE - 1, int(math.ceil(xhi)))
-    return l0 // HALF, l1 // HALF
+_U = nb.types.uint64  # an unsigned loop index: numba adds no negative-index wraparound, which stops SIMD
 
 
 @nb.njit(cache=True, inline="always", fastmath=True)
@@ -141,7 +123,7 @@ def _exp_neg(s, one):
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
 def _forward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, height, img, tfinal, last):
-    """Front to back per 16x16 tile; each row of a Gaussian's box is one branch-free 16-lane loop (SIMD)."""
+    """Front to back per tile; a Gaussian's rows of the tile are one flat branch-free lane loop (SIMD)."""
     tw = (width + TILE - 1) // TILE
     th = (height + TILE - 1) // TILE
     dt = colors.dtype
@@ -151,16 +133,15 @@ def _forward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, 
         zero = colors[0, 0] * _F32(0.0)  # the kernel dtype (an int literal would promote float32 to float64)
         one, half = zero + _F32(1.0), zero + _F32(0.5)
         amax, tmin, smax = zero + _F32(_ALPHA_MAX), zero + _F32(_T_MIN), zero + _F32(6.0)
-        # the tile's per-pixel state in one array (planes at constant offsets: the compiler sees they do not
-        # alias and vectorises the lane loop without run-time checks): T (negative once the pixel has stopped,
-        # its magnitude kept), the colour so far (3), 1 + the last contributor's place in the tile's list (0: none)
-        S = np.zeros((5, TILE, TILE), dt)
-        S[0] = one
-        xs = np.empty(TILE, dt)  # pixel centres, in the kernel's dtype (int + float32 would promote to float64)
-        ys = np.empty(TILE, dt)
-        for lx in range(TILE):
-            xs[lx] = px0 + lx + half
-            ys[lx] = py0 + lx + half
+        # the tile's per-pixel state in one array, pixel i = ly * TILE + lx (planes at constant offsets: the
+        # compiler sees they do not alias and vectorises the lane loop without run-time checks): T (negative once
+        # the pixel has stopped, its magnitude kept), the colour so far (3), 1 + the last contributor's place in
+        # the tile's list (0: none), the pixel centre x, y (in the kernel's dtype: int + float32 would promote)
+        S = np.zeros((7, TILE * TILE), dt)
+        for i in range(TILE * TILE):
+            S[0, i] = one
+            S[5, i] = px0 + i % TILE + half
+            S[6, i] = py0 + i // TILE + half
         ndone = zero  # counts in the kernel dtype: an int64 lane would halve the SIMD width
         for k in range(starts[t], starts[t + 1]):
             g = inst[k]
@@ -170,50 +151,46 @@ def _forward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, 
             cr, cg, cb = colors[g, 0], colors[g, 1], colors[g, 2]
             lo = logo[g]  # alpha >= 1/255  <=>  sigma <= ln(255 o)
             kk = zero + _F32(k - starts[t] + 1)
-            for y in range(by0, by1 + 1):
-                ly = y - py0
-                dy = my - ys[ly]
-                cy2 = c * dy * dy
-                bdy = b * dy
-                nd = zero
-                h0, h1 = _row_span(mx, dy, a, b, c, lo, px0)
-                if h1 < h0:
-                    continue
-                for lx in range(TILE):
-                    dx = mx - xs[lx]
-                    sigma = (a * dx + bdy) * dx + cy2
-                    tp = S[0, ly, lx]
-                    al = min(amax, o * _exp_neg(min(max(sigma, zero), smax), one))
-                    nt = tp * (one - al)
-                    live = (sigma <= lo) & (tp > zero)
-                    use = live & (nt >= tmin)
-                    stop = live & (nt < tmin)
-                    wt = al * tp if use else zero
-                    S[1, ly, lx] += wt * cr
-                    S[2, ly, lx] += wt * cg
-                    S[3, ly, lx] += wt * cb
-                    S[0, ly, lx] = nt if use else (-tp if stop else tp)
-                    S[4, ly, lx] = kk if use else S[4, ly, lx]
-                    nd += one if stop else zero
-                ndone += nd
+            nd = zero
+            # the box's rows of this tile as one loop; an unsigned index, so numba adds no negative-index
+            # wraparound (which stops the vectoriser), and no per-row work at all
+            for i in range(_U((by0 - py0) * TILE), _U((by1 - py0 + 1) * TILE)):
+                dx = mx - S[5, i]
+                dy = my - S[6, i]
+                sigma = (a * dx + b * dy) * dx + c * dy * dy
+                tp = S[0, i]
+                al = min(amax, o * _exp_neg(min(max(sigma, zero), smax), one))
+                nt = tp * (one - al)
+                live = (sigma <= lo) & (tp > zero)
+                use = live & (nt >= tmin)
+                stop = live & (nt < tmin)
+                wt = al * tp if use else zero
+                S[1, i] += wt * cr
+                S[2, i] += wt * cg
+                S[3, i] += wt * cb
+                S[0, i] = nt if use else (-tp if stop else tp)
+                S[4, i] = kk if use else S[4, i]
+                nd += one if stop else zero
+            ndone += nd
             if ndone >= TILE * TILE:
                 break
         for ly in range(min(TILE, height - py0)):
             for lx in range(min(TILE, width - px0)):
-                y, x = py0 + ly, px0 + lx
-                tt = abs(S[0, ly, lx])
-                img[y, x, 0] = S[1, ly, lx] + tt * bg[0]
-                img[y, x, 1] = S[2, ly, lx] + tt * bg[1]
-                img[y, x, 2] = S[3, ly, lx] + tt * bg[2]
+                y, x, i = py0 + ly, px0 + lx, ly * TILE + lx
+                tt = abs(S[0, i])
+                img[y, x, 0] = S[1, i] + tt * bg[0]
+                img[y, x, 1] = S[2, i] + tt * bg[1]
+                img[y, x, 2] = S[3, i] + tt * bg[2]
                 tfinal[y, x] = tt
-                last[y, x] = S[4, ly, lx]
+                last[y, x] = S[4, i]
 
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
 def _backward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, height, tfinal, last, g_img, g_alpha,
               ginst):
-    """Back to front per tile (16-lane rows as in :func:`_forward`); writes
-    ``ginst[k] = (d mx, d my, d a, d b, d c, d o, d r, d g, d b)`` for every instance ``k``."""
+    """Back to front per tile (one flat lane loop per Gaussian as in :func:`_forward`); writes
+    ``ginst[:, k] = (d mx, d my, d a, d b, d c, d o, d r, d g, d b)`` for every instance ``k`` (zeros where the
+    tile's pixels stopped before it)."""
     tw = (width + TILE - 1) // TILE
     th = (height + TILE - 1) // TILE
     dt = colors.dtype
@@ -223,25 +200,26 @@ def _backward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width,
         zero = colors[0, 0] * _F32(0.0)  # the kernel dtype (an int literal would promote float32 to float64)
         one, half = zero + _F32(1.0), zero + _F32(0.5)
         amax, smax = zero + _F32(_ALPHA_MAX), zero + _F32(6.0)
-        # the tile's per-pixel state in one array (planes at constant offsets, so the compiler sees that the
-        # planes do not alias and vectorises the lane loop without run-time checks): T, the colour behind (3),
-        # d loss / d colour (3), d loss / d alpha_out * T_final, the place of the last contributor
-        S = np.zeros((9, TILE, TILE), dt)
-        xs = np.empty(TILE, dt)  # pixel centres, in the kernel's dtype (int + float32 would promote to float64)
-        ys = np.empty(TILE, dt)
-        for lx in range(TILE):
-            xs[lx] = px0 + lx + half
-            ys[lx] = py0 + lx + half
+        # the tile's per-pixel state in one array, pixel i = ly * TILE + lx (planes at constant offsets, so the
+        # compiler sees that they do not alias): T, the colour behind (3), d loss / d colour (3), d loss / d
+        # alpha_out * T_final, the place of the last contributor, the pixel centre x, y
+        S = np.zeros((11, TILE * TILE), dt)
+        for i in range(TILE * TILE):
+            S[9, i] = px0 + i % TILE + half
+            S[10, i] = py0 + i // TILE + half
         nmax = 0
         for ly in range(min(TILE, height - py0)):
             for lx in range(min(TILE, width - px0)):
-                y, x = py0 + ly, px0 + lx
-                S[0, ly, lx] = tfinal[y, x]
-                S[1, ly, lx], S[2, ly, lx], S[3, ly, lx] = bg[0], bg[1], bg[2]
-                S[4, ly, lx], S[5, ly, lx], S[6, ly, lx] = g_img[y, x, 0], g_img[y, x, 1], g_img[y, x, 2]
-                S[7, ly, lx] = g_alpha[y, x] * tfinal[y, x]
-                S[8, ly, lx] = last[y, x]
+                y, x, i = py0 + ly, px0 + lx, ly * TILE + lx
+                S[0, i] = tfinal[y, x]
+                S[1, i], S[2, i], S[3, i] = bg[0], bg[1], bg[2]
+                S[4, i], S[5, i], S[6, i] = g_img[y, x, 0], g_img[y, x, 1], g_img[y, x, 2]
+                S[7, i] = g_alpha[y, x] * tfinal[y, x]
+                S[8, i] = last[y, x]
                 nmax = max(nmax, int(last[y, x]))
+        for k in range(starts[t] + nmax, starts[t + 1]):  # behind every pixel's last contributor: no gradient
+            for j in range(9):
+                ginst[j, k] = zero
         for k in range(starts[t] + nmax - 1, starts[t] - 1, -1):
             g = inst[k]
             kf = zero + _F32(k - starts[t])
@@ -252,59 +230,54 @@ def _backward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width,
             cr, cg, cb = colors[g, 0], colors[g, 1], colors[g, 2]
             lo = logo[g]
             sdx = sdy = sxx = sxy = syy = go = dr = dg = db = zero
-            for y in range(by0, by1 + 1):
-                ly = y - py0
-                dy = my - ys[ly]
-                cy2 = hc * dy * dy
-                bdy = b * dy
-                h0, h1 = _row_span(mx, dy, ha, b, hc, lo, px0)
-                if h1 < h0:
-                    continue
-                for lx in range(TILE):
-                    dx = mx - xs[lx]
-                    sigma = (ha * dx + bdy) * dx + cy2
-                    act = (sigma <= lo) & (kf < S[8, ly, lx])
-                    G = _exp_neg(min(max(sigma, zero), smax), one)
-                    al_raw = o * G
-                    al = min(amax, al_raw)
-                    inv = one / (one - al)
-                    tp = S[0, ly, lx] * inv
-                    w = al * tp
-                    rr, rg, rb = S[1, ly, lx], S[2, ly, lx], S[3, ly, lx]
-                    gr, gg, gb = S[4, ly, lx], S[5, ly, lx], S[6, ly, lx]
-                    dal = tp * ((cr - rr) * gr + (cg - rg) * gg + (cb - rb) * gb) + S[7, ly, lx] * inv
-                    dr += w * gr if act else zero
-                    dg += w * gg if act else zero
-                    db += w * gb if act else zero
-                    S[1, ly, lx] = al * cr + (one - al) * rr if act else rr
-                    S[2, ly, lx] = al * cg + (one - al) * rg if act else rg
-                    S[3, ly, lx] = al * cb + (one - al) * rb if act else rb
-                    S[0, ly, lx] = tp if act else S[0, ly, lx]
-                    shp = act & (al_raw <= amax)
-                    go += G * dal if shp else zero
-                    dsig = -al * dal if shp else zero
-                    sdx += dsig * dx
-                    sdy += dsig * dy
-                    sxx += dsig * dx * dx
-                    sxy += dsig * dx * dy
-                    syy += dsig * dy * dy
-            ginst[k, 0] = a * sdx + b * sdy
-            ginst[k, 1] = b * sdx + c * sdy
-            ginst[k, 2] = half * sxx
-            ginst[k, 3] = sxy
-            ginst[k, 4] = half * syy
-            ginst[k, 5] = go
-            ginst[k, 6] = dr
-            ginst[k, 7] = dg
-            ginst[k, 8] = db
+            for i in range(_U((by0 - py0) * TILE), _U((by1 - py0 + 1) * TILE)):  # unsigned: see _forward
+                dx = mx - S[9, i]
+                dy = my - S[10, i]
+                sigma = (ha * dx + b * dy) * dx + hc * dy * dy
+                act = (sigma <= lo) & (kf < S[8, i])
+                G = _exp_neg(min(max(sigma, zero), smax), one)
+                al_raw = o * G
+                al = min(amax, al_raw)
+                inv = one / (one - al)
+                tp = S[0, i] * inv
+                w = al * tp
+                rr, rg, rb = S[1, i], S[2, i], S[3, i]
+                gr, gg, gb = S[4, i], S[5, i], S[6, i]
+                dal = tp * ((cr - rr) * gr + (cg - rg) * gg + (cb - rb) * gb) + S[7, i] * inv
+                dr += w * gr if act else zero
+                dg += w * gg if act else zero
+                db += w * gb if act else zero
+                S[1, i] = al * cr + (one - al) * rr if act else rr
+                S[2, i] = al * cg + (one - al) * rg if act else rg
+                S[3, i] = al * cb + (one - al) * rb if act else rb
+                S[0, i] = tp if act else S[0, i]
+                shp = act & (al_raw <= amax)
+                go += G * dal if shp else zero
+                dsig = -al * dal if shp else zero
+                sdx += dsig * dx
+                sdy += dsig * dy
+                sxx += dsig * dx * dx
+                sxy += dsig * dx * dy
+                syy += dsig * dy * dy
+            ginst[0, k] = a * sdx + b * sdy
+            ginst[1, k] = b * sdx + c * sdy
+            ginst[2, k] = half * sxx
+            ginst[3, k] = sxy
+            ginst[4, k] = half * syy
+            ginst[5, k] = go
+            ginst[6, k] = dr
+            ginst[7, k] = dg
+            ginst[8, k] = db
 
 
-@nb.njit(cache=True)
+@nb.njit(parallel=True, cache=True)
 def _scatter(inst, ginst, out):
-    for k in range(inst.shape[0]):
-        g = inst[k]
-        for j in range(ginst.shape[1]):
-            out[g, j] += ginst[k, j]
+    """``out[j, g] += ginst[j, k]`` over the instances ``k`` of Gaussian ``g = inst[k]``: one gradient column per
+    thread (no two threads write the same element)."""
+    for j in nb.prange(ginst.shape[0]):
+        o, src = out[j], ginst[j]
+        for k in range(inst.shape[0]):
+            o[inst[k]] += src[k]
 
 
 def _logo(opac: np.ndarray) -> np.ndarray:
@@ -329,12 +302,12 @@ def backward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, color
                 width: int, height: int, state: tuple, g_img: np.ndarray, g_alpha: np.ndarray) -> np.ndarray:
     """Gradients ``(N, 9)``: means2d (2), conics (3), opacity (1), colours (3)."""
     box, inst, starts, tfinal, last = state
-    ginst = np.zeros((inst.shape[0], 9), colors.dtype)
+    ginst = np.empty((9, inst.shape[0]), colors.dtype)  # every instance's column written by the kernel
     _backward(means2d, conics, opac, _logo(opac), colors, bg, box, inst, starts, width, height, tfinal, last, g_img,
               g_alpha, ginst)
-    out = np.zeros((means2d.shape[0], 9), colors.dtype)
+    out = np.zeros((9, means2d.shape[0]), colors.dtype)
     _scatter(inst, ginst, out)
-    return out
+    return out.T
 
 
 def _np(t: torch.Tensor, dtype: torch.dtype) -> np.ndarray:

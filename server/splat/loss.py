@@ -35,27 +35,27 @@ def gauss_window(size: int = WINDOW, sigma: float = SIGMA) -> np.ndarray:
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
 def _vertical(src, g, out):
-    """The window down the rows, 'valid': ``out[k, c, y] = sum_t g[t] src[k, c, y + t]`` (planar K, C, H, W)."""
+    """The window down the rows, 'valid': ``out[k, c, y] = sum_t g[t] src[k, c, y + t]`` (planar K, C, H, W); the
+    taps are a compile-time count (``WINDOW``), so they unroll and each ``x`` sums in a register (SIMD over ``x``)."""
     nk, nc, ho, w = out.shape
-    r = g.shape[0]
     for row in nb.prange(nk * nc * ho):
         k, rest = row // (nc * ho), row % (nc * ho)
         c, y = rest // ho, rest % ho
         o = out[k, c, y]
-        o[:] = 0
-        for t in range(r):
-            gt = g[t]
-            s = src[k, c, y + t]
-            for x in range(w):
-                o[x] += gt * s[x]
+        s = src[k, c]
+        for x in range(w):
+            acc = g[0] * s[y, x]
+            for t in range(1, WINDOW):
+                acc += g[t] * s[y + t, x]
+            o[x] = acc
 
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
 def _moments(a, b, g, mom):
-    """``mom[k, c]`` (valid size) for the five moments of channel ``c`` of planar ``a, b`` (C, H, W)."""
+    """``mom[k, c]`` (valid size) for the five moments of channel ``c`` of planar ``a, b`` (C, H, W): the window
+    along each row, then down the rows."""
     nc, h, w = a.shape
-    r = g.shape[0]
-    wv = w - r + 1
+    wv = w - WINDOW + 1
     tmp = np.empty((5, nc, h, wv), a.dtype)
     for row in nb.prange(nc * h):
         c, y = row // h, row % h
@@ -66,7 +66,7 @@ def _moments(a, b, g, mom):
         t2[:] = 0
         t3[:] = 0
         t4[:] = 0
-        for t in range(r):
+        for t in range(WINDOW):
             gt = g[t]
             for x in range(wv):
                 u, v = ar[x + t], br[x + t]
@@ -108,11 +108,11 @@ def _ssim_map(mom, c1, c2, pad, dmaps, rowsum):
 
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
-def _adjoint(dmaps, g, a, b, scale_ssim, scale_l1, grad):
-    """``grad (H, W, C) = scale_l1 sign(a - b) + scale_ssim (W^T d_mu + 2 a W^T d_aa + b W^T d_ab)``."""
+def _adjoint(dmaps, g, a, b, scale_ssim, scale_l1, grad, l1rows):
+    """``grad (H, W, C) = scale_l1 sign(a - b) + scale_ssim (W^T d_mu + 2 a W^T d_aa + b W^T d_ab)``; ``l1rows``
+    gets each row's sum of ``|a - b|`` (float64)."""
     _, nc, hp, wp = dmaps.shape
-    r = g.shape[0]
-    h, w = hp - r + 1, wp - r + 1
+    h, w = hp - WINDOW + 1, wp - WINDOW + 1
     tmp = np.empty((3, nc, h, wp), a.dtype)
     _vertical(dmaps, g, tmp)
     zero = a[0, 0, 0] * _F32(0.0)
@@ -121,19 +121,20 @@ def _adjoint(dmaps, g, a, b, scale_ssim, scale_l1, grad):
         c, y = row // h, row % h
         u0, u1, u2 = tmp[0, c, y], tmp[1, c, y], tmp[2, c, y]
         ar, br = a[c, y], b[c, y]
-        acc0 = np.zeros(w, a.dtype)
-        acc1 = np.zeros(w, a.dtype)
-        acc2 = np.zeros(w, a.dtype)
-        for t in range(r):
-            gt = g[t]
-            for x in range(w):
-                acc0[x] += gt * u0[x + t]
-                acc1[x] += gt * u1[x + t]
-                acc2[x] += gt * u2[x + t]
+        l1 = 0.0
         for x in range(w):
+            g0 = g[0]
+            acc0, acc1, acc2 = g0 * u0[x], g0 * u1[x], g0 * u2[x]
+            for t in range(1, WINDOW):
+                gt = g[t]
+                acc0 += gt * u0[x + t]
+                acc1 += gt * u1[x + t]
+                acc2 += gt * u2[x + t]
             d = ar[x] - br[x]
+            l1 += abs(d)
             sgn = scale_l1 if d > zero else (-scale_l1 if d < zero else zero)
-            grad[y, x, c] = sgn + scale_ssim * (acc0[x] + two * ar[x] * acc1[x] + br[x] * acc2[x])
+            grad[y, x, c] = sgn + scale_ssim * (acc0 + two * ar[x] * acc1 + br[x] * acc2)
+        l1rows[row] = l1
 
 
 def loss_and_grad(render: np.ndarray, target: np.ndarray, ssim_lambda: float = 0.2) -> tuple[float, float, float,
@@ -155,9 +156,11 @@ def loss_and_grad(render: np.ndarray, target: np.ndarray, ssim_lambda: float = 0
     rowsum = np.empty(nc * hv, np.float64)
     _ssim_map(mom, dt.type(C1), dt.type(C2), pad, dmaps, rowsum)
     ssim = float(rowsum.sum()) / (nc * hv * wv)
-    l1 = float(np.abs(a - b).mean(dtype=np.float64))
     grad = np.empty((h, w, nc), dt)
-    _adjoint(dmaps, g, a, b, dt.type(-ssim_lambda / (nc * hv * wv)), dt.type((1 - ssim_lambda) / (nc * h * w)), grad)
+    l1rows = np.empty(nc * h, np.float64)
+    _adjoint(dmaps, g, a, b, dt.type(-ssim_lambda / (nc * hv * wv)), dt.type((1 - ssim_lambda) / (nc * h * w)), grad,
+             l1rows)
+    l1 = float(l1rows.sum()) / (nc * h * w)
     loss = (1 - ssim_lambda) * l1 + ssim_lambda * (1 - ssim)
     return loss, l1, ssim, grad
 

@@ -1,7 +1,7 @@
 """Plain vectorised torch compositing (autograd does the backward): the baseline the numba backend is
 measured against, and a second independent implementation of the compositing rules.
 
-Gaussians are binned into 16x16 tiles (same exact footprint box as :mod:`server.splat.cpu`), each tile's
+Gaussians are binned into 16x16 tiles (the exact footprint box of :mod:`server.splat.cpu`, 8x8 there), each tile's
 list is padded to the longest, and chunks of tiles are evaluated as dense ``(tiles, K, 256)`` tensors with a
 cumulative product for the transmittance. Each chunk runs under activation checkpointing so memory stays
 bounded by one chunk, at the price of recomputing it in the backward pass.
