@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/splat.py --no-fox             # speed + memory only
     .venv/bin/python benchmarks/splat.py --counts 50000 --reps 5
     flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/splat.py --train      # the trainer, old vs new
+    flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/splat.py --train --phases   # + ms/it per kernel
 
 Speed: 320x240, a synthetic "room" (points on the inside of a box seen from within, isotropic scales from the
 3-nearest-neighbour distance as the trainer initialises them, opacity 0.5), for 10k, 50k and 200k Gaussians.
@@ -19,8 +20,10 @@ Train (``--train``): ``exploregs train``'s defaults (400 iterations, 512 px, 50k
 cloud) on a real photo set, ``strecha_castle_p19`` (19 DSLR photos; ALIGN_DIR made once by ``exploregs align``
 and kept in ``--work``), by this checkout and by the trainer before the speed-up (``--baseline REV``, a
 ``git archive`` of that commit in a temporary folder), one after the other in the same run, each in its own
-process after its kernels are compiled (numba's cache); it prints the training loop's seconds (wall and CPU),
-held-out PSNR/SSIM of both, and the ratio.
+process after its kernels are compiled (numba's cache); it prints the training's seconds (wall, and CPU of the
+process, all threads, evaluation apart), CPU ms per iteration, held-out PSNR/SSIM of both, and the ratio;
+``--phases`` adds the kernels' wall ms per iteration (rasterizer forward and backward, binning, gradient sums,
+L1 + D-SSIM, projection, Adam; the rest is torch's autograd and glue).
 
 Fox: ALIGN_DIR from the ground-truth poses (SIFT matches triangulated, :mod:`server.splat.scenes`), then
 ``exploregs train`` defaults and the same with 5x the iterations; held-out PSNR/SSIM of both.
@@ -211,15 +214,46 @@ def run_fox(iterations: int | None, work: Path, lr_scale: float | None = None) -
           f"gap {d:.2f} dB ({'within' if d <= 0.5 else 'over'} the 0.5 dB target)")
 
 
-BASELINE = "63d34d2"  # main before the trainer's speed-up (numba kernels of 2026-12-15, torch SSIM and Adam)
+BASELINE = "4d38aa1"  # main before the rasterizer's flat 8x8-tile loops (63d34d2: before the numba loss and Adam)
 CASTLE = REPO.parent / "shared" / "data" / "strecha_castle_p19"
+# the kernels timed apart (module, function): the same names in the baseline's tree and in this one
+PHASES = (("server.splat.cpu", "_forward", "raster forward"), ("server.splat.cpu", "_backward", "raster backward"),
+          ("server.splat.cpu", "_bin", "binning"), ("server.splat.cpu", "_scatter", "gradient sums"),
+          ("server.splat.loss", "loss_and_grad", "L1 + D-SSIM"), ("server.splat.projection", "_project_fwd",
+                                                                   "projection forward"),
+          ("server.splat.projection", "_project_bwd", "projection backward"))
 
 
-def train_case(dataset: str, align: str, out: str, iterations: int, threads: int) -> dict:
-    """One ``train_dataset`` run of the checkout this process imports (``sys.path[0]``), kernels warmed first."""
+def _time_phases(acc: dict[str, float]) -> None:
+    """Wrap the kernels of :data:`PHASES` (and Adam's step) so their wall seconds add up in ``acc``."""
+    import importlib
+
     import torch
 
-    from server.splat.api import TrainConfig, train_dataset
+    def wrap(owner, name: str, label: str) -> None:
+        f = getattr(owner, name)
+
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[label] = acc.get(label, 0.0) + time.perf_counter() - t0
+
+        setattr(owner, name, timed)
+
+    for mod, name, label in PHASES:
+        wrap(importlib.import_module(mod), name, label)
+    wrap(torch.optim.Adam, "step", "Adam")
+
+
+def train_case(dataset: str, align: str, out: str, iterations: int, threads: int, phases: bool = False) -> dict:
+    """One run of the checkout this process imports (``sys.path[0]``), kernels warmed first: ``prepare_scene``,
+    ``train`` (timed: wall and CPU seconds of this process, i.e. the loop and the initialisation), ``evaluate``.
+    ``phases``: the kernels' wall seconds per iteration too (their wrappers add a little time)."""
+    import torch
+
+    from server.splat.api import TrainConfig, evaluate, prepare_scene, train
     from server.splat.cpu import set_threads, warm_up
     from shared.datasets import open_dataset
 
@@ -227,14 +261,23 @@ def train_case(dataset: str, align: str, out: str, iterations: int, threads: int
     set_threads(threads)
     warm = warm_up()
     cfg = TrainConfig(iterations=iterations, threads=threads)
+    scene = prepare_scene(open_dataset(Path(dataset)), Path(align), cfg)
+    acc: dict[str, float] = {}
+    if phases:
+        _time_phases(acc)
     c0 = time.process_time()
-    res = train_dataset(open_dataset(Path(dataset)), Path(align), Path(out), cfg, progress=False)
-    return {"seconds": res["seconds"], "cpu_seconds": time.process_time() - c0, "psnr": res["psnr"],
-            "ssim": res["ssim"], "gaussians": res["initial_gaussians"], "resolution": res["resolution"],
-            "iterations": iterations, "warm_up_s": warm, "train_views": res["train_views"]}
+    outcome = train(scene, cfg, progress=False)
+    cpu = time.process_time() - c0
+    spent = dict(acc)  # the training's (evaluation renders too, not counted)
+    ev = evaluate(scene, outcome, Path(out), cfg, progress=False)
+    return {"seconds": outcome.seconds, "cpu_seconds": cpu, "psnr": ev["psnr"], "ssim": ev["ssim"],
+            "gaussians": outcome.initial_gaussians, "resolution": scene.notes["resolution"],
+            "iterations": iterations, "warm_up_s": warm, "train_views": len(scene.train_views),
+            "phase_ms": {k: 1e3 * v / iterations for k, v in spent.items()}}
 
 
-def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset: Path = CASTLE) -> None:
+def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset: Path = CASTLE,
+              phases: bool = False) -> None:
     import shutil
     import tempfile
 
@@ -252,7 +295,7 @@ def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset:
         rows = {}
         for name, tree in ((f"before ({baseline})", old), ("this checkout", REPO)):
             cmd = [sys.executable, str(Path(__file__).resolve()), "--train-case", str(tree), str(dataset), str(align),
-                   str(work / f"train_{tree.name}"), str(iterations), str(threads)]
+                   str(work / f"train_{tree.name}"), str(iterations), str(threads), str(int(phases))]
             out = subprocess.run(cmd, capture_output=True, text=True, cwd=tree)
             if out.returncode != 0:
                 print(f"{name}: failed: {out.stderr.strip().splitlines()[-1:]}")
@@ -264,13 +307,24 @@ def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset:
     a, b = rows.values()
     print(f"\ntrainer on {dataset.name}: {iterations} iterations at {b['resolution']}, {b['gaussians']} Gaussians, "
           f"{b['train_views']} training views, {threads} threads (load avg {os.getloadavg()[0]:.1f} on "
-          f"{os.cpu_count()} cores)")
-    print(f"{'trainer':<24} {'train s':>8} {'CPU s':>8} {'it/s':>6} {'PSNR':>6} {'SSIM':>6}")
+          f"{os.cpu_count()} cores; CPU s: this process while training, all threads)")
+    print(f"{'trainer':<24} {'train s':>8} {'CPU s':>8} {'it/s':>6} {'CPU ms/it':>9} {'PSNR':>6} {'SSIM':>6}")
     for name, r in rows.items():
         print(f"{name:<24} {r['seconds']:>8.1f} {r['cpu_seconds']:>8.1f} {iterations / r['seconds']:>6.2f} "
-              f"{r['psnr']:>6.2f} {r['ssim']:>6.3f}")
+              f"{1e3 * r['cpu_seconds'] / iterations:>9.1f} {r['psnr']:>6.2f} {r['ssim']:>6.3f}")
     print(f"speed-up {a['seconds'] / b['seconds']:.2f}x wall, {a['cpu_seconds'] / b['cpu_seconds']:.2f}x CPU; "
           f"PSNR {b['psnr'] - a['psnr']:+.2f} dB")
+    if phases:
+        print("\nper iteration, wall ms (2 threads, the kernels' own time; 'rest': torch autograd and glue)")
+        labels = [lab for _, _, lab in PHASES] + ["Adam"]
+        print(f"{'phase':<22} " + " ".join(f"{n[:20]:>20}" for n in rows))
+        for lab in labels + ["rest", "total"]:
+            vals = []
+            for r in rows.values():
+                tot = 1e3 * r["seconds"] / iterations
+                v = {"total": tot, "rest": tot - sum(r["phase_ms"].values())}.get(lab, r["phase_ms"].get(lab, 0.0))
+                vals.append(v)
+            print(f"{lab:<22} " + " ".join(f"{v:>20.1f}" for v in vals))
 
 
 def main() -> int:
@@ -281,7 +335,7 @@ def main() -> int:
         sys.path.insert(0, sys.argv[2])  # the checkout under test (this one or the baseline's archive)
         for m in [m for m in sys.modules if m.split(".")[0] in ("server", "shared")]:
             del sys.modules[m]
-        print(json.dumps(train_case(*sys.argv[3:6], int(sys.argv[6]), int(sys.argv[7]))))
+        print(json.dumps(train_case(*sys.argv[3:6], int(sys.argv[6]), int(sys.argv[7]), sys.argv[8:9] == ["1"])))
         return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--counts", type=int, nargs="+", default=[10_000, 50_000, 200_000])
@@ -299,9 +353,10 @@ def main() -> int:
     ap.add_argument("--baseline", default=BASELINE, help="the commit the trainer is compared with")
     ap.add_argument("--train-iterations", type=int, default=400)
     ap.add_argument("--train-dataset", type=Path, default=CASTLE)
+    ap.add_argument("--phases", action="store_true", help="--train: the kernels' ms per iteration too")
     args = ap.parse_args()
     if args.train:
-        run_train(args.work, args.baseline, args.train_iterations, args.threads, args.train_dataset)
+        run_train(args.work, args.baseline, args.train_iterations, args.threads, args.train_dataset, args.phases)
         return 0
     if not args.no_speed:
         print_speed(run_speed(args.counts, args.reps, args.backends, args.threads), args.threads)
