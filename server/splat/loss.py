@@ -109,8 +109,9 @@ def _ssim_map(mom, c1, c2, pad, dmaps, rowsum):
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
 def _adjoint(dmaps, g, a, b, scale_ssim, scale_l1, grad, l1rows):
-    """``grad (H, W, C) = scale_l1 sign(a - b) + scale_ssim (W^T d_mu + 2 a W^T d_aa + b W^T d_ab)``; ``l1rows``
-    gets each row's sum of ``|a - b|`` (float64)."""
+    """``grad (C, H, W) = scale_l1 sign(a - b) + scale_ssim (W^T d_mu + 2 a W^T d_aa + b W^T d_ab)``, planar like
+    the inputs (a channel-last store has stride 3 and stops the vectoriser); ``l1rows`` gets each row's sum of
+    ``|a - b|`` (float64)."""
     _, nc, hp, wp = dmaps.shape
     h, w = hp - WINDOW + 1, wp - WINDOW + 1
     tmp = np.empty((3, nc, h, wp), a.dtype)
@@ -133,7 +134,7 @@ def _adjoint(dmaps, g, a, b, scale_ssim, scale_l1, grad, l1rows):
             d = ar[x] - br[x]
             l1 += abs(d)
             sgn = scale_l1 if d > zero else (-scale_l1 if d < zero else zero)
-            grad[y, x, c] = sgn + scale_ssim * (acc0 + two * ar[x] * acc1 + br[x] * acc2)
+            grad[c, y, x] = sgn + scale_ssim * (acc0 + two * ar[x] * acc1 + br[x] * acc2)
         l1rows[row] = l1
 
 
@@ -156,13 +157,13 @@ def loss_and_grad(render: np.ndarray, target: np.ndarray, ssim_lambda: float = 0
     rowsum = np.empty(nc * hv, np.float64)
     _ssim_map(mom, dt.type(C1), dt.type(C2), pad, dmaps, rowsum)
     ssim = float(rowsum.sum()) / (nc * hv * wv)
-    grad = np.empty((h, w, nc), dt)
+    grad = np.empty((nc, h, w), dt)
     l1rows = np.empty(nc * h, np.float64)
     _adjoint(dmaps, g, a, b, dt.type(-ssim_lambda / (nc * hv * wv)), dt.type((1 - ssim_lambda) / (nc * h * w)), grad,
              l1rows)
     l1 = float(l1rows.sum()) / (nc * h * w)
     loss = (1 - ssim_lambda) * l1 + ssim_lambda * (1 - ssim)
-    return loss, l1, ssim, grad
+    return loss, l1, ssim, grad.transpose(1, 2, 0)
 
 
 class _PhotometricLoss(torch.autograd.Function):
