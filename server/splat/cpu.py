@@ -8,13 +8,12 @@ their box are touched, as one flat branch-free loop over those rows' pixels that
 (``exp`` is a polynomial, :func:`_exp_neg`, since a libm call would stop the vectoriser). A tile's per-pixel
 state lives in one array (planes at constant offsets, so LLVM proves they do not alias and drops its run-time
 alias checks), every lane value is in the kernel's dtype (an int64 counter or index would halve the vector
-width), and the loop index is unsigned (numba's negative-index wraparound would stop the vectoriser). Measured
-on a 512x341 castle view with 26k visible Gaussians, one thread, CPU time, against the 16x16 tiles with a
-16-lane loop per row and rows skipped by a per-row ellipse test (whose float64 scalar work cost more than the
-13 % of rows it skipped): forward 1.3x, backward 1.1-1.2x (``benchmarks/splat.py --train`` has the trainer's
-figure). The backward pass walks each tile back to front, recovering the transmittance by division (as 3DGS
-does), writes one gradient column per (tile, Gaussian) instance, and a pass parallel over the nine gradient
-components sums the columns per Gaussian. Memory is linear in the number of instances (about the Gaussian count
+width), and the loop index is unsigned (numba's negative-index wraparound would stop the vectoriser). This
+replaced 16x16 tiles with a 16-lane loop per row and rows skipped by a per-row float64 ellipse test, whose scalar
+work cost more than the 13 % of rows it skipped on a castle view (``benchmarks/splat.py --train --phases`` prints
+the kernels' milliseconds per iteration beside the previous revision's). The backward pass walks each tile
+back to front, recovering the transmittance by division (as 3DGS does), writes one gradient column per (tile,
+Gaussian) instance, and a pass parallel over the nine gradient components sums the columns per Gaussian. Memory is linear in the number of instances (about the Gaussian count
 times the tiles each covers). The kernels are compiled for float32 and float64 alike; tests run them in float64
 against the reference.
 
