@@ -33,11 +33,11 @@ import secrets
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from edge.config import AgentConfig
 from edge.mission import RecordedFrame
 from edge.spool import Spool
 from shared import wire
@@ -51,47 +51,6 @@ EXIT_FAILED = 4  # the server's summary reports an error
 def new_mission_id() -> str:
     """A mission name that sorts by start time: ``YYYYMMDDTHHMMSSZ-xxxx``."""
     return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()) + "-" + secrets.token_hex(2)
-
-
-@dataclass
-class AgentConfig:
-    fleet: str
-    drone: str
-    out: Path
-    connect: list[str] = field(default_factory=list)
-    mission: str | None = None
-    world: str | None = None  # fly the simulator in this world ...
-    replay: Path | None = None  # ... or replay this recorded mission
-    drain: bool = False  # ... or no flight: publish what the spool holds until it is acknowledged
-    mavlink: str | None = None  # a real autopilot instead of the simulated vehicle (sim camera at its pose)
-    speed: float = 1.0  # replay: times the recorded rate (0: as fast as possible)
-    max_time: float = 600.0
-    seed: int = 0
-    spool: Path | None = None  # default OUT/spool
-    spool_max_bytes: int = 2 << 30
-    resend_after: float = 5.0
-    ack_interval: float = 0.02
-    wait: bool = True
-    timeout: float = 1800.0  # seconds after landing to wait for the summary
-    jpeg_quality: int = 90
-    send_depth: bool = True
-    zenoh_config: str | None = None
-    tls: object | None = None  # shared.transport.TLS
-    lease_ms: int | None = None
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        wire.check_chunk("fleet", self.fleet)
-        wire.check_chunk("drone", self.drone)
-        if self.mission is not None:
-            wire.check_chunk("mission", self.mission)
-        if (self.world is not None) + (self.replay is not None) + bool(self.drain) != 1:
-            raise InputError("give exactly one of --world (fly the simulator), --replay MISSION_DIR or --drain")
-        if not 1 <= self.jpeg_quality <= 100:
-            raise InputError(f"--jpeg-quality must be 1-100, got {self.jpeg_quality}")
-        if self.timeout <= 0:
-            raise InputError(f"--timeout must be positive, got {self.timeout}")
-        self.out = Path(self.out)
 
 
 def setup_logging(out: Path) -> None:
@@ -117,7 +76,7 @@ class EdgeLink:
         self.session = session
         self.cfg = cfg
         self.fleet, self.drone, self.mission = cfg.fleet, cfg.drone, mission
-        self.spool = Spool(cfg.spool or cfg.out / "spool", cfg.spool_max_bytes, cfg.resend_after,
+        self.spool = Spool(cfg.spool or cfg.out / "spool", int(cfg.spool_max_mb * (1 << 20)), cfg.resend_after,
                            warn=lambda m: LOG.warning("%s", m))
         self.spool.open_mission(self.fleet, self.drone, mission)
         self.stop = threading.Event()
@@ -389,7 +348,7 @@ class MissionPublisher:
                 raise InputError(f"frame {rf.name}: JPEG encoding failed")
             encoding, image = "jpeg", jpg.tobytes()
         depth = b""
-        if self.cfg.send_depth and rf.has_depth:
+        if self.cfg.depth and rf.has_depth:
             if cap.depth_png is not None:
                 depth = cap.depth_png
             else:
@@ -408,7 +367,6 @@ def fly(cfg: AgentConfig, on_frame, stop=None) -> dict:  # noqa: ANN001
         from edge.replay import replay_mission
 
         return replay_mission(cfg.replay, on_frame, cfg.speed, stop=stop, log=LOG.info)
-    from edge.sim.config import MissionConfig
     from edge.sim.flight import run_mission
 
     vehicle = None
@@ -418,8 +376,7 @@ def fly(cfg: AgentConfig, on_frame, stop=None) -> dict:  # noqa: ANN001
         vehicle = RealtimeVehicle(cfg.mavlink)
         LOG.info("vehicle: the autopilot on %s (real time); the simulated camera renders at its reported pose",
                  cfg.mavlink)
-    res = run_mission(MissionConfig(world=cfg.world, max_time=cfg.max_time, seed=cfg.seed), cfg.out / "mission",
-                      progress=cfg.progress, on_frame=on_frame, vehicle=vehicle)
+    res = run_mission(cfg.sim, cfg.out / "mission", progress=not cfg.quiet, on_frame=on_frame, vehicle=vehicle)
     return res.summary
 
 
@@ -437,17 +394,19 @@ def drain(link: EdgeLink, cfg: AgentConfig) -> int:
 
 def run_agent(cfg: AgentConfig) -> int:
     """``exploregs edge`` with a link: fly, publish, wait for the results; the exit status."""
+    from shared.config import write_config
     from shared.transport import open_session
 
-    setup_logging(cfg.out)
-    mission = cfg.mission or ("drain-" if cfg.drain else "") + new_mission_id()
     if not cfg.connect and cfg.zenoh_config is None:
         raise InputError("--connect tcp/HOST:7447 (the ground station's router) is needed; or --local")
+    setup_logging(cfg.out)
+    write_config(cfg, cfg.out)
+    mission = cfg.mission or ("drain-" if cfg.drain else "") + new_mission_id()
     session = open_session("client", cfg.connect, (), cfg.zenoh_config, cfg.tls, cfg.lease_ms)
     link = EdgeLink(session, cfg, mission)
     pub = MissionPublisher(link, cfg)
-    LOG.info("mission %s/%s/%s: %s, out %s, spool %s", cfg.fleet, cfg.drone, mission,
-             f"replay {cfg.replay}" if cfg.replay else f"simulated flight in {cfg.world}", cfg.out, link.spool.path)
+    LOG.info("mission %s/%s/%s: %s, out %s (settings in config.json), spool %s", cfg.fleet, cfg.drone, mission,
+             cfg.flight, cfg.out, link.spool.path)
     rc = 0
     try:
         link.start()

@@ -1,46 +1,34 @@
 """``exploregs edge``: the drone's process. With ``--connect`` it streams the mission to the ground station
 (:mod:`edge.agent`, which never loads torch or the server); with ``--local`` it is the onboard fallback: the same
-flight, then the server's processing in this process (``exploregs run`` on the recorded mission)."""
+flight, then the server's processing in this process (``exploregs run`` on the recorded mission).
+
+Its settings are :class:`edge.config.AgentConfig` and, for a simulated flight, :class:`edge.sim.config.
+MissionConfig` under the names ``exploregs simulate`` gives them (one flag per field, :mod:`shared.config`)."""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from edge.config import AgentConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from edge.config import CLI_EXCLUDE, SIM_EXCLUDE, AgentConfig
+    from edge.sim.config import MissionConfig
     from shared import transport
+    from shared.config import add_dataclass_args
 
     p = sub.add_parser("edge", help="fly (or replay) a mission and stream it to the ground station, or --local",
-                       description=__doc__.splitlines()[0])
+                       description=__doc__.split("\n\n")[0])
     transport.add_arguments(p, connect=True)
-    p.add_argument("--fleet", default="fleet", help="fleet name (a key chunk)")
-    p.add_argument("--drone", default="drone1", help="drone name (a key chunk)")
-    p.add_argument("--mission", default=None, help="mission name (default: UTC start time + 4 hex digits)")
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--world", default=None, help="fly the simulator: 'warehouse' or PATH.world")
-    src.add_argument("--replay", type=Path, default=None, metavar="MISSION_DIR",
-                     help="replay a recorded mission (transforms.json + images) at its recorded frame rate")
-    src.add_argument("--drain", action="store_true",
-                     help="no flight: publish what the spool holds from earlier missions until it is acknowledged")
-    p.add_argument("--speed", type=float, default=1.0, help="replay at X times the recorded rate (0: as fast as "
-                                                            "possible)")
-    p.add_argument("--mavlink", default=None, metavar="URL",
-                   help="a real autopilot (e.g. udpin:0.0.0.0:14540) instead of the simulated vehicle")
-    p.add_argument("--max-time", type=float, default=600.0, help="longest simulated flight, seconds")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, required=True, help="output folder (results, edge.log, spool, mission)")
-    p.add_argument("--spool", type=Path, default=None, help="spool folder (default OUT/spool)")
-    p.add_argument("--spool-max-mb", type=float, default=2048.0,
-                   help="spool size cap; when full the oldest telemetry, then frames, then pairs and features "
-                        "are dropped, keyframes last (2048)")
-    p.add_argument("--no-wait", action="store_true", help="leave at landing instead of waiting for the summary")
-    p.add_argument("--timeout", type=float, default=1800.0,
-                   help="seconds after landing to wait for the summary (exit 3 when it does not come)")
-    p.add_argument("--no-depth", action="store_true", help="do not send depth with the frames")
-    p.add_argument("--quiet", action="store_true", help="no flight progress bar")
+    add_dataclass_args(p, AgentConfig, exclude=CLI_EXCLUDE)
     p.add_argument("--local", action="store_true",
                    help="no link: fly, then reconstruct here (the outputs of `exploregs run`)")
+    add_dataclass_args(p, MissionConfig, exclude=SIM_EXCLUDE, title="simulated flight",
+                       description="the simulator's settings, as `exploregs simulate` takes them (not with --replay "
+                                   "or --drain); OUT/mission/config.json records them")
     from server.config import ONBOARD_RUN_DEFAULTS, add_mission_run_args
 
     add_mission_run_args(p, "--local", ONBOARD_RUN_DEFAULTS,
@@ -48,28 +36,39 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
+def agent_config(args: argparse.Namespace) -> AgentConfig:
+    """The :class:`edge.config.AgentConfig` of the parsed flags; the simulator's settings are refused by name when
+    the flight is a replay or a drain."""
+    from dataclasses import replace
+
+    from edge.config import CLI_EXCLUDE, SIM_EXCLUDE, AgentConfig
+    from edge.sim.config import MissionConfig
+    from shared.config import from_args, given_flags
+    from shared.errors import InputError
+    from shared.transport import tls_from_args
+
+    cfg = from_args(AgentConfig, args, exclude=CLI_EXCLUDE)
+    if (sim := given_flags(MissionConfig, args, exclude=SIM_EXCLUDE)) and (cfg.replay is not None or cfg.drain):
+        raise InputError(f"{', '.join(sim)}: settings of the simulated flight, not with "
+                         f"{'--replay' if cfg.replay is not None else '--drain'}")
+    return replace(cfg, connect=args.connect or [], zenoh_config=args.zenoh_config, tls=tls_from_args(args),
+                   sim=from_args(MissionConfig, args, exclude=SIM_EXCLUDE))
+
+
 def _run(args: argparse.Namespace) -> int:
+    from server.config import given_mission_run_flags
     from shared.errors import InputError
 
-    if args.local and args.drain:
+    if args.local and getattr(args, "drain", False):
         raise InputError("--drain publishes the spool over a link; it cannot be --local")
-    if not args.local:
-        from server.config import given_mission_run_flags
-
-        if given := given_mission_run_flags(args):
-            raise InputError(f"{', '.join(given)}: settings of the onboard reconstruction, only with --local (the "
-                             "ground station's `exploregs server` takes them for streamed missions)")
+    if not args.local and (given := given_mission_run_flags(args)):
+        raise InputError(f"{', '.join(given)}: settings of the onboard reconstruction, only with --local (the "
+                         "ground station's `exploregs server` takes them for streamed missions)")
+    cfg = agent_config(args)
     if args.local:
         from exploregs.edge_local import run_local_edge
 
-        return run_local_edge(args)
-    from edge.agent import AgentConfig, run_agent
-    from shared.transport import tls_from_args
+        return run_local_edge(cfg, args)
+    from edge.agent import run_agent
 
-    cfg = AgentConfig(args.fleet, args.drone, args.out, connect=args.connect or [], mission=args.mission,
-                      world=args.world, replay=args.replay, mavlink=args.mavlink, speed=args.speed,
-                      max_time=args.max_time, seed=args.seed, spool=args.spool,
-                      spool_max_bytes=int(args.spool_max_mb * (1 << 20)), wait=not args.no_wait, timeout=args.timeout,
-                      send_depth=not args.no_depth, zenoh_config=args.zenoh_config, tls=tls_from_args(args),
-                      progress=not args.quiet, drain=args.drain)
     return run_agent(cfg)

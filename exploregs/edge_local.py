@@ -8,22 +8,24 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from edge.config import AgentConfig
 
 
-def run_local_edge(args: argparse.Namespace) -> int:
-    """Fly (or replay) the mission, then reconstruct it into ``args.out`` as ``exploregs run`` does."""
-    from edge.agent import LOG, AgentConfig, fly, setup_logging
+def run_local_edge(cfg: AgentConfig, args: argparse.Namespace) -> int:
+    """Fly (or replay) the mission of ``cfg``, then reconstruct it into ``cfg.out`` as ``exploregs run`` does with the
+    run settings of ``args``. ``OUT/config.json`` is the run's (as ``exploregs run`` writes it); a simulated flight's
+    settings are in ``OUT/mission/config.json``."""
+    from edge.agent import LOG, fly, setup_logging
     from flows.cli import report, run
     from server.config import ONBOARD_RUN_DEFAULTS, mission_run_config
     from shared.errors import InputError
 
-    cfg = AgentConfig(args.fleet, args.drone, args.out, mission=args.mission, world=args.world, replay=args.replay,
-                      mavlink=args.mavlink, speed=args.speed, max_time=args.max_time, seed=args.seed,
-                      progress=not args.quiet)
     run_cfg = mission_run_config(args, ONBOARD_RUN_DEFAULTS)  # bad settings fail before the flight
     setup_logging(cfg.out)
-    LOG.info("--local: flying %s, then reconstructing in this process (no router, no server)",
-             f"a replay of {cfg.replay}" if cfg.replay else f"the simulator in {cfg.world}")
+    LOG.info("--local: flying %s, then reconstructing in this process (no router, no server)", cfg.flight)
     summary = fly(cfg, lambda rf: None)
     mission = cfg.replay if cfg.replay is not None else cfg.out / "mission"
     run_cfg = replace(run_cfg, dataset=str(mission))

@@ -22,60 +22,29 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import queue
-import socket
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from flows.config import StationConfig
 from server import pipeline
-from server.config import MISSION_RUN_DEFAULTS, RunConfig
 from server.store import Mission, MissionStore
 from shared import wire
-from shared.config import override
 from shared.errors import InputError
-from shared.transport import TLS, open_session
+from shared.transport import open_session
 
 LOG = logging.getLogger("exploregs.server")
-STAGES = ("select", "pointmaps", "align", "train", "eval", "report")
+STAGES = (*(pipeline.CONTRACT_NAMES.get(s.name, s.name) for s in pipeline.STAGES), "report")
+"""The stages ``result/progress`` names: the chain's, then the report (``flows.summary.finish_run``)."""
 MAX_POINTS_SENT = 20_000
 INGEST_THREADS = 4
 DATASET_EVERY = 1.0
 """s between rewrites of a streaming mission's dataset files (transforms.json, pairs.json: each rewrite is the whole
 mission's; the journal, not these, is what a message's acknowledgement rests on)"""
-
-
-@dataclass
-class StationConfig:
-    """``exploregs server`` settings (the run options apply to every mission's reconstruction)."""
-
-    store: str
-    connect: list[str] = field(default_factory=list)
-    zenoh_config: str | None = None
-    tls: TLS | None = None
-    server_id: str = field(default_factory=lambda: f"{socket.gethostname()}-{os.getpid()}".replace(".", "-"))
-    workers: int = 1  # missions doing heavy work at once
-    run: RunConfig = field(default_factory=lambda: override(RunConfig(), MISSION_RUN_DEFAULTS))
-    """every mission's reconstruction settings (its ``dataset`` is the mission's folder in the store)"""
-    points_every: int = 8  # a provisional alignment (and result/points) every N new keyframes in flight
-    in_flight: bool = True  # pair graph + pointmaps while the drone flies
-    train_steps: int = 25  # training steps per in-flight pass once the pairs so far are done (0: none in flight)
-    reconstruct: bool = True  # False: store and acknowledge only (reconstruct later: exploregs reprocess)
-    complete_timeout: float = 120.0  # s after `finished` to wait for missing seqs before running anyway
-    forget_after: float = 30.0
-    """s a mission stays in memory once settled: no message for this long, its dataset written and (reconstructing)
-    its results sent or the mission aborted; then its worker ends and its state leaves memory, read back from the
-    journal by its next message or query (a server holds the missions under way, not every one it stored)"""
-    deployment: str | None = None  # "flow/deployment": emit an event instead of running the flow here
-    result_storage: str | None = None  # Prefect result storage several workers share (path or fsspec URL)
-    lease_ms: int | None = None
-
-    def run_config(self, m: Mission) -> RunConfig:
-        return replace(self.run, dataset=str(m.root))
 
 
 class Station:
@@ -135,7 +104,7 @@ class Station:
                 LOG.info("%s: finished, no summary sent yet: its reconstruction runs again; %s", m.name, how)
         if settled:
             LOG.info("%d settled missions stay on disk (read back on their next message or query)", settled)
-        if not self.cfg.reconstruct:
+        if self.cfg.store_only:
             LOG.info("--store-only: missions are stored and acknowledged, not reconstructed (exploregs reprocess "
                      "%s later)", self.store.root)
         LOG.info("server %s ready: store %s, connected to %s", self.cfg.server_id, self.store.root,
@@ -334,7 +303,7 @@ class MissionWorker(threading.Thread):
             return False
         if time.monotonic() - self._idle[1] < self.station.cfg.forget_after or not m.written():
             return False
-        return not self.station.cfg.reconstruct or m.state == "aborted" or self.done_flag.is_file()
+        return self.station.cfg.store_only or m.state == "aborted" or self.done_flag.is_file()
 
     def run(self) -> None:
         m = self.m
@@ -356,7 +325,7 @@ class MissionWorker(threading.Thread):
                     self._dataset_t = time.time()
                     if m.write_dataset(tables=tables) and tables:
                         self._tables_t = time.time()
-                if self.done_flag.is_file() or not self.station.cfg.reconstruct:
+                if self.done_flag.is_file() or self.station.cfg.store_only:
                     continue
                 if m.state == "finished":
                     self._finished_seen = self._finished_seen or time.time()
@@ -403,13 +372,16 @@ class MissionWorker(threading.Thread):
         no pair waits, ``train_steps`` steps of the in-flight model on the views aligned so far, which the final
         train stage starts from (:func:`server.pipeline.train_in_flight`)."""
         from flows.summary import selector
+        from shared.config import write_config
 
         m, cfg, run_dir = self.m, self.cfg, self.run_dir
         if len(m.keyframe_indices()) < 2:
             return
         m.write_dataset(tables=False)  # the views stored so far (the loop rewrites it at most once a second)
         with self.station.heavy:
-            run_dir.mkdir(parents=True, exist_ok=True)
+            if not (run_dir / "config.json").is_file():  # the in-flight files are made with these settings too
+                run_dir.mkdir(parents=True, exist_ok=True)
+                write_config(cfg, run_dir)
             ds = pipeline.open_run_dataset(cfg)
             route, _ = pipeline.resolve(cfg, ds)
             pipeline.select(cfg, run_dir, selector=selector)
@@ -530,7 +502,7 @@ class MissionWorker(threading.Thread):
     def on_stage(self, msg: str) -> None:
         """A stage message (``"<stage>: ..."``) from the running chain: the heartbeat's stage and message."""
         stage = msg.partition(":")[0].strip()
-        stage = {"evaluate": "eval", "pointmap": "pointmaps"}.get(stage, stage)
+        stage = {**pipeline.CONTRACT_NAMES, "pointmap": "pointmaps"}.get(stage, stage)
         if stage == "eval" and msg.endswith("started") and not self._splat_sent:
             self.send_trained_splat()  # the splat goes back as soon as it is trained; the evaluation follows
         changed = stage in STAGES and stage != self._beat["stage"]
@@ -623,14 +595,16 @@ def run_station(cfg: StationConfig) -> int:
     import signal
 
     from flows.env import configure_prefect
+    from shared.config import write_config
     from shared.memtrace import start_from_env
 
     store = Path(cfg.store)
     store.mkdir(parents=True, exist_ok=True)
+    write_config(cfg, store)  # this server's settings (a restart with other flags rewrites it)
     configure_prefect(store / ".prefect")
     st = Station(cfg)
     start_from_env("server", st.held)
-    if cfg.run.engine == "prefect" and not cfg.deployment and cfg.reconstruct:
+    if cfg.run.engine == "prefect" and not cfg.deployment and not cfg.store_only:
         st.prefect_ready.clear()
         threading.Thread(target=_warm_prefect, args=(st.prefect_ready,), name="prefect-warm-up", daemon=True).start()
     for sig in (signal.SIGINT, signal.SIGTERM):

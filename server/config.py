@@ -20,7 +20,7 @@ from typing import Literal
 
 from server.align.config import AlignConfig
 from server.splat.config import TrainConfig
-from shared.config import add_dataclass_args, from_args, override
+from shared.config import add_dataclass_args, from_args, given_flags, override
 from shared.selection import SelectConfig
 
 
@@ -74,7 +74,4 @@ def mission_run_config(args: argparse.Namespace, defaults: dict[str, object] = M
 
 def given_mission_run_flags(args: argparse.Namespace) -> list[str]:
     """The :func:`add_mission_run_args` flags present in ``args`` (given on the command line), as flags."""
-    from shared.config import flag, leaves
-
-    return [flag(p) for p, *_ in leaves(RunConfig)
-            if p not in MISSION_RUN_EXCLUDE and hasattr(args, p)]
+    return given_flags(RunConfig, args, exclude=MISSION_RUN_EXCLUDE)

@@ -483,6 +483,10 @@ STAGES: tuple[Stage, ...] = (
 )
 """The chain, in order (see the module docs)."""
 
+CONTRACT_NAMES = {"evaluate": "eval"}
+"""A stage's name in the output contract where it differs from :data:`STAGES`' (``summary.json`` ``seconds``, the
+server's ``result/progress``)."""
+
 
 def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], seconds: dict[str, float]) -> dict:
     """``summary.json`` from the stages' results (keyed by stage name) and their wall times (``seconds``: by stage,
@@ -515,8 +519,7 @@ def write_summary(config: RunConfig, run_dir: Path, results: dict[str, dict], se
         "gaussians": ev.get("gaussians"),
         "warm_start": (results.get("train") or {}).get("warm_start"),  # trained on in flight first (streaming)
         "test_images": len(ev.get("test_images", [])),
-        # the output contract names the evaluate stage's time "eval"
-        "seconds": {("eval" if k == "evaluate" else k): round(float(v), 3) for k, v in seconds.items()},
+        "seconds": {CONTRACT_NAMES.get(k, k): round(float(v), 3) for k, v in seconds.items()},
     }
     if sel.get("held_out_note"):
         summary["held_out_note"] = sel["held_out_note"]  # why psnr and ssim are null

@@ -7,7 +7,8 @@ this module makes:
 - argparse options (:func:`add_dataclass_args`): one flag per leaf field, nested fields prefixed with their
   path (``--solver.adam-steps``, ``--align.solver.adam-steps``); the help text is the field's docstring and its
   default. ``Literal[...]`` types become choices, ``bool`` a ``--x/--no-x`` pair, ``X | None`` also accepts
-  ``none``, a tuple takes its values one after another (``tuple[X, ...]``: any number of them). Flags not
+  ``none``, a tuple takes its values one after another (``tuple[X, ...]``: any number of them), a field without
+  a default is a required option. Flags not
   given on the command line keep the value of the base config, so ``--config FILE`` + flags means "FILE, with
   these flags changed" (:func:`from_args`).
 - ``config.json`` (:func:`write_config` / :func:`read_config`): ``{"type", "version", "config"}`` with the nested
@@ -158,9 +159,11 @@ def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str =
         text = doc.replace("%", "%%")
         if defaults and path in defaults:
             default = defaults[path]
-        if default is not dataclasses.MISSING:
-            text += f" (default: {_show(default)})".replace("%", "%%")
+        required = default is dataclasses.MISSING
+        text += (" (required)" if required else f" (default: {_show(default)})".replace("%", "%%"))
         kw: dict[str, Any] = {"dest": full, "default": argparse.SUPPRESS, "help": text}
+        if required:
+            kw["required"] = True
         base, optional = _unwrap_optional(tp)
         if base is bool:
             g.add_argument(flag(full), action=argparse.BooleanOptionalAction, **kw)
@@ -182,9 +185,9 @@ def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str =
                                metavar=(args[0].__name__.upper() + ("|none" if optional else ""),
                                         args[0].__name__.upper()), n=n, optional=optional, **kw)
             continue
-        if base not in (int, float, str):
+        if base not in (int, float, str, Path):
             raise TypeError(f"{cls.__name__}.{path}: type {tp} has no command-line form")
-        metavar = base.__name__.upper() + ("|none" if optional else "")
+        metavar = ("PATH" if base is Path else base.__name__.upper()) + ("|none" if optional else "")
         g.add_argument(flag(full), type=_scalar(base, optional, full), metavar=metavar, **kw)
 
 
@@ -209,14 +212,30 @@ class _TupleAction(argparse.Action):
 
 def from_args(cls: type[T], args: argparse.Namespace, base: T | None = None, prefix: str = "",
               exclude: tuple[str, ...] = ()) -> T:
-    """``base`` (default: ``cls()``, or ``--config FILE`` when the command has it and it was given) with every
-    setting given on the command line applied (``prefix`` and ``exclude`` as given to :func:`add_dataclass_args`)."""
+    """``base`` (default: ``cls()`` with its required settings from ``args``, or ``--config FILE`` when the command
+    has it and it was given) with every setting given on the command line applied (``prefix`` and ``exclude`` as
+    given to :func:`add_dataclass_args`)."""
+    over = {p: (tuple(v) if isinstance(v, list) else v) for p, v in _given(cls, args, prefix, exclude).items()}
     if base is None:
         path = getattr(args, "config", None)
-        base = read_config(path, cls) if path else cls()
-    paths = {p for p, *_ in leaves(cls) if p not in exclude and not any(p.startswith(e + ".") for e in exclude)}
-    over = {p: v for p in paths if (v := getattr(args, prefix + p, _NOT_GIVEN)) is not _NOT_GIVEN}
-    return override(base, {p: (tuple(v) if isinstance(v, list) else v) for p, v in over.items()})
+        if path:
+            base = read_config(path, cls)
+        else:
+            required = [f.name for f in dataclasses.fields(cls) if f.init and f.default is dataclasses.MISSING
+                        and f.default_factory is dataclasses.MISSING]
+            base = cls(**{name: over.pop(name) for name in required if name in over})
+    return override(base, over)
+
+
+def _given(cls: type, args: argparse.Namespace, prefix: str = "", exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+    paths = [p for p, *_ in leaves(cls) if p not in exclude and not any(p.startswith(e + ".") for e in exclude)]
+    return {p: v for p in paths if (v := getattr(args, prefix + p, _NOT_GIVEN)) is not _NOT_GIVEN}
+
+
+def given_flags(cls: type, args: argparse.Namespace, prefix: str = "", exclude: tuple[str, ...] = ()) -> list[str]:
+    """The flags of :func:`add_dataclass_args`' options of ``cls`` given on the command line (for a command that
+    refuses settings which do not apply, by name)."""
+    return [flag(prefix + p) for p in _given(cls, args, prefix, exclude)]
 
 
 _NOT_GIVEN = object()
@@ -271,7 +290,7 @@ def override(cfg: T, changes: dict[str, Any]) -> T:
 
 def to_dict(cfg: Any) -> dict[str, Any]:
     """The settings as plain JSON values (nested dicts; tuples as lists)."""
-    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+    return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))  # a Path as its text
 
 
 def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
@@ -312,12 +331,13 @@ def _value(tp: Any, v: Any, where: str) -> Any:
             raise InputError(f"{where}: expected a list of {len(args)} values, got {v!r}")
         return tuple(_value(a, x, where) for a, x in zip(args, v, strict=True))
     ok = {bool: isinstance(v, bool), int: isinstance(v, int) and not isinstance(v, bool),
-          float: isinstance(v, (int, float)) and not isinstance(v, bool), str: isinstance(v, str)}.get(base)
+          float: isinstance(v, (int, float)) and not isinstance(v, bool), str: isinstance(v, str),
+          Path: isinstance(v, str)}.get(base)
     if ok is None:
         return v
     if not ok:
         raise InputError(f"{where}: expected {base.__name__}, got {v!r}")
-    return float(v) if base is float else v
+    return float(v) if base is float else Path(v) if base is Path else v
 
 
 def write_config(cfg: Any, out_dir: str | Path) -> Path:

@@ -3,14 +3,19 @@ back strictly, ``--config`` + flags, and a run's config.json rerunning to the sa
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import fields
 from pathlib import Path
 
 import pytest
 
+from edge.config import CLI_EXCLUDE as AGENT_FLAGS_ELSEWHERE
+from edge.config import SIM_EXCLUDE, AgentConfig
 from edge.sim.config import MissionConfig
 from exploregs.cli import main
+from flows.config import CLI_EXCLUDE as STATION_FLAGS_ELSEWHERE
+from flows.config import StationConfig
 from server.align.config import AlignConfig
 from server.config import MISSION_RUN_DEFAULTS, MISSION_RUN_EXCLUDE, ONBOARD_RUN_DEFAULTS, RunConfig
 from server.splat.config import TrainConfig
@@ -23,7 +28,10 @@ from tests.synthetic import make_plane_dataset
 COMMANDS = [("select", SelectConfig, (), {}), ("align", AlignConfig, (), {}), ("train", TrainConfig, (), {}),
             ("run", RunConfig, ("dataset",), {}), ("demo", RunConfig, ("dataset",), {}),
             ("reprocess", RunConfig, ("dataset", "engine"), {}),
+            ("server", StationConfig, STATION_FLAGS_ELSEWHERE, {}),
             ("server", RunConfig, MISSION_RUN_EXCLUDE, MISSION_RUN_DEFAULTS),
+            ("edge", AgentConfig, AGENT_FLAGS_ELSEWHERE, {}),
+            ("edge", MissionConfig, SIM_EXCLUDE, {}),  # the simulated flight, as simulate takes it
             ("edge", RunConfig, MISSION_RUN_EXCLUDE, ONBOARD_RUN_DEFAULTS),  # edge --local
             ("simulate", MissionConfig, (), {})]
 
@@ -38,23 +46,28 @@ def _help(command: str, capsys) -> str:  # noqa: ANN001
     return capsys.readouterr().out
 
 
-@pytest.mark.parametrize("command,cls,exclude,defaults", COMMANDS, ids=[c[0] for c in COMMANDS])
+@pytest.mark.parametrize("command,cls,exclude,defaults", COMMANDS, ids=[f"{c[0]}-{c[1].__name__}" for c in COMMANDS])
 def test_every_setting_is_in_the_help_with_its_meaning_and_default(command, cls, exclude, defaults, capsys):
-    text = _squash(_help(command, capsys))
+    import re
+
+    raw = _help(command, capsys)
+    options = raw.index("options:")
     n = 0
     for path, _tp, default, doc in leaves(cls):
-        if path in exclude:
+        if path in exclude or any(path.startswith(e + ".") for e in exclude):
             continue
         assert doc, f"{cls.__name__}.{path} has no docstring"
-        start = text.find(_squash(flag(path)), text.index("options:"))
-        assert start >= 0, f"{command} --help lacks {flag(path)}"
-        after = text[start:]
+        # the flag itself, not a longer one it begins (--spool of --spool-max-mb), after the usage lines
+        m = re.compile(re.escape(flag(path)) + r"(?![\w.-])").search(raw, options)
+        assert m, f"{command} --help lacks {flag(path)}"
+        after = _squash(raw[m.start():])
         assert 0 <= after.find(_squash(doc)) < 300, f"{command} --help: {flag(path)} lacks its meaning {doc!r}"
         shown = defaults.get(path, default)
-        assert _squash(f"(default: {_show(shown)})") in after[:len(_squash(doc)) + 400], (command, path)
+        want = "(required)" if shown is dataclasses.MISSING else f"(default: {_show(shown)})"
+        assert _squash(want) in after[:len(_squash(doc)) + 400], (command, path)
         n += 1
     assert n >= 8
-    assert "--config" in text
+    assert "--config" in raw
 
 
 def test_the_mission_commands_run_with_the_defaults_their_help_shows(tmp_path):
@@ -93,7 +106,8 @@ def test_to_flags_remakes_the_settings():
     assert mission_run_config(args) == cfg and to_flags(base, base) == []
 
 
-@pytest.mark.parametrize("root,least", [(RunConfig, 9), (MissionConfig, 10)], ids=["run", "mission"])
+@pytest.mark.parametrize("root,least", [(RunConfig, 9), (MissionConfig, 10), (AgentConfig, 11),
+                                        (StationConfig, 10)], ids=["run", "mission", "agent", "station"])
 def test_every_dataclass_of_the_tree_documents_its_fields(root, least):
     from shared.config import _hints, _is_config, field_docs
 
@@ -138,6 +152,54 @@ def test_simulate_builds_its_mission_from_the_flags():
             build(*bad)
     with pytest.raises(InputError, match="--frame-period"):
         build("--frame-period", "0")
+
+
+def test_edge_and_server_build_their_settings_from_the_flags(tmp_path):
+    """``exploregs edge``: no flag but --out gives ``AgentConfig(out)``; the flags of tests, benchmarks and README
+    keep their meaning (``--no-depth``, ``--quiet``, ``--spool-max-mb``, ``--world``/``--max-time``/``--seed``), the
+    simulator's settings are simulate's; a simulator setting with ``--replay`` is refused by name. ``exploregs
+    server``: the same for StationConfig (``--store-only``, ``--no-in-flight``, ``--server-id``). Both settings trees
+    read back from their config.json."""
+    from exploregs.cli import build_parser
+    from exploregs.edge_cli import agent_config
+    from shared.config import from_args, override
+
+    p = build_parser()
+
+    def edge(*argv: str) -> AgentConfig:
+        return agent_config(p.parse_args(["edge", "--out", "o", *argv]))
+
+    assert edge() == AgentConfig(out=Path("o"))
+    got = edge("--connect", "tcp/127.0.0.1:1", "--fleet", "f", "--drone", "d", "--world", "w.world", "--max-time", "9",
+               "--seed", "3", "--camera.noise", "--vehicle.odometry.drift-pos", "0", "--no-depth", "--quiet",
+               "--no-wait", "--spool-max-mb", "2", "--spool", "sp", "--timeout", "5", "--jpeg-quality", "70")
+    sim = override(MissionConfig(), {"world": "w.world", "max_time": 9.0, "seed": 3, "camera.noise": True,
+                                     "vehicle.odometry.drift_pos": 0.0})
+    assert got == AgentConfig(out=Path("o"), connect=["tcp/127.0.0.1:1"], fleet="f", drone="d", sim=sim, depth=False,
+                              quiet=True, wait=False, spool_max_mb=2.0, spool=Path("sp"), timeout=5.0, jpeg_quality=70)
+    assert edge("--replay", "m", "--speed", "0").replay == Path("m") and edge("--drain").drain
+    for bad, where in ((["--replay", "m", "--max-time", "5"], "--max-time"), (["--drain", "--camera.width", "9"],
+                                                                               "--camera.width"),
+                       (["--replay", "m", "--drain"], "--replay"), (["--fleet", "a/b"], "fleet")):
+        with pytest.raises(InputError, match=where):
+            edge(*bad)
+    with pytest.raises(SystemExit):
+        p.parse_args(["edge", "--out", "o", "--no-selector"])  # the agent streams the selector's keyframes
+
+    def server(*argv: str) -> StationConfig:
+        return from_args(StationConfig, p.parse_args(["server", "--store", "s", *argv]),
+                         exclude=STATION_FLAGS_ELSEWHERE)
+
+    base = server()
+    assert base == StationConfig(store="s", server_id=base.server_id) and base.server_id
+    got = server("--store-only", "--no-in-flight", "--server-id", "gs1", "--workers", "2", "--forget-after", "0")
+    assert (got.store_only, got.in_flight, got.server_id, got.workers, got.forget_after) == (True, False, "gs1", 2, 0)
+    with pytest.raises(InputError, match="--workers"):
+        server("--workers", "0")
+    for cfg in (got, AgentConfig(out=tmp_path, sim=sim, replay=Path("r"))):
+        write_config(cfg, tmp_path)
+        assert read_config(tmp_path, type(cfg)) == cfg
+    assert read_config(tmp_path, MissionConfig) == sim  # `simulate --config EDGE_OUT/config.json` flies it again
 
 
 def test_the_command_line_loads_no_numpy():
