@@ -1,5 +1,6 @@
-"""The edge agent's settings, :class:`AgentConfig` (standard library only: ``exploregs edge`` builds its options from
-it, :mod:`shared.config`, without loading numpy or zenoh). The agent itself is :mod:`edge.agent`."""
+"""The edge commands' settings (standard library only: their options are built from them, :mod:`shared.config`,
+without loading numpy or zenoh): :class:`AgentConfig` of ``exploregs edge`` (the agent itself is :mod:`edge.agent`)
+and :class:`VocabConfig` of ``exploregs vocab train`` (:func:`edge.vocabulary.train_from_images`)."""
 
 from __future__ import annotations
 
@@ -100,3 +101,21 @@ class AgentConfig:
         """What this agent flies, in words (for the log)."""
         return f"a replay of {self.replay}" if self.replay is not None else "no flight (--drain)" if self.drain \
             else f"the simulator in {self.sim.world}"
+
+
+@dataclass
+class VocabConfig:
+    """A BoW vocabulary's training (the shipped ``edge/data/vocab.npz`` was made with these defaults, VOCAB.md)."""
+
+    k: int = 10
+    """branching factor of the vocabulary tree"""
+    levels: int = 6
+    """depth L of the tree (k^L words)"""
+    seed: int = 0
+    """random seed (k-majority starts, perspective views): the same seed and images give the same file"""
+    views: int = 60
+    """random perspective views of each training image, each one training image of its own"""
+    fast_threshold: int = 10
+    """FAST corner threshold of the training features"""
+    max_size: int = 640
+    """long image side, pixels, the images are loaded at"""

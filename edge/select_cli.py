@@ -7,8 +7,9 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from edge.config import VocabConfig
     from shared.cli import add_strict_arg
-    from shared.config import add_config_args
+    from shared.config import add_config_args, add_dataclass_args
     from shared.selection import SelectConfig
 
     p = sub.add_parser("select", help="keyframes and pairs of a dataset (writes DIR/pairs.json, DIR/config.json)")
@@ -26,13 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     t = vsub.add_parser("train", help="train a k-majority vocabulary on images (deterministic with --seed)")
     t.add_argument("images", nargs="+", help="image files or folders (searched recursively, sorted)")
     t.add_argument("--out", required=True, help="vocabulary .npz to write")
-    t.add_argument("--k", type=int, default=10, help="branching factor")
-    t.add_argument("--levels", type=int, default=6, help="tree depth L")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--views", type=int, default=60, help="random perspective views per training image")
-    t.add_argument("--fast-threshold", type=int, default=10, help="FAST threshold for training features")
-    t.add_argument("--max-size", type=int, default=640, help="long image side")
-    t.add_argument("--quiet", action="store_true")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_dataclass_args(t, VocabConfig)
     t.set_defaults(func=_vocab_train)
 
 
@@ -58,8 +54,9 @@ def _select(args: argparse.Namespace) -> int:
 
 
 def _vocab_train(args: argparse.Namespace) -> int:
-    from edge.features import FeatureConfig
+    from edge.config import VocabConfig
     from edge.vocabulary import train_from_images
+    from shared.config import from_args
     from shared.errors import InputError
     from shared.images import IMAGE_SUFFIXES
 
@@ -74,8 +71,7 @@ def _vocab_train(args: argparse.Namespace) -> int:
             raise InputError(f"training image not found: {p}")
     if not paths:
         raise InputError(f"no images found in {args.images}")
-    voc = train_from_images(paths, args.k, args.levels, args.seed, args.max_size, args.views,
-                            FeatureConfig(fast_threshold=args.fast_threshold), progress=not args.quiet)
+    voc = train_from_images(paths, from_args(VocabConfig, args), progress=not args.quiet)
     voc.save(args.out)
     size = Path(args.out).stat().st_size
     print(f"vocabulary: {voc.n_words} words (k={voc.k}, L={voc.levels}) from {voc.meta['n_images']} views, "

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from edge.config import VocabConfig
 from shared.errors import InputError
 
 FORMAT = "exploregs-bow-v1"
@@ -291,7 +292,7 @@ def kmajority(d: np.ndarray, k: int, rng: np.random.Generator, max_iter: int = 2
     return centers[used], remap[assign]
 
 
-def train_vocabulary(descriptor_sets: list[np.ndarray], k: int = 10, levels: int = 5, seed: int = 0,
+def train_vocabulary(descriptor_sets: list[np.ndarray], k: int, levels: int, seed: int = 0,
                      meta: dict | None = None, progress: bool = False) -> Vocabulary:
     """Train a vocabulary from per-image descriptor arrays (the images also define the idf weights)."""
     if k < 2 or levels < 1:
@@ -368,9 +369,8 @@ def augmented_views(image: np.ndarray, n_views: int, rng: np.random.Generator,
     return out
 
 
-def train_from_images(paths: list[str | Path], k: int = 10, levels: int = 5, seed: int = 0, max_size: int = 640,
-                      views_per_image: int = 0, feature_config=None, progress: bool = True) -> Vocabulary:
-    """FAST + BRIEF on each image (and ``views_per_image`` random perspective views of it), then
+def train_from_images(paths: list[str | Path], config: VocabConfig | None = None, progress: bool = True) -> Vocabulary:
+    """FAST + BRIEF on each image (and ``config.views`` random perspective views of it), then
     :func:`train_vocabulary`. Each view counts as one training image for the idf weights; files with identical
     bytes are used once."""
     import hashlib
@@ -378,7 +378,9 @@ def train_from_images(paths: list[str | Path], k: int = 10, levels: int = 5, see
     from edge.features import FeatureConfig, FeatureExtractor
     from shared.images import load_image
 
-    cfg = feature_config or FeatureConfig()
+    vc = config or VocabConfig()
+    k, levels, seed, max_size, views_per_image = vc.k, vc.levels, vc.seed, vc.max_size, vc.views
+    cfg = FeatureConfig(fast_threshold=vc.fast_threshold)
     fe = FeatureExtractor(cfg)
     rng = np.random.default_rng(seed)
     sets = []

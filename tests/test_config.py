@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from edge.config import CLI_EXCLUDE as AGENT_FLAGS_ELSEWHERE
-from edge.config import SIM_EXCLUDE, AgentConfig
+from edge.config import SIM_EXCLUDE, AgentConfig, VocabConfig
 from edge.sim.config import MissionConfig
 from exploregs.cli import main
 from flows.config import CLI_EXCLUDE as STATION_FLAGS_ELSEWHERE
@@ -33,7 +33,7 @@ COMMANDS = [("select", SelectConfig, (), {}), ("align", AlignConfig, (), {}), ("
             ("edge", AgentConfig, AGENT_FLAGS_ELSEWHERE, {}),
             ("edge", MissionConfig, SIM_EXCLUDE, {}),  # the simulated flight, as simulate takes it
             ("edge", RunConfig, MISSION_RUN_EXCLUDE, ONBOARD_RUN_DEFAULTS),  # edge --local
-            ("simulate", MissionConfig, (), {})]
+            ("simulate", MissionConfig, (), {}), ("vocab train", VocabConfig, (), {})]
 
 
 def _squash(text: str) -> str:
@@ -42,11 +42,12 @@ def _squash(text: str) -> str:
 
 def _help(command: str, capsys) -> str:  # noqa: ANN001
     with pytest.raises(SystemExit):
-        main([command, "--help"])
+        main([*command.split(), "--help"])
     return capsys.readouterr().out
 
 
-@pytest.mark.parametrize("command,cls,exclude,defaults", COMMANDS, ids=[f"{c[0]}-{c[1].__name__}" for c in COMMANDS])
+@pytest.mark.parametrize("command,cls,exclude,defaults", COMMANDS,
+                         ids=[f"{c[0].replace(' ', '-')}-{c[1].__name__}" for c in COMMANDS])
 def test_every_setting_is_in_the_help_with_its_meaning_and_default(command, cls, exclude, defaults, capsys):
     import re
 
@@ -66,8 +67,8 @@ def test_every_setting_is_in_the_help_with_its_meaning_and_default(command, cls,
         want = "(required)" if shown is dataclasses.MISSING else f"(default: {_show(shown)})"
         assert _squash(want) in after[:len(_squash(doc)) + 400], (command, path)
         n += 1
-    assert n >= 8
-    assert "--config" in raw
+    assert n >= 6
+    assert "--config" in raw or command == "vocab train"  # a vocabulary file's meta records its settings
 
 
 def test_the_mission_commands_run_with_the_defaults_their_help_shows(tmp_path):
