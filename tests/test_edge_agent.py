@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+from edge.config import AgentConfig
+from shared.config import read_config
 from tests.procs import REPO, WAREHOUSE, env, start, stop
 
 DEMO = WAREHOUSE
@@ -63,6 +65,9 @@ def test_replayed_mission_streams_through_the_router(router, tmp_path):
     assert json.loads((tmp_path / "edge" / "summary.json").read_text())["mission"] == "m1"
     log = (tmp_path / "edge" / "edge.log").read_text()
     assert "server: summary" in log and "landed: 49 frames" in log
+    cfg = read_config(tmp_path / "edge", AgentConfig)  # the agent's settings, as the flags made them
+    assert (cfg.replay, cfg.speed, cfg.mission, cfg.connect, cfg.quiet, cfg.wait) == (DEMO, 0.0, "m1", [router], True,
+                                                                                    True)
     db = sqlite3.connect(tmp_path / "edge" / "spool" / "spool.sqlite")
     assert db.execute("SELECT COUNT(*) FROM messages").fetchone()[0] == 0  # all acknowledged, all dropped
 

@@ -26,7 +26,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from flows.config import StationConfig
 from shared import wire
+from shared.config import read_config
 from shared.fleet_acl import write_router_config
 from tests.procs import REPO, WAREHOUSE, env, free_port, start, stop
 from tests.test_security import make_certs, read
@@ -104,6 +106,8 @@ def _router_restart(tmp_path: Path, outage_s: float, flight: Path = DEMO, speed:
             stop(p, signal.SIGKILL)
     assert rc == 0, (tmp_path / "edge.log").read_text()[-3000:]
     done = check_complete(stored_tables(store, "f1", "d1", "m1"))
+    station = read_config(store, StationConfig)  # the server's settings, as its flags made them
+    assert station.store_only and station.store == str(store) and station.connect == [endpoint]
     link = json.loads((tmp_path / "edge" / "link.json").read_text())
     assert link["in_spool"] == 0 and link["acknowledged"] == link["published"], link
     assert done["keyframes"] == link["keyframes"] > before  # keyframes flown while the router was down came later
