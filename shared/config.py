@@ -290,7 +290,13 @@ def override(cfg: T, changes: dict[str, Any]) -> T:
 
 def to_dict(cfg: Any) -> dict[str, Any]:
     """The settings as plain JSON values (nested dicts; tuples as lists)."""
-    return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))  # a Path as its text
+    return json.loads(json.dumps(dataclasses.asdict(cfg), default=_path_text))
+
+
+def _path_text(v: Any) -> str:
+    if isinstance(v, Path):
+        return str(v)
+    raise TypeError(f"a setting of type {type(v).__name__} has no config.json form")
 
 
 def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
