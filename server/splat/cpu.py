@@ -1,19 +1,19 @@
 """Fast CPU backend: tile-based compositing of projected 2D Gaussians, forward and backward, in numba.
 
-The image is cut into 8x8 tiles. Each Gaussian is binned into the tiles its *exact* footprint touches:
-the box of the ellipse ``sigma <= ln(255 o)`` (outside it ``alpha < 1/255`` and the Gaussian is skipped
-anyway), so the result equals dense per-pixel compositing (:mod:`server.splat.reference`). Tiles are the
-parallel unit (``numba.prange``); inside a tile Gaussians are visited front to back and only the rows of
-their box are touched, as one flat branch-free loop over those rows' pixels that LLVM turns into SIMD code
-(``exp`` is a polynomial, :func:`_exp_neg`, since a libm call would stop the vectoriser). A tile's per-pixel
-state lives in one array (planes at constant offsets, so LLVM proves they do not alias and drops its run-time
-alias checks), every lane value is in the kernel's dtype (an int64 counter or index would halve the vector
-width), and the loop index is unsigned (numba's negative-index wraparound would stop the vectoriser). This
-replaced 16x16 tiles with a 16-lane loop per row and rows skipped by a per-row float64 ellipse test, whose scalar
-work cost more than the 13 % of rows it skipped on a castle view (``benchmarks/splat.py --train --phases`` prints
-the kernels' milliseconds per iteration beside the previous revision's). The backward pass walks each tile
-back to front, recovering the transmittance by division (as 3DGS does), writes one gradient column per (tile,
-Gaussian) instance, and a pass parallel over the nine gradient components sums the columns per Gaussian. Memory is linear in the number of instances (about the Gaussian count
+The image is cut into 8x8 tiles. Each Gaussian is binned into the tiles its *exact* footprint touches: the box of
+the ellipse ``sigma <= ln(255 o)`` (outside it ``alpha < 1/255`` and the Gaussian is skipped anyway), so the result
+equals dense per-pixel compositing (:mod:`server.splat.reference`). Tiles are the parallel unit (``numba.prange``);
+inside a tile Gaussians are visited front to back and only the rows of their box are touched, as one flat branch-
+free loop over those rows' pixels that LLVM turns into SIMD code (``exp`` is a polynomial, :func:`_exp_neg`, since
+a libm call would stop the vectoriser). A tile's per-pixel state lives in one array (planes at constant offsets, so
+LLVM proves they do not alias and drops its run-time alias checks), every lane value is in the kernel's dtype (an
+int64 counter or index would halve the vector width), and the loop index is unsigned (numba's negative-index
+wraparound would stop the vectoriser). This replaced 16x16 tiles with a 16-lane loop per row and rows skipped by a
+per-row float64 ellipse test, whose scalar work cost more than the 13 % of rows it skipped on a castle view
+(``benchmarks/splat.py --train --phases`` prints the kernels' milliseconds per iteration beside the previous
+revision's). The backward pass walks each tile back to front, recovering the transmittance by division (as 3DGS
+does), writes one gradient column per (tile, Gaussian) instance, and a pass parallel over the nine gradient
+components sums the columns per Gaussian. Memory is linear in the number of instances (about the Gaussian count
 times the tiles each covers). The kernels are compiled for float32 and float64 alike; tests run them in float64
 against the reference.
 
