@@ -13,7 +13,7 @@ from shared.transport import TLS
 
 CLI_EXCLUDE = ("connect", "zenoh_config", "tls", "sim")
 """The settings ``exploregs edge`` takes from other flags than its own generated ones: the transport's
-(:func:`shared.transport.add_arguments`: ``--connect``, ``--config FILE.json5``, ``--tls-*``, shared by every
+(:func:`shared.transport.add_arguments`: ``--connect``, ``--zenoh-config FILE.json5``, ``--tls-*``, shared by every
 networked command) and the simulated flight's (:class:`MissionConfig`'s flags, named as ``exploregs simulate``
 names them: ``--world``, ``--max-time``, ``--camera.noise``, ...)."""
 
@@ -69,7 +69,7 @@ class AgentConfig:
     connect: list[str] = field(default_factory=list)
     """the router's endpoints (--connect)"""
     zenoh_config: str | None = None
-    """a Zenoh json5 config file (--config FILE.json5)"""
+    """a Zenoh json5 config file (--zenoh-config FILE.json5)"""
     tls: TLS | None = None
     """the TLS files (--tls-root-ca, --tls-key, --tls-cert)"""
     lease_ms: int | None = None

@@ -18,12 +18,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     from edge.config import CLI_EXCLUDE, SIM_EXCLUDE, AgentConfig
     from edge.sim.config import MissionConfig
     from shared import transport
-    from shared.config import add_dataclass_args
+    from shared.config import add_config_args, add_dataclass_args
 
     p = sub.add_parser("edge", help="fly (or replay) a mission and stream it to the ground station, or --local",
                        description=__doc__.split("\n\n")[0])
     transport.add_arguments(p, connect=True)
-    add_dataclass_args(p, AgentConfig, exclude=CLI_EXCLUDE)
+    add_config_args(p, AgentConfig, exclude=CLI_EXCLUDE)
     p.add_argument("--local", action="store_true",
                    help="no link: fly, then reconstruct here (the outputs of `exploregs run`)")
     add_dataclass_args(p, MissionConfig, exclude=SIM_EXCLUDE, title="simulated flight",
@@ -43,16 +43,17 @@ def agent_config(args: argparse.Namespace) -> AgentConfig:
 
     from edge.config import CLI_EXCLUDE, SIM_EXCLUDE, AgentConfig
     from edge.sim.config import MissionConfig
-    from shared.config import from_args, given_flags
+    from shared.config import from_args, given_flags, read_config
     from shared.errors import InputError
-    from shared.transport import tls_from_args
+    from shared.transport import link_settings
 
-    cfg = from_args(AgentConfig, args, exclude=CLI_EXCLUDE)
+    base = read_config(args.config, AgentConfig) if args.config else None  # OUT/config.json: fly it again
+    cfg = from_args(AgentConfig, args, base, exclude=CLI_EXCLUDE)
     if (sim := given_flags(MissionConfig, args, exclude=SIM_EXCLUDE)) and (cfg.replay is not None or cfg.drain):
         raise InputError(f"{', '.join(sim)}: settings of the simulated flight, not with "
                          f"{'--replay' if cfg.replay is not None else '--drain'}")
-    return replace(cfg, connect=args.connect or [], zenoh_config=args.zenoh_config, tls=tls_from_args(args),
-                   sim=from_args(MissionConfig, args, exclude=SIM_EXCLUDE))
+    return replace(cfg, **link_settings(args, base),
+                   sim=from_args(MissionConfig, args, base.sim if base else None, exclude=SIM_EXCLUDE))
 
 
 def _run(args: argparse.Namespace) -> int:

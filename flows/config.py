@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 CLI_EXCLUDE = ("connect", "zenoh_config", "tls", "run")
 """The settings ``exploregs server`` takes from other flags than its own generated ones: the transport's
-(:func:`shared.transport.add_arguments`: ``--connect``, ``--config FILE.json5``, ``--tls-*``, shared by every
+(:func:`shared.transport.add_arguments`: ``--connect``, ``--zenoh-config FILE.json5``, ``--tls-*``, shared by every
 networked command) and every mission's run (:func:`server.config.add_mission_run_args`: the flags of
 ``exploregs run``, ``--train.iterations`` ...)."""
 
@@ -66,7 +66,7 @@ class StationConfig:
     connect: list[str] = field(default_factory=list)
     """the router's endpoints (--connect)"""
     zenoh_config: str | None = None
-    """a Zenoh json5 config file (--config FILE.json5)"""
+    """a Zenoh json5 config file (--zenoh-config FILE.json5)"""
     tls: TLS | None = None
     """the TLS files (--tls-root-ca, --tls-key, --tls-cert)"""
 

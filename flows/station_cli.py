@@ -8,7 +8,7 @@ import argparse
 def register(sub: argparse._SubParsersAction) -> None:
     from flows.config import CLI_EXCLUDE, StationConfig
     from server.config import add_mission_run_args
-    from shared.config import add_dataclass_args
+    from shared.config import add_config_args
     from shared.transport import add_arguments
 
     r = sub.add_parser("router", help="the ground station's Zenoh router (a Python session in router mode)")
@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "mission's reconstruction takes the settings of `exploregs run` (one flag per "
                                    "field); STORE/config.json records them.")
     add_arguments(s, connect=True)
-    add_dataclass_args(s, StationConfig, exclude=CLI_EXCLUDE)
+    add_config_args(s, StationConfig, exclude=CLI_EXCLUDE)
     add_mission_run_args(s, "every mission's reconstruction (as `exploregs run`)")
     s.set_defaults(func=_server)
 
@@ -43,15 +43,17 @@ def _server(args: argparse.Namespace) -> int:
 
     from flows.config import CLI_EXCLUDE, StationConfig
     from flows.station import configure_logging, run_station
-    from server.config import mission_run_config
-    from shared.config import from_args
+    from server.config import MISSION_RUN_EXCLUDE, RunConfig, mission_run_config
+    from shared.config import from_args, read_config
     from shared.errors import InputError
-    from shared.transport import tls_from_args
+    from shared.transport import link_settings
 
-    if not args.connect and not args.zenoh_config:
-        raise InputError("server: give --connect tcp/HOST:7447 (the router) or --config FILE.json5")
-    cfg = replace(from_args(StationConfig, args, exclude=CLI_EXCLUDE), connect=args.connect or [],
-                  zenoh_config=args.zenoh_config, tls=tls_from_args(args), run=mission_run_config(args))
+    base = read_config(args.config, StationConfig) if args.config else None  # STORE/config.json: a rerun
+    run = mission_run_config(args) if base is None else from_args(RunConfig, args, base.run,
+                                                                   exclude=MISSION_RUN_EXCLUDE)
+    cfg = replace(from_args(StationConfig, args, base, exclude=CLI_EXCLUDE), **link_settings(args, base), run=run)
+    if not cfg.connect and not cfg.zenoh_config:
+        raise InputError("server: give --connect tcp/HOST:7447 (the router) or --zenoh-config FILE.json5")
     if cfg.deployment and not os.environ.get("PREFECT_API_URL"):
         raise InputError("server --deployment needs a Prefect server: set PREFECT_API_URL")
     configure_logging(cfg.log)

@@ -132,13 +132,16 @@ def _scalar(tp: Any, optional: bool, path: str):  # noqa: ANN202
 
 def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str = "",
                        exclude: tuple[str, ...] = (), defaults: dict[str, Any] | None = None,
-                       title: str | None = None, description: str | None = None) -> None:
+                       title: str | None = None, description: str | None = None,
+                       config_file: bool = False) -> None:
     """One option per leaf field of ``cls`` (see the module docs); ``exclude`` names dotted paths (without
     ``prefix``) the command supplies otherwise (e.g. a positional ``dataset``). Values default to "not given";
     ``defaults`` ({dotted path: value}) are the defaults the help shows where the command's base config differs
     from ``cls()`` (pass the same dict to :func:`override` for the base given to :func:`from_args`). With
     ``title`` the top-level settings form a help section of that name (and ``description``), each nested group
-    one titled ``TITLE: HEAD settings``; without, they join the parser's options."""
+    one titled ``TITLE: HEAD settings``; without, they join the parser's options. ``config_file``: the command
+    takes ``--config FILE`` (:func:`add_config_args`), which can supply the required settings, so
+    :func:`from_args` checks them, not argparse."""
     if not isinstance(parser, argparse.ArgumentParser):
         # argparse never prints a group nested in a group: the nested settings would vanish from --help
         raise TypeError("add_dataclass_args takes the parser itself (name its section with title=)")
@@ -160,9 +163,10 @@ def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str =
         if defaults and path in defaults:
             default = defaults[path]
         required = default is dataclasses.MISSING
-        text += (" (required)" if required else f" (default: {_show(default)})".replace("%", "%%"))
+        text += ((" (required, or from --config)" if config_file else " (required)") if required else
+                 f" (default: {_show(default)})".replace("%", "%%"))
         kw: dict[str, Any] = {"dest": full, "default": argparse.SUPPRESS, "help": text}
-        if required:
+        if required and not config_file:
             kw["required"] = True
         base, optional = _unwrap_optional(tp)
         if base is bool:
@@ -223,7 +227,9 @@ def from_args(cls: type[T], args: argparse.Namespace, base: T | None = None, pre
         else:
             required = [f.name for f in dataclasses.fields(cls) if f.init and f.default is dataclasses.MISSING
                         and f.default_factory is dataclasses.MISSING]
-            base = cls(**{name: over.pop(name) for name in required if name in over})
+            if missing := [flag(prefix + name) for name in required if name not in over]:
+                raise InputError(f"{', '.join(missing)} required (or --config FILE, an earlier config.json)")
+            base = cls(**{name: over.pop(name) for name in required})
     return override(base, over)
 
 
@@ -386,4 +392,4 @@ def add_config_args(parser: argparse.ArgumentParser, cls: type, exclude: tuple[s
     parser.add_argument("--config", metavar="FILE", default=None,
                         help=f"config.json of an earlier output folder ({cls.__name__} settings, or a larger tree "
                              "holding them): start from it; the flags given here override it")
-    add_dataclass_args(parser, cls, exclude=exclude)
+    add_dataclass_args(parser, cls, exclude=exclude, config_file=True)

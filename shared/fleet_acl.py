@@ -98,7 +98,7 @@ def router_config(fleet: str, drones: list[str], server_cn: str, listen: list[st
 
 def write_router_config(path: str | Path, fleet: str, drones: list[str], server_cn: str, listen: list[str],
                         ca: str | Path, cert: str | Path, key: str | Path) -> Path:
-    """Write :func:`router_config` as ``path`` (JSON is JSON5; ``exploregs router --config PATH`` reads it)."""
+    """Write :func:`router_config` as ``path`` (JSON is JSON5; ``exploregs router --zenoh-config PATH`` reads it)."""
     from shared.files import write_text
 
     cfg = router_config(fleet, drones, server_cn, listen, ca, cert, key)

@@ -3,7 +3,7 @@ memory off.
 
 Every process of the distributed system (edge, server, router, viewer, tests) opens its session here, so
 they agree on the settings: multicast and gossip scouting are always off (endpoints are given), Zenoh's shared
-memory is always off (:data:`SHARED_MEMORY`), TLS takes certificate file paths, and ``--config FILE.json5`` is a
+memory is always off (:data:`SHARED_MEMORY`), TLS takes certificate file paths, and ``--zenoh-config FILE.json5`` is a
 full Zenoh config file whose settings this module overrides only where the caller gave a value (mode,
 endpoints, TLS paths, scouting, shared memory).
 """
@@ -115,18 +115,27 @@ def open_session(mode: str = "client", connect: list[str] | tuple[str, ...] = ()
 
 
 def add_arguments(parser, connect: bool = True, listen: bool = False) -> None:
-    """The transport flags every networked command takes: endpoints, --config, TLS files."""
+    """The transport flags every networked command takes: endpoints, --zenoh-config, TLS files."""
     if connect:
         parser.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
                             help=f"router endpoint (tcp/HOST:{DEFAULT_PORT}); repeatable")
     if listen:
         parser.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
                             help=f"endpoint to listen on (default tcp/0.0.0.0:{DEFAULT_PORT}); repeatable")
-    parser.add_argument("--config", dest="zenoh_config", default=None, metavar="FILE.json5",
+    parser.add_argument("--zenoh-config", default=None, metavar="FILE.json5",
                         help="a Zenoh json5 config file; flags given here override it")
     parser.add_argument("--tls-root-ca", default=None, help="PEM root CA that signs the peers' certificates")
     parser.add_argument("--tls-key", default=None, help="PEM private key of this side (mTLS)")
     parser.add_argument("--tls-cert", default=None, help="PEM certificate of this side (mTLS)")
+
+
+def link_settings(args, base=None) -> dict:  # noqa: ANN001 - parsed flags; a config with these fields
+    """``connect``, ``zenoh_config`` and ``tls`` of :func:`add_arguments`' flags; a flag not given keeps ``base``'s
+    value (the settings a ``--config FILE`` rerun starts from)."""
+    tls = tls_from_args(args)
+    return {"connect": args.connect or (list(base.connect) if base is not None else []),
+            "zenoh_config": args.zenoh_config or (base.zenoh_config if base is not None else None),
+            "tls": tls if tls is not None or base is None else base.tls}
 
 
 def tls_from_args(args) -> TLS | None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import pytest
@@ -64,7 +64,7 @@ def test_every_setting_is_in_the_help_with_its_meaning_and_default(command, cls,
         after = _squash(raw[m.start():])
         assert 0 <= after.find(_squash(doc)) < 300, f"{command} --help: {flag(path)} lacks its meaning {doc!r}"
         shown = defaults.get(path, default)
-        want = "(required)" if shown is dataclasses.MISSING else f"(default: {_show(shown)})"
+        want = "(required" if shown is dataclasses.MISSING else f"(default: {_show(shown)})"
         assert _squash(want) in after[:len(_squash(doc)) + 400], (command, path)
         n += 1
     assert n >= 6
@@ -201,6 +201,39 @@ def test_edge_and_server_build_their_settings_from_the_flags(tmp_path):
         write_config(cfg, tmp_path)
         assert read_config(tmp_path, type(cfg)) == cfg
     assert read_config(tmp_path, MissionConfig) == sim  # `simulate --config EDGE_OUT/config.json` flies it again
+
+
+def test_edge_and_server_rerun_from_their_config_json(tmp_path, monkeypatch):
+    """``exploregs edge --config OUT/config.json`` and ``exploregs server --config STORE/config.json`` start from the
+    recorded settings (the link's included), the flags given override them; without ``--config`` a required setting
+    missing is an error naming its flag. The server's is read as its command would run it (``run_station`` caught)."""
+    import flows.station as station
+    from exploregs.cli import build_parser
+    from exploregs.edge_cli import agent_config
+    from flows.station_cli import _server
+
+    p = build_parser()
+    first = agent_config(p.parse_args(["edge", "--out", str(tmp_path / "e1"), "--connect", "tcp/127.0.0.1:1",
+                                       "--fleet", "f", "--drone", "d", "--seed", "3", "--no-depth", "--timeout", "7"]))
+    write_config(first, tmp_path / "e1")
+    again = agent_config(p.parse_args(["edge", "--config", str(tmp_path / "e1"), "--out", str(tmp_path / "e2"),
+                                       "--timeout", "9"]))
+    assert again == replace(first, out=tmp_path / "e2", timeout=9.0)
+    assert again.sim.seed == 3 and again.connect == ["tcp/127.0.0.1:1"] and not again.depth
+    with pytest.raises(InputError, match="--out required"):
+        agent_config(p.parse_args(["edge", "--fleet", "f"]))
+
+    ran: list[StationConfig] = []
+    monkeypatch.setattr(station, "run_station", lambda cfg: ran.append(cfg) or 0)
+    monkeypatch.setattr(station, "configure_logging", lambda _: None)
+    assert _server(p.parse_args(["server", "--connect", "tcp/127.0.0.1:2", "--store", str(tmp_path / "s"),
+                                 "--store-only", "--train.iterations", "11", "--server-id", "gs"])) == 0
+    write_config(ran[0], tmp_path / "s")
+    assert _server(p.parse_args(["server", "--config", str(tmp_path / "s"), "--workers", "2"])) == 0
+    assert ran[1] == replace(ran[0], workers=2)
+    assert ran[1].run.train.iterations == 11 and ran[1].store_only and ran[1].connect == ["tcp/127.0.0.1:2"]
+    with pytest.raises(InputError, match="--store required"):
+        _server(p.parse_args(["server", "--connect", "tcp/127.0.0.1:2"]))
 
 
 def test_the_command_line_loads_no_numpy():

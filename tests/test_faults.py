@@ -140,7 +140,7 @@ def test_a_mission_over_the_secure_router(tmp_path):
     def tls(ident: make_certs.Identity) -> list[str]:
         return ["--tls-root-ca", str(certs.ca_cert), "--tls-cert", str(ident.cert), "--tls-key", str(ident.key)]
 
-    router = start(["exploregs", "router", "--config", str(cfg)], tmp_path / "router.log",
+    router = start(["exploregs", "router", "--zenoh-config", str(cfg)], tmp_path / "router.log",
                    {"RUST_LOG": "warn,zenoh::net::routing::interceptor::access_control=trace"}, ready="router ready")
     store = tmp_path / "store"
     server = start(["exploregs", "server", "--connect", endpoint, *tls(certs.server), "--store", str(store),

@@ -106,12 +106,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--router", default=None, help="also run the router, listening on this endpoint")
     ap.add_argument("--out", type=Path, default=None, help="storing folder (without: only the router runs)")
     ap.add_argument("--summary", action="store_true")
-    ap.add_argument("--config", default=None, help="a Zenoh json5 config for the storing client (e.g. its TLS files)")
+    ap.add_argument("--zenoh-config", default=None, help="a Zenoh json5 config for the storing client (its TLS files)")
     a = ap.parse_args(argv)
     router = open_session("router", (), [a.router]) if a.router else None
     session = None
     if a.out is not None:
-        session = open_session("client", [a.connect or a.router], config_file=a.config)
+        session = open_session("client", [a.connect or a.router], config_file=a.zenoh_config)
         Sink(session, a.out, a.summary)
     print("sink ready" if session is not None else "router ready", flush=True)
     try:
