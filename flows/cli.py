@@ -37,7 +37,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--fleet", type=int, default=None, metavar="N",
                    help="the distributed system instead: a router, a server and N simulated drones as processes on "
                         "loopback, each drone's splat and summary back in OUT/droneK (flows/fleet_demo.py)")
-    d.add_argument("--max-time", type=float, default=20.0, help="--fleet: each drone's flight time, s (20)")
+    from flows.fleet_demo import FLIGHT_S
+
+    d.add_argument("--max-time", type=float, default=FLIGHT_S,
+                   help=f"--fleet: each drone's flight time, s (default {FLIGHT_S:g})")
     add_config_args(d, RunConfig, exclude=("dataset",))
     d.set_defaults(func=_demo)
     rp = sub.add_parser("reprocess", help="reconstruct the stored missions that have no current results")

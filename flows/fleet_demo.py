@@ -15,8 +15,11 @@ from pathlib import Path
 from shared.errors import InputError
 from shared.procs import NotReady, free_port, start_exploregs, stop, wait_line
 
+FLIGHT_S = 20.0
+"""each simulated drone's flight time, s"""
 
-def run_fleet_demo(out: Path, n: int, max_time: float = 20.0, server_args: tuple[str, ...] = (),
+
+def run_fleet_demo(out: Path, n: int, max_time: float = FLIGHT_S, server_args: tuple[str, ...] = (),
                    timeout: float = 1800.0) -> dict:
     """Router, server and ``n`` simulated drones as processes; returns {drone: summary}."""
     if n < 1:

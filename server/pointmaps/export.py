@@ -95,7 +95,11 @@ def export_module(module, height: int, width: int, out: str | Path, opset: int =
     return out
 
 
-def export_onnx(checkpoint: str | Path, arch: str, size: int = 512, out: str | Path | None = None,
+EXPORT_SIZE = 512
+"""long image side the exported model is made for (DUSt3R/MASt3R's 512 px checkpoints)"""
+
+
+def export_onnx(checkpoint: str | Path, arch: str, size: int = EXPORT_SIZE, out: str | Path | None = None,
                 shape: tuple[int, int] | None = None) -> Path:
     """Export ``checkpoint`` to ONNX. ``shape`` (H, W) of the exported input defaults to DUSt3R's crop of a
     4:3 landscape image at long side ``size`` (512 -> 384x512); export once per image aspect you use."""
