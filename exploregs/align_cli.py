@@ -100,7 +100,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     e = sub.add_parser("export-onnx", help="export DUSt3R/MASt3R (your own install and checkpoint) to ONNX")
     e.add_argument("--checkpoint", required=True)
     e.add_argument("--arch", required=True, choices=["dust3r", "mast3r"])
-    from server.pointmaps.export import EXPORT_SIZE
+    from server.config import EXPORT_SIZE
 
     e.add_argument("--size", type=int, default=EXPORT_SIZE, help=f"long image side (default {EXPORT_SIZE})")
     e.add_argument("--out", help="output .onnx (default: beside the checkpoint)")

@@ -23,6 +23,9 @@ from server.splat.config import TrainConfig
 from shared.config import add_dataclass_args, from_args, given_flags, override
 from shared.selection import SelectConfig
 
+EXPORT_SIZE = 512
+"""``export-onnx``: the long image side the exported model is made for (DUSt3R/MASt3R's 512 px checkpoints)"""
+
 
 @dataclass
 class RunConfig:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from server.config import EXPORT_SIZE
 from server.pointmaps.onnx import INPUTS, OUTPUTS, dust3r_crop_box
 from shared.errors import InputError
 
@@ -93,10 +94,6 @@ def export_module(module, height: int, width: int, out: str | Path, opset: int =
         torch.onnx.export(module, (x, x.clone()), str(out), input_names=list(INPUTS), output_names=list(OUTPUTS),
                           opset_version=opset, dynamo=False)
     return out
-
-
-EXPORT_SIZE = 512
-"""long image side the exported model is made for (DUSt3R/MASt3R's 512 px checkpoints)"""
 
 
 def export_onnx(checkpoint: str | Path, arch: str, size: int = EXPORT_SIZE, out: str | Path | None = None,
