@@ -18,7 +18,9 @@ first re-publishes what its spool still holds from earlier missions.
 
 Results come back on ``result/*``: progress is logged (terminal and ``OUT/edge.log``), the points, the splat and
 the summary are written into ``OUT`` (``points.ply``, ``splat.splat`` or ``splat.ply``, ``summary.json``); exit 0
-once the summary has come, 3 when none came within ``--timeout``, 4 when it reports an error.
+once the summary has come, 3 when none came within ``--timeout``, 4 when it reports an error. ``--no-wait``
+leaves without the results once every message is acknowledged: exit 0, or 3 when some are not within
+``--timeout`` (they stay in the spool for the next start).
 
 This module never imports torch, the server or the flows (the drone runs it); ``tests/test_edge_agent.py``
 checks that.
@@ -72,7 +74,7 @@ class AgentConfig:
     resend_after: float = 5.0
     ack_interval: float = 0.02
     wait: bool = True
-    timeout: float = 1800.0  # seconds after landing to wait for the summary
+    timeout: float = 1800.0  # seconds after landing to wait for the summary (--no-wait: for every acknowledgement)
     jpeg_quality: int = 90
     send_depth: bool = True
     zenoh_config: str | None = None
@@ -470,11 +472,15 @@ def run_agent(cfg: AgentConfig) -> int:
         dropped = sum(link.spool.dropped.values())
         pub.status("finished", f"{dropped} messages dropped by the full spool" if dropped else "")
         link.wait_sent(10.0)
-        if not cfg.wait:
-            link.wait_acked(min(10.0, cfg.timeout))
-            left = link.spool.count(mission)
-            LOG.info("--no-wait: leaving at landing; %d messages not yet acknowledged stay in the spool", left)
-            return 0
+        if not cfg.wait:  # the results are not waited for; the data's safe arrival is (a link down at landing)
+            if link.wait_acked(cfg.timeout):
+                LOG.info("--no-wait: every message acknowledged; leaving without the results")
+                return 0
+            LOG.error("--no-wait: timeout after %.0f s: %d of this mission's messages not acknowledged stay in the "
+                      "spool for the next start (server %s)", cfg.timeout, link.spool.count(mission),
+                      "online" if link.server_online else "never seen")
+            rc = EXIT_TIMEOUT
+            return rc
         deadline = time.monotonic() + cfg.timeout
         while not link.summary.wait(0.5):
             if time.monotonic() > deadline:
@@ -489,7 +495,7 @@ def run_agent(cfg: AgentConfig) -> int:
     finally:
         if rc == 0 or link.acked:
             link.wait_acked(5.0)
-            link.write_stats(cfg.out / "link.json")
+        link.write_stats(cfg.out / "link.json")
         link.close()
         session.close()
     return rc

@@ -34,7 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--spool-max-mb", type=float, default=2048.0,
                    help="spool size cap; when full the oldest telemetry, then frames, then pairs and features "
                         "are dropped, keyframes last (2048)")
-    p.add_argument("--no-wait", action="store_true", help="leave at landing instead of waiting for the summary")
+    p.add_argument("--no-wait", action="store_true",
+                   help="leave once every message is acknowledged (exit 3 if not within --timeout), not waiting "
+                        "for the results")
     p.add_argument("--timeout", type=float, default=1800.0,
                    help="seconds after landing to wait for the summary (exit 3 when it does not come)")
     p.add_argument("--no-depth", action="store_true", help="do not send depth with the frames")

@@ -34,7 +34,7 @@ import numpy as np
 
 from server import pipeline
 from server.config import MISSION_RUN_DEFAULTS, RunConfig
-from server.store import Mission, MissionStore
+from server.store import Mission, MissionStore, Pending
 from shared import wire
 from shared.config import override
 from shared.errors import InputError
@@ -44,6 +44,7 @@ LOG = logging.getLogger("exploregs.server")
 STAGES = ("select", "pointmaps", "align", "train", "eval", "report")
 MAX_POINTS_SENT = 20_000
 INGEST_THREADS = 4
+INGEST_BATCH = 64  # messages waiting in the inbox taken into one group commit
 DATASET_EVERY = 1.0
 """s between rewrites of a streaming mission's dataset files (transforms.json, pairs.json: each rewrite is the whole
 mission's; the journal, not these, is what a message's acknowledgement rests on)"""
@@ -166,17 +167,49 @@ class Station:
         while not self.stop.is_set():
             self._forget_settled()
             try:
-                key, payload, sent = self._inbox.get(timeout=0.2)
+                batch = [self._inbox.get(timeout=0.2)]
             except queue.Empty:
                 continue
+            while len(batch) < INGEST_BATCH:  # what waits in the inbox goes into the same group commit
+                try:
+                    batch.append(self._inbox.get_nowait())
+                except queue.Empty:
+                    break
+            self.ingest(batch)
+
+    def ingest(self, batch: list[tuple[str, bytes, float | None]]) -> int:
+        """Validate and store messages ``(key, payload, sent)`` as one group commit (:meth:`MissionStore.commit`);
+        returns how many were stored. Duplicates are dropped, refusals logged and published; ``sent`` is the drone's
+        publish time (its clock; the attachment the edge puts), stored beside the server's own."""
+        group, workers = [], []
+        for key, payload, sent in batch:
             try:
-                self.ingest(key, payload, sent)
+                p, w = self._accept(key, payload, sent)
             except Exception as e:  # noqa: BLE001 - one bad message must not stop the server
                 LOG.exception("ingest of %s failed: %s", key, e)
+                continue
+            if p is not None:
+                group.append(p)
+                workers.append(w)
+        try:
+            self.store.commit(group)
+        except OSError as e:  # nothing of the group is acknowledged: the drones send it again
+            LOG.error("storing %d messages failed (%s); they are not acknowledged", len(group), e)
+            return 0
+        for p, w in zip(group, workers, strict=True):
+            self._count("stored")
+            m, rec = p.mission, p.rec
+            if p.topic == "status":
+                LOG.info("%s: status %s (last_seq %d, %s)", m.name, rec["state"], rec["last_seq"], rec["message"])
+            elif p.topic == "keyframe" and len(m.keyframe_indices()) % 10 == 1:
+                LOG.info("%s: keyframe %s stored (%d keyframes, %d messages)", m.name, p.ident,
+                         len(m.keyframe_indices()), len(m.stored))
+            if w is not None:
+                w.wake.set()
+        return len(group)
 
-    def ingest(self, key: str, payload: bytes, sent: float | None = None) -> bool:
-        """Validate and store one message; False for a duplicate or a refusal (logged and published). ``sent``:
-        the drone's publish time (its clock; the attachment the edge puts), stored beside the server's own."""
+    def _accept(self, key: str, payload: bytes, sent: float | None) -> tuple[Pending | None, MissionWorker | None]:
+        """One message accepted for the next group commit; (None, worker) for a duplicate or a refusal."""
         try:
             k = wire.parse_key(key)
             rec = wire.decode(key, payload) if k.topic in wire.EDGE_TOPICS else None
@@ -188,22 +221,14 @@ class Station:
                 if added is not None:
                     break  # None: the mission left memory meanwhile (forgotten); read it back and add again
             w = self._worker(m)  # a re-delivery to a mission read back from its journal: it settles again
-            if not added:
-                self._count("duplicates")
-                LOG.debug("duplicate dropped: %s", key)
-                return False
         except InputError as e:
             self.refuse(key, str(e))
-            return False
-        self._count("stored")
-        if k.topic == "status":
-            LOG.info("%s: status %s (last_seq %d, %s)", m.name, rec["state"], rec["last_seq"], rec["message"])
-        elif k.topic == "keyframe" and len(m.keyframe_indices()) % 10 == 1:
-            LOG.info("%s: keyframe %s stored (%d keyframes, %d messages)", m.name, k.id, len(m.keyframe_indices()),
-                     len(m.stored))
-        if w is not None:
-            w.wake.set()
-        return True
+            return None, None
+        if not added:
+            self._count("duplicates")
+            LOG.debug("duplicate dropped: %s", key)
+            return None, w
+        return added, w
 
     def refuse(self, key: str, reason: str) -> None:
         """Log a refused message and tell its drone on ``result/refusal`` (when the key names a mission)."""

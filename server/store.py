@@ -7,9 +7,13 @@ drone's ``stamp`` as sent, ``received``, when it was stored by this server's clo
 drone published it by the drone's clock: their difference is the link's latency where the clocks agree, and None for
 messages read back from the journal by a restarted server).
 
-The journal ``.wire/<topic>/<id>.arrow`` holds each accepted message as it came (written, fsynced and renamed
-before it counts as stored), so a message is stored at most once per (fleet, drone, mission, topic, id) and a
-restarted server rebuilds every mission's state from its journal: the store *is* the server's state. A mission
+The journal ``.wire/<topic>/<id>.arrow`` holds each accepted message as it came, so a message is stored at most
+once per (fleet, drone, mission, topic, id) and a restarted server rebuilds every mission's state from its journal:
+the store *is* the server's state. Messages are committed in groups (:meth:`MissionStore.commit`): a burst's
+journal files are written to temporary names, fsynced together (in parallel: the file system joins them into few
+journal commits), renamed and their folders fsynced, and only then do they count as stored and are acknowledged.
+The dataset's image and depth files are written without an fsync of their own: the journal holds their bytes, and
+:meth:`Mission.load` writes any that a crash left missing or short. A mission
 the server is done with leaves its memory (:meth:`MissionStore.forget`, its ``.settled`` mark counting the
 messages stored) and is read back from its journal by its next message or query, so the server holds the missions
 under way, not every mission it ever stored.
@@ -21,6 +25,7 @@ import json
 import os
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,6 +52,34 @@ def _atomic_write(path: Path, data: bytes, fsync: bool = True) -> None:
             f.flush()
             os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write(path: Path, data: bytes) -> None:
+    """Write ``path`` in place, no fsync (a dataset file the journal can write again)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        f.write(data)
+
+
+@dataclass
+class Pending:
+    """One accepted message between :meth:`Mission.add` and its group's :meth:`MissionStore.commit`."""
+
+    mission: Mission
+    topic: str
+    ident: str
+    rec: dict
+    sent: float | None
+    tmp: Path
+    path: Path
 
 
 def image_name(index: int, encoding: str) -> str:
@@ -77,6 +110,8 @@ class Mission:
     generation: int = 0  # bumped on every stored message (workers wait on it)
     forgotten: bool = False  # the server let go of this state (its journal has everything): add() refuses
     loaded: tuple[int, float] = (0, 0.0)  # messages read back from the journal at start, seconds it took
+    pending: set[tuple[str, str]] = field(default_factory=set)  # accepted, waiting for their group commit
+    pending_views: dict[int, str] = field(default_factory=dict)  # frame index -> topic of a pending view
 
     @property
     def name(self) -> str:
@@ -93,40 +128,64 @@ class Mission:
     # ------------------------------------------------------------------ ingest
 
     def add(self, topic: str, item: str | None, rec: dict, payload: bytes, key: str,
-            sent: float | None = None) -> bool | None:
-        """Store one decoded message durably; False when (topic, id) was stored before (a duplicate), None when
-        this state was forgotten (:attr:`forgotten`: read the mission again and add there). ``sent``: when the
-        drone published it, by the drone's clock (the tables' ``published``; None when not attached).
+            sent: float | None = None) -> Pending | bool | None:
+        """Accept one decoded message: its journal file written (not yet durable) and its dataset files; returns the
+        :class:`Pending` to hand to :meth:`MissionStore.commit`, False when (topic, id) was stored or accepted
+        before (a duplicate), None when this state was forgotten (:attr:`forgotten`: read the mission again and add
+        there). ``sent``: when the drone published it, by the drone's clock (the tables' ``published``; None when
+        not attached). The message counts as stored, and is acknowledged, once committed.
 
-        A message that contradicts what is stored (a frame index sent as keyframe and frame) raises InputError.
+        A message that contradicts what is stored or accepted (a frame index sent as keyframe and frame) raises
+        InputError.
         """
         ident = item if item is not None else str(rec["seq"])
         with self.lock:
             if self.forgotten:
                 return None
-            if (topic, ident) in self.stored:
+            if (topic, ident) in self.stored or (topic, ident) in self.pending:
                 return False
             if topic in ("keyframe", "frame"):
                 idx = int(rec["index"])
                 if idx != int(item):
                     raise InputError(f"{key}: payload index {idx} differs from the key's id {item}")
-                old = self.views.get(idx)
-                if old is not None and old["topic"] != topic:
-                    raise InputError(f"{key}: frame {idx} is stored already as a {old['topic']}")
-                self._write_view(topic, rec)
+                old = self.views.get(idx, {}).get("topic") or self.pending_views.get(idx)
+                if old is not None and old != topic:
+                    raise InputError(f"{key}: frame {idx} is stored already as a {old}")
+                self._write_view(rec)
+                self.pending_views[idx] = topic
             elif topic == "features" and int(rec["index"]) != int(item):
                 raise InputError(f"{key}: payload index {rec['index']} differs from the key's id {item}")
             elif topic in ("pairs", "telemetry") and int(rec["seq"]) != int(item):
                 raise InputError(f"{key}: payload seq {rec['seq']} differs from the key's id {item}")
-            _atomic_write(self.journal / topic / f"{ident}.arrow", payload)
-            self._apply(topic, ident, rec, time.time(), sent)
-            return True
+            path = self.journal / topic / f"{ident}.arrow"
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+            _write(tmp, payload)
+            self.pending.add((topic, ident))
+            return Pending(self, topic, ident, rec, sent, tmp, path)
 
-    def _write_view(self, topic: str, rec: dict) -> None:
+    def committed(self, p: Pending, received: float) -> None:
+        """Index a message its group commit made durable (:meth:`MissionStore.commit`)."""
+        with self.lock:
+            self.pending.discard((p.topic, p.ident))
+            if p.topic in ("keyframe", "frame"):
+                self.pending_views.pop(int(p.rec["index"]), None)
+            self._apply(p.topic, p.ident, p.rec, received, p.sent)
+
+    def abandon(self, p: Pending) -> None:
+        """Forget an accepted message whose group commit failed (its drone sends it again)."""
+        with self.lock:
+            self.pending.discard((p.topic, p.ident))
+            if p.topic in ("keyframe", "frame"):
+                self.pending_views.pop(int(p.rec["index"]), None)
+            p.tmp.unlink(missing_ok=True)
+            if (p.topic, p.ident) not in self.stored:
+                p.path.unlink(missing_ok=True)
+
+    def _write_view(self, rec: dict) -> None:
         idx = int(rec["index"])
-        _atomic_write(self.root / image_name(idx, rec["encoding"]), rec["image"])
+        _write(self.root / image_name(idx, rec["encoding"]), rec["image"])
         if rec["depth"]:
-            _atomic_write(self.root / "depth" / f"{idx:06d}.png", rec["depth"])
+            _write(self.root / "depth" / f"{idx:06d}.png", rec["depth"])
 
     def _apply(self, topic: str, ident: str, rec: dict, received: float, sent: float | None = None) -> None:
         """Index a stored message; ``received`` is when it was stored by this server's clock, ``sent`` when the
@@ -159,16 +218,28 @@ class Mission:
         self.generation += 1
 
     def load(self) -> int:
-        """Rebuild the state from the journal (a restarted server); returns the number of messages read."""
+        """Rebuild the state from the journal (a restarted server); returns the number of messages read. A view's
+        image or depth file that a crash left missing or short is written again from the journal's bytes."""
         n = 0
         with self.lock:
+            for f in self.journal.glob("*/.*.tmp"):  # a group a crash cut short: never acknowledged, sent again
+                f.unlink(missing_ok=True)
             for f in sorted(self.journal.glob("*/*.arrow")):
                 topic = f.parent.name
                 rec = wire.decode(topic, f.read_bytes())
+                if topic in ("keyframe", "frame"):
+                    self._restore_view(rec)
                 self._apply(topic, f.stem, rec, f.stat().st_mtime)  # the journal file was written on arrival
                 n += 1
             self.dirty = True
         return n
+
+    def _restore_view(self, rec: dict) -> None:
+        idx = int(rec["index"])
+        for path, data in ((self.root / image_name(idx, rec["encoding"]), rec["image"]),
+                           (self.root / "depth" / f"{idx:06d}.png", rec["depth"])):
+            if data and (not path.is_file() or path.stat().st_size != len(data)):
+                _write(path, data)
 
     # ------------------------------------------------------------------ what is stored
 
@@ -299,11 +370,33 @@ class Mission:
 class MissionStore:
     """``STORE/<fleet>/<drone>/<mission>/`` folders and their :class:`Mission` states (loaded on first use)."""
 
-    def __init__(self, root: str | Path) -> None:
+    def __init__(self, root: str | Path, sync_threads: int = 8) -> None:
         self.root = Path(root)
         self.root.mkdir(parents=True, exist_ok=True)
         self._missions: dict[tuple[str, str, str], Mission] = {}
         self._lock = threading.Lock()
+        self._sync = ThreadPoolExecutor(sync_threads, thread_name_prefix="fsync")
+
+    def commit(self, group: list[Pending]) -> float:
+        """Make a group of accepted messages durable and count them as stored: their journal files fsynced (in
+        parallel), renamed to their names, their folders fsynced; returns the time they were stored (the tables'
+        ``received``). A crash before the renames leaves only temporary files, which :meth:`Mission.load` skips:
+        those messages were never acknowledged, so their drones send them again."""
+        if group:
+            try:
+                list(self._sync.map(_fsync, [p.tmp for p in group]))
+                for p in group:
+                    os.replace(p.tmp, p.path)
+                folders = {d for p in group for d in p.path.parents if d == self.root or self.root in d.parents}
+                list(self._sync.map(_fsync, sorted(folders)))  # the renames, and any folder made for them
+            except OSError:
+                for p in group:
+                    p.mission.abandon(p)
+                raise
+        now = time.time()
+        for p in group:
+            p.mission.committed(p, now)
+        return now
 
     def get(self, fleet: str, drone: str, mission: str, keep: bool = True) -> Mission:
         """The mission's state; on first use rebuilt from its journal when the folder exists. ``keep=False``: a

@@ -151,8 +151,9 @@ def test_a_full_spool_drops_by_its_policy_and_says_so(router, tmp_path):
     r = subprocess.run([sys.executable, *edge(router, out, "--replay", str(DEMO), "--speed", "0", "--no-wait",
                                               "--timeout", "5", "--spool-max-mb", "2")],
                        cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180)
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.returncode == 3, r.stderr[-3000:]  # nothing acknowledged within --timeout: the spool keeps it
     log = (out / "edge.log").read_text()
+    assert "--no-wait: timeout after 5 s" in log and "server never seen" in log
     assert f"spool full ({2 << 20} bytes): dropped the oldest" in log and "keyframes last" in log
     link = json.loads((out / "link.json").read_text())
     dropped = link["dropped_by_full_spool"]

@@ -144,11 +144,11 @@ def test_a_mission_over_the_secure_router(tmp_path):
                     "--align.max-size", "64", "--train.max-size", "64"], tmp_path / "server.log", ready="server ready")
     try:
         runs = {}
-        for name, drone, ident, mission in (("good", "drone1", certs.drones["drone1"], "m1"),
-                                            ("spoof", "drone1", certs.drones["drone2"], "m2")):
+        for name, drone, ident, mission, wait in (("good", "drone1", certs.drones["drone1"], "m1", "120"),
+                                                  ("spoof", "drone1", certs.drones["drone2"], "m2", "15")):
             runs[name] = subprocess.run([sys.executable, "-m", *edge_args(endpoint, tmp_path / name, "fleet1", drone,
                                                                           mission, "--speed", "0", "--no-wait",
-                                                                          *tls(ident))],
+                                                                          "--timeout", wait, *tls(ident))],
                                         cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180)
     finally:
         stop(server, signal.SIGKILL)  # its reconstruction of m1 is not this test's business
@@ -158,6 +158,7 @@ def test_a_mission_over_the_secure_router(tmp_path):
     assert good["published"] > 100 and good["acknowledged"] == good["published"] and good["in_spool"] == 0, good
     journal = store / "fleet1" / "drone1" / "m1" / ".wire"
     assert len(list((journal / "keyframe").glob("*.arrow"))) == good["keyframes"] > 0  # each keyframe stored once
+    assert runs["spoof"].returncode == 3, runs["spoof"].stderr[-3000:]  # nothing acknowledged within --timeout
     spoof = json.loads((tmp_path / "spoof" / "link.json").read_text())
     assert spoof["published"] > 100 and spoof.get("acknowledged", 0) == 0 and spoof["in_spool"] == spoof["published"]
     assert not (store / "fleet1" / "drone1" / "m2").exists()
