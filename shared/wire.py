@@ -311,7 +311,8 @@ def decode(topic_or_key: str, payload: bytes | bytearray | memoryview) -> dict:
 # ---------------------------------------------------------------- validation
 
 def _finite(where: str, name: str, values) -> None:
-    if values is None or any(v is None or not math.isfinite(v) for v in values):
+    if values is None or any(v is None for v in values) or \
+            not np.isfinite(np.asarray(values, np.float64)).all():  # numpy: a feature list holds thousands
         raise InputError(f"{where}: {name} has missing or non-finite values")
 
 
@@ -321,12 +322,15 @@ def _nonneg_int(where: str, rec: dict, *names: str) -> None:
             raise InputError(f"{where}: {n} {rec[n]!r} must be a non-negative integer")
 
 
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
 def check_pose(where: str, c2w) -> None:
     """A camera-to-world 4x4: finite, last row (0 0 0 1), rotation orthonormal with determinant +1."""
     m = np.asarray(c2w, float).reshape(4, 4)
     if not np.all(np.isfinite(m)):
         raise InputError(f"{where}: pose c2w has non-finite values")
-    if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-6):
+    if float(np.abs(m[3] - _LAST_ROW).max()) > 1e-6:
         raise InputError(f"{where}: pose c2w's last row is {m[3].tolist()}, not [0, 0, 0, 1]")
     r = m[:3, :3]
     err = float(np.abs(r.T @ r - np.eye(3)).max())
