@@ -1,7 +1,7 @@
 """Transport: 1 and 4 drones replaying a mission at once through the router to a storing ground station.
 
     flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/transport.py [--drones 1,4] [--replay DIR]
-        [--target sink|server] [--modes rate,burst,drain]
+        [--target sink|server] [--modes rate,burst,drain,store]
 
 Per run: a router process, the ground station (``--target server``: ``exploregs server --store-only``,
 storing and acknowledging, no reconstruction, so that it measures the transport and the store, edges leaving at
@@ -158,6 +158,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = {}
     for mode in a.modes.split(","):
         print("-- " + MODES[mode], flush=True)
+        if mode == "store":
+            store_alone(a.replay)
+            continue
         rows[mode] = [measure(n, a, mode) for n in drones]
         report(rows[mode], a.target)
     if {"rate", "drain"} <= set(rows):  # the targets: capacity from the drained spools, latency at the flight's rate
@@ -173,7 +176,49 @@ def main(argv: list[str] | None = None) -> int:
 MODES = {"rate": "at the flight's rate: replay at the recorded frame rate (--speed 1) + online selector + encoding + "
                  "spool + transport (the latency a flying drone sees)",
          "burst": "as fast as the edge goes: replay at --speed 0 + online selector + encoding + spool + transport",
-         "drain": "transport alone: each drone's spool filled first, then published at once (--drain)"}
+         "drain": "transport alone: each drone's spool filled first, then published at once (--drain)",
+         "store": "the server's store alone, in this process: decode, validate and store the flight's messages, "
+                  "one group commit per message (fsync each) against groups of 64 (the server's batch)"}
+
+
+def store_alone(replay: Path, reps: int = 3) -> None:
+    """The store's capacity without the link or the other processes: wall and CPU per message, side by side for
+    commit groups of 1 and of the server's ``INGEST_BATCH``, alternating (the machine's load changes meanwhile)."""
+    from flows.station import INGEST_BATCH
+    from server.store import MissionStore
+    from shared import wire
+    from tests.wire_publisher import build_messages
+
+    enc = []
+    for topic, item, rec in build_messages(replay, None):
+        key = wire.key_expr("bench", "d0", "m", topic, item)
+        enc.append((key, wire.encode(topic, rec, key)))
+    per_kf = len(enc) / sum(1 for k, _ in enc if wire.parse_key(k).topic == "keyframe")
+    res: dict[int, list[tuple[float, float]]] = {1: [], INGEST_BATCH: []}
+    for _ in range(2):
+        for batch in res:
+            tmp = Path(tempfile.mkdtemp(prefix="exploregs-store-"))
+            try:
+                store, t0, c0 = MissionStore(tmp), time.perf_counter(), time.process_time()
+                for r in range(reps):
+                    m = store.get("bench", "d0", f"m{r}")
+                    for s in range(0, len(enc), batch):
+                        group = []
+                        for key, payload in enc[s:s + batch]:
+                            k = wire.parse_key(key)
+                            group.append(m.add(k.topic, k.id, wire.decode(key, payload), payload, key))
+                        store.commit(group)
+                n = reps * len(enc)
+                res[batch].append(((time.perf_counter() - t0) / n, (time.process_time() - c0) / n))
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
+    for batch, rs in res.items():
+        wall, cpu = min(w for w, _ in rs), min(c for _, c in rs)
+        print(f"store, groups of {batch}: {1 / wall:.0f} messages/s wall, {1e3 * cpu:.2f} ms CPU a message "
+              f"(best of {len(rs)}); {per_kf:.1f} messages a keyframe in this flight: at most "
+              f"{1 / wall / per_kf:.1f} keyframes/s in all", flush=True)
+    ratio = min(w for w, _ in res[1]) / min(w for w, _ in res[INGEST_BATCH])
+    print(f"ratio groups of {INGEST_BATCH} / 1: {ratio:.2f}x messages/s", flush=True)
 
 
 def measure(n: int, a: argparse.Namespace, mode: str) -> dict:
