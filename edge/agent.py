@@ -128,6 +128,8 @@ class EdgeLink:
         self.splat_received = False
         self.failed: str | None = None  # the server's error when its summary reports one
         self.acked: list[tuple[str, float, float, int]] = []  # this mission's (topic, sent, acknowledged, bytes)
+        self._first_put: dict[tuple[str, int], float] = {}  # (mission, seq) -> its first put by this process
+        # (the spool's own sent time is reset by a reconnect's re-publishing: latency goes from the first put)
         self.counts = {"published": 0, "republished": 0, "acknowledged": 0, "bytes": 0}
         self.server_online = False
         self.results: dict[str, object] = {}
@@ -188,6 +190,7 @@ class EdgeLink:
                 if self.stop.is_set():
                     return
                 now = time.time()
+                self._first_put.setdefault((m.mission, m.seq), now)
                 try:
                     self.session.put(m.key, m.payload, congestion_control=self._z.CongestionControl.BLOCK,
                                      attachment=wire.sent_attachment(now))
@@ -222,8 +225,9 @@ class EdgeLink:
                     now = time.time()
                     done = self.spool.acknowledge(mission, rec["start"], rec["end"])
                     self.counts["acknowledged"] += len(done)
-                    if mission == self.mission or self.cfg.drain:
-                        self.acked += [(t, sent, now, size) for _, sent, t, size in done if sent is not None]
+                    put = [(t, self._first_put.pop((mission, seq), None), size) for seq, _, t, size in done]
+                    if mission == self.mission or self.cfg.drain:  # latency from this process's first put
+                        self.acked += [(t, sent, now, size) for t, sent, size in put if sent is not None]
             except InputError as e:
                 LOG.warning("stored reply for %s refused: %s", key, e)
             except Exception as e:  # noqa: BLE001 - no route to a server now; retry later

@@ -196,16 +196,20 @@ class Station:
         except OSError as e:  # nothing of the group is acknowledged: the drones send it again
             LOG.error("storing %d messages failed (%s); they are not acknowledged", len(group), e)
             return 0
+        new_kf: dict[tuple[str, str, str], tuple[Mission, int]] = {}
         for p, w in zip(group, workers, strict=True):
             self._count("stored")
             m, rec = p.mission, p.rec
             if p.topic == "status":
                 LOG.info("%s: status %s (last_seq %d, %s)", m.name, rec["state"], rec["last_seq"], rec["message"])
-            elif p.topic == "keyframe" and len(m.keyframe_indices()) % 10 == 1:
-                LOG.info("%s: keyframe %s stored (%d keyframes, %d messages)", m.name, p.ident,
-                         len(m.keyframe_indices()), len(m.stored))
+            elif p.topic == "keyframe":
+                new_kf[m.key] = (m, new_kf.get(m.key, (m, 0))[1] + 1)
             if w is not None:
                 w.wake.set()
+        for m, k in new_kf.values():  # a line every 10 keyframes a mission
+            n = len(m.keyframe_indices())
+            if n // 10 > (n - k) // 10 or n == k:
+                LOG.info("%s: %d keyframes stored (%d messages)", m.name, n, len(m.stored))
         return len(group)
 
     def _accept(self, key: str, payload: bytes, sent: float | None) -> tuple[Pending | None, MissionWorker | None]:
