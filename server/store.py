@@ -376,6 +376,7 @@ class MissionStore:
         self._missions: dict[tuple[str, str, str], Mission] = {}
         self._lock = threading.Lock()
         self._sync = ThreadPoolExecutor(sync_threads, thread_name_prefix="fsync")
+        self._synced: set[Path] = set()  # folders whose own entry is durable (made before, or fsynced once)
 
     def commit(self, group: list[Pending]) -> float:
         """Make a group of accepted messages durable and count them as stored: their journal files fsynced (in
@@ -387,8 +388,11 @@ class MissionStore:
                 list(self._sync.map(_fsync, [p.tmp for p in group]))
                 for p in group:
                     os.replace(p.tmp, p.path)
-                folders = {d for p in group for d in p.path.parents if d == self.root or self.root in d.parents}
-                list(self._sync.map(_fsync, sorted(folders)))  # the renames, and any folder made for them
+                folders = {p.path.parent for p in group} | {  # the renames, and (once) the folders above them
+                    d for p in group for d in p.path.parents[1:]
+                    if (d == self.root or self.root in d.parents) and d not in self._synced}
+                list(self._sync.map(_fsync, sorted(folders)))
+                self._synced |= folders
             except OSError:
                 for p in group:
                     p.mission.abandon(p)
