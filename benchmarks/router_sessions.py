@@ -8,6 +8,11 @@ on its own mission's results, puts ``--puts`` keyframe-sized messages on its mis
 and closes. Printed ten times over the run: the sessions so far, the messages the stand-in received and the
 router's resident set size; at the end the shared-memory segments the router maps (``/dev/shm`` in its maps).
 Sessions are opened by ``shared.transport`` (so with ``SHARED_MEMORY`` as it is set there).
+
+Verdict, fixed before any run: the router's memory is **flat** when over the second half of the sessions its
+resident set grows by at most ``--flat-kb`` (0.1) kB a session, the least-squares slope over a sample every
+``sessions / 100`` sessions: 1 MiB per 10,000 sessions, about a week of a 10-drone fleet flying six missions an
+hour each. The first half is the warm-up (allocator arenas, zenoh's tables reaching their size). Exit 1 otherwise.
 """
 
 from __future__ import annotations
@@ -31,9 +36,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sessions", type=int, default=3000)
     ap.add_argument("--puts", type=int, default=5, help="messages a session puts")
     ap.add_argument("--size", type=int, default=60_000, help="bytes a message (a keyframe is about 60 kB)")
+    ap.add_argument("--flat-kb", type=float, default=0.1, help="most growth a session over the second half (kB)")
     a = ap.parse_args(argv)
     if a.sessions < 10 or a.puts < 0 or a.size < 1:
         raise SystemExit("--sessions 10 or more, --puts 0 or more, --size 1 or more")
+    import numpy as np
     import psutil
     import zenoh
 
@@ -42,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     router = start_exploregs(["router", "--listen", endpoint], log, ready="router ready")
     rss = psutil.Process(router.pid).memory_info
     got = [0]
+    samples: list[tuple[int, float]] = []  # (sessions, router RSS MiB)
     server = open_session("client", [endpoint])
     decls = [server.declare_subscriber("exploregs/*/*/*/keyframe/*", lambda s: got.__setitem__(0, got[0] + 1)),
              server.declare_queryable("exploregs/*/*/*/stored", lambda q: q.reply(str(q.key_expr), b"ok")),
@@ -51,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"router sessions: {a.sessions} sessions of {a.puts} x {a.size} B through {endpoint}; load average "
           f"{os.getloadavg()[0]:.1f}; router RSS at the start {rss().rss / 2**20:.2f} MiB", flush=True)
     t0 = time.monotonic()
+    rc = 1
     try:
         for c in range(a.sessions):
             s = open_session("client", [endpoint])
@@ -63,17 +72,27 @@ def main(argv: list[str] | None = None) -> int:
             results.undeclare()
             token.undeclare()
             s.close()
+            if (c + 1) % max(1, a.sessions // 100) == 0:
+                samples.append((c + 1, rss().rss / 2**20))
             if (c + 1) % (a.sessions // 10) == 0:
                 print(f"after {c + 1:5d} sessions ({time.monotonic() - t0:5.1f} s): {got[0]:6d} messages received, "
                       f"router RSS {rss().rss / 2**20:6.2f} MiB", flush=True)
         shm = sum("/dev/shm" in line for line in Path(f"/proc/{router.pid}/maps").read_text().splitlines())
         print(f"shared-memory segments the router maps: {shm}; load average at the end {os.getloadavg()[0]:.1f}")
+        half = [x for x in samples if x[0] > a.sessions // 2]
+        n = np.array([x[0] for x in half], float)
+        kb = float(np.polyfit(n, [x[1] for x in half], 1)[0]) * 1024 if len(half) >= 2 else float("nan")
+        flat = kb <= a.flat_kb
+        print(f"second half ({int(n[0])}-{int(n[-1])} sessions): {kb:+.3f} kB a session "
+              f"({kb * 10_000 / 1024:+.2f} MiB per 10,000), {half[0][1]:.2f} -> {half[-1][1]:.2f} MiB; verdict: "
+              f"{'flat' if flat else 'NOT flat'} (rule: <= {a.flat_kb} kB a session)", flush=True)
+        rc = 0 if flat else 1
     finally:
         for d in decls:
             d.undeclare()
         server.close()
         stop(router)
-    return 0
+    return rc
 
 
 if __name__ == "__main__":

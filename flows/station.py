@@ -209,7 +209,7 @@ class Station:
         for m, k in new_kf.values():  # a line every 10 keyframes a mission
             n = len(m.keyframe_indices())
             if n // 10 > (n - k) // 10 or n == k:
-                LOG.info("%s: %d keyframes stored (%d messages)", m.name, n, len(m.stored))
+                LOG.info("%s: %d keyframe%s stored (%d messages)", m.name, n, "" if n == 1 else "s", len(m.stored))
         return len(group)
 
     def _accept(self, key: str, payload: bytes, sent: float | None) -> tuple[Pending | None, MissionWorker | None]:

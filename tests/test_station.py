@@ -128,7 +128,7 @@ def test_server_restarted_mid_mission_stores_every_message_once(fleet_factory, t
     fleet = fleet_factory(*FAST, "--engine", "local")
     edge = tmp_path / "edge"
     pub = fleet.publisher(edge, frames=10, extra=("--rate", "12", "--no-wait", "--timeout", "120"))
-    wait_line(fleet.server_log, "keyframe 0 stored", fleet.server, 60)
+    wait_line(fleet.server_log, "f1/d1/m1: 1 keyframe stored", fleet.server, 60)
     stop(fleet.server, signal.SIGKILL)  # mid-mission, nothing flushed on the way out
     time.sleep(1.5)
     fleet.start_server()
