@@ -74,12 +74,17 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
                ["--replay", str(replay), "--speed", speed, *(["--no-wait"] if target == "server" else [])])
         edges.append((out, start(edge_cmd(ep, k, n, out, "--timeout", "120", *how), tmp / f"edge{k}.log",
                                  cwd=REPO)))
-    rcs = [p.wait(300) for _, p in edges]
-    wall = time.perf_counter() - t0
-    if target == "server" and not any(rcs):
-        stored = server_tables(store, [ln["keyframes"] for ln in links_of(edges)])
-    stop(gs, signal.SIGINT)
-    stop(router, signal.SIGINT)
+    try:
+        rcs = [p.wait(300) for _, p in edges]
+        wall = time.perf_counter() - t0
+        if target == "server" and not any(rcs):
+            stored = server_tables(store, [ln["keyframes"] for ln in links_of(edges)])
+    finally:  # a failed run leaves no router or ground station behind
+        for _, p in edges:
+            if p.poll() is None:
+                stop(p, signal.SIGKILL)
+        stop(gs, signal.SIGINT)
+        stop(router, signal.SIGINT)
     if any(rcs):
         raise SystemExit(f"edge exit codes {rcs}; see {tmp}")
     links = links_of(edges)
