@@ -18,7 +18,9 @@ first re-publishes what its spool still holds from earlier missions.
 
 Results come back on ``result/*``: progress is logged (terminal and ``OUT/edge.log``), the points, the splat and
 the summary are written into ``OUT`` (``points.ply``, ``splat.splat`` or ``splat.ply``, ``summary.json``); exit 0
-once the summary has come, 3 when none came within ``--timeout``, 4 when it reports an error.
+once the summary has come, 3 when none came within ``--timeout``, 4 when it reports an error. ``--no-wait``
+leaves without the results once every message is acknowledged: exit 0, or 3 when some are not within
+``--timeout`` (they stay in the spool for the next start).
 
 This module never imports torch, the server or the flows (the drone runs it); ``tests/test_edge_agent.py``
 checks that.
@@ -85,6 +87,8 @@ class EdgeLink:
         self.splat_received = False
         self.failed: str | None = None  # the server's error when its summary reports one
         self.acked: list[tuple[str, float, float, int]] = []  # this mission's (topic, sent, acknowledged, bytes)
+        self._first_put: dict[tuple[str, int], float] = {}  # (mission, seq) -> its first put by this process
+        # (the spool's own sent time is reset by a reconnect's re-publishing: latency goes from the first put)
         self.counts = {"published": 0, "republished": 0, "acknowledged": 0, "bytes": 0}
         self.server_online = False
         self.results: dict[str, object] = {}
@@ -145,6 +149,7 @@ class EdgeLink:
                 if self.stop.is_set():
                     return
                 now = time.time()
+                self._first_put.setdefault((m.mission, m.seq), now)
                 try:
                     self.session.put(m.key, m.payload, congestion_control=self._z.CongestionControl.BLOCK,
                                      attachment=wire.sent_attachment(now))
@@ -179,8 +184,9 @@ class EdgeLink:
                     now = time.time()
                     done = self.spool.acknowledge(mission, rec["start"], rec["end"])
                     self.counts["acknowledged"] += len(done)
-                    if mission == self.mission or self.cfg.drain:
-                        self.acked += [(t, sent, now, size) for _, sent, t, size in done if sent is not None]
+                    put = [(t, self._first_put.pop((mission, seq), None), size) for seq, _, t, size in done]
+                    if mission == self.mission or self.cfg.drain:  # latency from this process's first put
+                        self.acked += [(t, sent, now, size) for t, sent, size in put if sent is not None]
             except InputError as e:
                 LOG.warning("stored reply for %s refused: %s", key, e)
             except Exception as e:  # noqa: BLE001 - no route to a server now; retry later
@@ -429,11 +435,15 @@ def run_agent(cfg: AgentConfig) -> int:
         dropped = sum(link.spool.dropped.values())
         pub.status("finished", f"{dropped} messages dropped by the full spool" if dropped else "")
         link.wait_sent(10.0)
-        if not cfg.wait:
-            link.wait_acked(min(10.0, cfg.timeout))
-            left = link.spool.count(mission)
-            LOG.info("--no-wait: leaving at landing; %d messages not yet acknowledged stay in the spool", left)
-            return 0
+        if not cfg.wait:  # the results are not waited for; the data's safe arrival is (a link down at landing)
+            if link.wait_acked(cfg.timeout):
+                LOG.info("--no-wait: every message acknowledged; leaving without the results")
+                return 0
+            LOG.error("--no-wait: timeout after %.0f s: %d of this mission's messages not acknowledged stay in the "
+                      "spool for the next start (server %s)", cfg.timeout, link.spool.count(mission),
+                      "online" if link.server_online else "never seen")
+            rc = EXIT_TIMEOUT
+            return rc
         deadline = time.monotonic() + cfg.timeout
         while not link.summary.wait(0.5):
             if time.monotonic() > deadline:
@@ -448,7 +458,7 @@ def run_agent(cfg: AgentConfig) -> int:
     finally:
         if rc == 0 or link.acked:
             link.wait_acked(5.0)
-            link.write_stats(cfg.out / "link.json")
+        link.write_stats(cfg.out / "link.json")
         link.close()
         session.close()
     return rc

@@ -58,10 +58,11 @@ class AgentConfig:
     ack_interval: float = 0.02
     """seconds between the queries of the server's acknowledgements while messages are in flight"""
     wait: bool = True
-    """wait after landing for the server's summary (--no-wait: leave once landed; the spool keeps what is not yet
-    acknowledged for the next start)"""
+    """wait after landing for the server's summary (--no-wait: leave without the results once every message is
+    acknowledged; exit 3 if not within --timeout, the spool keeping the rest for the next start)"""
     timeout: float = 1800.0
-    """seconds after landing to wait for the summary (exit 3 when it does not come)"""
+    """seconds after landing to wait for the summary, or with --no-wait for every acknowledgement (exit 3 when it
+    does not come)"""
     jpeg_quality: int = 90
     """JPEG quality of the frames sent, 1-100"""
     depth: bool = True
