@@ -1,11 +1,13 @@
 """The router's memory over many drone sessions: ``exploregs router`` alone, client sessions one after another.
 
-    .venv/bin/python benchmarks/router_sessions.py [--sessions 3000] [--puts 5] [--size 60000]
+    .venv/bin/python benchmarks/router_sessions.py [--sessions 3000] [--puts 5] [--size 60000] [--missions K]
 
 A long-lived session stands in for the server (a subscriber on every mission's keyframes, a ``stored`` queryable,
 its presence token); each drone session, as an edge's mission does, declares its presence token and a subscriber
 on its own mission's results, puts ``--puts`` keyframe-sized messages on its mission's keys, asks ``stored``,
-and closes. Printed ten times over the run: the sessions so far, the messages the stand-in received and the
+and closes. Each session is its own mission (its own key expressions, as in the field), or with ``--missions K``
+the sessions cycle through K mission keys (telling growth per session from growth per key expression the router
+has seen). Printed ten times over the run: the sessions so far, the messages the stand-in received and the
 router's resident set size; at the end the shared-memory segments the router maps (``/dev/shm`` in its maps).
 Sessions are opened by ``shared.transport`` (so with ``SHARED_MEMORY`` as it is set there).
 
@@ -36,6 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sessions", type=int, default=3000)
     ap.add_argument("--puts", type=int, default=5, help="messages a session puts")
     ap.add_argument("--size", type=int, default=60_000, help="bytes a message (a keyframe is about 60 kB)")
+    ap.add_argument("--missions", type=int, default=0,
+                    help="distinct mission keys the sessions cycle through (0: every session its own, as missions are)")
     ap.add_argument("--flat-kb", type=float, default=0.1, help="most growth a session over the second half (kB)")
     a = ap.parse_args(argv)
     if a.sessions < 10 or a.puts < 0 or a.size < 1:
@@ -56,14 +60,16 @@ def main(argv: list[str] | None = None) -> int:
              server.liveliness().declare_token("exploregs/_server/bench/_/presence")]
     payload = os.urandom(a.size)
     block = zenoh.CongestionControl.BLOCK
-    print(f"router sessions: {a.sessions} sessions of {a.puts} x {a.size} B through {endpoint}; load average "
+    keys = f"{a.missions} mission keys in turn" if a.missions else "a mission key each"
+    print(f"router sessions: {a.sessions} sessions ({keys}) of {a.puts} x {a.size} B through {endpoint}; load average "
           f"{os.getloadavg()[0]:.1f}; router RSS at the start {rss().rss / 2**20:.2f} MiB", flush=True)
     t0 = time.monotonic()
     rc = 1
     try:
         for c in range(a.sessions):
             s = open_session("client", [endpoint])
-            base = f"exploregs/bench/d{c % 4}/m{c:05d}"
+            m = c % a.missions if a.missions else c
+            base = f"exploregs/bench/d{m % 4}/m{m:05d}"
             token = s.liveliness().declare_token(f"{base}/presence")
             results = s.declare_subscriber(f"{base}/result/**", lambda _: None)
             for k in range(a.puts):
