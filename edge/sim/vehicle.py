@@ -171,10 +171,10 @@ class SimVehicle:
                 self._cond.notify_all()
             if why:
                 self._say(why)
+            if result == ACCEPTED:  # the new mode / arming state at once (besides the 1 Hz ones), before the ack:
+                self.heartbeat()  # a link that has the ack has the state (else telemetry sent meanwhile wins the race)
             with self._send_lock:
                 self.conn.mav.command_ack_send(msg.command, result)
-            if result == ACCEPTED:
-                self.heartbeat()  # the new mode / arming state at once (besides the 1 Hz ones)
 
     def _setpoint(self, msg) -> None:
         with self._cond:
