@@ -80,10 +80,9 @@ class Station:
         self._decls.append(s.liveliness().declare_subscriber(wire.pattern(wire.PRESENCE), self._on_presence,
                                                              history=True))
         self._decls.append(s.liveliness().declare_token(wire.server_presence_key(self.cfg.server_id)))
-        # a few ingest threads (one mission's messages serialised by its lock; order never matters, seq does). They
-        # gain little on one disk: 4 copies of the demo mission stored at 230 messages/s with one thread, 246 with
-        # four (the fsyncs dominate, README's transport section); kept so a slow fsync of one mission does not
-        # hold every other drone's messages behind it
+        # a few ingest threads (one mission's messages serialised by its lock; order never matters, seq does), each
+        # taking what waits in the inbox as one group commit. Measured before the group commit (one fsync a file):
+        # 230 messages/s with one thread, 246 with four; kept so one slow commit does not hold every drone behind it
         self._ingest = [threading.Thread(target=self._ingest_loop, name=f"ingest-{k}", daemon=True)
                         for k in range(INGEST_THREADS)]
         for t in self._ingest:

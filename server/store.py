@@ -43,14 +43,17 @@ EXT = {"jpeg": ".jpg", "png": ".png"}
 SETTLED = ".settled"  # a mission's mark: the messages its journal held when it left the server's memory
 
 
-def _atomic_write(path: Path, data: bytes, fsync: bool = True) -> None:
+def _tmp(path: Path) -> Path:
+    """A temporary name beside ``path``, this thread's own (``.*.tmp``: never read as a journal file)."""
+    return path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Replace ``path`` whole, no fsync (a file rewritten from the state: the mission record, the settled mark)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    tmp = _tmp(path)
     with open(tmp, "wb") as f:
         f.write(data)
-        if fsync:
-            f.flush()
-            os.fsync(f.fileno())
     os.replace(tmp, path)
 
 
@@ -158,7 +161,7 @@ class Mission:
             elif topic in ("pairs", "telemetry") and int(rec["seq"]) != int(item):
                 raise InputError(f"{key}: payload seq {rec['seq']} differs from the key's id {item}")
             path = self.journal / topic / f"{ident}.arrow"
-            tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+            tmp = _tmp(path)
             _write(tmp, payload)
             self.pending.add((topic, ident))
             return Pending(self, topic, ident, rec, sent, tmp, path)
@@ -166,20 +169,21 @@ class Mission:
     def committed(self, p: Pending, received: float) -> None:
         """Index a message its group commit made durable (:meth:`MissionStore.commit`)."""
         with self.lock:
-            self.pending.discard((p.topic, p.ident))
-            if p.topic in ("keyframe", "frame"):
-                self.pending_views.pop(int(p.rec["index"]), None)
+            self._unpend(p)
             self._apply(p.topic, p.ident, p.rec, received, p.sent)
 
     def abandon(self, p: Pending) -> None:
         """Forget an accepted message whose group commit failed (its drone sends it again)."""
         with self.lock:
-            self.pending.discard((p.topic, p.ident))
-            if p.topic in ("keyframe", "frame"):
-                self.pending_views.pop(int(p.rec["index"]), None)
+            self._unpend(p)
             p.tmp.unlink(missing_ok=True)
             if (p.topic, p.ident) not in self.stored:
                 p.path.unlink(missing_ok=True)
+
+    def _unpend(self, p: Pending) -> None:
+        self.pending.discard((p.topic, p.ident))
+        if p.topic in ("keyframe", "frame"):
+            self.pending_views.pop(int(p.rec["index"]), None)
 
     def _write_view(self, rec: dict) -> None:
         idx = int(rec["index"])
@@ -272,7 +276,7 @@ class Mission:
     def mark_settled(self) -> None:
         """Write the settled mark (``.settled``: the number of messages stored) as the mission leaves memory."""
         with self.lock:
-            _atomic_write(self.root / SETTLED, json.dumps({"messages": len(self.stored)}).encode(), False)
+            _atomic_write(self.root / SETTLED, json.dumps({"messages": len(self.stored)}).encode())
 
     def keyframe_indices(self) -> list[int]:
         with self.lock:
@@ -338,7 +342,7 @@ class Mission:
                 "source": "exploregs server"}
 
     def _write_mission_json(self) -> None:
-        _atomic_write(self.root / "mission.json", json.dumps(self.mission_record(), indent=1).encode(), False)
+        _atomic_write(self.root / "mission.json", json.dumps(self.mission_record(), indent=1).encode())
 
     def _write_tables(self) -> None:
         rows = {
@@ -378,10 +382,10 @@ class MissionStore:
         self._sync = ThreadPoolExecutor(sync_threads, thread_name_prefix="fsync")
         self._synced: set[Path] = set()  # folders whose own entry is durable (made before, or fsynced once)
 
-    def commit(self, group: list[Pending]) -> float:
+    def commit(self, group: list[Pending]) -> None:
         """Make a group of accepted messages durable and count them as stored: their journal files fsynced (in
-        parallel), renamed to their names, their folders fsynced; returns the time they were stored (the tables'
-        ``received``). A crash before the renames leaves only temporary files, which :meth:`Mission.load` skips:
+        parallel), renamed to their names, their folders fsynced; the commit's time is their ``received`` in the
+        tables. A crash before the renames leaves only temporary files, which :meth:`Mission.load` skips:
         those messages were never acknowledged, so their drones send them again."""
         if group:
             try:
@@ -400,7 +404,6 @@ class MissionStore:
         now = time.time()
         for p in group:
             p.mission.committed(p, now)
-        return now
 
     def get(self, fleet: str, drone: str, mission: str, keep: bool = True) -> Mission:
         """The mission's state; on first use rebuilt from its journal when the folder exists. ``keep=False``: a
