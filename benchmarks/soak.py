@@ -5,11 +5,14 @@
 Processes (each its own, on loopback): ``exploregs router``, ``exploregs server --store-only`` (stores and
 acknowledges, no reconstruction: this measures the transport and the store) and per drone a loop of ``exploregs
 edge --replay`` missions (the built-in flight, ``--no-wait``), each drone keeping one spool across its missions.
-Faults on a schedule over the run, spaced so that at ``--minutes 10`` every life of the router and of the server
-lasts about 3 minutes or more: the router killed (SIGKILL) and started again 3 s later (at 30% and 60% of the time),
-the server killed (SIGKILL) and started again on the same store (45%), and an edge killed mid-mission (15% and
-75%: a dropped link; the drone's next mission first replays what its spool kept). At 85% the missions stop, each
-drone drains its spool (``exploregs edge --drain``) and the counts are taken:
+Faults on a schedule over the run (:data:`FAULTS`): the router killed (SIGKILL) and started again 3 s later (at
+10% and 55% of the time), the server killed (SIGKILL) and started again on the same store (30%), and an edge killed
+mid-mission (20% and 75%: a dropped link; the drone's next mission first replays what its spool kept). At
+``--minutes 10`` the router's second and third lives last about 4.5 minutes each and the server's about 3 and 7
+minutes: long enough that a slope over a life's second half is past the warm-up (with the router killed at 30% and
+60%, its lives of about 3 minutes were judged on the 90 s after a 90 s start, where allocator warm-up and a slow
+leak look alike); the router's first minute is a fault early in the missions, too short to be judged. At 85% the
+missions stop, each drone drains its spool (``exploregs edge --drain``) and the counts are taken:
 
 - sent: every message an edge spooled (the spool's per-mission seqs, ``spool.sqlite``); stored: the distinct
   messages in the store's journal (``.wire/<topic>/<id>.arrow``, decoded for their seq); lost = sent - stored;
@@ -26,8 +29,8 @@ drone drains its spool (``exploregs edge --drain``) and the counts are taken:
   Zenoh shared-memory pool, ``shared.transport.SHARED_MEMORY``, was +28-31% over 92 s lives, about +20%/min.)
 
 Targets: 0 lost, 0 duplicated, memory flat after warm-up; the exit code is 0 only when all three hold, with at
-least one life of the router and one of the server judged (``--minutes 10`` judges every life; a shorter run fewer
-or none).
+least one life of the router and one of the server judged (``--minutes 10`` judges all but the router's first
+minute; a shorter run fewer or none).
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ FLEET = "soak"
 MAX_SLOPE = 0.01  # per minute, of the after-warm-up level: the second half of a life's least-squares slope
 MAX_GROWTH = 0.05  # last 30 s against the 30 s after the warm-up (and the edges' last 3 peaks against the first 3)
 LATE = 100.0  # s a life must last past its warm-up to be judged
+FAULTS = [(0.1, "router"), (0.55, "router"), (0.3, "server"), (0.2, "edge"), (0.75, "edge")]  # (fraction, what)
 
 
 def kill(proc) -> None:  # noqa: ANN001 - subprocess.Popen
@@ -136,7 +140,7 @@ class Soak:
         flyers = [threading.Thread(target=self.fly, args=(d,), daemon=True) for d in self.drones]
         for f in flyers:
             f.start()
-        faults = sorted([(0.3, "router"), (0.6, "router"), (0.45, "server"), (0.15, "edge"), (0.75, "edge")])
+        faults = sorted(FAULTS)
         n_edge_kills = 0
         for at, what in faults:
             time.sleep(max(0.0, self.t0 + at * total - time.monotonic()))
