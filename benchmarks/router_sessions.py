@@ -38,12 +38,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sessions", type=int, default=3000)
     ap.add_argument("--puts", type=int, default=5, help="messages a session puts")
     ap.add_argument("--size", type=int, default=60_000, help="bytes a message (a keyframe is about 60 kB)")
+    ap.add_argument("--queries", type=int, default=1,
+                    help="`stored` queries a session (an edge polls every 20 ms while messages are in flight)")
     ap.add_argument("--missions", type=int, default=0,
                     help="distinct mission keys the sessions cycle through (0: every session its own, as missions are)")
     ap.add_argument("--flat-kb", type=float, default=0.1, help="most growth a session over the second half (kB)")
     a = ap.parse_args(argv)
-    if a.sessions < 10 or a.puts < 0 or a.size < 1:
-        raise SystemExit("--sessions 10 or more, --puts 0 or more, --size 1 or more")
+    if a.sessions < 10 or a.puts < 0 or a.size < 1 or a.queries < 0:
+        raise SystemExit("--sessions 10 or more, --puts 0 or more, --size 1 or more, --queries 0 or more")
     import numpy as np
     import psutil
     import zenoh
@@ -61,8 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     payload = os.urandom(a.size)
     block = zenoh.CongestionControl.BLOCK
     keys = f"{a.missions} mission keys in turn" if a.missions else "a mission key each"
-    print(f"router sessions: {a.sessions} sessions ({keys}) of {a.puts} x {a.size} B through {endpoint}; load average "
-          f"{os.getloadavg()[0]:.1f}; router RSS at the start {rss().rss / 2**20:.2f} MiB", flush=True)
+    print(f"router sessions: {a.sessions} sessions ({keys}) of {a.puts} x {a.size} B and {a.queries} queries "
+          f"through {endpoint}; load average {os.getloadavg()[0]:.1f}; router RSS at the start "
+          f"{rss().rss / 2**20:.2f} MiB", flush=True)
     t0 = time.monotonic()
     rc = 1
     try:
@@ -74,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
             results = s.declare_subscriber(f"{base}/result/**", lambda _: None)
             for k in range(a.puts):
                 s.put(f"{base}/keyframe/{k}", payload, congestion_control=block)
-            list(s.get(f"{base}/stored", timeout=2.0))
+            for _ in range(a.queries):
+                list(s.get(f"{base}/stored", timeout=2.0))
             results.undeclare()
             token.undeclare()
             s.close()

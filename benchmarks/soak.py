@@ -5,12 +5,12 @@
 Processes (each its own, on loopback): ``exploregs router``, ``exploregs server --store-only`` (stores and
 acknowledges, no reconstruction: this measures the transport and the store) and per drone a loop of ``exploregs
 edge --replay`` missions (the built-in flight, ``--no-wait``), each drone keeping one spool across its missions.
-Faults on a schedule over the run (:data:`FAULTS`): the router killed (SIGKILL) and started again 3 s later (at
-10% and 55% of the time), the server killed (SIGKILL) and started again on the same store (30%), and an edge killed
-mid-mission (20% and 75%: a dropped link; the drone's next mission first replays what its spool kept). At
-``--minutes 10`` the router's second and third lives last about 4.5 minutes each and the server's about 3 and 7
-minutes: long enough that a slope over a life's second half is past the warm-up (with the router killed at 30% and
-60%, its lives of about 3 minutes were judged on the 90 s after a 90 s start, where allocator warm-up and a slow
+Faults on a schedule over the run (``--faults``, by default :data:`FAULTS`): the router killed (SIGKILL) and started
+again 3 s later (at 10% and 55% of the time), the server killed (SIGKILL) and started again on the same store (30%),
+and an edge killed mid-mission (20% and 75%: a dropped link; the drone's next mission first replays what its spool
+kept). At ``--minutes 10`` the router's second and third lives last about 4.5 minutes each and the server's about 3
+and 7 minutes: long enough that a slope over a life's second half is past the warm-up (with the router killed at 30%
+and 60%, its lives of about 3 minutes were judged on the 90 s after a 90 s start, where allocator warm-up and a slow
 leak look alike); the router's first minute is a fault early in the missions, too short to be judged. At 85% the
 missions stop, each drone drains its spool (``exploregs edge --drain``) and the counts are taken:
 
@@ -60,7 +60,23 @@ FLEET = "soak"
 MAX_SLOPE = 0.01  # per minute, of the after-warm-up level: the second half of a life's least-squares slope
 MAX_GROWTH = 0.05  # last 30 s against the 30 s after the warm-up (and the edges' last 3 peaks against the first 3)
 LATE = 100.0  # s a life must last past its warm-up to be judged
-FAULTS = [(0.1, "router"), (0.55, "router"), (0.3, "server"), (0.2, "edge"), (0.75, "edge")]  # (fraction, what)
+FAULTS = "router:0.1,router:0.55,server:0.3,edge:0.2,edge:0.75"  # what:fraction of the run, the default schedule
+
+
+def parse_faults(text: str) -> list[tuple[float, str]]:
+    """``what:fraction,...`` (what: router, server or edge; fraction of the run in (0, 0.85)) as sorted pairs."""
+    out = []
+    for item in filter(None, text.split(",")):
+        what, _, at = item.partition(":")
+        try:
+            frac = float(at)
+        except ValueError:
+            frac = -1.0
+        if what not in ("router", "server", "edge") or not 0 < frac < 0.85:
+            raise SystemExit(f"--faults {item!r}: WHAT:FRACTION with WHAT router, server or edge and FRACTION in "
+                             "(0, 0.85), when the missions stop")
+        out.append((frac, what))
+    return sorted(out)
 
 
 def kill(proc) -> None:  # noqa: ANN001 - subprocess.Popen
@@ -133,14 +149,13 @@ class Soak:
                     pass
             time.sleep(1.0)
 
-    def run(self, minutes: float) -> dict:
+    def run(self, minutes: float, faults: list[tuple[float, str]]) -> dict:
         total = 60.0 * minutes
         self.stop_sampling = threading.Event()
         threading.Thread(target=self.sample, daemon=True).start()
         flyers = [threading.Thread(target=self.fly, args=(d,), daemon=True) for d in self.drones]
         for f in flyers:
             f.start()
-        faults = sorted(FAULTS)
         n_edge_kills = 0
         for at, what in faults:
             time.sleep(max(0.0, self.t0 + at * total - time.monotonic()))
@@ -281,7 +296,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speed", type=float, default=2.0, help="replay speed of each mission (2: 12 s a mission)")
     ap.add_argument("--warm-up", type=float, default=60.0, help="s of each life before memory is judged (60)")
     ap.add_argument("--out", type=Path, default=None, help="keep logs, spools and store here (default: a temp dir)")
+    ap.add_argument("--faults", default=FAULTS,
+                    help=f"the fault schedule, WHAT:FRACTION of the run, comma-separated ({FAULTS}); a run with "
+                         "another schedule is a diagnosis, not the benchmark")
     a = ap.parse_args(argv)
+    faults = parse_faults(a.faults)
     if not 0 < a.minutes <= 10:
         raise SystemExit(f"--minutes {a.minutes}: between 0 and 10")
     if not 0 <= a.warm_up <= 300:
@@ -291,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
           f"load average {os.getloadavg()[0]:.1f}", flush=True)
     soak = Soak(out, a.drones, a.speed)
     try:
-        res = soak.run(a.minutes)
+        res = soak.run(a.minutes, faults)
     finally:
         for p in [soak.router, soak.server, *soak.edges.values(), *soak.drains]:
             if p.poll() is None:
