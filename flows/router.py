@@ -15,6 +15,11 @@ from pathlib import Path
 
 from shared.transport import DEFAULT_PORT, TLS, open_session
 
+TRIM_EVERY = 10.0
+"""s between the router's returns of glibc's free heap memory to the OS: Zenoh's routing threads fragment glibc's
+arenas, and the free memory they kept grew 1.6 -> 3.8 MiB of a 33 MiB router over a 9-minute soak (``benchmarks/
+soak.py``, ``EXPLOREGS_MEMTRACE``), most of its growth; a trim takes about 2 ms."""
+
 
 def log(msg: str) -> None:
     print(f"[router {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
@@ -25,7 +30,7 @@ def run_router(listen: list[str] | None = None, config_file: str | Path | None =
     """Route until SIGINT/SIGTERM (or ``stop``); logs presence changes. Returns the exit status."""
     import zenoh
 
-    from shared.memtrace import start_from_env
+    from shared.memtrace import start_from_env, trim_heap
 
     start_from_env("router")
     # zenoh's own log on stderr: warnings by default (refused TLS handshakes), RUST_LOG for more (e.g. the access
@@ -47,8 +52,11 @@ def run_router(listen: list[str] | None = None, config_file: str | Path | None =
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
     try:
+        last_trim = time.monotonic()
         while not stop.wait(0.5):
-            pass
+            if time.monotonic() - last_trim >= TRIM_EVERY:
+                trim_heap()
+                last_trim = time.monotonic()
     finally:
         sub.undeclare()
         session.close()

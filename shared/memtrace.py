@@ -48,6 +48,17 @@ def _malloc() -> str:
             f"{i.hblkhd / 2**20:.1f} MiB")
 
 
+def trim_heap() -> bool:
+    """Give the free memory glibc keeps in its heaps (every arena, whole free pages) back to the OS
+    (``malloc_trim(0)``); returns whether any was released. False where there is no glibc."""
+    import ctypes
+
+    try:
+        return bool(ctypes.CDLL("libc.so.6").malloc_trim(0))
+    except (OSError, AttributeError):
+        return False
+
+
 def native_mb() -> str:
     """Where the resident memory is (anonymous, file-backed, shared memory), glibc's heap (in use, free but kept)
     and what pyarrow's memory pool holds, when pyarrow is loaded."""

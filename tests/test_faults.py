@@ -459,3 +459,31 @@ def test_soak_memory_verdict_passes_a_plateau_and_fails_a_leak():
     creep = plateau * (1 + 0.02 * ts / 60)
     assert soak.life_report(ts, creep, 60.0)["flat"] is False
     assert "flat" not in soak.life_report(ts[:150], plateau[:150], 60.0)
+
+
+def test_trim_heap_gives_glibc_free_memory_back():
+    """Memory freed below a live block stays resident in glibc's heap (what the router's Zenoh threads left) until
+    ``shared.memtrace.trim_heap`` returns it, as the router does every ``TRIM_EVERY`` s."""
+    import ctypes
+
+    from shared.memtrace import rss_mb, trim_heap
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.malloc_trim  # noqa: B018 - glibc only
+    except (OSError, AttributeError):
+        pytest.skip("no glibc")
+    libc.malloc.restype = ctypes.c_void_p
+    libc.free.argtypes = [ctypes.c_void_p]
+    blocks = [libc.malloc(4096) for _ in range(16384)]  # 64 MiB in 4 KiB blocks, under the mmap threshold
+    for b in blocks:
+        ctypes.memset(b, 1, 4096)
+    pin = libc.malloc(4096)  # a live block above them: freeing them cannot shrink the heap's top
+    ctypes.memset(pin, 1, 4096)
+    for b in blocks:
+        libc.free(b)
+    before = rss_mb()
+    assert trim_heap() is True
+    after = rss_mb()
+    libc.free(pin)
+    assert before - after > 32, (before, after)
