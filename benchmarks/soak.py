@@ -6,13 +6,14 @@ Processes (each its own, on loopback): ``exploregs router``, ``exploregs server 
 acknowledges, no reconstruction: this measures the transport and the store) and per drone a loop of ``exploregs
 edge --replay`` missions (the built-in flight, ``--no-wait``), each drone keeping one spool across its missions.
 Faults on a schedule over the run (``--faults``, by default :data:`FAULTS`): the router killed (SIGKILL) and started
-again 3 s later (at 10% and 55% of the time), the server killed (SIGKILL) and started again on the same store (30%),
+again 3 s later (at 10% and 55% of the time), the server killed (SIGKILL) and started again on the same store (45%),
 and an edge killed mid-mission (20% and 75%: a dropped link; the drone's next mission first replays what its spool
-kept). At ``--minutes 10`` the router's second and third lives last about 4.5 minutes each and the server's about 3
-and 7 minutes: long enough that a slope over a life's second half is past the warm-up (with the router killed at 30%
-and 60%, its lives of about 3 minutes were judged on the 90 s after a 90 s start, where allocator warm-up and a slow
-leak look alike); the router's first minute is a fault early in the missions, too short to be judged. At 85% the
-missions stop, each drone drains its spool (``exploregs edge --drain``) and the counts are taken:
+kept). At ``--minutes 10`` the router's second life lasts about 4.5 minutes and its third about 3 (the missions stop
+at 85%), the server's about 4.5 and 4: long enough that a slope over a life's second half is past the warm-up (with
+the router killed at 30% and 60%, its lives of about 3 minutes were judged on the 90 s after a 90 s start, where
+allocator warm-up and a slow leak look alike); the router's first minute is a fault early in the missions, too short
+to be judged. At 85% the missions stop, each drone drains its spool (``exploregs edge --drain``) and the counts are
+taken:
 
 - sent: every message an edge spooled (the spool's per-mission seqs, ``spool.sqlite``); stored: the distinct
   messages in the store's journal (``.wire/<topic>/<id>.arrow``, decoded for their seq); lost = sent - stored;
@@ -60,7 +61,7 @@ FLEET = "soak"
 MAX_SLOPE = 0.01  # per minute, of the after-warm-up level: the second half of a life's least-squares slope
 MAX_GROWTH = 0.05  # last 30 s against the 30 s after the warm-up (and the edges' last 3 peaks against the first 3)
 LATE = 100.0  # s a life must last past its warm-up to be judged
-FAULTS = "router:0.1,router:0.55,server:0.3,edge:0.2,edge:0.75"  # what:fraction of the run, the default schedule
+FAULTS = "router:0.1,router:0.55,server:0.45,edge:0.2,edge:0.75"  # what:fraction of the run, the default schedule
 
 
 def parse_faults(text: str) -> list[tuple[float, str]]:

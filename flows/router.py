@@ -15,11 +15,6 @@ from pathlib import Path
 
 from shared.transport import DEFAULT_PORT, TLS, open_session
 
-TRIM_EVERY = 10.0
-"""s between the router's returns of glibc's free heap memory to the OS: Zenoh's routing threads fragment glibc's
-arenas, and the free memory they kept grew 1.6 -> 3.8 MiB of a 33 MiB router over a 9-minute soak (``benchmarks/
-soak.py``, ``EXPLOREGS_MEMTRACE``), most of its growth; a trim takes about 2 ms."""
-
 
 def log(msg: str) -> None:
     print(f"[router {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
@@ -30,9 +25,10 @@ def run_router(listen: list[str] | None = None, config_file: str | Path | None =
     """Route until SIGINT/SIGTERM (or ``stop``); logs presence changes. Returns the exit status."""
     import zenoh
 
-    from shared.memtrace import start_from_env, trim_heap
+    from shared.memtrace import start_from_env, start_heap_trimmer
 
     start_from_env("router")
+    start_heap_trimmer()
     # zenoh's own log on stderr: warnings by default (refused TLS handshakes), RUST_LOG for more (e.g. the access
     # control's denials: zenoh::net::routing::interceptor::access_control=trace)
     zenoh.init_log_from_env_or("warn")
@@ -52,11 +48,8 @@ def run_router(listen: list[str] | None = None, config_file: str | Path | None =
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
     try:
-        last_trim = time.monotonic()
         while not stop.wait(0.5):
-            if time.monotonic() - last_trim >= TRIM_EVERY:
-                trim_heap()
-                last_trim = time.monotonic()
+            pass
     finally:
         sub.undeclare()
         session.close()

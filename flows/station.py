@@ -624,7 +624,7 @@ def run_station(cfg: StationConfig) -> int:
 
     from flows.env import configure_prefect
     from shared.config import write_config
-    from shared.memtrace import start_from_env
+    from shared.memtrace import start_from_env, start_heap_trimmer
 
     store = Path(cfg.store)
     store.mkdir(parents=True, exist_ok=True)
@@ -632,6 +632,7 @@ def run_station(cfg: StationConfig) -> int:
     configure_prefect(store / ".prefect")
     st = Station(cfg)
     start_from_env("server", st.held)
+    start_heap_trimmer()
     if cfg.run.engine == "prefect" and not cfg.deployment and not cfg.store_only:
         st.prefect_ready.clear()
         threading.Thread(target=_warm_prefect, args=(st.prefect_ready,), name="prefect-warm-up", daemon=True).start()

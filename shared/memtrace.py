@@ -59,6 +59,26 @@ def trim_heap() -> bool:
         return False
 
 
+TRIM_EVERY = 10.0
+"""s between returns of glibc's free heap memory in the long-running processes (router, server): Zenoh's routing
+threads and the server's mission threads fragment glibc's arenas (its free memory kept grew 1.6 -> 3.8 MiB in a
+33 MiB router over a 9-minute soak and 4 -> 14 MiB in a 180 MiB server, ``benchmarks/soak.py`` with this trace);
+a trim takes about 2 ms."""
+
+
+def start_heap_trimmer(every: float = TRIM_EVERY) -> threading.Thread:
+    """A daemon thread that calls :func:`trim_heap` every ``every`` s for the life of the process."""
+
+    def trim() -> None:
+        while True:
+            time.sleep(every)
+            trim_heap()
+
+    t = threading.Thread(target=trim, name="heap-trim", daemon=True)
+    t.start()
+    return t
+
+
 def native_mb() -> str:
     """Where the resident memory is (anonymous, file-backed, shared memory), glibc's heap (in use, free but kept)
     and what pyarrow's memory pool holds, when pyarrow is loaded."""

@@ -463,7 +463,7 @@ def test_soak_memory_verdict_passes_a_plateau_and_fails_a_leak():
 
 def test_trim_heap_gives_glibc_free_memory_back():
     """Memory freed below a live block stays resident in glibc's heap (what the router's Zenoh threads left) until
-    ``shared.memtrace.trim_heap`` returns it, as the router does every ``TRIM_EVERY`` s."""
+    ``shared.memtrace.trim_heap`` returns it, as the router and the server do every ``TRIM_EVERY`` s."""
     import ctypes
 
     from shared.memtrace import rss_mb, trim_heap
