@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import signal
 import sys
@@ -35,6 +36,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -66,6 +68,7 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
         gs = start(["tests.wire_sink", "--connect", ep, "--out", str(store), "--summary"], tmp / "sink.log",
                    cwd=REPO, ready="sink ready")
     edges = []
+    cpu0 = {"router": process_cpu(router), "ground": process_cpu(gs)}
     t0 = time.perf_counter()
     for k in range(n):
         out = tmp / f"edge{k}"
@@ -77,6 +80,7 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
     try:
         rcs = [p.wait(300) for _, p in edges]
         wall = time.perf_counter() - t0
+        cpu = {role: process_cpu(p) - cpu0[role] for role, p in (("router", router), ("ground", gs))}
         if target == "server" and not any(rcs):
             stored = server_tables(store, [ln["keyframes"] for ln in links_of(edges)])
     finally:  # a failed run leaves no router or ground station behind
@@ -92,7 +96,9 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
            "keyframes": [ln["keyframes"] for ln in links], "kf_bytes": float(np.mean([ln["keyframe_bytes_mean"]
                                                                                    for ln in links])),
            "ack_p50": float(np.mean([ln["ack_latency_ms_p50"] for ln in links])),
-           "ack_p95": float(max(ln["ack_latency_ms_p95"] for ln in links))}
+           "ack_p95": float(max(ln["ack_latency_ms_p95"] for ln in links)),
+           "cpu_s": {"edges": sum(ln["cpu_s"] for ln in links),
+                     "edges_after_start": sum(ln["cpu_s_link"] for ln in links), **cpu}}
     if target == "server":  # the store's own tables: the drone's publish time beside the server's store time
         row.update(stored)
     if target == "sink":  # keyframes/s from the first keyframe published to the last one stored, per drone
@@ -113,6 +119,12 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
         row.update(stored_figures(lat, kf_times), kf_feat_bytes=float(np.mean(kb) + np.mean(fb)),
                    kf_bytes=float(np.mean(kb)))
     return row
+
+
+def process_cpu(proc) -> float:  # noqa: ANN001 - a subprocess.Popen
+    """CPU seconds (user + system, every thread, children included) the process has used so far."""
+    t = psutil.Process(proc.pid).cpu_times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def stored_figures(lat_ms: list[float], kf_times: list[list[tuple[float, float]]]) -> dict:
@@ -245,6 +257,14 @@ def report_row(r: dict, target: str) -> None:
           f"per keyframe" + (f" ({r['kf_feat_bytes'] / 1024:.1f} KiB with its features)" if "kf_feat_bytes" in r
                              else "") + f"; {lat}publish-to-acknowledged p50 {r['ack_p50']:.1f} ms p95 "
           f"{r['ack_p95']:.1f} ms; wall {r['wall_s']:.1f} s", flush=True)
+    kf = sum(r["keyframes"])
+    c = r["cpu_s"]
+    total, ncpu = c["edges"] + c["router"] + c["ground"], os.cpu_count() or 1
+    print(f"  CPU per keyframe (all {kf} keyframes; the edges' messages per keyframe included): edges "
+          f"{1e3 * c['edges'] / kf:.1f} ms ({1e3 * c['edges_after_start'] / kf:.1f} of it after start-up), "
+          f"router {1e3 * c['router'] / kf:.1f} ms, {target} {1e3 * c['ground'] / kf:.1f} ms; total "
+          f"{1e3 * total / kf:.1f} ms: {ncpu} cores carry at most {ncpu * kf / total:.0f} keyframes/s in all, "
+          f"{ncpu * kf / total / n:.1f} per drone", flush=True)
 
 
 

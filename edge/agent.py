@@ -10,10 +10,12 @@ finished; finished once every message up to its ``last_seq`` was published) and 
 ``presence``.
 
 Every message goes to the :class:`edge.spool.Spool` first, with its seq; a publisher thread puts what is pending
-(congestion control BLOCK, the publish wall time as attachment), asks the server's ``stored`` queryable what it
-has (every ``ack_interval`` while messages are in flight), drops what is acknowledged, and re-publishes what is
-not after ``resend_after`` s, or at once when a server's presence token appears (a reconnect: what was
-published over a second before it and is not acknowledged goes out again). A restarted agent
+(congestion control BLOCK, the publish wall time as attachment). The server puts its acknowledgement (``stored``:
+the seqs it has committed) on the mission's ``stored`` key after each group commit; the edge drops what is
+acknowledged, asks the server's ``stored`` queryable when no acknowledgement came for ``ack_interval`` s while
+messages are in flight (a push missed), and re-publishes what is not acknowledged after ``resend_after`` s, or
+at once when a server's presence token appears (a reconnect: what was published over a second before it and is
+not acknowledged goes out again). A restarted agent
 first re-publishes what its spool still holds from earlier missions.
 
 Results come back on ``result/*``: progress is logged (terminal and ``OUT/edge.log``), the points, the splat and
@@ -31,6 +33,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import secrets
 import sys
 import threading
@@ -53,6 +56,12 @@ EXIT_FAILED = 4  # the server's summary reports an error
 def new_mission_id() -> str:
     """A mission name that sorts by start time: ``YYYYMMDDTHHMMSSZ-xxxx``."""
     return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()) + "-" + secrets.token_hex(2)
+
+
+def process_cpu() -> float:
+    """CPU seconds (user + system, every thread) this process has used so far."""
+    t = os.times()
+    return t.user + t.system
 
 
 def setup_logging(out: Path) -> None:
@@ -96,6 +105,9 @@ class EdgeLink:
         self._last_report = 0.0
         self._last_step: tuple | None = None
         self._last_progress = 0.0
+        self._cpu_at_open = process_cpu()
+        self._ack_lock = threading.Lock()  # acknowledgements come on the publisher thread and on Zenoh's
+        self._last_ack = 0.0  # monotonic time of the last acknowledgement received or asked for
 
     # ------------------------------------------------------------------ start / stop
     def start(self) -> None:
@@ -109,6 +121,8 @@ class EdgeLink:
         self._decls.append(s.liveliness().declare_token(self.key(wire.PRESENCE)))
         base = f"{wire.PREFIX}/{self.fleet}/{self.drone}/{self.mission}/result/*"
         self._decls.append(s.declare_subscriber(base, self._on_result))
+        self._decls.append(s.declare_subscriber(wire.key_expr(self.fleet, self.drone, "*", "stored", pattern=True),
+                                                self._on_stored))
         self._decls.append(s.liveliness().declare_subscriber(f"{wire.PREFIX}/_server/*/_/{wire.PRESENCE}",
                                                              self._on_server, history=True))
         self._thread = threading.Thread(target=self._publish_loop, name="edge-publisher", daemon=True)
@@ -142,7 +156,6 @@ class EdgeLink:
         return seq
 
     def _publish_loop(self) -> None:
-        last_ack = 0.0
         while not self.stop.is_set():
             items = self.spool.pending(128)
             for m in items:
@@ -161,16 +174,37 @@ class EdgeLink:
             if items:
                 self.spool.mark_sent(items)
             in_flight = self.spool.count() - self.spool.count(unsent=True)
-            now = time.monotonic()
-            if in_flight and now - last_ack >= self.cfg.ack_interval:
-                last_ack = now
+            if in_flight and time.monotonic() - self._last_ack >= self.cfg.ack_interval:
                 self._query_acks()
             self._report()
             if not items:
                 self.wake.wait(self.cfg.ack_interval if in_flight else 0.5)
                 self.wake.clear()
 
+    def _acknowledge(self, mission: str, rec: dict) -> None:
+        """Drop from the spool what a ``stored`` record (pushed or a query's reply) says is stored."""
+        now = time.time()
+        self._last_ack = time.monotonic()
+        done = self.spool.acknowledge(mission, rec["start"], rec["end"])
+        with self._ack_lock:
+            self.counts["acknowledged"] += len(done)
+            put = [(t, self._first_put.pop((mission, seq), None), size) for seq, _, t, size in done]
+            if mission == self.mission or self.cfg.drain:  # latency from this process's first put
+                self.acked += [(t, sent, now, size) for t, sent, size in put if sent is not None]
+
+    def _on_stored(self, sample) -> None:  # noqa: ANN001
+        """The server's acknowledgement, pushed after each of its group commits."""
+        key = str(sample.key_expr)
+        try:
+            k = wire.parse_key(key)
+            self._acknowledge(k.mission, wire.decode("stored", sample.payload.to_bytes()))
+        except InputError as e:
+            LOG.warning("stored push %s refused: %s", key, e)
+
     def _query_acks(self) -> None:
+        """Ask the server's ``stored`` queryable about every mission in the spool (a push missed, a server that
+        came back)."""
+        self._last_ack = time.monotonic()
         for fleet, drone, mission in self.spool.missions():
             key = wire.key_expr(fleet, drone, mission, "stored")
             try:
@@ -180,13 +214,7 @@ class EdgeLink:
                         LOG.warning("stored query %s: the server answered an error: %s", key,
                                     r.err.payload.to_bytes().decode(errors="replace"))
                         continue
-                    rec = wire.decode("stored", r.ok.payload.to_bytes())
-                    now = time.time()
-                    done = self.spool.acknowledge(mission, rec["start"], rec["end"])
-                    self.counts["acknowledged"] += len(done)
-                    put = [(t, self._first_put.pop((mission, seq), None), size) for seq, _, t, size in done]
-                    if mission == self.mission or self.cfg.drain:  # latency from this process's first put
-                        self.acked += [(t, sent, now, size) for t, sent, size in put if sent is not None]
+                    self._acknowledge(mission, wire.decode("stored", r.ok.payload.to_bytes()))
             except InputError as e:
                 LOG.warning("stored reply for %s refused: %s", key, e)
             except Exception as e:  # noqa: BLE001 - no route to a server now; retry later
@@ -222,8 +250,10 @@ class EdgeLink:
     def write_stats(self, path: Path) -> dict:
         """``link.json``: what this mission sent and how fast it was acknowledged (``benchmarks/transport.py``)."""
         self._report(force=True)
+        cpu = process_cpu()
         out: dict = {"mission": self.mission, **self.counts, "in_spool": self.spool.count(self.mission),
-                     "dropped_by_full_spool": dict(self.spool.dropped)}
+                     "dropped_by_full_spool": dict(self.spool.dropped),
+                     "cpu_s": round(cpu, 3), "cpu_s_link": round(cpu - self._cpu_at_open, 3)}
         if self.acked:
             lat = np.array([a - s for _, s, a, _ in self.acked]) * 1e3
             kf = [(s, a, b) for t, s, a, b in self.acked if t == "keyframe"]

@@ -55,8 +55,9 @@ class AgentConfig:
     keyframes last"""
     resend_after: float = 5.0
     """seconds after which a published message not yet acknowledged goes out again"""
-    ack_interval: float = 0.02
-    """seconds between the queries of the server's acknowledgements while messages are in flight"""
+    ack_interval: float = 0.5
+    """seconds without an acknowledgement, while messages are in flight, after which the edge asks the server's
+    ``stored`` queryable (the server pushes its acknowledgement after each commit; the query covers a push missed)"""
     wait: bool = True
     """wait after landing for the server's summary (--no-wait: leave without the results once every message is
     acknowledged; exit 3 if not within --timeout, the spool keeping the rest for the next start)"""

@@ -74,6 +74,7 @@ class Station:
 
     def start(self) -> None:
         s = self.session
+        wire.warm_up()  # the one-time imports behind Arrow's conversions, before the first message or query
         for topic in wire.EDGE_TOPICS:
             self._decls.append(s.declare_subscriber(wire.pattern(topic), self._on_sample))
         self._decls.append(s.declare_queryable(wire.pattern("stored"), self._on_stored_query))
@@ -149,7 +150,7 @@ class Station:
         """Validate and store messages ``(key, payload, sent)`` as one group commit (:meth:`MissionStore.commit`);
         returns how many were stored. Duplicates are dropped, refusals logged and published; ``sent`` is the drone's
         publish time (its clock; the attachment the edge puts), stored beside the server's own."""
-        group, workers = [], []
+        group, workers, again = [], [], {}
         for key, payload, sent in batch:
             try:
                 p, w = self._accept(key, payload, sent)
@@ -159,11 +160,15 @@ class Station:
             if p is not None:
                 group.append(p)
                 workers.append(w)
+            elif w is not None:  # a duplicate: its drone missed the acknowledgement, which goes out again
+                again[w.m.key] = w.m
         try:
             self.store.commit(group)
         except OSError as e:  # nothing of the group is acknowledged: the drones send it again
             LOG.error("storing %d messages failed (%s); they are not acknowledged", len(group), e)
             return 0
+        for m in {**again, **{p.mission.key: p.mission for p in group}}.values():
+            self._push_stored(m)
         new_kf: dict[tuple[str, str, str], tuple[Mission, int]] = {}
         for p, w in zip(group, workers, strict=True):
             self._count("stored")
@@ -216,16 +221,29 @@ class Station:
         with self._lock:
             self.counts[what] += 1
 
+    @staticmethod
+    def _stored(m: Mission) -> bytes:
+        """The mission's acknowledgement (``stored``): the seqs committed, as ranges, and its newest status."""
+        starts, ends = m.ranges()
+        return wire.encode("stored", {"start": starts, "end": ends, "last_seq": m.last_seq, "state": m.state})
+
     def _on_stored_query(self, query) -> None:
         key = str(query.key_expr)
         try:
             k = wire.parse_key(key)
             m = self.store.get(*k.mission_key, keep=False)  # a settled mission is read, not kept
-            starts, ends = m.ranges()
-            query.reply(key, wire.encode("stored", {"start": starts, "end": ends, "last_seq": m.last_seq,
-                                                    "state": m.state}))
+            query.reply(key, self._stored(m))
         except InputError as e:
             query.reply_err(str(e).encode())
+
+    def _push_stored(self, m: Mission) -> None:
+        """Put the mission's acknowledgement on its ``stored`` key after a group commit, so that its drone need
+        not ask (its query, answered by :meth:`_on_stored_query`, covers a push it missed)."""
+        key = wire.key_expr(*m.key, "stored")
+        try:
+            self.session.put(key, self._stored(m), congestion_control=self._zenoh.CongestionControl.BLOCK)
+        except Exception as e:  # noqa: BLE001 - the session is closing or the router gone: the drone asks
+            LOG.debug("stored push %s failed: %s", key, e)
 
     def _on_presence(self, sample) -> None:
         key = str(sample.key_expr)

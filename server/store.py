@@ -199,7 +199,7 @@ class Mission:
         rec = {**rec, "received": received, "published": sent}
         self.stored[(topic, ident)] = seq
         self.seqs.add(seq)
-        self._ranges = wire.to_ranges(self.seqs)
+        self._ranges = wire.add_to_ranges(*self._ranges, seq)
         if topic in ("keyframe", "frame"):
             meta = {k: v for k, v in rec.items() if k not in ("image", "depth")}
             meta.update(topic=topic, name=image_name(int(rec["index"]), rec["encoding"]),
@@ -392,9 +392,12 @@ class MissionStore:
                 list(self._sync.map(_fsync, [p.tmp for p in group]))
                 for p in group:
                     os.replace(p.tmp, p.path)
-                folders = {p.path.parent for p in group} | {  # the renames, and (once) the folders above them
-                    d for p in group for d in p.path.parents[1:]
-                    if (d == self.root or self.root in d.parents) and d not in self._synced}
+                renamed = {p.path.parent for p in group}
+                folders = set(renamed)  # the renames, and (once) the folders above them up to the store's root
+                for d in renamed:
+                    while d != self.root and d.parent not in self._synced:
+                        d = d.parent
+                        folders.add(d)
                 list(self._sync.map(_fsync, sorted(folders)))
                 self._synced |= folders
             except OSError:

@@ -11,6 +11,7 @@ README's "Distributed system" section documents it. Sessions are opened in :mod:
 
 from __future__ import annotations
 
+import bisect
 import io
 import json
 import math
@@ -498,6 +499,12 @@ def _validate(topic: str, rec: dict, where: str) -> None:
         check(rec, where)
 
 
+def warm_up() -> None:
+    """Encode and decode one message now: pyarrow loads pandas on its first conversion from Python objects (~0.4 s
+    of CPU), which a process should pay before it says it is ready, not on its first message or query."""
+    decode("stored", encode("stored", {"start": [0], "end": [0], "last_seq": -1, "state": "unknown"}))
+
+
 # ---------------------------------------------------------------- seq ranges (the acknowledgement)
 
 def to_ranges(seqs) -> tuple[list[int], list[int]]:
@@ -511,6 +518,23 @@ def to_ranges(seqs) -> tuple[list[int], list[int]]:
             starts.append(s)
             ends.append(s)
     return starts, ends
+
+
+def add_to_ranges(starts: list[int], ends: list[int], seq: int) -> tuple[list[int], list[int]]:
+    """The ranges of :func:`to_ranges` with ``seq`` added, as new lists (the old ones are left as they were, so a
+    reader without a lock sees either); time linear in the number of ranges, not of seqs."""
+    i = bisect.bisect_right(starts, seq)  # starts[i - 1] <= seq < starts[i]
+    if i and seq <= ends[i - 1]:
+        return starts, ends
+    left = i > 0 and ends[i - 1] == seq - 1
+    right = i < len(starts) and starts[i] == seq + 1
+    if left and right:
+        return starts[:i] + starts[i + 1:], ends[:i - 1] + ends[i:]
+    if left:
+        return list(starts), ends[:i - 1] + [seq] + ends[i:]
+    if right:
+        return starts[:i] + [seq] + starts[i + 1:], list(ends)
+    return starts[:i] + [seq] + starts[i:], ends[:i] + [seq] + ends[i:]
 
 
 def in_ranges(seq: int, starts: list[int], ends: list[int]) -> bool:

@@ -175,6 +175,19 @@ def test_ranges():
     assert (s, e) == ([0], [9]) and wire.in_ranges(4, s, e) and not wire.in_ranges(10, s, e)
 
 
+def test_ranges_grow_one_seq_at_a_time_as_to_ranges_gives_them():
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        seqs = rng.integers(0, 40, rng.integers(0, 60)).tolist()  # repeats and gaps
+        s, e = [], []
+        for q in seqs:
+            before = (list(s), list(e))
+            s2, e2 = wire.add_to_ranges(s, e, q)
+            assert (s, e) == before  # the old snapshot is left as it was (the queryable reads it without a lock)
+            s, e = s2, e2
+        assert (s, e) == wire.to_ranges(seqs)
+
+
 def test_transport_config(tmp_path):
     cfg = zenoh_config("router", listen=["tcp/127.0.0.1:0"])
     assert json.loads(cfg.get_json("mode")) == "router"

@@ -4,7 +4,7 @@
 
 Subscribes to every edge topic, validates each message with :func:`shared.wire.decode`, appends it to
 ``DIR/<fleet>/<drone>/<mission>/<topic>.jsonl`` (key, seq, bytes, receive time, the edge's publish time from
-the attachment; flushed before it counts as stored), drops duplicates by key, answers ``.../stored`` with the
+the attachment; flushed before it counts as stored), drops duplicates by key, pushes and answers ``.../stored`` with the
 seqs stored and declares the server presence token. ``--summary`` publishes a ``result/summary`` (and progress)
 once a mission's status is ``finished`` and every seq up to its ``last_seq`` is stored, so an edge can exit 0.
 ``--router ENDPOINT`` also runs the Zenoh router in this process (listening there).
@@ -67,6 +67,7 @@ class Sink:
                 f.flush()
             self.keys.add(ident)
             self.seqs.setdefault(k.mission_key, set()).add(int(rec["seq"]))
+        self.s.put(k.with_topic("stored"), self.stored(k))  # the acknowledgement, pushed as the server does
         self.maybe_answer(k)
 
     def maybe_answer(self, k: wire.Key) -> None:
@@ -85,6 +86,14 @@ class Sink:
         text = json.dumps({"mission": k.mission, "stored": n, "note": "tests.wire_sink: storing subscriber"})
         self.s.put(k.with_topic("result/summary"), wire.encode("result/summary", {"text": text}))
 
+    def stored(self, k: wire.Key) -> bytes:
+        """The mission's ``stored`` record: what a query gets, and what is pushed after each message."""
+        with self.lock:
+            starts, ends = wire.to_ranges(self.seqs.get(k.mission_key, set()))
+            st = self.status.get(k.mission_key)
+        return wire.encode("stored", {"start": starts, "end": ends, "last_seq": st["last_seq"] if st else -1,
+                                      "state": st["state"] if st else ""})
+
     def on_query(self, query) -> None:  # noqa: ANN001
         key = str(query.key_expr)
         try:
@@ -92,12 +101,7 @@ class Sink:
         except InputError as e:
             query.reply_err(str(e).encode())
             return
-        with self.lock:
-            starts, ends = wire.to_ranges(self.seqs.get(k.mission_key, set()))
-            st = self.status.get(k.mission_key)
-        query.reply(key, wire.encode("stored", {"start": starts, "end": ends,
-                                                "last_seq": st["last_seq"] if st else -1,
-                                                "state": st["state"] if st else ""}))
+        query.reply(key, self.stored(k))
 
 
 def main(argv: list[str] | None = None) -> int:
