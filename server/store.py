@@ -66,9 +66,14 @@ def _fsync(path: Path) -> None:
 
 
 def _write(path: Path, data: bytes) -> None:
-    """Write ``path`` in place, no fsync (a dataset file the journal can write again)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as f:
+    """Write ``path`` in place, no fsync (a dataset file the journal can write again); its folder is made when
+    missing (tried first: the folder is there for every message but a mission's first of a kind)."""
+    try:
+        f = open(path, "wb")
+    except FileNotFoundError:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        f = open(path, "wb")
+    with f:
         f.write(data)
 
 
