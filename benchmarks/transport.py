@@ -16,8 +16,12 @@ Printed per run: keyframes/s per drone (first keyframe published to last keyfram
 records; ``server``: to the last keyframe acknowledged, the edge's ``link.json``), bytes per keyframe (encoded
 JPEG + 16-bit depth PNG + header) and per keyframe with its features,
 publish-to-stored latency p50/p95 (the sink's receive time minus the publish time the edge attaches; ``server``:
-publish-to-acknowledged, which adds the ``stored`` query's round trip) and the ratio of the 4-drone figures
-to the 1-drone ones measured in the same run. Targets with 4 drones: >= 20 keyframes/s per drone, read as the
+publish-to-acknowledged, which adds the acknowledgement's way back), CPU seconds per keyframe by role (every
+process of a role together, from the edges' start to their exit, divided by all drones' keyframes: the edges from
+their ``link.json`` ``cpu_s``, whole process and the part after start-up, the router and the ground station by
+psutil; the figure that does not depend on the machine's load, with the keyframes/s those CPU seconds allow on its
+cores) and the ratio of the 4-drone figures to the 1-drone ones measured in the same run. Targets with 4 drones:
+>= 20 keyframes/s per drone, read as the
 capacity (``drain``: a drone records 2-3 keyframes a second, so what matters is how fast the link clears a backlog),
 and p95 <= 50 ms, read at the recorded rate (``rate``: in a drained burst the latency is the queue's length, not
 the link's). Each mode also prints the literal reading (both figures of that mode against both targets).
