@@ -98,7 +98,8 @@ class EdgeLink:
         self.acked: list[tuple[str, float, float, int]] = []  # this mission's (topic, sent, acknowledged, bytes)
         self._first_put: dict[tuple[str, int], float] = {}  # (mission, seq) -> its first put by this process
         # (the spool's own sent time is reset by a reconnect's re-publishing: latency goes from the first put)
-        self.counts = {"published": 0, "republished": 0, "acknowledged": 0, "bytes": 0}
+        self.counts = {"published": 0, "republished": 0, "acknowledged": 0, "bytes": 0,
+                       "ack_pushes": 0, "ack_replies": 0}  # stored records pushed by the server / replies asked for
         self.server_online = False
         self.results: dict[str, object] = {}
         self._decls = []
@@ -181,12 +182,14 @@ class EdgeLink:
                 self.wake.wait(self.cfg.ack_interval if in_flight else 0.5)
                 self.wake.clear()
 
-    def _acknowledge(self, mission: str, rec: dict) -> None:
-        """Drop from the spool what a ``stored`` record (pushed or a query's reply) says is stored."""
+    def _acknowledge(self, mission: str, rec: dict, how: str) -> None:
+        """Drop from the spool what a ``stored`` record (``how``: ``ack_pushes`` or ``ack_replies``) says is
+        stored."""
         now = time.time()
         self._last_ack = time.monotonic()
         done = self.spool.acknowledge(mission, rec["start"], rec["end"])
         with self._ack_lock:
+            self.counts[how] += 1
             self.counts["acknowledged"] += len(done)
             put = [(t, self._first_put.pop((mission, seq), None), size) for seq, _, t, size in done]
             if mission == self.mission or self.cfg.drain:  # latency from this process's first put
@@ -197,7 +200,7 @@ class EdgeLink:
         key = str(sample.key_expr)
         try:
             k = wire.parse_key(key)
-            self._acknowledge(k.mission, wire.decode("stored", sample.payload.to_bytes()))
+            self._acknowledge(k.mission, wire.decode("stored", sample.payload.to_bytes()), "ack_pushes")
         except InputError as e:
             LOG.warning("stored push %s refused: %s", key, e)
 
@@ -214,7 +217,7 @@ class EdgeLink:
                         LOG.warning("stored query %s: the server answered an error: %s", key,
                                     r.err.payload.to_bytes().decode(errors="replace"))
                         continue
-                    self._acknowledge(mission, wire.decode("stored", r.ok.payload.to_bytes()))
+                    self._acknowledge(mission, wire.decode("stored", r.ok.payload.to_bytes()), "ack_replies")
             except InputError as e:
                 LOG.warning("stored reply for %s refused: %s", key, e)
             except Exception as e:  # noqa: BLE001 - no route to a server now; retry later

@@ -70,6 +70,26 @@ def test_replayed_mission_streams_through_the_router(router, tmp_path):
                                                                                     True)
     db = sqlite3.connect(tmp_path / "edge" / "spool" / "spool.sqlite")
     assert db.execute("SELECT COUNT(*) FROM messages").fetchone()[0] == 0  # all acknowledged, all dropped
+    link = json.loads((tmp_path / "edge" / "link.json").read_text())
+    assert link["ack_pushes"] > 0 and link["acknowledged"] == link["published"], link
+
+
+def test_without_pushed_acknowledgements_the_query_acknowledges_everything(router, tmp_path):
+    """A ground station that pushes no ``stored`` record (only answers the queryable): the edge asks after
+    ``--ack-interval`` s without an acknowledgement, and every message is still acknowledged."""
+    sink = start(["tests.wire_sink", "--connect", router, "--out", str(tmp_path / "store"), "--no-push"],
+                 tmp_path / "sink.log", ready="sink ready")
+    try:
+        r = subprocess.run([sys.executable, "-m", *edge(router, tmp_path / "edge", "--replay", str(DEMO), "--speed",
+                                                        "0", "--mission", "m1", "--no-wait", "--timeout", "60",
+                                                        "--ack-interval", "0.2")],
+                           cwd=REPO, env=ENV, capture_output=True, text=True, timeout=120)
+    finally:
+        stop(sink, signal.SIGINT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    link = json.loads((tmp_path / "edge" / "link.json").read_text())
+    assert link["ack_pushes"] == 0 and link["ack_replies"] > 0, link
+    assert link["acknowledged"] == link["published"] and link["in_spool"] == 0, link
 
 
 def test_timeout_says_what_is_missing(router, tmp_path):

@@ -160,6 +160,7 @@ def test_a_mission_over_the_secure_router(tmp_path):
     good = json.loads((tmp_path / "good" / "link.json").read_text())
     assert runs["good"].returncode == 0, runs["good"].stderr[-3000:]
     assert good["published"] > 100 and good["acknowledged"] == good["published"] and good["in_spool"] == 0, good
+    assert good["ack_pushes"] > 0, good  # the server's pushed acknowledgements pass the access control
     journal = store / "fleet1" / "drone1" / "m1" / ".wire"
     assert len(list((journal / "keyframe").glob("*.arrow"))) == good["keyframes"] > 0  # each keyframe stored once
     assert runs["spoof"].returncode == 3, runs["spoof"].stderr[-3000:]  # nothing acknowledged within --timeout

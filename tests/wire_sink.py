@@ -1,14 +1,15 @@
 """A stand-in ground station for tests and ``benchmarks/transport.py``: a storing subscriber, not the server.
 
-    python -m tests.wire_sink --connect tcp/127.0.0.1:PORT --out DIR [--summary] [--router tcp/127.0.0.1:PORT]
+    python -m tests.wire_sink --connect tcp/127.0.0.1:PORT --out DIR [--summary] [--no-push]
+        [--router tcp/127.0.0.1:PORT]
 
 Subscribes to every edge topic, validates each message with :func:`shared.wire.decode`, appends it to
-``DIR/<fleet>/<drone>/<mission>/<topic>.jsonl`` (key, seq, bytes, receive time, the edge's publish time from
-the attachment; flushed before it counts as stored), drops duplicates by key, pushes and answers ``.../stored`` with the
-seqs stored and declares the server presence token. ``--summary`` publishes a ``result/summary`` (and progress)
-once a mission's status is ``finished`` and every seq up to its ``last_seq`` is stored, so an edge can exit 0.
-``--router ENDPOINT`` also runs the Zenoh router in this process (listening there).
-"""
+``DIR/<fleet>/<drone>/<mission>/<topic>.jsonl`` (key, seq, bytes, receive time, the edge's publish time from the
+attachment; flushed before it counts as stored), drops duplicates by key, pushes and answers ``.../stored`` with the
+seqs stored (``--no-push``: answers only, as a server that never pushes) and declares the server presence token.
+``--summary`` publishes a ``result/summary`` (and progress) once a mission's status is ``finished`` and every seq up
+to its ``last_seq`` is stored, so an edge can exit 0. ``--router ENDPOINT`` also runs the Zenoh router in this
+process (listening there)."""
 
 from __future__ import annotations
 
@@ -25,9 +26,10 @@ from shared.transport import open_session
 
 
 class Sink:
-    def __init__(self, session, out: Path, summary: bool):  # noqa: ANN001
+    def __init__(self, session, out: Path, summary: bool, push: bool = True):  # noqa: ANN001
         import zenoh
 
+        self.push = push
         self.z = zenoh
         self.s = session
         self.out = out
@@ -67,7 +69,8 @@ class Sink:
                 f.flush()
             self.keys.add(ident)
             self.seqs.setdefault(k.mission_key, set()).add(int(rec["seq"]))
-        self.s.put(k.with_topic("stored"), self.stored(k))  # the acknowledgement, pushed as the server does
+        if self.push:  # the acknowledgement, pushed as the server does
+            self.s.put(k.with_topic("stored"), self.stored(k))
         self.maybe_answer(k)
 
     def maybe_answer(self, k: wire.Key) -> None:
@@ -110,13 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--router", default=None, help="also run the router, listening on this endpoint")
     ap.add_argument("--out", type=Path, default=None, help="storing folder (without: only the router runs)")
     ap.add_argument("--summary", action="store_true")
+    ap.add_argument("--no-push", action="store_true", help="answer stored queries only (no acknowledgement pushed)")
     ap.add_argument("--zenoh-config", default=None, help="a Zenoh json5 config for the storing client (its TLS files)")
     a = ap.parse_args(argv)
     router = open_session("router", (), [a.router]) if a.router else None
     session = None
     if a.out is not None:
         session = open_session("client", [a.connect or a.router], config_file=a.zenoh_config)
-        Sink(session, a.out, a.summary)
+        Sink(session, a.out, a.summary, push=not a.no_push)
     print("sink ready" if session is not None else "router ready", flush=True)
     try:
         while True:
