@@ -6,10 +6,11 @@ a rule allows it, in both directions (``ingress``: what the router accepts from 
 forwards to that identity):
 
 - a drone D of fleet F may send (ingress) puts under ``exploregs/F/D/**`` and its presence token, ``get`` its own
-  ``.../stored`` acknowledgements, subscribe to its own ``.../result/**`` and watch the server's presence; it
-  receives (egress) only its own results, the replies to its own queries and the server's presence;
-- the server may subscribe to every key, answer ``stored`` queries, put ``result/**`` for any drone, declare its
-  presence and watch every presence; it receives every drone's data, queries and presence;
+  ``.../stored`` acknowledgements, subscribe to its own ``.../result/**`` and ``.../stored`` (the acknowledgements
+  the server pushes) and watch the server's presence; it receives (egress) only its own results and
+  acknowledgements, the replies to its own queries and the server's presence;
+- the server may subscribe to every key, answer ``stored`` queries, put ``result/**`` and ``stored`` for any drone,
+  declare its presence and watch every presence; it receives every drone's data, queries and presence;
 - a viewer (``exploregs-viewer``, the ground-station page) may subscribe to and watch every key and sends
   nothing.
 
