@@ -264,11 +264,13 @@ def report_row(r: dict, target: str) -> None:
     kf = sum(r["keyframes"])
     c = r["cpu_s"]
     total, ncpu = c["edges"] + c["router"] + c["ground"], os.cpu_count() or 1
+    running = total - c["edges"] + c["edges_after_start"]  # the edges' start-up left out
     print(f"  CPU per keyframe (all {kf} keyframes; the edges' messages per keyframe included): edges "
           f"{1e3 * c['edges'] / kf:.1f} ms ({1e3 * c['edges_after_start'] / kf:.1f} of it after start-up), "
           f"router {1e3 * c['router'] / kf:.1f} ms, {target} {1e3 * c['ground'] / kf:.1f} ms; total "
-          f"{1e3 * total / kf:.1f} ms: {ncpu} cores carry at most {ncpu * kf / total:.0f} keyframes/s in all, "
-          f"{ncpu * kf / total / n:.1f} per drone", flush=True)
+          f"{1e3 * total / kf:.1f} ms, {1e3 * running / kf:.1f} without the edges' start-up: {ncpu} cores carry "
+          f"at most {ncpu * kf / total / n:.1f} keyframes/s per drone, {ncpu * kf / running / n:.1f} with edges "
+          f"already running", flush=True)
 
 
 
