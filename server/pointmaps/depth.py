@@ -9,6 +9,8 @@ keyframes, 149 selector pairs, 320x240, depth invalid beyond 8 m so far walls gi
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from server.pointmaps.base import PairPointmap, PointmapBackend, ViewCache, check_pair_views
@@ -72,14 +74,21 @@ class DepthBackend(PointmapBackend):
     name = "depth"
 
     def __init__(self, n_features: int = 3000, min_inliers: int = 20, contrast: float = 0.02, icp: bool = True,
-                 icp_voxel: float = 0.02, min_fitness: float = 0.2) -> None:
+                 icp_voxel: float = 0.02, min_fitness: float = 0.2, icp_iterations: int = 20,
+                 icp_coarse: bool = True, icp_tolerance: float = 1e-6) -> None:
         self.n_features = n_features
         self.min_inliers = min_inliers
         self.contrast = contrast  # SIFT contrast threshold (OpenCV's default 0.04 finds too few on renders)
         self.icp = icp  # refine the PnP pose by point-to-plane ICP on the two depth clouds
         self.icp_voxel = icp_voxel  # ICP voxel as a share of view i's median depth
         self.min_fitness = min_fitness  # ICP overlap below this drops the pair
+        self.icp_iterations = icp_iterations  # most ICP iterations per stage
+        self.icp_coarse = icp_coarse  # a coarse stage (3 voxels' reach) before the fine one (1 voxel)
+        self.icp_tolerance = icp_tolerance  # relative change of fitness and RMSE that ends a stage early
         self._cache = ViewCache()  # per view: SIFT features and the ICP cloud, reused across its pairs
+        # wall seconds spent so far per phase (features: SIFT, cache misses only; match: matching and PnP;
+        # icp: clouds and ICP; maps: the pair's pointmaps)
+        self.seconds = dict.fromkeys(("features", "match", "icp", "maps"), 0.0)
 
     def _features(self, v, idx: int) -> tuple:  # noqa: ANN001
         return self._cache.get(("sift", v.name), lambda: _sift(to_gray_u8(v.image), self.n_features, self.contrast))
@@ -109,10 +118,14 @@ class DepthBackend(PointmapBackend):
         nrm = np.asarray(ci.normals)
         if np.linalg.eigvalsh(nrm.T @ nrm / len(nrm))[0] < 0.02:
             return t_ij, 1.0  # (near-)planar scene: point-to-plane ICP would slide along it; keep PnP's pose
-        r = reg.registration_icp(cj, ci, 3 * voxel, t_ij, reg.TransformationEstimationPointToPlane(
-            reg.TukeyLoss(k=voxel)), reg.ICPConvergenceCriteria(max_iteration=20))
-        r = reg.registration_icp(cj, ci, voxel, r.transformation, reg.TransformationEstimationPointToPlane(
-            reg.TukeyLoss(k=voxel / 2)), reg.ICPConvergenceCriteria(max_iteration=20))
+        stop = reg.ICPConvergenceCriteria(relative_fitness=self.icp_tolerance, relative_rmse=self.icp_tolerance,
+                                          max_iteration=self.icp_iterations)
+        t = t_ij
+        if self.icp_coarse:
+            t = reg.registration_icp(cj, ci, 3 * voxel, t, reg.TransformationEstimationPointToPlane(
+                reg.TukeyLoss(k=voxel)), stop).transformation
+        r = reg.registration_icp(cj, ci, voxel, t, reg.TransformationEstimationPointToPlane(
+            reg.TukeyLoss(k=voxel / 2)), stop)
         return np.asarray(r.transformation), float(r.fitness)
 
     def infer(self, vi, vj, i: int, j: int) -> PairPointmap:  # noqa: ANN001
@@ -123,12 +136,19 @@ class DepthBackend(PointmapBackend):
             if v.depth.shape != v.image.shape[:2]:
                 raise InputError(f"view {v.name!r}: depth {v.depth.shape} does not match image "
                                  f"{v.image.shape[:2]}")
-        t_ij, n_in = relative_pose_rgbd(vi, vj, (self._features(vi, i), self._features(vj, j)), self.min_inliers)
+        t0 = time.perf_counter()
+        feats = (self._features(vi, i), self._features(vj, j))
+        t1 = time.perf_counter()
+        t_ij, n_in = relative_pose_rgbd(vi, vj, feats, self.min_inliers)
+        t2 = time.perf_counter()
         h, w = vi.image.shape[:2]
         if t_ij is not None and self.icp:
             t_ij, fitness = self.refine(vi, vj, i, j, t_ij)
             if fitness < self.min_fitness:
                 t_ij = None
+        t3 = time.perf_counter()
+        for k, dt in (("features", t1 - t0), ("match", t2 - t1), ("icp", t3 - t2)):
+            self.seconds[k] += dt
         if t_ij is None:
             z, zc = np.zeros((h, w, 3)), np.zeros((h, w))
             return PairPointmap(i, j, z, z.copy(), zc, zc.copy(), None, 0.0)
@@ -139,4 +159,6 @@ class DepthBackend(PointmapBackend):
         cj = (vj.depth > 0).astype(np.float64)
         pi[ci == 0] = 0.0
         pj[cj == 0] = 0.0
-        return PairPointmap(i, j, pi, pj, ci, cj, t_ij, float(n_in), metric=True).validate()
+        pm = PairPointmap(i, j, pi, pj, ci, cj, t_ij, float(n_in), metric=True).validate()
+        self.seconds["maps"] += time.perf_counter() - t3
+        return pm
