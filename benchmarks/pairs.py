@@ -4,20 +4,22 @@ pointmaps stage takes them, with settings side by side in one process, so the ti
     .venv/bin/python benchmarks/pairs.py MISSION [--pairs RUN/pairs.json] [--first 300] \
         [--variant default --variant icp_iterations=10 ...]
 
-A variant is ``name`` or comma-separated ``DepthBackend`` keyword settings (``icp=false``, ``icp_voxel=0.03``, ...);
-``default`` is the backend's defaults. Each variant gets a fresh backend (features and clouds computed again) over
-the same pairs, views loaded once beforehand (``--workers``: that many threads share the backend, as Prefect's
-task runner runs the pointmap tasks; the phases then add up the threads' time). Printed per variant: s per pair
-split into the backend's phases (features, match + PnP, ICP, maps), pairs posed, and the relative pose error of
-each posed pair against the simulator's true poses (``ground_truth.json``): median and 90th percentile of rotation
-(deg) and translation (mm), and how many posed pairs are off by more than 1 deg or 50 mm.
-"""
+A variant is ``default`` (the backend's defaults), comma-separated ``DepthBackend`` keyword settings (``icp=false``,
+``icp_voxel=0.03``, ...), or ``stage``: the pointmaps stage's own per-pair work with the defaults (dataset opened,
+both views loaded and the pair's file written for each pair, as ``exploregs run`` does them). Each variant gets a
+fresh backend (features and clouds computed again) over the same pairs, views loaded once beforehand (``--workers``:
+that many threads share the backend, as Prefect's task runner runs the pointmap tasks; the phases then add up the
+threads' time). Printed per variant: s per pair split into the backend's phases (features, match + PnP, ICP, maps),
+pairs posed, and the relative pose error of each posed pair against the simulator's true poses
+(``ground_truth.json``): median and 90th percentile of rotation (deg) and translation (mm), and how many posed pairs
+are off by more than 1 deg or 50 mm."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -26,6 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from server.pointmaps.base import PairPointmap  # noqa: E402
 from server.pointmaps.depth import DepthBackend  # noqa: E402
 from server.views import load_views  # noqa: E402
 from shared.datasets import open_dataset  # noqa: E402
@@ -49,6 +52,21 @@ def pose_error(t_ij: np.ndarray, c2w_i: np.ndarray, c2w_j: np.ndarray) -> tuple[
     d = np.linalg.inv(true) @ t_ij
     ang = np.degrees(np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1, 1)))
     return float(ang), float(np.linalg.norm(t_ij[:3, 3] - true[:3, 3]))
+
+
+def stage(mission: Path, ps: PairSet, todo: list[tuple[int, int]]) -> tuple[DepthBackend, list[PairPointmap]]:
+    """The pointmaps stage's own per-pair work (:func:`server.pipeline.pointmap`: the dataset opened, both views
+    loaded, the backend, the pair's file written) over ``todo`` in a fresh run folder; (its backend, the pairs)."""
+    from server import pipeline
+    from server.config import RunConfig
+
+    with tempfile.TemporaryDirectory() as d:
+        ps.save(Path(d) / "pairs.json")
+        cfg = RunConfig(dataset=str(mission), engine="local")
+        files = [pipeline.pointmap(cfg, Path(d), i, j) for i, j in todo]
+        pms = [PairPointmap.load(f) for f in files]
+        be = pipeline._backend(Path(d), "depth", cfg.align.max_size)
+    return be, pms
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,10 +95,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'variant':<40} {'s/pair':>6} {'feat':>6} {'match':>6} {'icp':>6} {'maps':>6} {'posed':>5} "
           f"{'rot med':>7} {'rot p90':>7} {'mm med':>6} {'mm p90':>7} {'>1deg|50mm':>10}")
     for text in a.variant or ["default"]:
-        be = DepthBackend(**parse_variant(text))
         t0 = time.perf_counter()
-        with ThreadPoolExecutor(a.workers) as pool:
-            pms = list(pool.map(lambda p, be=be: be.infer(views[p[0]], views[p[1]], *p), todo))
+        if text == "stage":
+            be, pms = stage(a.mission, ps, todo)
+        else:
+            be = DepthBackend(**parse_variant(text))
+            with ThreadPoolExecutor(a.workers) as pool:
+                pms = list(pool.map(lambda p, be=be: be.infer(views[p[0]], views[p[1]], *p), todo))
         per = (time.perf_counter() - t0) / len(todo)
         errs = [pose_error(pm.T_ij, views[pm.i].c2w_gt, views[pm.j].c2w_gt) for pm in pms if pm.T_ij is not None]
         e = np.array(errs).reshape(-1, 2)

@@ -33,6 +33,7 @@ from __future__ import annotations
 import contextvars
 import hashlib
 import json
+import os
 import pickle
 import sys
 import threading
@@ -93,18 +94,44 @@ def cache_dir(run_dir: Path) -> Path:
     return Path(run_dir) / ".cache"
 
 
+_OPENED: dict[tuple, tuple[tuple, Dataset]] = {}
+
+
+def _files_stamp(p: Path) -> tuple:
+    """Every file and folder under the dataset's folder (``p``, or the folder of a transforms.json) with its size
+    and modification time: what any change to the dataset changes."""
+    root = p if p.is_dir() else p.parent
+    out = []
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames.sort()
+        for n in sorted(filenames) + [""]:
+            st = os.stat(os.path.join(dirpath, n))
+            out.append((dirpath, n, st.st_size, st.st_mtime_ns))
+    return tuple(out)
+
+
 def open_run_dataset(config: RunConfig) -> Dataset:
     """Open the dataset, failing at once with a message naming it when it is missing, empty or (``strict``)
-    holds broken image files."""
+    holds broken image files.
+
+    Remembered per process while no file under the dataset's folder changes (its stamp: every file's size and
+    modification time), since each stage and each pair's pointmap task opens it: reading and checking an 808-frame
+    mission's transforms.json took longer than a pair's ICP. Each call gets its own copy of the frame list."""
     p = Path(config.dataset)
     if not config.dataset or not p.exists():
         raise InputError(f"dataset not found: {config.dataset or '(none given)'}")
     if p.is_dir() and not any(p.iterdir()):
         raise InputError(f"dataset folder is empty: {p}")
+    key, stamp = (str(p.resolve()), config.intrinsics, config.strict), _files_stamp(p)
+    hit = _OPENED.get(key)
+    if hit is not None and hit[0] == stamp:
+        return hit[1].subset(list(range(len(hit[1]))))
     ds = open_dataset(p, config.intrinsics, config.strict)
     if len(ds) < 2:
         raise InputError(f"dataset {p} has {len(ds)} image(s); a reconstruction needs at least 2")
-    return ds
+    _OPENED.clear()  # one dataset at a time
+    _OPENED[key] = (stamp, ds)
+    return ds.subset(list(range(len(ds))))
 
 
 def resolve(config: RunConfig, ds: Dataset) -> tuple[str, str]:
@@ -265,9 +292,29 @@ def _backend(run_dir: Path, backend: str, max_size: int | None):  # noqa: ANN202
         return _BACKENDS[key]
 
 
+_VIEWS = None  # a ViewCache of the pointmap tasks' loaded views, made on first use
+
+
+def _pair_view(config: RunConfig, ds: Dataset, name: str):  # noqa: ANN202 - server.views.View
+    """Frame ``name`` loaded as a pointmap view, remembered across pairs (each view of a mission is in ~3.4 of
+    them) while its image and depth files are unchanged."""
+    global _VIEWS
+    from server.pointmaps.base import ViewCache
+    from server.views import load_views
+
+    fr = ds.frames[ds.index_of(name)]
+    key = [str(ds.root), name, config.align.max_size]
+    for f in (fr.path, fr.depth_path):
+        st = None if f is None else f.stat()
+        key.append(None if st is None else (str(f), st.st_size, st.st_mtime_ns))
+    with _BACKENDS_LOCK:
+        if _VIEWS is None:
+            _VIEWS = ViewCache()
+    return _VIEWS.get(tuple(key), lambda: load_views(ds, [name], config.align.max_size, progress=False)[0])
+
+
 def pointmap(config: RunConfig, run_dir: Path, i: int, j: int) -> str:
     """Pointmaps of one pair (keyframe indices into pairs.json), saved to the cache; returns the file."""
-    from server.views import load_views
 
     started("pointmaps")
     ds = open_run_dataset(config)
@@ -277,7 +324,7 @@ def pointmap(config: RunConfig, run_dir: Path, i: int, j: int) -> str:
         return cached
     out = pointmap_path(config, run_dir, ds, ps.keyframes[i], ps.keyframes[j])
     _, backend = resolve(config, ds)
-    vi, vj = load_views(ds, [ps.keyframes[i], ps.keyframes[j]], config.align.max_size, progress=False)
+    vi, vj = (_pair_view(config, ds, ps.keyframes[k]) for k in (i, j))
     pm = _backend(run_dir, backend, config.align.max_size).infer(vi, vj, i, j)
     out.parent.mkdir(parents=True, exist_ok=True)
     pm.save(out)  # keeps the backend's relative pose and pair score, which the aligner needs

@@ -116,6 +116,43 @@ def test_every_reader_skips_broken_frames_and_lists_them(plane, tmp_path):
         open_dataset(col)
 
 
+def test_the_run_dataset_is_read_again_once_a_file_under_it_changes(plane, tmp_path):
+    """Each stage and pair opens the run's dataset; it is remembered only while nothing under it changes: a frame
+    broken since is skipped, frames added to transforms.json appear, and a caller's copy is its own."""
+    from server.config import RunConfig
+    from server.pipeline import open_run_dataset
+
+    root = tmp_path / "tf"
+    shutil.copytree(plane, root)
+    cfg = RunConfig(dataset=str(root))
+    first = open_run_dataset(cfg)
+    names = first.names
+    first.frames.pop()
+    assert open_run_dataset(cfg).names == names
+    truncate(root / "images" / Path(names[3]).name)
+    got = open_run_dataset(cfg)
+    assert got.names == names[:3] + names[4:] and got.skipped[0]["name"] == names[3]
+    make_plane_dataset(root, n=11, width=64, height=48)
+    assert len(open_run_dataset(cfg)) == 11
+
+
+def test_a_pointmap_view_is_loaded_again_once_its_files_change(plane, tmp_path):
+    from server import pipeline
+    from server.config import RunConfig
+
+    root = tmp_path / "tf"
+    shutil.copytree(plane, root)
+    cfg = RunConfig(dataset=str(root))
+    ds = pipeline.open_run_dataset(cfg)
+    name = ds.names[1]
+    first = pipeline._pair_view(cfg, ds, name)
+    assert pipeline._pair_view(cfg, ds, name) is first
+    img = cv2.imread(str(root / name))
+    cv2.imwrite(str(root / name), 255 - img)
+    again = pipeline._pair_view(cfg, ds, name)
+    assert again is not first and np.abs(again.image - (1 - first.image)).max() < 0.01
+
+
 def test_select_goes_on_without_broken_photos_and_lists_each(photos, tmp_path):
     r = cli("select", photos, *INTR, "--strategy", "swin-2", "--out", tmp_path / "sel")
     no_traceback(r)
