@@ -16,8 +16,12 @@ Printed per run: keyframes/s per drone (first keyframe published to last keyfram
 records; ``server``: to the last keyframe acknowledged, the edge's ``link.json``), bytes per keyframe (encoded
 JPEG + 16-bit depth PNG + header) and per keyframe with its features,
 publish-to-stored latency p50/p95 (the sink's receive time minus the publish time the edge attaches; ``server``:
-publish-to-acknowledged, which adds the ``stored`` query's round trip) and the ratio of the 4-drone figures
-to the 1-drone ones measured in the same run. Targets with 4 drones: >= 20 keyframes/s per drone, read as the
+publish-to-acknowledged, which adds the acknowledgement's way back), CPU seconds per keyframe by role (every
+process of a role together, from the edges' start to their exit, divided by all drones' keyframes: the edges from
+their ``link.json`` ``cpu_s``, whole process and the part after start-up, the router and the ground station by
+psutil; the figure that does not depend on the machine's load, with the keyframes/s those CPU seconds allow on its
+cores) and the ratio of the 4-drone figures to the 1-drone ones measured in the same run. Targets with 4 drones:
+>= 20 keyframes/s per drone, read as the
 capacity (``drain``: a drone records 2-3 keyframes a second, so what matters is how fast the link clears a backlog),
 and p95 <= 50 ms, read at the recorded rate (``rate``: in a drained burst the latency is the queue's length, not
 the link's). Each mode also prints the literal reading (both figures of that mode against both targets).
@@ -27,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import signal
 import sys
@@ -35,6 +40,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -66,6 +72,7 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
         gs = start(["tests.wire_sink", "--connect", ep, "--out", str(store), "--summary"], tmp / "sink.log",
                    cwd=REPO, ready="sink ready")
     edges = []
+    cpu0 = {"router": process_cpu(router), "ground": process_cpu(gs)}
     t0 = time.perf_counter()
     for k in range(n):
         out = tmp / f"edge{k}"
@@ -77,6 +84,7 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
     try:
         rcs = [p.wait(300) for _, p in edges]
         wall = time.perf_counter() - t0
+        cpu = {role: process_cpu(p) - cpu0[role] for role, p in (("router", router), ("ground", gs))}
         if target == "server" and not any(rcs):
             stored = server_tables(store, [ln["keyframes"] for ln in links_of(edges)])
     finally:  # a failed run leaves no router or ground station behind
@@ -92,7 +100,9 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
            "keyframes": [ln["keyframes"] for ln in links], "kf_bytes": float(np.mean([ln["keyframe_bytes_mean"]
                                                                                    for ln in links])),
            "ack_p50": float(np.mean([ln["ack_latency_ms_p50"] for ln in links])),
-           "ack_p95": float(max(ln["ack_latency_ms_p95"] for ln in links))}
+           "ack_p95": float(max(ln["ack_latency_ms_p95"] for ln in links)),
+           "cpu_s": {"edges": sum(ln["cpu_s"] for ln in links),
+                     "edges_after_start": sum(ln["cpu_s_link"] for ln in links), **cpu}}
     if target == "server":  # the store's own tables: the drone's publish time beside the server's store time
         row.update(stored)
     if target == "sink":  # keyframes/s from the first keyframe published to the last one stored, per drone
@@ -113,6 +123,12 @@ def run(n: int, replay: Path, target: str, tmp: Path, mode: str) -> dict:
         row.update(stored_figures(lat, kf_times), kf_feat_bytes=float(np.mean(kb) + np.mean(fb)),
                    kf_bytes=float(np.mean(kb)))
     return row
+
+
+def process_cpu(proc) -> float:  # noqa: ANN001 - a subprocess.Popen
+    """CPU seconds (user + system, every thread, children included) the process has used so far."""
+    t = psutil.Process(proc.pid).cpu_times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def stored_figures(lat_ms: list[float], kf_times: list[list[tuple[float, float]]]) -> dict:
@@ -245,6 +261,16 @@ def report_row(r: dict, target: str) -> None:
           f"per keyframe" + (f" ({r['kf_feat_bytes'] / 1024:.1f} KiB with its features)" if "kf_feat_bytes" in r
                              else "") + f"; {lat}publish-to-acknowledged p50 {r['ack_p50']:.1f} ms p95 "
           f"{r['ack_p95']:.1f} ms; wall {r['wall_s']:.1f} s", flush=True)
+    kf = sum(r["keyframes"])
+    c = r["cpu_s"]
+    total, ncpu = c["edges"] + c["router"] + c["ground"], os.cpu_count() or 1
+    running = total - c["edges"] + c["edges_after_start"]  # the edges' start-up left out
+    print(f"  CPU per keyframe (all {kf} keyframes; the edges' messages per keyframe included): edges "
+          f"{1e3 * c['edges'] / kf:.1f} ms ({1e3 * c['edges_after_start'] / kf:.1f} of it after start-up), "
+          f"router {1e3 * c['router'] / kf:.1f} ms, {target} {1e3 * c['ground'] / kf:.1f} ms; total "
+          f"{1e3 * total / kf:.1f} ms, {1e3 * running / kf:.1f} without the edges' start-up: {ncpu} cores carry "
+          f"at most {ncpu * kf / total / n:.1f} keyframes/s per drone, {ncpu * kf / running / n:.1f} with edges "
+          f"already running", flush=True)
 
 
 
