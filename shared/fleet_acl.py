@@ -5,7 +5,9 @@ a drone ``<fleet>-<drone>``, the server ``exploregs-server`` (or the CN you gave
 a rule allows it, in both directions (``ingress``: what the router accepts from an identity; ``egress``: what it
 forwards to that identity):
 
-- a drone D of fleet F may send (ingress) puts under ``exploregs/F/D/**`` and its presence token, ``get`` its own
+- a drone D of fleet F may send (ingress) puts of its own topics under ``exploregs/F/D/<mission>/`` (the edge's
+  topics of :data:`shared.wire.EDGE_TOPICS`, not ``result/**`` nor ``stored``, which only the server may put, so
+  a drone's own certificate cannot forge its acknowledgements or results) and its presence token, ``get`` its own
   ``.../stored`` acknowledgements, subscribe to its own ``.../result/**`` and ``.../stored`` (the acknowledgements
   the server pushes) and watch the server's presence; it receives (egress) only its own results and
   acknowledgements, the replies to its own queries and the server's presence;
@@ -32,6 +34,14 @@ ALL_MESSAGES = ("put", "delete", "declare_subscriber", "query", "reply", "declar
                 "liveliness_query", "declare_liveliness_subscriber")
 
 
+def edge_keys(own: str) -> list[str]:
+    """The key expressions a drone whose keys start ``own`` (``exploregs/F/D``) may put: each edge topic of every
+    mission (with its item where the topic has one) and its presence token."""
+    from shared.wire import EDGE_TOPICS, PRESENCE, TOPICS
+
+    return [f"{own}/*/{t}/*" if TOPICS[t][1] else f"{own}/*/{t}" for t in EDGE_TOPICS] + [f"{own}/*/{PRESENCE}"]
+
+
 def _rule(rid: str, messages: list[str], flows: list[str], keys: list[str]) -> dict:
     return {"id": rid, "messages": messages, "flows": flows, "permission": "allow", "key_exprs": keys}
 
@@ -44,7 +54,7 @@ def access_control(fleet: str, drones: list[str], server_cns: list[str] | tuple[
     for d in drones:
         own = f"{PREFIX}/{fleet}/{d}"
         rules += [
-            _rule(f"{d}-send", ["put", "delete", "liveliness_token"], ["ingress"], [f"{own}/**"]),
+            _rule(f"{d}-send", ["put", "delete", "liveliness_token"], ["ingress"], edge_keys(own)),
             _rule(f"{d}-ask", ["query", "declare_subscriber"], ["ingress"], [f"{own}/*/stored", f"{own}/*/result/**"]),
             _rule(f"{d}-receive", ["put", "delete", "reply"], ["egress"], [f"{own}/*/result/**", f"{own}/*/stored"]),
             # the server's presence: a drone re-sends its spool when a server comes (back)

@@ -170,9 +170,15 @@ def test_a_drone_cannot_publish_under_another_drones_keys(fleet):
     own = start(["pub", fleet.client("drone1"), "exploregs/fleet1/drone1/m1/keyframe/0", 3], t / "pub-own.log")
     other = start(["pub", fleet.client("drone1"), "exploregs/fleet1/drone2/m1/keyframe/0", 3], t / "pub-other.log")
     two = start(["pub", fleet.client("drone2"), "exploregs/fleet1/drone2/m1/keyframe/1", 2], t / "pub-two.log")
+    # under its own keys, but the server's topics: a forged acknowledgement and a forged result
+    forged = {k: start(["pub", fleet.client("drone1"), f"exploregs/fleet1/drone1/m1/{k}", 1], t / f"pub-{k[-6:]}.log")
+              for k in ("stored", "result/summary")}
     for p, name in ((own, "own"), (other, "other"), (two, "two")):
         rc, lines = finish(p, t / f"pub-{name}.log")
         assert rc == 0 and lines[-2:] == [f"sent {3 if name != 'two' else 2}", "done"], lines  # silent to the sender
+    for k, p in forged.items():
+        rc, lines = finish(p, t / f"pub-{k[-6:]}.log")
+        assert rc == 0 and lines[-2:] == ["sent 1", "done"], lines
     _, got = finish(server, t / "pub-server.log")
     keys = [ln.split()[1] for ln in got if ln.startswith("got ")]
     # the server reads every drone's keys: drone1's own three and drone2's two, nothing drone1 put under drone2
@@ -180,6 +186,9 @@ def test_a_drone_cannot_publish_under_another_drones_keys(fleet):
     assert keys.count("exploregs/fleet1/drone2/m1/keyframe/1") == 2
     assert "exploregs/fleet1/drone2/m1/keyframe/0" not in keys
     assert fleet.router_denials("fleet1-drone1", "Put (ingress)", "exploregs/fleet1/drone2/m1/keyframe/0")
+    for k in forged:
+        assert f"exploregs/fleet1/drone1/m1/{k}" not in keys
+        assert fleet.router_denials("fleet1-drone1", "Put (ingress)", f"exploregs/fleet1/drone1/m1/{k}")
 
 
 def test_a_drone_reads_only_its_own_results(fleet):
