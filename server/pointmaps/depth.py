@@ -75,7 +75,7 @@ class DepthBackend(PointmapBackend):
 
     def __init__(self, n_features: int = 3000, min_inliers: int = 20, contrast: float = 0.02, icp: bool = True,
                  icp_voxel: float = 0.02, min_fitness: float = 0.2, icp_iterations: int = 20,
-                 icp_coarse: bool = True, icp_tolerance: float = 1e-6) -> None:
+                 icp_coarse: bool = True, icp_tolerance: float = 1e-4) -> None:
         self.n_features = n_features
         self.min_inliers = min_inliers
         self.contrast = contrast  # SIFT contrast threshold (OpenCV's default 0.04 finds too few on renders)
@@ -84,7 +84,9 @@ class DepthBackend(PointmapBackend):
         self.min_fitness = min_fitness  # ICP overlap below this drops the pair
         self.icp_iterations = icp_iterations  # most ICP iterations per stage
         self.icp_coarse = icp_coarse  # a coarse stage (3 voxels' reach) before the fine one (1 voxel)
-        self.icp_tolerance = icp_tolerance  # relative change of fitness and RMSE that ends a stage early
+        # relative change of fitness and RMSE that ends a stage early (Open3D's default 1e-6 before): 1e-4 cut the
+        # ICP time by 22-48% on four datasets' pairs with the same pose errors (README, "Whole missions")
+        self.icp_tolerance = icp_tolerance
         self._cache = ViewCache()  # per view: SIFT features and the ICP cloud, reused across its pairs
         # wall seconds spent so far per phase (features: SIFT, cache misses only; match: matching and PnP;
         # icp: clouds and ICP; maps: the pair's pointmaps)
