@@ -8,7 +8,8 @@ against SIFT ground truth) and TUM fr3 office (counts and timing only), plus the
 With ``--sim`` (a simulated flight: depth truth) the ground truth is computed over the union of the variants'
 keyframes only, every ``--sim-stride``-th pixel (a 700-frame mission's full matrix would take an hour); the row
 ``frames`` is the keyframe share of the flight. ``--eta-in`` and ``--keep-inliers`` add variants of the default with
-other admission settings (fewer keyframes the lower eta_in, the higher keep_inliers).
+other admission settings (fewer keyframes the lower eta_in, the higher keep_inliers); ``--hold-share`` variants hold a
+frame back while its depth and the last keyframe's (placed by the dataset's poses) still overlap that much.
 
 Timings are CPU time of one thread (OpenCV pinned to one thread, ``time.thread_time``) on frames already in
 memory, so a shared machine inflates them less than wall time; the script also prints speed ratios measured
@@ -31,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from edge.database import Database  # noqa: E402
-from edge.selector import MatchSelector, SelectorConfig  # noqa: E402
+from edge.selector import FrameGeometry, MatchSelector, SelectorConfig  # noqa: E402
 from edge.vocabulary import default_vocabulary  # noqa: E402
 from shared.covisibility import evaluate_pairs, sift_covisibility  # noqa: E402
 from shared.datasets import open_dataset  # noqa: E402
@@ -45,10 +46,11 @@ VARIANTS = {
 }
 
 
-def run_selector(images: list[np.ndarray], names: list[str], cfg: SelectorConfig) -> MatchSelector:
+def run_selector(images: list[np.ndarray], names: list[str], cfg: SelectorConfig,
+                 geometry: list[FrameGeometry] | None = None) -> MatchSelector:
     s = MatchSelector(cfg, clock=CLOCK)
-    for img, n in zip(images, names, strict=True):
-        s.add_frame(img, n)
+    for k, (img, n) in enumerate(zip(images, names, strict=True)):
+        s.add_frame(img, n, geometry[k] if geometry is not None else None)
     return s
 
 
@@ -70,6 +72,10 @@ def bench(label: str, ds, cov, max_size: int, repeats: int, truth=None, full: bo
     """``truth(names) -> Covisibility`` (when given) makes the ground truth once the variants ran, over their
     keyframes; ``full``: also the complete and swin-5 graphs over every frame."""
     images = [ds.image(i, max_size) for i in range(len(ds))]
+    geometry = None  # depth and the dataset's poses (a mission's: odometry), for hold_share
+    if ds.has_depth and ds.has_poses:
+        poses = ds.poses()
+        geometry = [FrameGeometry(ds.camera(i, max_size), poses[i], ds.depth(i, max_size)) for i in range(len(ds))]
     h, w = images[0].shape[:2]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\n{label}: {len(ds)} frames at {w}x{h} (load average {load:.1f} on {os.cpu_count()} CPUs)")
@@ -78,7 +84,7 @@ def bench(label: str, ds, cov, max_size: int, repeats: int, truth=None, full: bo
     for v, cfg in VARIANTS.items():
         best = None
         for _ in range(repeats):  # the fastest of a few runs: contention only ever adds time
-            s = run_selector(images, names, cfg)
+            s = run_selector(images, names, cfg, geometry)
             t = s.mean_timings_ms()
             best = t if best is None or t["total"] < best["total"] else best
         runs.append((v, s, best))
@@ -155,9 +161,13 @@ def main() -> int:
     ap.add_argument("--fox-only", action="store_true", help="fox alone (no 20-frame subset, TUM, ratios)")
     ap.add_argument("--keep-inliers", default="", help="comma-separated keep_inliers values: variants of the default")
     ap.add_argument("--eta-in", default="", help="comma-separated eta_in values: variants of the default")
+    ap.add_argument("--hold-share", default="", help="comma-separated hold_share values: variants of the default "
+                    "(frames with depth and poses only)")
     args = ap.parse_args()
     for x in filter(None, args.eta_in.split(",")):
         VARIANTS[f"bow eta_in {x}"] = SelectorConfig(eta_in=float(x))
+    for x in filter(None, args.hold_share.split(",")):
+        VARIANTS[f"bow hold {x}"] = SelectorConfig(hold_share=float(x))
     for x in filter(None, args.keep_inliers.split(",")):
         VARIANTS[f"bow keep {x}"] = SelectorConfig(keep_inliers=int(x))
     cv2.setNumThreads(1)

@@ -87,12 +87,13 @@ class KeyframeFeatures:
     bow_weights: np.ndarray
 
 
-def selector_step(selector, rgb: np.ndarray, name: str) -> tuple[list[int], list[tuple[int, int, float]],  # noqa: ANN001
-                                                                  list[KeyframeFeatures]]:
-    """One frame through a :class:`edge.selector.MatchSelector`: the frames it made keyframes, the pairs it
-    emitted (frame indices and BoW score) and the new keyframes' features. Every frame must go through it, so
-    that its stream index is the frame index."""
-    d = selector.add_frame(rgb, name)
+def selector_step(selector, rgb: np.ndarray, name: str,  # noqa: ANN001
+                  geometry=None) -> tuple[list[int], list[tuple[int, int, float]], list[KeyframeFeatures]]:  # noqa: ANN001
+    """One frame through a :class:`edge.selector.MatchSelector` (with its depth and odometry pose, an
+    :class:`edge.selector.FrameGeometry`, where known): the frames it made keyframes, the pairs it emitted (frame
+    indices and BoW score) and the new keyframes' features. Every frame must go through it, so that its stream
+    index is the frame index."""
+    d = selector.add_frame(rgb, name, geometry)
     if not d.admitted:
         return [], [], []
     frames = selector.keyframe_frames
@@ -208,7 +209,10 @@ class Flight:
             self.writer.frame(name, dname, cap)
         new_kf, new_pairs, feats = [], [], []
         if self.selector is not None:
-            new_kf, new_pairs, feats = selector_step(self.selector, cap.rgb, name)
+            from edge.selector import FrameGeometry
+
+            geo = FrameGeometry(self.camera, cap.c2w, cap.depth)  # the estimated pose: what the drone knows
+            new_kf, new_pairs, feats = selector_step(self.selector, cap.rgb, name, geo)
         self.names.append(name)
         self.depth_names.append(dname)
         self.stamps.append(self.t)

@@ -68,7 +68,7 @@ def replay_mission(folder: str | Path, on_frame: Callable[[RecordedFrame], None]
             + (" (as fast as possible)" if speed == 0 else ""))
     sel = None
     if selector:
-        from edge.selector import MatchSelector
+        from edge.selector import FrameGeometry, MatchSelector
 
         sel = MatchSelector()
     t0 = time.monotonic()
@@ -86,7 +86,8 @@ def replay_mission(folder: str | Path, on_frame: Callable[[RecordedFrame], None]
         c2w = np.asarray(ds.frames[k].c2w, float)
         new_kf, new_pairs, feats = [], [], []
         if sel is not None:
-            new_kf, new_pairs, feats = selector_step(sel, rgb, ds.frames[k].name)
+            geo = FrameGeometry(ds.camera(k), c2w, depth) if depth is not None else None
+            new_kf, new_pairs, feats = selector_step(sel, rgb, ds.frames[k].name, geo)
             n_pairs += len(new_pairs)
         pos = c2w[:3, 3].copy()
         fwd = c2w[:3, 2]

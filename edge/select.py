@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from edge.selector import MatchSelector, SelectorConfig
+from edge.selector import FrameGeometry, MatchSelector, SelectorConfig
 from edge.vocabulary import Vocabulary
 from shared.datasets import Dataset
 from shared.errors import InputError
@@ -17,7 +17,8 @@ def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None =
                  config: SelectorConfig | None = None, progress: bool = True,
                  vocabulary: Vocabulary | None = None) -> PairSet:
     """Keyframes and pairs of ``dataset`` by ``strategy``: ``bow`` streams every frame through the
-    :class:`~edge.selector.MatchSelector` (images at long side ``max_size``); ``complete`` and ``swin-K`` keep
+    :class:`~edge.selector.MatchSelector` (images at long side ``max_size``; with their depth and poses where the
+    dataset has both, for ``hold_share``); ``complete`` and ``swin-K`` keep
     every frame as a keyframe and pair all frames, or each frame with its next K. A missing or unreadable
     image file raises :class:`InputError` naming it."""
     names = dataset.names
@@ -36,9 +37,12 @@ def select_pairs(dataset: Dataset, strategy: str = "bow", max_size: int | None =
 
         bar = make_bar(total=len(dataset), desc="select", unit="frame")
     t0 = time.perf_counter()
+    geometry = sel.config.hold_share > 0 and dataset.has_depth and dataset.has_poses
+    poses = dataset.poses() if geometry else None
     for i in it:
         img = dataset.image(i, max_size)
-        sel.add_frame(img, names[i])
+        geo = FrameGeometry(dataset.camera(i, max_size), poses[i], dataset.depth(i, max_size)) if geometry else None
+        sel.add_frame(img, names[i], geo)
         if bar is not None:
             bar.update(1)
             bar.set_postfix(keyframes=len(sel.keyframes), pairs=len(sel.pairs), refresh=False)

@@ -31,6 +31,12 @@ Per frame k: FAST + BRIEF (:mod:`edge.features`), a BoW vector ``v_k`` (:mod:`ed
   overlap; this keeps the graph connected through fast turns). At most ``max_pairs`` survive (trusted
   first, then by inliers; the last keyframe kept whenever it passed).
 
+With ``hold_share`` (frames given with a :class:`FrameGeometry`: depth and the drone's odometry pose), a frame the
+BoW drift would admit is held back while its depth and the last keyframe's still see at least that share of each
+other (:func:`shared.covisibility.depth_share`, both directions, ~5000 pixels): at 4 frames a second a flight's
+BoW scores drop within two frames although the views still overlap, so the drift test alone keeps half the
+frames. The chain link to the last keyframe is then trusted on that share.
+
 Each :meth:`MatchSelector.add_frame` costs one feature extraction, one BoW transform and at most ``T_max``
 sparse scores; a new keyframe adds one inverted-index query and at most ``candidates`` geometric checks.
 """
@@ -47,10 +53,36 @@ import numpy as np
 from edge.database import Database
 from edge.features import FeatureConfig, FeatureExtractor, Features, match_descriptors
 from edge.vocabulary import BowVector, Vocabulary, default_vocabulary, score
+from shared.camera import Camera
 from shared.pairs import PairSet
 from shared.selection import READINGS, SelectorConfig
 
-__all__ = ["MatchSelector", "SelectorConfig", "READINGS", "Decision", "selector_features"]
+__all__ = ["MatchSelector", "SelectorConfig", "READINGS", "Decision", "FrameGeometry", "selector_features"]
+
+HOLD_SAMPLES = 5000  # depth pixels a view-overlap check samples (a stride over the image)
+
+
+@dataclass
+class FrameGeometry:
+    """What the drone knows of a frame's geometry: its camera (at the depth map's size), z-depth in metres (0:
+    none) and the camera pose its odometry gives (OpenCV c2w)."""
+
+    camera: Camera
+    c2w: np.ndarray
+    depth: np.ndarray
+
+
+def view_share(a: FrameGeometry, b: FrameGeometry) -> float:
+    """Share of two frames' depth that sees the other frame with consistent depth, the stricter direction
+    (:func:`shared.covisibility.depth_share` on every ``stride``-th pixel, about :data:`HOLD_SAMPLES` of them)."""
+    from shared.covisibility import depth_share
+
+    h, w = a.depth.shape[:2]
+    stride = max(1, int(round(np.sqrt(h * w / HOLD_SAMPLES))))
+    ab = depth_share(a.depth, a.camera, a.c2w, b.depth, b.camera, b.c2w, stride=stride)
+    if ab == 0.0:
+        return 0.0
+    return min(ab, depth_share(b.depth, b.camera, b.c2w, a.depth, a.camera, a.c2w, stride=stride))
 
 
 def selector_features(config: SelectorConfig) -> FeatureConfig:
@@ -79,6 +111,8 @@ class _Recent:
     s_ref: float | None  # Eq. 3 normaliser of this frame
     features: Features | None = None
     groups: np.ndarray | None = None  # vocabulary node of each descriptor at ``match_level``
+    geometry: FrameGeometry | None = None
+    share: float | None = None  # view_share with the last keyframe, once computed
 
 
 @dataclass
@@ -103,6 +137,7 @@ class MatchSelector:
         self._recent: deque[_Recent] = deque(maxlen=self.config.t_max)
         self._kf_frames: list[int] = []
         self._kf_features: list[tuple[Features, np.ndarray | None] | None] = []
+        self._kf_geometry: FrameGeometry | None = None  # the last keyframe's (hold_share)
         self._n = 0
         self._stats = _Stats()
         self._t_hold = 0.0  # ms of this frame's keep_inliers check (counted as verify)
@@ -120,8 +155,9 @@ class MatchSelector:
         """Stream indices of the keyframes."""
         return list(self._kf_frames)
 
-    def add_frame(self, image: np.ndarray, name: str | None = None) -> Decision:
-        """Process one HxWx3 RGB frame (uint8, or float in [0, 1]); :class:`InputError` leaves state as it was."""
+    def add_frame(self, image: np.ndarray, name: str | None = None, geometry: FrameGeometry | None = None) -> Decision:
+        """Process one HxWx3 RGB frame (uint8, or float in [0, 1]) and, where known, its depth and odometry pose
+        (``geometry``, for ``hold_share``); :class:`InputError` leaves state as it was."""
         name = name if name is not None else f"frame_{self._n:06d}"
         t0 = self._clock()
         feats, tm = self._fe.extract(image, name)
@@ -129,7 +165,7 @@ class MatchSelector:
         words, groups = self.vocabulary.words_and_nodes(feats.descriptors, self.config.match_level)
         bow = self.vocabulary.bow_from_words(words)
         tm["bow"] = (self._clock() - t1) * 1e3
-        d = self.add_bow(bow, name, feats, groups)
+        d = self.add_bow(bow, name, feats, groups, geometry)
         tm["bow"] += d.timings_ms.get("bow", 0.0)
         tm["verify"] = d.timings_ms.get("verify", 0.0)
         tm["total"] = (self._clock() - t0) * 1e3
@@ -140,7 +176,7 @@ class MatchSelector:
         return d
 
     def add_bow(self, bow: BowVector, name: str, features: Features | None = None,
-                groups: np.ndarray | None = None) -> Decision:
+                groups: np.ndarray | None = None, geometry: FrameGeometry | None = None) -> Decision:
         """The selector's logic on a frame's BoW vector (:meth:`add_frame` after the features); without
         ``features`` no pair can be verified geometrically."""
         t0 = self._clock()
@@ -156,7 +192,7 @@ class MatchSelector:
             if s > cfg.tau:
                 s_ref = s
                 break
-        cur = _Recent(k, name, bow, s_ref, features, groups)
+        cur = _Recent(k, name, bow, s_ref, features, groups, geometry)
         eta_kf = None
         admit: _Recent | None = None
         if not self.keyframes:
@@ -185,6 +221,7 @@ class MatchSelector:
             self._kf_frames.append(admit.index)
             keep = cfg.verify and admit.features is not None
             self._kf_features.append((admit.features, admit.groups) if keep else None)
+            self._kf_geometry = admit.geometry
             self.pairs.extend(new_pairs)
         self._recent.append(cur)
         self._n += 1
@@ -192,10 +229,24 @@ class MatchSelector:
         return Decision(ref.index, admit is not None, kf_index, new_pairs,
                         {"bow": (self._clock() - t0) * 1e3 - t_verify, "verify": t_verify}, ref.name, eta_kf)
 
+    def _share(self, f: _Recent) -> float | None:
+        """:func:`view_share` of ``f`` with the last keyframe (None without ``hold_share`` or a geometry)."""
+        if self.config.hold_share <= 0 or f.geometry is None or self._kf_geometry is None:
+            return None
+        if f.share is None:
+            t = self._clock()
+            f.share = view_share(f.geometry, self._kf_geometry)
+            self._t_hold += (self._clock() - t) * 1e3
+        return f.share
+
     def _holds(self, f: _Recent) -> bool:
-        """``keep_inliers``: the frame still shares that many epipolar inliers with the last keyframe, so the
-        geometry has not moved on although the BoW score says so (dense streams: 4 frames a second)."""
+        """The geometry has not moved on although the BoW score says so (dense streams: 4 frames a second):
+        ``hold_share``, the frame's depth and the last keyframe's still see that share of each other; or
+        ``keep_inliers``, the frame still shares that many epipolar inliers with the last keyframe."""
         cfg = self.config
+        share = self._share(f)
+        if share is not None and share >= cfg.hold_share:
+            return True
         last = self._kf_features[-1] if self._kf_features else None
         if cfg.keep_inliers <= 0 or not cfg.verify or f.features is None or last is None:
             return False
@@ -228,8 +279,9 @@ class MatchSelector:
         order = [int(i) for i in np.lexsort((np.arange(len(key)), -key)) if i != last]
         cands = [last] + [i for i in order if raw[i] > cfg.thr_in and (eta is None or eta[i] >= cfg.eta_pair)]
         eta = np.zeros_like(raw) if eta is None else eta
-        trusted = [i for i in cands[: cfg.candidates] if eta[i] >= cfg.eta_trust
-                   or (i == last and f.index - self._kf_frames[last] <= cfg.chain_gap)]
+        share = self._share(f)  # the last keyframe's geometry is still that of ``last`` here
+        chain = f.index - self._kf_frames[last] <= cfg.chain_gap or (share is not None and share >= cfg.hold_share)
+        trusted = [i for i in cands[: cfg.candidates] if eta[i] >= cfg.eta_trust or (i == last and chain)]
         inl: dict[int, int] = {}
         good: list[int] = []
         for i in cands[: cfg.candidates]:  # best eta first; stop once max_pairs pairs are certain

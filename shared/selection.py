@@ -46,6 +46,10 @@ class SelectorConfig:
     keep_inliers: int = 0
     """normalised + verify: a frame the BoW score would admit is held back while it still shares this many
     inliers with the last keyframe (0: off)"""
+    hold_share: float = 0.0
+    """normalised: a frame the BoW score would admit is held back while its depth, placed by the drone's odometry,
+    and the last keyframe's still see this share of each other (the stricter direction; 0: off; only for frames
+    given with depth and a pose)"""
     ransac_px: float = 2.0
     """normalised + verify: inlier threshold in pixels (at the selector's image size)"""
     match_level: int = 2
@@ -70,6 +74,8 @@ class SelectorConfig:
             v = getattr(self, k)
             if not math.isfinite(v) or v < 0:
                 raise InputError(f"{k} must be a finite non-negative number, got {v}")
+        if not (math.isfinite(self.hold_share) and 0 <= self.hold_share < 1):
+            raise InputError(f"hold_share must be in [0, 1), got {self.hold_share}")
 
 
 @dataclass

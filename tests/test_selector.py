@@ -175,3 +175,41 @@ def test_fox_targets_against_full_ground_truth(fox_dir) -> None:
     m = evaluate_pairs(ps.keyframes, ps.pairs, cov)
     assert m["precision"] >= 0.95 and m["neighbour_recall"] >= 0.9
     assert m["connected"] and m["pairs_per_keyframe"] <= 3
+
+
+FLIGHT = Path(__file__).resolve().parents[1] / "exploregs" / "data" / "warehouse_flight"
+
+
+def test_view_share_of_a_frame_with_itself_and_turned_away() -> None:
+    from edge.selector import FrameGeometry, view_share
+
+    ds = open_dataset(FLIGHT)
+    cam, depth, c2w = ds.camera(0, 160), ds.depth(0, 160), ds.poses()[0]
+    a = FrameGeometry(cam, c2w, depth)
+    assert view_share(a, a) > 0.99
+    turn = np.diag([-1.0, 1.0, -1.0, 1.0])  # the camera turned 180 degrees about its y axis
+    assert view_share(a, FrameGeometry(cam, c2w @ turn, depth)) == 0.0
+
+
+def test_hold_share_keeps_fewer_keyframes_on_a_flight_with_depth() -> None:
+    """On the demo flight (depth, odometry) holding frames while they still overlap the last keyframe keeps fewer
+    keyframes, the graph stays connected, and consecutive keyframes see each other (depth with the true poses) no
+    less than the weakest consecutive pair of the plain selector's."""
+    from edge.selector import FrameGeometry, view_share
+
+    ds = open_dataset(FLIGHT)
+    true = ds.true_poses()
+
+    def chain(ps: PairSet) -> list[float]:
+        idx = [ds.index_of(n) for n in ps.keyframes]
+        geo = [FrameGeometry(ds.camera(i, 160), true[i], ds.depth(i, 160)) for i in idx]
+        return [view_share(geo[k], geo[k + 1]) for k in range(len(idx) - 1)]
+
+    plain = select_pairs(ds, max_size=160, progress=False)
+    held = select_pairs(ds, max_size=160, config=SelectorConfig(hold_share=0.4), progress=False)
+    assert len(held.keyframes) < 0.8 * len(plain.keyframes), (len(held.keyframes), len(plain.keyframes))
+    assert held.is_connected()
+    assert held.params["hold_share"] == 0.4
+    assert min(chain(held)) >= min(chain(plain)) - 0.01
+    with pytest.raises(InputError):
+        SelectorConfig(hold_share=1.0)
