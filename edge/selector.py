@@ -59,7 +59,7 @@ from shared.selection import READINGS, SelectorConfig
 
 __all__ = ["MatchSelector", "SelectorConfig", "READINGS", "Decision", "FrameGeometry", "selector_features"]
 
-HOLD_SAMPLES = 5000  # depth pixels a view-overlap check samples (a stride over the image)
+HOLD_SAMPLES = 5000  # depth pixels a frame's geometry keeps for the overlap checks (hold_share, pair_share)
 
 
 @dataclass
@@ -71,18 +71,37 @@ class FrameGeometry:
     c2w: np.ndarray
     depth: np.ndarray
 
+    def coarse(self, samples: int = HOLD_SAMPLES) -> FrameGeometry:
+        """The same view with its depth map resized (nearest) to about ``samples`` pixels."""
+        import cv2
+
+        h, w = self.depth.shape[:2]
+        f = min(1.0, float(np.sqrt(samples / (h * w))))
+        cw, ch = max(1, int(round(w * f))), max(1, int(round(h * f)))
+        if (cw, ch) == (w, h):
+            return self
+        depth = cv2.resize(np.asarray(self.depth, np.float32), (cw, ch), interpolation=cv2.INTER_NEAREST)
+        return FrameGeometry(self.camera.scaled_to(cw, ch), np.asarray(self.c2w, np.float64), depth)
+
+    @property
+    def reach(self) -> float:
+        """The farthest valid depth (m; 0 without any)."""
+        d = self.depth[np.isfinite(self.depth) & (self.depth > 0)]
+        return float(d.max()) if d.size else 0.0
+
 
 def view_share(a: FrameGeometry, b: FrameGeometry) -> float:
     """Share of two frames' depth that sees the other frame with consistent depth, the stricter direction
-    (:func:`shared.covisibility.depth_share` on every ``stride``-th pixel, about :data:`HOLD_SAMPLES` of them)."""
+    (:func:`shared.covisibility.depth_share`; give :meth:`FrameGeometry.coarse` views for speed). 0 at once when
+    the cameras are farther apart than both depths reach."""
     from shared.covisibility import depth_share
 
-    h, w = a.depth.shape[:2]
-    stride = max(1, int(round(np.sqrt(h * w / HOLD_SAMPLES))))
-    ab = depth_share(a.depth, a.camera, a.c2w, b.depth, b.camera, b.c2w, stride=stride)
+    if np.linalg.norm(np.asarray(a.c2w)[:3, 3] - np.asarray(b.c2w)[:3, 3]) > a.reach + b.reach:
+        return 0.0
+    ab = depth_share(a.depth, a.camera, a.c2w, b.depth, b.camera, b.c2w)
     if ab == 0.0:
         return 0.0
-    return min(ab, depth_share(b.depth, b.camera, b.c2w, a.depth, a.camera, a.c2w, stride=stride))
+    return min(ab, depth_share(b.depth, b.camera, b.c2w, a.depth, a.camera, a.c2w))
 
 
 def selector_features(config: SelectorConfig) -> FeatureConfig:
@@ -137,7 +156,7 @@ class MatchSelector:
         self._recent: deque[_Recent] = deque(maxlen=self.config.t_max)
         self._kf_frames: list[int] = []
         self._kf_features: list[tuple[Features, np.ndarray | None] | None] = []
-        self._kf_geometry: FrameGeometry | None = None  # the last keyframe's (hold_share)
+        self._kf_geometry: list[FrameGeometry | None] = []  # each keyframe's coarse view (hold_share, pair_share)
         self._n = 0
         self._stats = _Stats()
         self._t_hold = 0.0  # ms of this frame's keep_inliers check (counted as verify)
@@ -192,7 +211,8 @@ class MatchSelector:
             if s > cfg.tau:
                 s_ref = s
                 break
-        cur = _Recent(k, name, bow, s_ref, features, groups, geometry)
+        coarse = geometry.coarse() if geometry is not None and cfg.hold_share > 0 else None
+        cur = _Recent(k, name, bow, s_ref, features, groups, coarse)
         eta_kf = None
         admit: _Recent | None = None
         if not self.keyframes:
@@ -221,7 +241,7 @@ class MatchSelector:
             self._kf_frames.append(admit.index)
             keep = cfg.verify and admit.features is not None
             self._kf_features.append((admit.features, admit.groups) if keep else None)
-            self._kf_geometry = admit.geometry
+            self._kf_geometry.append(admit.geometry)
             self.pairs.extend(new_pairs)
         self._recent.append(cur)
         self._n += 1
@@ -231,13 +251,31 @@ class MatchSelector:
 
     def _share(self, f: _Recent) -> float | None:
         """:func:`view_share` of ``f`` with the last keyframe (None without ``hold_share`` or a geometry)."""
-        if self.config.hold_share <= 0 or f.geometry is None or self._kf_geometry is None:
+        if self.config.hold_share <= 0 or f.geometry is None or not self._kf_geometry \
+                or self._kf_geometry[-1] is None:
             return None
         if f.share is None:
             t = self._clock()
-            f.share = view_share(f.geometry, self._kf_geometry)
+            f.share = view_share(f.geometry, self._kf_geometry[-1])
             self._t_hold += (self._clock() - t) * 1e3
         return f.share
+
+    def _shares(self, f: _Recent, last: int) -> dict[int, float]:
+        """With ``hold_share`` and a geometry: :func:`view_share` of ``f`` with each earlier keyframe that has one,
+        those at ``pair_share`` or more (the last keyframe's from :meth:`_share`)."""
+        cfg = self.config
+        if cfg.hold_share <= 0 or f.geometry is None:
+            return {}
+        out = {}  # timed with the pairs (verify)
+        for i, g in enumerate(self._kf_geometry):
+            if g is None:
+                continue
+            s = view_share(f.geometry, g) if i != last or f.share is None else f.share
+            if i == last:
+                f.share = s
+            if s >= cfg.pair_share:
+                out[i] = s
+        return out
 
     def _holds(self, f: _Recent) -> bool:
         """The geometry has not moved on although the BoW score says so (dense streams: 4 frames a second):
@@ -277,11 +315,14 @@ class MatchSelector:
         # are the best raw scores, and none is trusted unchecked
         key = raw if eta is None else eta
         order = [int(i) for i in np.lexsort((np.arange(len(key)), -key)) if i != last]
-        cands = [last] + [i for i in order if raw[i] > cfg.thr_in and (eta is None or eta[i] >= cfg.eta_pair)]
+        bow = [i for i in order if raw[i] > cfg.thr_in and (eta is None or eta[i] >= cfg.eta_pair)]
         eta = np.zeros_like(raw) if eta is None else eta
-        share = self._share(f)  # the last keyframe's geometry is still that of ``last`` here
-        chain = f.index - self._kf_frames[last] <= cfg.chain_gap or (share is not None and share >= cfg.hold_share)
-        trusted = [i for i in cands[: cfg.candidates] if eta[i] >= cfg.eta_trust or (i == last and chain)]
+        shares = self._shares(f, last)  # earlier keyframes the depth and odometry say overlap (hold_share)
+        geo = sorted(shares, key=lambda i: (-shares[i], i))
+        cands = [last] + [i for i in dict.fromkeys(geo + bow) if i != last]
+        chain = f.index - self._kf_frames[last] <= cfg.chain_gap
+        trusted = [i for i in cands[: cfg.candidates] if eta[i] >= cfg.eta_trust or (i == last and chain)
+                   or shares.get(i, 0.0) >= cfg.hold_share > 0]
         inl: dict[int, int] = {}
         good: list[int] = []
         for i in cands[: cfg.candidates]:  # best eta first; stop once max_pairs pairs are certain

@@ -50,6 +50,10 @@ class SelectorConfig:
     """normalised: a frame the BoW score would admit is held back while its depth, placed by the drone's odometry,
     and the last keyframe's still see this share of each other (the stricter direction; 0: off; only for frames
     given with depth and a pose)"""
+    pair_share: float = 0.3
+    """normalised + hold_share: earlier keyframes whose depth and the new keyframe's see at least this share of each
+    other (odometry poses) are pair candidates too, best share first, trusted at ``hold_share`` or more and checked
+    geometrically below it (0.3: the ground truth's covisibility)"""
     ransac_px: float = 2.0
     """normalised + verify: inlier threshold in pixels (at the selector's image size)"""
     match_level: int = 2
@@ -74,8 +78,10 @@ class SelectorConfig:
             v = getattr(self, k)
             if not math.isfinite(v) or v < 0:
                 raise InputError(f"{k} must be a finite non-negative number, got {v}")
-        if not (math.isfinite(self.hold_share) and 0 <= self.hold_share < 1):
-            raise InputError(f"hold_share must be in [0, 1), got {self.hold_share}")
+        for k in ("hold_share", "pair_share"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and 0 <= v < 1):
+                raise InputError(f"{k} must be in [0, 1), got {v}")
 
 
 @dataclass
