@@ -67,8 +67,9 @@ def current_selection(mission: Path) -> str:
 
     cfg = asdict(SelectorConfig())
     pj = json.loads((mission / "pairs.json").read_text())
-    # a setting the record lacks was added since, with a default that keeps the old behaviour
-    if all(pj.get("params", {}).get(k, v) == v for k, v in cfg.items()):
+    # a setting the record lacks was added since: it ran with the value that was the behaviour before
+    before = {"keep_inliers": 0, "hold_share": 0.0}
+    if all(pj.get("params", {}).get(k, before.get(k, v)) == v for k, v in cfg.items()):
         return "onboard selector"
     onboard = mission / "pairs.onboard.json"
     if not onboard.is_file():

@@ -46,7 +46,7 @@ class SelectorConfig:
     keep_inliers: int = 0
     """normalised + verify: a frame the BoW score would admit is held back while it still shares this many
     inliers with the last keyframe (0: off)"""
-    hold_share: float = 0.4
+    hold_share: float = 0.3
     """normalised: a frame the BoW score would admit is held back while its depth, placed by the drone's odometry,
     and the last keyframe's still see this share of each other (the stricter direction; 0: off; only for frames
     given with depth and a pose)"""

@@ -205,7 +205,7 @@ def test_hold_share_keeps_fewer_keyframes_on_a_flight_with_depth() -> None:
         geo = [FrameGeometry(ds.camera(i, 160), true[i], ds.depth(i, 160)) for i in idx]
         return [view_share(geo[k], geo[k + 1]) for k in range(len(idx) - 1)]
 
-    plain = select_pairs(ds, max_size=160, progress=False)
+    plain = select_pairs(ds, max_size=160, config=SelectorConfig(hold_share=0.0), progress=False)
     held = select_pairs(ds, max_size=160, config=SelectorConfig(hold_share=0.4), progress=False)
     assert len(held.keyframes) < 0.8 * len(plain.keyframes), (len(held.keyframes), len(plain.keyframes))
     assert held.is_connected()
