@@ -59,6 +59,51 @@ def trim_heap() -> bool:
         return False
 
 
+M_ARENA_MAX = -8  # glibc's mallopt parameter
+ROUTER_ARENAS = 2
+"""glibc heaps (arenas) the router may use. By default glibc gives each new thread its own arena, up to 8 per core:
+Zenoh's routing threads each fill and keep one, which made the router's memory grow for about five minutes of a
+soak (32.4 -> 35.8 MB, then flat) before it levelled; with two arenas it levels within two minutes (32.4 -> 33.0 MB,
++0.2%/min over a 6-minute life, ``benchmarks/soak.py --faults server:0.5 --minutes 7`` with
+``EXPLOREGS_MEMTRACE=20``)."""
+
+
+def limit_arenas(n: int = ROUTER_ARENAS) -> bool:
+    """Cap glibc's arenas at ``n`` for the threads this process starts from now on (``mallopt(M_ARENA_MAX)``; call it
+    before the threads start); returns whether glibc took it. False where there is no glibc."""
+    import ctypes
+
+    if n < 1:
+        raise ValueError(f"arenas: at least 1, got {n}")
+    try:
+        return bool(ctypes.CDLL("libc.so.6").mallopt(M_ARENA_MAX, n))
+    except (OSError, AttributeError):
+        return False
+
+
+def arenas() -> int:
+    """The glibc arenas (heaps) this process has made (``malloc_info``); 0 where there is no glibc."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.open_memstream.restype = ctypes.c_void_p
+        libc.malloc_info.argtypes = [ctypes.c_int, ctypes.c_void_p]
+        libc.fclose.argtypes = [ctypes.c_void_p]
+        libc.free.argtypes = [ctypes.c_void_p]
+    except (OSError, AttributeError):
+        return 0
+    buf, size = ctypes.c_void_p(), ctypes.c_size_t()
+    stream = libc.open_memstream(ctypes.byref(buf), ctypes.byref(size))
+    if not stream:
+        return 0
+    libc.malloc_info(0, stream)
+    libc.fclose(stream)
+    text = ctypes.string_at(buf, size.value).decode(errors="replace")
+    libc.free(buf)
+    return text.count("<heap nr=")
+
+
 TRIM_EVERY = 10.0
 """s between returns of glibc's free heap memory in the long-running processes (router, server): Zenoh's routing
 threads and the server's mission threads fragment glibc's arenas (its free memory kept grew 1.6 -> 3.8 MiB in a

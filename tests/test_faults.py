@@ -488,3 +488,41 @@ def test_trim_heap_gives_glibc_free_memory_back():
     after = rss_mb()
     libc.free(pin)
     assert before - after > 32, (before, after)
+
+
+ARENA_CHILD = """
+import ctypes, sys, threading
+from shared.memtrace import arenas, limit_arenas
+if sys.argv[1] != "0":
+    assert limit_arenas(int(sys.argv[1]))
+libc = ctypes.CDLL("libc.so.6")
+libc.malloc.restype = ctypes.c_void_p
+go = threading.Barrier(8)
+def work():
+    go.wait()
+    for _ in range(200):
+        libc.malloc(256)  # each thread's first malloc picks (or makes) its arena
+ts = [threading.Thread(target=work) for _ in range(8)]
+[t.start() for t in ts]
+[t.join() for t in ts]
+print(arenas())
+"""
+
+
+def test_limit_arenas_caps_glibc_heaps():
+    """Eight threads allocating at once make more than two glibc arenas by default and at most two with
+    ``limit_arenas(2)``, as the router starts (Zenoh's threads filled an arena each)."""
+    from shared.memtrace import arenas, limit_arenas
+
+    if not arenas():
+        pytest.skip("no glibc malloc_info")
+
+    def count(n: int) -> int:
+        out = subprocess.run([sys.executable, "-c", ARENA_CHILD, str(n)], capture_output=True, text=True, timeout=60,
+                             cwd=Path(__file__).resolve().parents[1], check=True)
+        return int(out.stdout.split()[-1])
+
+    assert count(0) > 2
+    assert count(2) <= 2
+    with pytest.raises(ValueError):
+        limit_arenas(0)
