@@ -25,11 +25,10 @@ def run_router(listen: list[str] | None = None, config_file: str | Path | None =
     """Route until SIGINT/SIGTERM (or ``stop``); logs presence changes. Returns the exit status."""
     import zenoh
 
-    from shared.memtrace import limit_arenas, start_from_env, start_heap_trimmer
+    from shared.memtrace import start_from_env, steady_heap
 
-    limit_arenas()  # before Zenoh's threads start
+    steady_heap()  # before Zenoh's threads start
     start_from_env("router")
-    start_heap_trimmer()
     # zenoh's own log on stderr: warnings by default (refused TLS handshakes), RUST_LOG for more (e.g. the access
     # control's denials: zenoh::net::routing::interceptor::access_control=trace)
     zenoh.init_log_from_env_or("warn")

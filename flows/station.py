@@ -642,15 +642,15 @@ def run_station(cfg: StationConfig) -> int:
 
     from flows.env import configure_prefect
     from shared.config import write_config
-    from shared.memtrace import start_from_env, start_heap_trimmer
+    from shared.memtrace import start_from_env, steady_heap
 
+    steady_heap()  # before the sessions' and the missions' threads start
     store = Path(cfg.store)
     store.mkdir(parents=True, exist_ok=True)
     write_config(cfg, store)  # this server's settings (a restart with other flags rewrites it)
     configure_prefect(store / ".prefect")
     st = Station(cfg)
     start_from_env("server", st.held)
-    start_heap_trimmer()
     if cfg.run.engine == "prefect" and not cfg.deployment and not cfg.store_only:
         st.prefect_ready.clear()
         threading.Thread(target=_warm_prefect, args=(st.prefect_ready,), name="prefect-warm-up", daemon=True).start()

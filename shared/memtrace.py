@@ -60,15 +60,14 @@ def trim_heap() -> bool:
 
 
 M_ARENA_MAX = -8  # glibc's mallopt parameter
-ROUTER_ARENAS = 2
-"""glibc heaps (arenas) the router may use. By default glibc gives each new thread its own arena, up to 8 per core:
-Zenoh's routing threads each fill and keep one, which made the router's memory grow for about five minutes of a
-soak (32.4 -> 35.8 MB, then flat) before it levelled; with two arenas it levels within two minutes (32.4 -> 33.0 MB,
-+0.2%/min over a 6-minute life, ``benchmarks/soak.py --faults server:0.5 --minutes 7`` with
-``EXPLOREGS_MEMTRACE=20``)."""
+HEAP_ARENAS = 2
+"""glibc heaps (arenas) the router and the server use. By default glibc gives each new thread its own arena, up to
+8 per core: Zenoh's routing threads each filled and kept one, and the router's memory grew for about five minutes of
+a soak (32.4 -> 35.8 MB, then flat); with two it levelled within two minutes (32.4 -> 33.0 MB, +0.2%/min over a
+6-minute life: ``benchmarks/soak.py --faults server:0.5 --minutes 7`` with ``EXPLOREGS_MEMTRACE=20``)."""
 
 
-def limit_arenas(n: int = ROUTER_ARENAS) -> bool:
+def limit_arenas(n: int = HEAP_ARENAS) -> bool:
     """Cap glibc's arenas at ``n`` for the threads this process starts from now on (``mallopt(M_ARENA_MAX)``; call it
     before the threads start); returns whether glibc took it. False where there is no glibc."""
     import ctypes
@@ -79,6 +78,31 @@ def limit_arenas(n: int = ROUTER_ARENAS) -> bool:
         return bool(ctypes.CDLL("libc.so.6").mallopt(M_ARENA_MAX, n))
     except (OSError, AttributeError):
         return False
+
+
+def system_arrow_pool() -> bool:
+    """Route pyarrow's allocations to glibc (its default pool is mimalloc, which keeps per-thread heaps): the server
+    writes each mission's Parquet tables on that mission's thread, and with mimalloc 16 threads writing tables held
+    ~105 MB that moved by +-6 MB from one wave of threads to the next, against ~52 MB steady to 0.3 MB on glibc
+    capped at two arenas (``tests/test_faults.py::test_arrow_tables_on_many_threads_hold_steady``).
+    Before pyarrow is imported this sets ``ARROW_DEFAULT_MEMORY_POOL`` (unless set); after, it swaps the default
+    pool. Returns whether pyarrow's pool is glibc's now (False: pyarrow not yet imported, the variable set)."""
+    if "pyarrow" not in sys.modules:
+        os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
+        return False
+    import pyarrow as pa
+
+    pa.set_memory_pool(pa.system_memory_pool())
+    return True
+
+
+def steady_heap(n_arenas: int = HEAP_ARENAS) -> None:
+    """The allocator settings of a long-running process (router, server), called first thing: glibc capped at
+    ``n_arenas`` arenas (:func:`limit_arenas`), pyarrow on glibc (:func:`system_arrow_pool`), and glibc's free heap
+    given back every :data:`TRIM_EVERY` s (:func:`start_heap_trimmer`)."""
+    limit_arenas(n_arenas)
+    system_arrow_pool()
+    start_heap_trimmer()
 
 
 def arenas() -> int:
