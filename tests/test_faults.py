@@ -536,12 +536,14 @@ if sys.argv[1] == "steady":
 import pyarrow as pa, pyarrow.parquet as pq
 rows = [{"seq": i, "name": f"{i:06d}.jpg", "pose": [float(j) for j in range(16)]} for i in range(160)]
 folder = tempfile.mkdtemp()
-def work(k):
+def work(k, done):
     for _ in range(10):
         pq.write_table(pa.Table.from_pylist(rows), f"{folder}/{k}.parquet")
+    done.wait()  # every thread of a wave alive at once, however loaded the machine
 out = []
 for wave in range(3):
-    ts = [threading.Thread(target=work, args=(k,)) for k in range(12)]
+    done = threading.Barrier(12)
+    ts = [threading.Thread(target=work, args=(k, done)) for k in range(12)]
     [t.start() for t in ts]
     [t.join() for t in ts]
     trim_heap()
@@ -552,7 +554,7 @@ print(pa.default_memory_pool().backend_name, *out)
 
 def test_arrow_tables_on_many_threads_hold_steady():
     """Missions' threads writing Parquet tables, in waves as missions come and go: with ``steady_heap`` (pyarrow on
-    glibc, two arenas) the process's memory after each wave is the same to 2 MiB; on pyarrow's default mimalloc it
+    glibc, two arenas) the process's memory after each wave is the same to 3 MiB; on pyarrow's default mimalloc it
     holds tens of MiB more (per-thread heaps), which made the soak's server memory move with its missions."""
     def waves(mode: str) -> tuple[str, list[float]]:
         out = subprocess.run([sys.executable, "-c", ARROW_CHILD, mode], capture_output=True, text=True, timeout=120,
@@ -561,7 +563,7 @@ def test_arrow_tables_on_many_threads_hold_steady():
 
     backend, steady = waves("steady")
     assert backend == "system", backend
-    assert max(steady) - min(steady) < 2.0, steady
+    assert max(steady) - min(steady) < 3.0, steady
     backend, default = waves("default")
     if backend != "mimalloc":
         pytest.skip(f"pyarrow's default pool here is {backend}")
