@@ -129,28 +129,34 @@ def test_bad_inputs_are_named() -> None:
         rasterize(*params, view, K, w, h, backend="vulkan")
 
 
-def test_fused_projection_matches_torch_projection() -> None:
-    from server.splat.projection import project_fused
+@pytest.mark.parametrize("sh_degree", [None, 0, 1, 2, 3])
+def test_fused_preparation_matches_torch_ops(sh_degree: int | None) -> None:
+    """The numba preparation (projection, visibility, opacities, SH colours; one autograd node) against the same
+    in torch ops with autograd: values and every gradient, the view matrix's included."""
+    from server.splat.rasterize import prepare
 
-    params, view, K, w, h = _scene(30, torch.float64, seed=4)
-    means, quats, scales = params[:3]
-    means = (means.detach() * torch.tensor([3.0, 3.0, 1.0])).requires_grad_()  # some off-screen: clamped J
-    gm = torch.randn(30, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
-    gc = torch.randn(30, 3, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
+    n = 30
+    params, view, K, w, h = _scene(n, torch.float64, seed=4, sh_degree=sh_degree)
+    params[0] = (params[0].detach() * torch.tensor([3.0, 3.0, 1.0], dtype=torch.float64))  # some off-screen
+    gen = torch.Generator().manual_seed(1)
     outs, grads = [], []
     for fused in (False, True):
-        ins = [t.detach().clone().requires_grad_() for t in (means, quats, scales, view)]
-        if fused:
-            m2d, con, dep, valid = project_fused(*ins, K, w, h)
-        else:
-            m2d, con, dep, _, valid = project(*ins, K, w, h)
-        ((m2d * gm)[valid].sum() + (con * gc)[valid].sum()).backward()
-        outs.append((m2d[valid].detach(), con[valid].detach(), dep.detach(), valid))
+        ins = [t.detach().clone().requires_grad_() for t in (*params, view)]
+        p = prepare(*ins[:5], ins[5], K, w, h, sh_degree, fused=fused)
+        if not outs:
+            ws = [torch.randn(p.means2d.shape, generator=gen, dtype=torch.float64) for _ in range(2)] + \
+                 [torch.randn(p.opacities.shape, generator=gen, dtype=torch.float64),
+                  torch.randn(p.colors.shape, generator=gen, dtype=torch.float64)]
+            ws[1] = torch.randn(p.conics.shape, generator=gen, dtype=torch.float64)
+        ((p.means2d * ws[0]).sum() + (p.conics * ws[1]).sum() + (p.opacities * ws[2]).sum()
+         + (p.colors * ws[3]).sum()).backward()
+        outs.append((p.ids, p.means2d.detach(), p.conics.detach(), p.depths.detach(), p.opacities.detach(),
+                     p.colors.detach()))
         grads.append([t.grad for t in ins])
-    assert bool((outs[0][3] == outs[1][3]).all()) and 5 < int(outs[0][3].sum()) < 30
-    for a, b in zip(outs[0][:3], outs[1][:3], strict=True):
+    assert torch.equal(outs[0][0], outs[1][0]) and 5 < len(outs[0][0]) < n
+    for a, b in zip(outs[0][1:], outs[1][1:], strict=True):
         torch.testing.assert_close(b, a, rtol=1e-9, atol=1e-9)
-    for name, a, b in zip(["means", "quats", "scales", "viewmat"], *grads, strict=True):
+    for name, a, b in zip(["means", "quats", "scales", "opacities", "colors", "viewmat"], *grads, strict=True):
         assert float(a.abs().max()) > 0, name
         torch.testing.assert_close(b, a, rtol=1e-7, atol=1e-9, msg=name)
 

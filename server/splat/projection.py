@@ -1,12 +1,17 @@
-"""Fused EWA projection for the CPU backend: one numba pass per Gaussian forward, and a hand-derived backward
-(the gsplat "fully fused projection" on the CPU). It computes exactly what
-:func:`server.splat.rasterize.project` computes with torch ops and autograd, which stays beside it as the
-reference; tests compare values and gradients of the two.
+"""Fused preparation for the CPU backend: EWA projection, visibility, the visible rows of the opacities and the
+SH colours, forward and backward in numba kernels behind one autograd node (:func:`prepare_fused`; the gsplat
+"fully fused projection" on the CPU), float64 inside, reading and writing the parameters' dtype without copies.
+It computes exactly what :func:`server.splat.rasterize.prepare` computes with torch ops and autograd, which stays
+beside it as the reference; tests compare values and gradients of the two. In training it replaced a few dozen
+small torch ops over 50k Gaussians and their autograd nodes (castle, 512 px: the per-iteration time outside the
+kernels 21 -> 12 ms, ``benchmarks/splat.py --train --phases``).
 
 Backward, per Gaussian (``Q`` the conic, ``C`` the 2D covariance, ``T = J W`` with ``W`` the view rotation):
 ``dC = -Q dQ Q``; ``dSigma = T^T dC T``; ``dT = 2 dC T Sigma``; ``dJ = dT W^T``; ``dW += J^T dT + dp m^T``;
 ``dM = 2 dSigma M`` with ``M = R(q) diag(s)``; then the rotation-matrix derivative with respect to the unit
-quaternion, and the normalisation's Jacobian.
+quaternion, and the normalisation's Jacobian. Colours: ``dL/dsh_j = basis_j(d) dL/dc`` where the colour is
+not clamped, and the view direction ``d = (m - c) / |m - c|`` adds ``(I - d d^T) / |m - c| dL/dd`` to the mean's
+gradient and its negative to the camera centre's ``c = -R^T t``.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ def _project_fwd(means, quats, scales, view, intr, width, height, eps2d, near, m
     lxp, lxn = (width - cx) / fx + 0.3 * tan_x, cx / fx + 0.3 * tan_x
     lyp, lyn = (height - cy) / fy + 0.3 * tan_y, cy / fy + 0.3 * tan_y
     for i in nb.prange(n):
-        mx, my, mz = means[i, 0], means[i, 1], means[i, 2]
+        mx, my, mz = float(means[i, 0]), float(means[i, 1]), float(means[i, 2])
         x = view[0, 0] * mx + view[0, 1] * my + view[0, 2] * mz + view[0, 3]
         y = view[1, 0] * mx + view[1, 1] * my + view[1, 2] * mz + view[1, 3]
         z = view[2, 0] * mx + view[2, 1] * my + view[2, 2] * mz + view[2, 3]
@@ -36,14 +41,14 @@ def _project_fwd(means, quats, scales, view, intr, width, height, eps2d, near, m
         valid[i] = False
         if not (z > near):
             continue
-        qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+        qw, qx, qy, qz = float(quats[i, 0]), float(quats[i, 1]), float(quats[i, 2]), float(quats[i, 3])
         qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         qn = max(qn, 1e-12)
         w, a, b, c = qw / qn, qx / qn, qy / qn, qz / qn
         r00, r01, r02 = 1 - 2 * (b * b + c * c), 2 * (a * b - w * c), 2 * (a * c + w * b)
         r10, r11, r12 = 2 * (a * b + w * c), 1 - 2 * (a * a + c * c), 2 * (b * c - w * a)
         r20, r21, r22 = 2 * (a * c - w * b), 2 * (b * c + w * a), 1 - 2 * (a * a + b * b)
-        s0, s1, s2 = scales[i, 0], scales[i, 1], scales[i, 2]
+        s0, s1, s2 = float(scales[i, 0]), float(scales[i, 1]), float(scales[i, 2])
         m00, m01, m02 = r00 * s0, r01 * s1, r02 * s2
         m10, m11, m12 = r10 * s0, r11 * s1, r12 * s2
         m20, m21, m22 = r20 * s0, r21 * s1, r22 * s2
@@ -78,18 +83,18 @@ def _project_fwd(means, quats, scales, view, intr, width, height, eps2d, near, m
         if not (det > 0):
             continue
         conics[i, 0], conics[i, 1], conics[i, 2] = cc / det, -cb / det, ca / det
-        m2d[i, 0] = fx * x / z + cx
-        m2d[i, 1] = fy * y / z + cy
+        u, v = fx * x / z + cx, fy * y / z + cy
+        m2d[i, 0], m2d[i, 1] = u, v
         mid = 0.5 * (ca + cc)
         rad = math.ceil(3.0 * math.sqrt(mid + math.sqrt(max(mid * mid - det, 0.1))))
-        u, v = m2d[i, 0], m2d[i, 1]
         valid[i] = (u + rad > 0) and (u - rad < width) and (v + rad > 0) and (v - rad < height)
 
 
 @nb.njit(parallel=True, cache=True, fastmath=False)
 def _project_bwd(means, quats, scales, view, intr, width, height, eps2d, ids, g_m2d, g_conic,
-                 g_means, g_quats, g_scales, g_view_rows):
-    """Scalar code (the matrix products are written out by hand; no allocation per Gaussian)."""
+                 g_means, g_quats, g_scales, g_view_rows, want_view):
+    """Scalar code (the matrix products are written out by hand; no allocation per Gaussian); ``g_view_rows[k]``
+    (the view matrix's gradient from Gaussian ``ids[k]``) only where ``want_view``."""
     fx, fy, cx, cy = intr[0], intr[1], intr[2], intr[3]
     tan_x, tan_y = 0.5 * width / fx, 0.5 * height / fy
     lxp, lxn = (width - cx) / fx + 0.3 * tan_x, cx / fx + 0.3 * tan_x
@@ -100,17 +105,17 @@ def _project_bwd(means, quats, scales, view, intr, width, height, eps2d, ids, g_
     w20, w21, w22 = W[2, 0], W[2, 1], W[2, 2]
     for k in nb.prange(ids.shape[0]):
         i = ids[k]
-        mx, my, mz = means[i, 0], means[i, 1], means[i, 2]
+        mx, my, mz = float(means[i, 0]), float(means[i, 1]), float(means[i, 2])
         x = w00 * mx + w01 * my + w02 * mz + W[0, 3]
         y = w10 * mx + w11 * my + w12 * mz + W[1, 3]
         z = w20 * mx + w21 * my + w22 * mz + W[2, 3]
-        qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+        qw, qx, qy, qz = float(quats[i, 0]), float(quats[i, 1]), float(quats[i, 2]), float(quats[i, 3])
         qn = max(math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz), 1e-12)
         w, a, b, c = qw / qn, qx / qn, qy / qn, qz / qn
         R00, R01, R02 = 1 - 2 * (b * b + c * c), 2 * (a * b - w * c), 2 * (a * c + w * b)
         R10, R11, R12 = 2 * (a * b + w * c), 1 - 2 * (a * a + c * c), 2 * (b * c - w * a)
         R20, R21, R22 = 2 * (a * c - w * b), 2 * (b * c + w * a), 1 - 2 * (a * a + b * b)
-        s0, s1, s2 = scales[i, 0], scales[i, 1], scales[i, 2]
+        s0, s1, s2 = float(scales[i, 0]), float(scales[i, 1]), float(scales[i, 2])
         M00, M01, M02 = R00 * s0, R01 * s1, R02 * s2
         M10, M11, M12 = R10 * s0, R11 * s1, R12 * s2
         M20, M21, M22 = R20 * s0, R21 * s1, R22 * s2
@@ -221,10 +226,11 @@ def _project_bwd(means, quats, scales, view, intr, width, height, eps2d, ids, g_
         g_means[i, 0] = w00 * gx + w10 * gy + w20 * gz
         g_means[i, 1] = w01 * gx + w11 * gy + w21 * gz
         g_means[i, 2] = w02 * gx + w12 * gy + w22 * gz
-        row = g_view_rows[k]
-        row[0], row[1], row[2], row[3] = dw00 + gx * mx, dw01 + gx * my, dw02 + gx * mz, gx
-        row[4], row[5], row[6], row[7] = dw10 + gy * mx, dw11 + gy * my, dw12 + gy * mz, gy
-        row[8], row[9], row[10], row[11] = dw20 + gz * mx, dw21 + gz * my, dw22 + gz * mz, gz
+        if want_view:
+            row = g_view_rows[k]
+            row[0], row[1], row[2], row[3] = dw00 + gx * mx, dw01 + gx * my, dw02 + gx * mz, gx
+            row[4], row[5], row[6], row[7] = dw10 + gy * mx, dw11 + gy * my, dw12 + gy * mz, gy
+            row[8], row[9], row[10], row[11] = dw20 + gz * mx, dw21 + gz * my, dw22 + gz * mz, gz
         # Sigma = M M^T, M = R diag(s)
         g_scales[i, 0] = dm00 * R00 + dm10 * R10 + dm20 * R20
         g_scales[i, 1] = dm01 * R01 + dm11 * R11 + dm21 * R21
@@ -243,41 +249,216 @@ def _project_bwd(means, quats, scales, view, intr, width, height, eps2d, ids, g_
         g_quats[i, 3] = (gc - c * dot) / qn
 
 
-class _Project(torch.autograd.Function):
+# ------------------------------------------------------------------------ colours, and the whole preparation
+
+
+@nb.njit(cache=True, inline="always")
+def _sh_basis(degree, x, y, z, out):
+    """The real SH basis at the unit direction ``(x, y, z)`` (3DGS's sign conventions), ``(degree + 1)^2`` values."""
+    out[0] = 0.28209479177387814
+    if degree < 1:
+        return
+    c1 = 0.4886025119029199
+    out[1], out[2], out[3] = -c1 * y, c1 * z, -c1 * x
+    if degree < 2:
+        return
+    xx, yy, zz = x * x, y * y, z * z
+    out[4] = 1.0925484305920792 * x * y
+    out[5] = -1.0925484305920792 * y * z
+    out[6] = 0.31539156525252005 * (2 * zz - xx - yy)
+    out[7] = -1.0925484305920792 * x * z
+    out[8] = 0.5462742152960396 * (xx - yy)
+    if degree < 3:
+        return
+    out[9] = -0.5900435899266435 * y * (3 * xx - yy)
+    out[10] = 2.890611442640554 * x * y * z
+    out[11] = -0.4570457994644658 * y * (4 * zz - xx - yy)
+    out[12] = 0.3731763325901154 * z * (2 * zz - 3 * xx - 3 * yy)
+    out[13] = -0.4570457994644658 * x * (4 * zz - xx - yy)
+    out[14] = 1.445305721320277 * z * (xx - yy)
+    out[15] = -0.5900435899266435 * x * (xx - 3 * yy)
+
+
+@nb.njit(cache=True, inline="always")
+def _sh_basis_grad(degree, x, y, z, gx, gy, gz):
+    """``d basis_j / d (x, y, z)`` into ``gx, gy, gz`` (the same layout as :func:`_sh_basis`)."""
+    gx[0] = gy[0] = gz[0] = 0.0
+    if degree < 1:
+        return
+    c1 = 0.4886025119029199
+    gx[1], gy[1], gz[1] = 0.0, -c1, 0.0
+    gx[2], gy[2], gz[2] = 0.0, 0.0, c1
+    gx[3], gy[3], gz[3] = -c1, 0.0, 0.0
+    if degree < 2:
+        return
+    xx, yy, zz = x * x, y * y, z * z
+    k0, k1, k2, k3, k4 = 1.0925484305920792, -1.0925484305920792, 0.31539156525252005, -1.0925484305920792, \
+        0.5462742152960396
+    gx[4], gy[4], gz[4] = k0 * y, k0 * x, 0.0
+    gx[5], gy[5], gz[5] = 0.0, k1 * z, k1 * y
+    gx[6], gy[6], gz[6] = -2 * k2 * x, -2 * k2 * y, 4 * k2 * z
+    gx[7], gy[7], gz[7] = k3 * z, 0.0, k3 * x
+    gx[8], gy[8], gz[8] = 2 * k4 * x, -2 * k4 * y, 0.0
+    if degree < 3:
+        return
+    c0, c1_, c2, c3, c4, c5, c6 = (-0.5900435899266435, 2.890611442640554, -0.4570457994644658, 0.3731763325901154,
+                                   -0.4570457994644658, 1.445305721320277, -0.5900435899266435)
+    gx[9], gy[9], gz[9] = c0 * 6 * x * y, c0 * (3 * xx - 3 * yy), 0.0
+    gx[10], gy[10], gz[10] = c1_ * y * z, c1_ * x * z, c1_ * x * y
+    gx[11], gy[11], gz[11] = c2 * -2 * x * y, c2 * (4 * zz - xx - 3 * yy), c2 * 8 * y * z
+    gx[12], gy[12], gz[12] = c3 * -6 * x * z, c3 * -6 * y * z, c3 * (6 * zz - 3 * xx - 3 * yy)
+    gx[13], gy[13], gz[13] = c4 * (4 * zz - 3 * xx - yy), c4 * -2 * x * y, c4 * 8 * x * z
+    gx[14], gy[14], gz[14] = c5 * 2 * x * z, c5 * -2 * y * z, c5 * (xx - yy)
+    gx[15], gy[15], gz[15] = c6 * (3 * xx - 3 * yy), c6 * -6 * x * y, 0.0
+
+
+@nb.njit(parallel=True, cache=True)
+def _gather_fwd(ids, m2d, conics, depths, opac, o_m2d, o_conics, o_depths, o_opac):
+    """The visible rows ``ids`` of the projection and of the opacities."""
+    for k in nb.prange(ids.shape[0]):
+        i = ids[k]
+        o_m2d[k, 0], o_m2d[k, 1] = m2d[i, 0], m2d[i, 1]
+        o_conics[k, 0], o_conics[k, 1], o_conics[k, 2] = conics[i, 0], conics[i, 1], conics[i, 2]
+        o_depths[k] = depths[i]
+        o_opac[k] = opac[i]
+
+
+@nb.njit(parallel=True, cache=True)
+def _colors_fwd(ids, colors, degree, means, campos, out):
+    """3DGS colours of the visible ``ids``: the SH of ``degree`` at the view direction (camera centre to mean)
+    plus 0.5, clamped at 0 (float64 inside)."""
+    nc = out.shape[1]
+    for k in nb.prange(ids.shape[0]):
+        i = ids[k]
+        dx = float(means[i, 0]) - campos[0]
+        dy = float(means[i, 1]) - campos[1]
+        dz = float(means[i, 2]) - campos[2]
+        nrm = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
+        basis = np.empty(16)
+        _sh_basis(degree, dx / nrm, dy / nrm, dz / nrm, basis)
+        for c in range(nc):
+            s = 0.5
+            for j in range((degree + 1) * (degree + 1)):
+                s += basis[j] * float(colors[i, j, c])
+            out[k, c] = max(s, 0.0)
+
+
+@nb.njit(parallel=True, cache=True)
+def _colors_bwd(ids, colors, degree, means, campos, g_col, g_colors, g_means, g_dir):
+    """SH colours backward: ``g_colors[i, j, c]`` for the visible ``i = ids[k]``, and the view direction's part of
+    ``d loss / d means[i]``, added to ``g_means[i]`` and kept in ``g_dir[k]`` (the camera centre gets its
+    negative)."""
+    nc = g_col.shape[1]
+    nb_ = (degree + 1) * (degree + 1)
+    for k in nb.prange(ids.shape[0]):
+        i = ids[k]
+        vx = float(means[i, 0]) - campos[0]
+        vy = float(means[i, 1]) - campos[1]
+        vz = float(means[i, 2]) - campos[2]
+        nrm = math.sqrt(vx * vx + vy * vy + vz * vz)
+        cl = max(nrm, 1e-12)
+        x, y, z = vx / cl, vy / cl, vz / cl
+        basis = np.empty(16)
+        bx, by, bz = np.empty(16), np.empty(16), np.empty(16)
+        _sh_basis(degree, x, y, z, basis)
+        _sh_basis_grad(degree, x, y, z, bx, by, bz)
+        ddx = ddy = ddz = 0.0
+        for c in range(nc):
+            s = 0.5
+            for j in range(nb_):
+                s += basis[j] * float(colors[i, j, c])
+            gc = float(g_col[k, c]) if s > 0 else 0.0
+            for j in range(nb_):
+                g_colors[i, j, c] = basis[j] * gc
+                sj = float(colors[i, j, c]) * gc
+                ddx += bx[j] * sj
+                ddy += by[j] * sj
+                ddz += bz[j] * sj
+        if nrm > 1e-12:  # d (v / |v|) / dv = (I - d d^T) / |v|
+            dot = x * ddx + y * ddy + z * ddz
+            gx, gy, gz = (ddx - x * dot) / nrm, (ddy - y * dot) / nrm, (ddz - z * dot) / nrm
+        else:
+            gx = gy = gz = 0.0
+        g_means[i, 0] += gx
+        g_means[i, 1] += gy
+        g_means[i, 2] += gz
+        g_dir[k, 0], g_dir[k, 1], g_dir[k, 2] = gx, gy, gz
+
+
+class _Prepare(torch.autograd.Function):
+    """Projection, visibility, opacity and colour gathering, and SH colours in numba, forward and backward."""
+
     @staticmethod
-    def forward(ctx, means, quats, scales, viewmat, K, width, height):  # noqa: ANN001
-        dt = torch.float64
-        f = [np.ascontiguousarray(t.detach().to(dt).numpy()) for t in (means, quats, scales, viewmat)]
-        k = K.detach().to(dt)
-        intr = np.array([float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2])])
+    def forward(ctx, means, quats, scales, opacities, colors, viewmat, K, width, height, degree):  # noqa: ANN001
+        f = [t.detach().contiguous().numpy() for t in (means, quats, scales, opacities, colors)]
+        dt = f[0].dtype
+        view = np.ascontiguousarray(viewmat.detach().to(torch.float64).numpy())
+        k = K.detach().to(torch.float64).numpy()
+        intr = np.array([k[0, 0], k[1, 1], k[0, 2], k[1, 2]])
         n = f[0].shape[0]
-        m2d = np.zeros((n, 2))
-        conics = np.zeros((n, 3))
-        depths = np.zeros(n)
+        m2d, conics, depths = np.zeros((n, 2), dt), np.zeros((n, 3), dt), np.zeros(n, dt)
         valid = np.zeros(n, np.bool_)
-        _project_fwd(f[0], f[1], f[2], f[3], intr, float(width), float(height), EPS2D, NEAR, m2d, conics, depths,
+        _project_fwd(f[0], f[1], f[2], view, intr, float(width), float(height), EPS2D, NEAR, m2d, conics, depths,
                      valid)
-        ctx.saved = (f, intr, width, height, means.dtype)
-        ctx.mark_non_differentiable(*(out := (torch.from_numpy(depths).to(means.dtype), torch.from_numpy(valid))))
-        return (torch.from_numpy(m2d).to(means.dtype), torch.from_numpy(conics).to(means.dtype), *out)
+        ids = np.flatnonzero(valid)
+        m = ids.shape[0]
+        campos = -view[:3, :3].T @ view[:3, 3]
+        outs = (np.empty((m, 2), dt), np.empty((m, 3), dt), np.empty(m, dt), np.empty(m, dt))
+        _gather_fwd(ids, m2d, conics, depths, f[3], *outs)
+        if degree < 0:
+            col = f[4][ids]
+        else:
+            col = np.empty((m, f[4].shape[2]), f[4].dtype)
+            _colors_fwd(ids, f[4], degree, f[0], campos, col)
+        ctx.saved = (f, view, intr, width, height, degree, ids, campos)
+        ctx.dtypes = (means.dtype, viewmat.dtype)
+        ids_t = torch.from_numpy(ids)
+        ctx.mark_non_differentiable(ids_t, d := torch.from_numpy(outs[2]))
+        return ids_t, torch.from_numpy(outs[0]), torch.from_numpy(outs[1]), d, torch.from_numpy(outs[3]), \
+            torch.from_numpy(col)
 
     @staticmethod
-    def backward(ctx, g_m2d, g_conics, _g_depths, _g_valid):  # noqa: ANN001
-        (means, quats, scales, view), intr, width, height, dt = ctx.saved
-        n = means.shape[0]
-        gm = np.zeros((n, 2)) if g_m2d is None else g_m2d.detach().to(torch.float64).numpy()
-        gc = np.zeros((n, 3)) if g_conics is None else g_conics.detach().to(torch.float64).numpy()
-        ids = np.nonzero(np.any(gm != 0, 1) | np.any(gc != 0, 1))[0]
+    def backward(ctx, _g_ids, g_m2d, g_conics, _g_depths, g_opac, g_col):  # noqa: ANN001
+        (means, quats, scales, opac, colors), view, intr, width, height, degree, ids, campos = ctx.saved
+        n, m = means.shape[0], ids.shape[0]
+        dt, vdt = ctx.dtypes
+
+        def arr(g, shape):
+            return np.zeros(shape) if g is None else np.ascontiguousarray(g.detach().to(torch.float64).numpy())
+
+        need_view = ctx.needs_input_grad[5]
         g_means, g_quats, g_scales = np.zeros((n, 3)), np.zeros((n, 4)), np.zeros((n, 3))
-        rows = np.zeros((len(ids), 16))
-        _project_bwd(means, quats, scales, view, intr, float(width), float(height), EPS2D, ids,
-                     np.ascontiguousarray(gm[ids]), np.ascontiguousarray(gc[ids]), g_means, g_quats, g_scales, rows)
-        g_view = torch.from_numpy(rows.sum(0).reshape(4, 4)).to(dt) if ctx.needs_input_grad[3] else None
-        return (torch.from_numpy(g_means).to(dt), torch.from_numpy(g_quats).to(dt),
-                torch.from_numpy(g_scales).to(dt), g_view, None, None, None)
+        rows = np.zeros((m if need_view else 0, 16))
+        _project_bwd(means, quats, scales, view, intr, float(width), float(height), EPS2D, ids, arr(g_m2d, (m, 2)),
+                     arr(g_conics, (m, 3)), g_means, g_quats, g_scales, rows, need_view)
+        g_opa = np.zeros(n, opac.dtype)
+        if g_opac is not None:
+            g_opa[ids] = g_opac.detach().numpy()
+        g_colors = np.zeros(colors.shape, colors.dtype)
+        g_dir = np.zeros((m, 3))
+        if g_col is not None:
+            gc = np.ascontiguousarray(g_col.detach().numpy())
+            if degree < 0:
+                g_colors[ids] = gc
+            else:
+                _colors_bwd(ids, colors, degree, means, campos, gc, g_colors, g_means, g_dir)
+        g_view = None
+        if need_view:
+            gv = rows.sum(0).reshape(4, 4)
+            # the camera centre c = -R^T t moves every view direction by -dc: dL/dc = -sum_k g_dir[k]
+            gcam = -g_dir.sum(0)
+            gv[:3, :3] -= np.outer(view[:3, 3], gcam)
+            gv[:3, 3] -= view[:3, :3] @ gcam
+            g_view = torch.from_numpy(gv).to(vdt)
+        tt = torch.from_numpy
+        return (tt(g_means).to(dt), tt(g_quats).to(dt), tt(g_scales).to(dt), tt(g_opa), tt(g_colors), g_view,
+                None, None, None, None)
 
 
-def project_fused(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, viewmat: torch.Tensor,
-                  K: torch.Tensor, width: int, height: int) -> tuple[torch.Tensor, ...]:
-    """``means2d, conics, depths, valid`` like :func:`server.splat.rasterize.project` (float64 inside)."""
-    return _Project.apply(means, quats, scales, viewmat, K, width, height)
+def prepare_fused(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, opacities: torch.Tensor,
+                  colors: torch.Tensor, viewmat: torch.Tensor, K: torch.Tensor, width: int, height: int,
+                  sh_degree: int | None) -> tuple[torch.Tensor, ...]:
+    """``ids, means2d, conics, depths, opacities, colors`` of the visible Gaussians, as
+    :func:`server.splat.rasterize.prepare` computes them with torch ops, in one autograd node (numba kernels)."""
+    deg = -1 if sh_degree is None else int(sh_degree)
+    return _Prepare.apply(means, quats, scales, opacities, colors, viewmat, K, width, height, deg)

@@ -183,14 +183,14 @@ def pick_backend(backend: str) -> str:
 def prepare(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, opacities: torch.Tensor,
             colors: torch.Tensor, viewmat: torch.Tensor, K: torch.Tensor, width: int, height: int,
             sh_degree: int | None = None, fused: bool = False) -> Projected:
-    """Project and colour the Gaussians, keeping only the visible ones (differentiable). ``fused`` uses the
-    numba projection (:mod:`server.splat.projection`) instead of torch ops."""
+    """Project and colour the Gaussians, keeping only the visible ones (differentiable). ``fused``: the same in
+    numba kernels, one autograd node (:func:`server.splat.projection.prepare_fused`), instead of torch ops."""
     if fused:
-        from server.splat.projection import project_fused
+        from server.splat.projection import prepare_fused
 
-        means2d, conics, depths, valid = project_fused(means, quats, scales, viewmat, K, width, height)
-    else:
-        means2d, conics, depths, _, valid = project(means, quats, scales, viewmat, K, width, height)
+        return Projected(*prepare_fused(means, quats, scales, opacities, colors, viewmat, K, width, height,
+                                        sh_degree))
+    means2d, conics, depths, _, valid = project(means, quats, scales, viewmat, K, width, height)
     ids = torch.nonzero(valid).flatten()
     m = means.index_select(0, ids)
     if sh_degree is None:
