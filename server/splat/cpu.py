@@ -96,6 +96,42 @@ def _bin(means2d, conics, opac, order, width, height, tile):
     return box, inst, starts
 
 
+@nb.njit(cache=True)
+def _depth_order(bits):
+    """Stable ascending order of floats given as their unsigned bit patterns (``uint32`` or ``uint64``): an LSD
+    radix sort, 8 bits a pass, of the order-preserving keys (sign bit flipped; all bits flipped if negative)."""
+    n = bits.shape[0]
+    nbits = bits.itemsize * 8
+    top = bits.dtype.type(1) << bits.dtype.type(nbits - 1)
+    keys = np.empty_like(bits)
+    for i in range(n):
+        b = bits[i]
+        keys[i] = ~b if b & top else b | top
+    idx = np.arange(n)
+    tmp = np.empty(n, np.int64)
+    cnt = np.empty(257, np.int64)
+    for p in range(nbits // 8):
+        sh = bits.dtype.type(8 * p)
+        cnt[:] = 0
+        for i in range(n):
+            cnt[((keys[idx[i]] >> sh) & bits.dtype.type(255)) + 1] += 1
+        for d in range(256):
+            cnt[d + 1] += cnt[d]
+        for i in range(n):
+            j = idx[i]
+            d = (keys[j] >> sh) & bits.dtype.type(255)
+            tmp[cnt[d]] = j
+            cnt[d] += 1
+        idx, tmp = tmp, idx
+    return idx
+
+
+def depth_order(depths: np.ndarray) -> np.ndarray:
+    """``np.argsort(depths, kind="stable")`` (the compositing order), by radix sort (a comparison sort took
+    2-6 ms of a 512 px castle view's 27k visible Gaussians)."""
+    return _depth_order(depths.view(np.uint32 if depths.dtype.itemsize == 4 else np.uint64))
+
+
 _F32 = np.float32
 _U = nb.types.uint64  # an unsigned loop index: numba adds no negative-index wraparound, which stops SIMD
 
@@ -288,7 +324,7 @@ def forward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, colors
                depths: np.ndarray, bg: np.ndarray, width: int, height: int) -> tuple:
     """Forward pass on numpy arrays (RGB); returns ``(image, alpha, state)``, state feeding :func:`backward_np`."""
     dt = colors.dtype
-    order = np.argsort(depths, kind="stable")
+    order = depth_order(depths)
     box, inst, starts = _bin(means2d, conics, opac, order, width, height, TILE)
     img = np.empty((height, width, 3), dt)
     tfinal = np.empty((height, width), dt)
@@ -307,6 +343,12 @@ def backward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, color
     out = np.zeros((9, means2d.shape[0]), colors.dtype)
     _scatter(inst, ginst, out)
     return out.T
+
+
+def _view(t: torch.Tensor, dtype: np.dtype) -> np.ndarray:
+    """``t`` as a numpy array of ``dtype``, its strides kept (a copy only to change the dtype)."""
+    a = t.detach().cpu().numpy()
+    return a if a.dtype == dtype else a.astype(dtype)
 
 
 def _np(t: torch.Tensor, dtype: torch.dtype) -> np.ndarray:
@@ -328,8 +370,10 @@ class _Rasterize2D(torch.autograd.Function):
         means2d, conics, opac, colors, bg = ctx.arrs
         width, height = ctx.size
         dt = colors.dtype
-        gi = np.zeros((height, width, colors.shape[1]), dt) if g_img is None else _np(g_img, g_img.dtype).astype(dt)
-        ga = np.zeros((height, width), dt) if g_alpha is None else _np(g_alpha, g_alpha.dtype).astype(dt)
+        # the incoming gradients as they are (the loss's is a channel-last view of planar storage): the kernel
+        # reads any strides, so no copy
+        gi = np.zeros((height, width, colors.shape[1]), dt) if g_img is None else _view(g_img, dt)
+        ga = np.zeros((height, width), dt) if g_alpha is None else _view(g_alpha, dt)
         g = backward_np(means2d, conics, opac, colors, bg, width, height, ctx.state, gi, ga)
         g = torch.from_numpy(g)
         gbg = None

@@ -176,6 +176,8 @@ class _PhotometricLoss(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, g):  # noqa: ANN001
+        if g.numel() == 1 and float(g) == 1.0:  # the loss itself is differentiated: no pass over the image
+            return ctx.grad, None, None
         return ctx.grad * g, None, None
 
 
