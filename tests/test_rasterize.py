@@ -183,3 +183,14 @@ def test_backend_reports_what_ran() -> None:
     assert r4.info["backend"] == "torch" and r4.info["requested"] == "cpu"
     ref = rasterize(*params[:4], cols4, view.detach(), K, w, h, backend="reference")
     torch.testing.assert_close(r4.image, ref.image, rtol=1e-4, atol=1e-9)
+
+
+def test_depth_order_is_a_stable_argsort() -> None:
+    """The compositing order (a radix sort of the bits) equals numpy's stable argsort, ties and negatives too."""
+    from server.splat.cpu import depth_order
+
+    rng = np.random.default_rng(3)
+    for dt in (np.float32, np.float64):
+        for x in (rng.standard_normal(5000).astype(dt), np.round(rng.random(3000) * 20).astype(dt),
+                  np.array([2.0, -1.0, np.inf, 0.5, -np.inf, 2.0], dt)):
+            np.testing.assert_array_equal(depth_order(x), np.argsort(x, kind="stable"))
