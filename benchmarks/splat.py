@@ -214,14 +214,18 @@ def run_fox(iterations: int | None, work: Path, lr_scale: float | None = None) -
           f"gap {d:.2f} dB ({'within' if d <= 0.5 else 'over'} the 0.5 dB target)")
 
 
-BASELINE = "4d38aa1"  # main before the rasterizer's flat 8x8-tile loops (63d34d2: before the numba loss and Adam)
+BASELINE = "85dfb8e"  # main before the fused preparation (4d38aa1: before the flat 8x8-tile loops)
 CASTLE = REPO.parent / "shared" / "data" / "strecha_castle_p19"
-# the kernels timed apart (module, function): the same names in the baseline's tree and in this one
+# the kernels timed apart (module, function, label); a name that a tree lacks is not timed there (85dfb8e gathers
+# the visible Gaussians and evaluates their SH colours in torch ops: its "rest")
 PHASES = (("server.splat.cpu", "_forward", "raster forward"), ("server.splat.cpu", "_backward", "raster backward"),
           ("server.splat.cpu", "_bin", "binning"), ("server.splat.cpu", "_scatter", "gradient sums"),
-          ("server.splat.loss", "loss_and_grad", "L1 + D-SSIM"), ("server.splat.projection", "_project_fwd",
-                                                                   "projection forward"),
-          ("server.splat.projection", "_project_bwd", "projection backward"))
+          ("server.splat.loss", "loss_and_grad", "L1 + D-SSIM"),
+          ("server.splat.projection", "_project_fwd", "projection forward"),
+          ("server.splat.projection", "_gather_fwd", "projection forward"),
+          ("server.splat.projection", "_colors_fwd", "projection forward"),
+          ("server.splat.projection", "_project_bwd", "projection backward"),
+          ("server.splat.projection", "_colors_bwd", "projection backward"))
 
 
 def _time_phases(acc: dict[str, float]) -> None:
@@ -231,7 +235,9 @@ def _time_phases(acc: dict[str, float]) -> None:
     import torch
 
     def wrap(owner, name: str, label: str) -> None:
-        f = getattr(owner, name)
+        f = getattr(owner, name, None)
+        if f is None:
+            return
 
         def timed(*a, **k):
             t0 = time.perf_counter()
@@ -316,7 +322,7 @@ def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset:
           f"PSNR {b['psnr'] - a['psnr']:+.2f} dB")
     if phases:
         print("\nper iteration, wall ms (2 threads, the kernels' own time; 'rest': torch autograd and glue)")
-        labels = [lab for _, _, lab in PHASES] + ["Adam"]
+        labels = list(dict.fromkeys(lab for _, _, lab in PHASES)) + ["Adam"]
         print(f"{'phase':<22} " + " ".join(f"{n[:20]:>20}" for n in rows))
         for lab in labels + ["rest", "total"]:
             vals = []
