@@ -312,7 +312,7 @@ def _sh_basis_grad(degree, x, y, z, gx, gy, gz):
     gx[15], gy[15], gz[15] = c6 * (3 * xx - 3 * yy), c6 * -6 * x * y, 0.0
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(cache=True)
 def _gather_fwd(ids, m2d, conics, depths, opac, o_m2d, o_conics, o_depths, o_opac):
     """The visible rows ``ids`` of the projection and of the opacities."""
     for k in nb.prange(ids.shape[0]):
@@ -323,66 +323,77 @@ def _gather_fwd(ids, m2d, conics, depths, opac, o_m2d, o_conics, o_depths, o_opa
         o_opac[k] = opac[i]
 
 
-@nb.njit(parallel=True, cache=True)
+# The gathering and colour kernels are serial: on 2 shared cores their parallel versions (27k visible Gaussians,
+# a fraction of a millisecond of work) waited for the second thread's time slice and took 17-30 ms against 1-8 ms
+# serial (load 7). Their scratch is allocated once a block of Gaussians (one allocation a Gaussian cost more than
+# the arithmetic).
+_BLOCK = 1024
+
+
+@nb.njit(cache=True)
 def _colors_fwd(ids, colors, degree, means, campos, out):
     """3DGS colours of the visible ``ids``: the SH of ``degree`` at the view direction (camera centre to mean)
     plus 0.5, clamped at 0 (float64 inside)."""
     nc = out.shape[1]
-    for k in nb.prange(ids.shape[0]):
-        i = ids[k]
-        dx = float(means[i, 0]) - campos[0]
-        dy = float(means[i, 1]) - campos[1]
-        dz = float(means[i, 2]) - campos[2]
-        nrm = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
+    m = ids.shape[0]
+    for blk in range((m + _BLOCK - 1) // _BLOCK):
         basis = np.empty(16)
-        _sh_basis(degree, dx / nrm, dy / nrm, dz / nrm, basis)
-        for c in range(nc):
-            s = 0.5
-            for j in range((degree + 1) * (degree + 1)):
-                s += basis[j] * float(colors[i, j, c])
-            out[k, c] = max(s, 0.0)
+        for k in range(blk * _BLOCK, min(m, (blk + 1) * _BLOCK)):
+            i = ids[k]
+            dx = float(means[i, 0]) - campos[0]
+            dy = float(means[i, 1]) - campos[1]
+            dz = float(means[i, 2]) - campos[2]
+            nrm = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
+            _sh_basis(degree, dx / nrm, dy / nrm, dz / nrm, basis)
+            for c in range(nc):
+                s = 0.5
+                for j in range((degree + 1) * (degree + 1)):
+                    s += basis[j] * float(colors[i, j, c])
+                out[k, c] = max(s, 0.0)
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(cache=True)
 def _colors_bwd(ids, colors, degree, means, campos, g_col, g_colors, g_means, g_dir):
     """SH colours backward: ``g_colors[i, j, c]`` for the visible ``i = ids[k]``, and the view direction's part of
     ``d loss / d means[i]``, added to ``g_means[i]`` and kept in ``g_dir[k]`` (the camera centre gets its
     negative)."""
     nc = g_col.shape[1]
     nb_ = (degree + 1) * (degree + 1)
-    for k in nb.prange(ids.shape[0]):
-        i = ids[k]
-        vx = float(means[i, 0]) - campos[0]
-        vy = float(means[i, 1]) - campos[1]
-        vz = float(means[i, 2]) - campos[2]
-        nrm = math.sqrt(vx * vx + vy * vy + vz * vz)
-        cl = max(nrm, 1e-12)
-        x, y, z = vx / cl, vy / cl, vz / cl
+    m = ids.shape[0]
+    for blk in range((m + _BLOCK - 1) // _BLOCK):
         basis = np.empty(16)
         bx, by, bz = np.empty(16), np.empty(16), np.empty(16)
-        _sh_basis(degree, x, y, z, basis)
-        _sh_basis_grad(degree, x, y, z, bx, by, bz)
-        ddx = ddy = ddz = 0.0
-        for c in range(nc):
-            s = 0.5
-            for j in range(nb_):
-                s += basis[j] * float(colors[i, j, c])
-            gc = float(g_col[k, c]) if s > 0 else 0.0
-            for j in range(nb_):
-                g_colors[i, j, c] = basis[j] * gc
-                sj = float(colors[i, j, c]) * gc
-                ddx += bx[j] * sj
-                ddy += by[j] * sj
-                ddz += bz[j] * sj
-        if nrm > 1e-12:  # d (v / |v|) / dv = (I - d d^T) / |v|
-            dot = x * ddx + y * ddy + z * ddz
-            gx, gy, gz = (ddx - x * dot) / nrm, (ddy - y * dot) / nrm, (ddz - z * dot) / nrm
-        else:
-            gx = gy = gz = 0.0
-        g_means[i, 0] += gx
-        g_means[i, 1] += gy
-        g_means[i, 2] += gz
-        g_dir[k, 0], g_dir[k, 1], g_dir[k, 2] = gx, gy, gz
+        for k in range(blk * _BLOCK, min(m, (blk + 1) * _BLOCK)):
+            i = ids[k]
+            vx = float(means[i, 0]) - campos[0]
+            vy = float(means[i, 1]) - campos[1]
+            vz = float(means[i, 2]) - campos[2]
+            nrm = math.sqrt(vx * vx + vy * vy + vz * vz)
+            cl = max(nrm, 1e-12)
+            x, y, z = vx / cl, vy / cl, vz / cl
+            _sh_basis(degree, x, y, z, basis)
+            _sh_basis_grad(degree, x, y, z, bx, by, bz)
+            ddx = ddy = ddz = 0.0
+            for c in range(nc):
+                s = 0.5
+                for j in range(nb_):
+                    s += basis[j] * float(colors[i, j, c])
+                gc = float(g_col[k, c]) if s > 0 else 0.0
+                for j in range(nb_):
+                    g_colors[i, j, c] = basis[j] * gc
+                    sj = float(colors[i, j, c]) * gc
+                    ddx += bx[j] * sj
+                    ddy += by[j] * sj
+                    ddz += bz[j] * sj
+            if nrm > 1e-12:  # d (v / |v|) / dv = (I - d d^T) / |v|
+                dot = x * ddx + y * ddy + z * ddz
+                gx, gy, gz = (ddx - x * dot) / nrm, (ddy - y * dot) / nrm, (ddz - z * dot) / nrm
+            else:
+                gx = gy = gz = 0.0
+            g_means[i, 0] += gx
+            g_means[i, 1] += gy
+            g_means[i, 2] += gz
+            g_dir[k, 0], g_dir[k, 1], g_dir[k, 2] = gx, gy, gz
 
 
 class _Prepare(torch.autograd.Function):
