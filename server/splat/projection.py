@@ -25,14 +25,14 @@ import torch
 from server.splat.rasterize import EPS2D, NEAR
 
 
-@nb.njit(parallel=True, cache=True, fastmath=False)
+@nb.njit(cache=True, fastmath=False)
 def _project_fwd(means, quats, scales, view, intr, width, height, eps2d, near, m2d, conics, depths, valid):
     n = means.shape[0]
     fx, fy, cx, cy = intr[0], intr[1], intr[2], intr[3]
     tan_x, tan_y = 0.5 * width / fx, 0.5 * height / fy
     lxp, lxn = (width - cx) / fx + 0.3 * tan_x, cx / fx + 0.3 * tan_x
     lyp, lyn = (height - cy) / fy + 0.3 * tan_y, cy / fy + 0.3 * tan_y
-    for i in nb.prange(n):
+    for i in range(n):
         mx, my, mz = float(means[i, 0]), float(means[i, 1]), float(means[i, 2])
         x = view[0, 0] * mx + view[0, 1] * my + view[0, 2] * mz + view[0, 3]
         y = view[1, 0] * mx + view[1, 1] * my + view[1, 2] * mz + view[1, 3]
@@ -90,7 +90,7 @@ def _project_fwd(means, quats, scales, view, intr, width, height, eps2d, near, m
         valid[i] = (u + rad > 0) and (u - rad < width) and (v + rad > 0) and (v - rad < height)
 
 
-@nb.njit(parallel=True, cache=True, fastmath=False)
+@nb.njit(cache=True, fastmath=False)
 def _project_bwd(means, quats, scales, view, intr, width, height, eps2d, ids, g_m2d, g_conic,
                  g_means, g_quats, g_scales, g_view_rows, want_view):
     """Scalar code (the matrix products are written out by hand; no allocation per Gaussian); ``g_view_rows[k]``
@@ -103,7 +103,7 @@ def _project_bwd(means, quats, scales, view, intr, width, height, eps2d, ids, g_
     w00, w01, w02 = W[0, 0], W[0, 1], W[0, 2]
     w10, w11, w12 = W[1, 0], W[1, 1], W[1, 2]
     w20, w21, w22 = W[2, 0], W[2, 1], W[2, 2]
-    for k in nb.prange(ids.shape[0]):
+    for k in range(ids.shape[0]):
         i = ids[k]
         mx, my, mz = float(means[i, 0]), float(means[i, 1]), float(means[i, 2])
         x = w00 * mx + w01 * my + w02 * mz + W[0, 3]
@@ -315,7 +315,7 @@ def _sh_basis_grad(degree, x, y, z, gx, gy, gz):
 @nb.njit(cache=True)
 def _gather_fwd(ids, m2d, conics, depths, opac, o_m2d, o_conics, o_depths, o_opac):
     """The visible rows ``ids`` of the projection and of the opacities."""
-    for k in nb.prange(ids.shape[0]):
+    for k in range(ids.shape[0]):
         i = ids[k]
         o_m2d[k, 0], o_m2d[k, 1] = m2d[i, 0], m2d[i, 1]
         o_conics[k, 0], o_conics[k, 1], o_conics[k, 2] = conics[i, 0], conics[i, 1], conics[i, 2]
@@ -323,10 +323,10 @@ def _gather_fwd(ids, m2d, conics, depths, opac, o_m2d, o_conics, o_depths, o_opa
         o_opac[k] = opac[i]
 
 
-# The gathering and colour kernels are serial: on 2 shared cores their parallel versions (27k visible Gaussians,
-# a fraction of a millisecond of work) waited for the second thread's time slice and took 17-30 ms against 1-8 ms
-# serial (load 7). Their scratch is allocated once a block of Gaussians (one allocation a Gaussian cost more than
-# the arithmetic).
+# Every kernel in this module is serial: on 2 shared cores their parallel versions (50k Gaussians, a millisecond or
+# two of work) waited for the second thread's time slice: the colours took 17-30 ms against 1-8 ms serial (load 7),
+# the projection 7.6-11 ms against 2.8-3.1 ms (load 2.7). The colour kernels' scratch is allocated once a block of
+# Gaussians (one allocation a Gaussian cost more than the arithmetic).
 _BLOCK = 1024
 
 
