@@ -30,6 +30,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
@@ -90,17 +92,108 @@ def one(dataset: str, out: str, sets: list[str]) -> int:
     from shared.config import override
 
     configure_prefect(Path(out) / ".cache")
-    changes = {}
-    for s in sets:
-        k, v = s.split("=", 1)
-        changes[k] = json.loads(v) if v[:1].isdigit() or v in ("true", "false", "null") else v
-    cfg = override(RunConfig(dataset=dataset, engine="local"), changes)
+    cfg = override(RunConfig(dataset=dataset, engine="local"), _changes(sets))
     s = run_local(cfg, out)
     pm = json.loads((Path(out) / "align.json").read_text()) if (Path(out) / "align.json").is_file() else {}
     s["peak_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     s["n_views_aligned"] = pm.get("n_views")
     print("RESULT " + json.dumps(s, default=str))
     return 0
+
+
+def _changes(sets: list[str]) -> dict:
+    changes = {}
+    for s in sets:
+        k, v = s.split("=", 1)
+        changes[k] = json.loads(v) if v[:1].isdigit() or v in ("true", "false", "null") else v
+    return changes
+
+
+def train_one(dataset: str, run_dir: str, out: str, sets: list[str]) -> int:
+    """Child: the train stage alone on a finished run's alignment (``run_dir``), with ``exploregs run``'s train
+    defaults plus ``sets`` (``train.PATH=VALUE``); scores the held-out views and, to tell under-fitting from
+    over-fitting, 24 training views spread over the flight; prints a JSON line."""
+    from shared.runtime import passive_openmp
+
+    passive_openmp()
+    import torch
+
+    from server.splat.api import evaluate, prepare_scene, schedule, train
+    from server.splat.config import TrainConfig
+    from server.splat.evaluate import evaluate_views
+    from shared.config import override
+    from shared.datasets import open_dataset
+
+    changes = {k.removeprefix("train."): v for k, v in _changes(sets).items()}
+    cfg = override(TrainConfig(), changes)
+    scene = prepare_scene(open_dataset(dataset), Path(run_dir), cfg)
+    n_it, budget = schedule(cfg, len(scene.train_views))
+    outcome = train(scene, cfg, progress=False)
+    t0 = time.perf_counter()
+    ev = evaluate(scene, outcome, Path(out), cfg, progress=False)
+    t_eval = time.perf_counter() - t0
+    step = max(1, len(scene.train_views) // 24)
+    sample = scene.train_views[step // 2::step][:24]
+    bg = torch.tensor(cfg.background, dtype=torch.float32)
+    tr = evaluate_views(outcome.gaussians, sample, Path(out) / "train_views", [False] * len(sample), 0, bg,
+                        outcome.backend)
+    s = {"psnr": ev["psnr"], "ssim": ev["ssim"], "train_psnr": tr["psnr"], "iterations": n_it, "budget": budget,
+         "gaussians": len(outcome.gaussians), "initial_gaussians": outcome.initial_gaussians,
+         "train_views": len(scene.train_views), "train_s": outcome.seconds, "it_per_s": outcome.it_per_s,
+         "eval_s": t_eval, "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+         "per_view": ev["per_view"]}
+    print("RESULT " + json.dumps(s, default=str))
+    return 0
+
+
+def true_pose_alignment(mission: Path, run_dir: Path, out: Path) -> Path:
+    """``run_dir``'s alignment with the simulator's true poses in place of the estimated ones and the cloud fused
+    again from the depth maps with them (the run's fusion settings): what training gets with no pose error."""
+    from server.align.fusion import clean_cloud
+    from server.config import RunConfig
+    from shared.config import read_config
+    from shared.datasets import open_dataset, write_points_ply
+
+    if (out / "points.ply").is_file():
+        return out
+    out.mkdir(parents=True, exist_ok=True)
+    fusion = read_config(run_dir / "config.json", RunConfig).align.fusion
+    ds = open_dataset(mission)
+    truth = {f["file_path"]: f["transform_matrix"] for f in
+             json.loads((mission / "ground_truth.json").read_text())["frames"]}
+    tj = json.loads((run_dir / "transforms.json").read_text())
+    for f in tj["frames"]:
+        f["transform_matrix"] = truth[f["file_path"]]
+    (out / "transforms.json").write_text(json.dumps(tj))
+    if (run_dir / "align.json").is_file():
+        (out / "align.json").write_text((run_dir / "align.json").read_text())
+    pts, cols = [], []
+    for i in range(len(ds)):
+        d = ds.depth(i)[::fusion.stride, ::fusion.stride]
+        img = ds.image(i, undistort=True)[::fusion.stride, ::fusion.stride]
+        cam = ds.camera(i)
+        v, u = np.nonzero(d > 0)
+        z = d[v, u]
+        x = ((u * fusion.stride + 0.5 * fusion.stride - cam.cx) / cam.fx) * z
+        y = ((v * fusion.stride + 0.5 * fusion.stride - cam.cy) / cam.fy) * z
+        c2w = ds.true_pose(i)
+        pts.append(np.c_[x, y, z] @ c2w[:3, :3].T + c2w[:3, 3])
+        cols.append(img[v, u])
+    p, c, conf = clean_cloud(np.vstack(pts), np.vstack(cols), np.ones(sum(map(len, pts))), fusion.voxel,
+                             fusion.outlier_neighbors, fusion.outlier_std, fusion.max_points)
+    write_points_ply(out / "points.ply", p, c, confidence=conf)
+    return out
+
+
+def retrain(dataset: Path, run_dir: Path, out: Path, sets: list[str]) -> dict:
+    """:func:`train_one` in a child process (its peak memory its own)."""
+    cmd = [sys.executable, __file__, "--train-one", str(dataset), "--run-dir", str(run_dir), "--out", str(out)] + \
+        [a for s in sets for a in ("--set", s)]
+    p = subprocess.run(cmd, cwd=REPO, stdout=subprocess.PIPE, text=True)
+    line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")]
+    if p.returncode or not line:
+        raise SystemExit(f"training on {run_dir} failed (exit {p.returncode})")
+    return json.loads(line[-1][7:])
 
 
 def run(dataset: Path, out: Path, sets: list[str]) -> dict:
@@ -120,10 +213,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                     help="a RunConfig setting for every run, e.g. train.max_gaussians=200000")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--budgets", default=None, metavar="N,N,...",
+                    help="after each mission's run, the train stage alone on its alignment once per Gaussian budget "
+                         "(train.max_gaussians; e.g. 50000,200000,500000): held-out and training-view PSNR, train "
+                         "s, peak memory")
+    ap.add_argument("--variant", action="append", default=[], metavar="PATH=VALUE[;PATH=VALUE...]",
+                    help="like --budgets, one train-stage run per variant (train settings, ';'-separated)")
+    ap.add_argument("--reuse", type=Path, default=None, metavar="DIR",
+                    help="with --budgets / --variant: take each mission's finished run from DIR/NAME instead of "
+                         "running the pipeline")
+    ap.add_argument("--true-poses", action="store_true",
+                    help="with --budgets / --variant: each variant also on the run's alignment with the simulator's "
+                         "true poses (and the cloud fused again with them): how much the pose error costs")
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--train-one", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--run-dir", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.one:
         return one(a.one, str(a.out), a.set)
+    if a.train_one:
+        return train_one(a.train_one, a.run_dir, str(a.out), a.set)
+    variants = [[f"train.max_gaussians={b}"] for b in a.budgets.split(",")] if a.budgets else []
+    variants += [v.split(";") for v in a.variant]
+    if a.reuse:
+        if not variants:
+            raise SystemExit("--reuse needs --budgets or --variant")
+        return train_table(a, variants)
     rows = []
     for spec in a.missions.split(","):
         m = simulate(a.cache, spec)
@@ -161,6 +276,42 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{spec}: pairs.json from the {source}")
     if a.json:
         a.json.write_text(json.dumps([{"mission": r[0], "source": r[2], "summary": r[3]} for r in rows], indent=2,
+                                     default=str))
+    if variants:
+        a.reuse = a.out
+        return train_table(a, variants)
+    return 0
+
+
+def train_table(a: argparse.Namespace, variants: list[list[str]]) -> int:
+    """The train stage alone on each mission's finished run, once per variant (plus ``--set``), and its table."""
+    rows = []
+    for spec in a.missions.split(","):
+        m = mission_dir(a.cache, spec)
+        run_dir = a.reuse / m.name
+        if not (run_dir / "transforms.json").is_file():
+            raise SystemExit(f"{run_dir}: no finished run (transforms.json) to train on")
+        runs = [(spec, run_dir)]
+        if a.true_poses:
+            runs.append((spec + " true", true_pose_alignment(m, run_dir, a.out / "true_poses" / m.name)))
+        for (name, rd), (k, v) in [(r, kv) for kv in enumerate(variants) for r in runs]:
+            sets = a.set + v
+            s = retrain(m, rd, a.out / "train" / m.name / f"v{k}{'_true' if rd != run_dir else ''}", sets)
+            rows.append((name, ";".join(v), s))
+            print(f"{name} {';'.join(v)}: PSNR {s['psnr']:.2f} (training views {s['train_psnr']:.2f}), "
+                  f"{s['train_s']:.1f} s, {s['peak_gb']:.2f} GB", file=sys.stderr, flush=True)
+    print(f"\ntrain stage alone on each mission's run ({a.reuse}; exploregs run's train defaults"
+          f"{', ' + ', '.join(a.set) if a.set else ''}), {os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.1f} at the end")
+    print(f"{'mission':<16} {'variant':<48} {'views':>5} {'iters':>6} {'Gaussians':>15} {'train s':>7} {'it/s':>5} "
+          f"{'peak GB':>7} {'PSNR':>6} {'SSIM':>6} {'train-view PSNR':>15}")
+    for spec, v, s in rows:
+        g = f"{s['initial_gaussians']}->{s['gaussians']}"
+        print(f"{spec:<16} {v:<48} {s['train_views']:>5} {s['iterations']:>6} {g:>15} {s['train_s']:>7.1f} "
+              f"{s['it_per_s']:>5.1f} {s['peak_gb']:>7.2f} {s['psnr']:>6.2f} {s['ssim']:>6.3f}"
+              f" {s['train_psnr']:>15.2f}")
+    if a.json:
+        a.json.write_text(json.dumps([{"mission": r[0], "variant": r[1], "summary": r[2]} for r in rows], indent=2,
                                      default=str))
     return 0
 
