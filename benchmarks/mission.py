@@ -127,7 +127,7 @@ def train_one(dataset: str, run_dir: str, out: str, sets: list[str]) -> int:
     changes = {k.removeprefix("train."): v for k, v in _changes(sets).items()}
     cfg = override(TrainConfig(), changes)
     scene = prepare_scene(open_dataset(dataset), Path(run_dir), cfg)
-    n_it, budget = schedule(cfg, len(scene.train_views))
+    n_it, budget, rate = schedule(cfg, len(scene.train_views))
     outcome = train(scene, cfg, progress=False)
     t0 = time.perf_counter()
     ev = evaluate(scene, outcome, Path(out), cfg, progress=False)
@@ -138,7 +138,7 @@ def train_one(dataset: str, run_dir: str, out: str, sets: list[str]) -> int:
     tr = evaluate_views(outcome.gaussians, sample, Path(out) / "train_views", [False] * len(sample), 0, bg,
                         outcome.backend)
     s = {"psnr": ev["psnr"], "ssim": ev["ssim"], "train_psnr": tr["psnr"], "iterations": n_it, "budget": budget,
-         "gaussians": len(outcome.gaussians), "initial_gaussians": outcome.initial_gaussians,
+         "rate": rate, "gaussians": len(outcome.gaussians), "initial_gaussians": outcome.initial_gaussians,
          "train_views": len(scene.train_views), "train_s": outcome.seconds, "it_per_s": outcome.it_per_s,
          "eval_s": t_eval, "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
          "per_view": ev["per_view"]}

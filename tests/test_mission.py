@@ -123,10 +123,12 @@ def test_schedule_follows_the_number_of_views() -> None:
     from server.splat.api import schedule
     from server.splat.config import TrainConfig
 
-    assert schedule(TrainConfig(), 700) == (400, 50_000)  # defaults: fixed, as measured on the demo and fox
-    cfg = TrainConfig(iterations_per_view=1.5, gaussians_per_view=400, max_gaussians_cap=200_000)
-    assert schedule(cfg, 40) == (400, 50_000) and schedule(cfg, 300) == (450, 120_000)
-    assert schedule(cfg, 700) == (1050, 200_000)
+    # defaults: the demo (~43 training views) and fox (~59) keep what was measured on them
+    assert schedule(TrainConfig(), 43) == (400, 50_000, 1.0) and schedule(TrainConfig(), 59) == (400, 50_000, 1.0)
+    assert schedule(TrainConfig(), 784) == (588, 50_000, (200 / 784) ** 0.5)  # a whole mission
+    cfg = TrainConfig(iterations_per_view=1.5, gaussians_per_view=400, max_gaussians_cap=200_000, lr_views=0)
+    assert schedule(cfg, 40) == (400, 50_000, 1.0) and schedule(cfg, 300) == (450, 120_000, 1.0)
+    assert schedule(cfg, 700) == (1050, 200_000, 1.0)
 
 
 def test_keep_inliers_holds_keyframes_back_on_a_dense_stream() -> None:

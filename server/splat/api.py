@@ -15,6 +15,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -205,13 +206,23 @@ def _set_threads(config: TrainConfig) -> None:
     set_threads(torch.get_num_threads())
 
 
-def schedule(config: TrainConfig, n_views: int) -> tuple[int, int]:
-    """``(iterations, Gaussian budget)`` of a run on ``n_views`` training views: at least ``iterations`` and
-    ``iterations_per_view`` per view; at least ``max_gaussians`` and ``gaussians_per_view`` per view, at most
-    ``max_gaussians_cap`` (a 50-frame demo and a 700-frame mission get what their size needs)."""
+class Schedule(NamedTuple):
+    iterations: int
+    budget: int
+    """Gaussians at most"""
+    rate: float
+    """every learning rate times this, on top of ``lr_scale``"""
+
+
+def schedule(config: TrainConfig, n_views: int) -> Schedule:
+    """Iterations, Gaussian budget and learning-rate factor of a run on ``n_views`` training views: at least
+    ``iterations`` and ``iterations_per_view`` per view; at least ``max_gaussians`` and ``gaussians_per_view`` per
+    view, at most ``max_gaussians_cap``; the rates times ``sqrt(lr_views / n_views)`` past ``lr_views`` views (a
+    50-frame demo and a 700-frame mission get what their size needs)."""
     iterations = max(config.iterations, math.ceil(config.iterations_per_view * n_views))
     budget = max(config.max_gaussians, min(config.gaussians_per_view * n_views, config.max_gaussians_cap))
-    return iterations, budget
+    rate = math.sqrt(config.lr_views / n_views) if 0 < config.lr_views < n_views else 1.0
+    return Schedule(iterations, budget, rate)
 
 
 def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: WarmStart | None = None,
@@ -225,7 +236,7 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
     false: the model as it is (the scene's cloud is the one it was extended with already)."""
     _set_threads(config)
     backend = pick_backend(config.rasterizer)
-    total, budget = schedule(config, len(scene.train_views))
+    total, budget, rate = schedule(config, len(scene.train_views))
     step0, warm_notes = 0, None
     if warm is not None:
         g, added = extend_model(warm.gaussians, scene.points, scene.colors, scene.confidence, config, budget) \
@@ -238,7 +249,7 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
                              config.init_opacity, config.seed)
     n_it = total - step0 if iterations is None else iterations
     n0 = len(g)
-    lrs = {k: v * config.lr_scale * (config.means_lr_scale if k == "means" else 1.0)
+    lrs = {k: v * rate * config.lr_scale * (config.means_lr_scale if k == "means" else 1.0)
            for k, v in default_lrs(scene.scene_scale).items()}
     strategy = DensifyStrategy(max_gaussians=max(budget, n0), refine_stop=total // 2,
                                reset_every=0) if config.densify else None

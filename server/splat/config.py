@@ -29,8 +29,9 @@ class TrainConfig:
     rasterizer: Literal["auto", "cpu", "torch", "gsplat"] = "auto"
     """splat rasterizer: cpu (numba tiles), torch (the dense reference), gsplat (CUDA); auto: gsplat on a CUDA
     device, else cpu"""
-    iterations_per_view: float = 0.0
-    """at least this many iterations per training view (0: iterations alone); one iteration trains on one view"""
+    iterations_per_view: float = 0.75
+    """at least this many iterations per training view (0: iterations alone); one iteration trains on one view
+    (0.75: a 780-view mission gets 588 iterations, the demo and fox keep 400; README, "Whole missions")"""
     max_gaussians: int = 50_000
     """Gaussians initialised from the fused cloud at most (and the densification budget)"""
     gaussians_per_view: int = 0
@@ -54,6 +55,10 @@ class TrainConfig:
     """weight of the D-SSIM term in the loss (1 - lambda on L1)"""
     lr_scale: float = 5.0
     """every learning rate times this (gsplat's defaults at 1.0, see train.default_lrs)"""
+    lr_views: int = 200
+    """past this many training views every learning rate is scaled by ``sqrt(lr_views / views)`` (0: never): the
+    rates measured on fox (~60 views, ~7 passes over them) are too large for a mission's ~780 views seen less
+    than once each (warehouse:0, 400 iterations: rates x0.5 +0.5 dB, x2 -3.8 dB)"""
     means_lr_scale: float = 2.0
     """the means' learning rate times this, on top of lr_scale"""
     lr_final: float = 1.0
