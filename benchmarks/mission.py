@@ -3,6 +3,8 @@ would run it (``exploregs run MISSION``'s defaults, local engine so Prefect's st
 
     .venv/bin/python benchmarks/mission.py [--cache /work/cache/missions] [--out out/bench_mission]
         [--missions warehouse:0,warehouse:1,mirrored:0] [--set train.max_gaussians=200000 ...] [--json FILE]
+        [--budgets 50000,200000,500000] [--variant 'train.iterations=800;train.lr_scale=2.5' ...]
+        [--reuse DIR] [--true-poses]
 
 Missions are ``WORLD:SEED``: ``warehouse`` (the vendored AWS small warehouse, with its roof) and ``mirrored``
 (``mirrored_small_warehouse.world``: the same building with its shelves and clutter mirrored across the x axis, a
@@ -16,6 +18,11 @@ Each run is a child process (so its peak memory is its own, ``ru_maxrss``); prin
 frames, keyframes (share of frames), pairs, views registered + placed by their prior of all frames, seconds per
 stage, total (and its ratio to the flight time), pointmaps' s per pair and pairs per flight-second, peak memory,
 held-out PSNR / SSIM. Targets on 2 cores: every view posed, total <= 2x flight, PSNR >= 24 dB, peak <= 8 GB.
+
+``--budgets`` / ``--variant``: then the train stage alone on each mission's run folder (or, with ``--reuse DIR``,
+on ``DIR/NAME`` without running the pipeline), one child per Gaussian budget or settings variant: iterations,
+learning-rate factor, Gaussians, train s, peak memory, held-out PSNR / SSIM and the PSNR of 24 training views
+(under- or over-fitting); ``--true-poses`` adds each variant on the simulator's true poses.
 """
 
 from __future__ import annotations
@@ -234,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.train_one:
         return train_one(a.train_one, a.run_dir, str(a.out), a.set)
     variants = [[f"train.max_gaussians={b}"] for b in a.budgets.split(",")] if a.budgets else []
-    variants += [v.split(";") for v in a.variant]
+    variants += [[x for x in v.split(";") if x] for v in a.variant]  # "": the defaults
     if a.reuse:
         if not variants:
             raise SystemExit("--reuse needs --budgets or --variant")
@@ -297,18 +304,18 @@ def train_table(a: argparse.Namespace, variants: list[list[str]]) -> int:
         for (name, rd), (k, v) in [(r, kv) for kv in enumerate(variants) for r in runs]:
             sets = a.set + v
             s = retrain(m, rd, a.out / "train" / m.name / f"v{k}{'_true' if rd != run_dir else ''}", sets)
-            rows.append((name, ";".join(v), s))
-            print(f"{name} {';'.join(v)}: PSNR {s['psnr']:.2f} (training views {s['train_psnr']:.2f}), "
+            rows.append((name, ";".join(v) or "defaults", s))
+            print(f"{name} {';'.join(v) or 'defaults'}: PSNR {s['psnr']:.2f} (training views {s['train_psnr']:.2f}), "
                   f"{s['train_s']:.1f} s, {s['peak_gb']:.2f} GB", file=sys.stderr, flush=True)
     print(f"\ntrain stage alone on each mission's run ({a.reuse}; exploregs run's train defaults"
           f"{', ' + ', '.join(a.set) if a.set else ''}), {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.1f} at the end")
-    print(f"{'mission':<16} {'variant':<48} {'views':>5} {'iters':>6} {'Gaussians':>15} {'train s':>7} {'it/s':>5} "
-          f"{'peak GB':>7} {'PSNR':>6} {'SSIM':>6} {'train-view PSNR':>15}")
+    print(f"{'mission':<16} {'variant':<48} {'views':>5} {'iters':>6} {'rate':>5} {'Gaussians':>15} "
+          f"{'train s':>7} {'it/s':>5} {'peak GB':>7} {'PSNR':>6} {'SSIM':>6} {'train-view PSNR':>15}")
     for spec, v, s in rows:
         g = f"{s['initial_gaussians']}->{s['gaussians']}"
-        print(f"{spec:<16} {v:<48} {s['train_views']:>5} {s['iterations']:>6} {g:>15} {s['train_s']:>7.1f} "
-              f"{s['it_per_s']:>5.1f} {s['peak_gb']:>7.2f} {s['psnr']:>6.2f} {s['ssim']:>6.3f}"
+        print(f"{spec:<16} {v:<48} {s['train_views']:>5} {s['iterations']:>6} {s.get('rate', 1.0):>5.2f} {g:>15} "
+              f"{s['train_s']:>7.1f} {s['it_per_s']:>5.1f} {s['peak_gb']:>7.2f} {s['psnr']:>6.2f} {s['ssim']:>6.3f}"
               f" {s['train_psnr']:>15.2f}")
     if a.json:
         a.json.write_text(json.dumps([{"mission": r[0], "variant": r[1], "summary": r[2]} for r in rows], indent=2,
