@@ -488,3 +488,83 @@ def test_trim_heap_gives_glibc_free_memory_back():
     after = rss_mb()
     libc.free(pin)
     assert before - after > 32, (before, after)
+
+
+ARENA_CHILD = """
+import ctypes, sys, threading
+from shared.memtrace import arenas, limit_arenas
+if sys.argv[1] != "0":
+    assert limit_arenas(int(sys.argv[1]))
+libc = ctypes.CDLL("libc.so.6")
+libc.malloc.restype = ctypes.c_void_p
+go = threading.Barrier(8)
+def work():
+    go.wait()
+    for _ in range(200):
+        libc.malloc(256)  # each thread's first malloc picks (or makes) its arena
+ts = [threading.Thread(target=work) for _ in range(8)]
+[t.start() for t in ts]
+[t.join() for t in ts]
+print(arenas())
+"""
+
+
+def test_limit_arenas_caps_glibc_heaps():
+    """Eight threads allocating at once make more than two glibc arenas by default and at most two with
+    ``limit_arenas(2)``, as the router starts (Zenoh's threads filled an arena each)."""
+    from shared.memtrace import arenas, limit_arenas
+
+    if not arenas():
+        pytest.skip("no glibc malloc_info")
+
+    def count(n: int) -> int:
+        out = subprocess.run([sys.executable, "-c", ARENA_CHILD, str(n)], capture_output=True, text=True, timeout=60,
+                             cwd=Path(__file__).resolve().parents[1], check=True)
+        return int(out.stdout.split()[-1])
+
+    assert count(0) > 2
+    assert count(2) <= 2
+    with pytest.raises(ValueError):
+        limit_arenas(0)
+
+
+ARROW_CHILD = """
+import sys, tempfile, threading
+from shared.memtrace import rss_mb, steady_heap, trim_heap
+if sys.argv[1] == "steady":
+    steady_heap()
+import pyarrow as pa, pyarrow.parquet as pq
+rows = [{"seq": i, "name": f"{i:06d}.jpg", "pose": [float(j) for j in range(16)]} for i in range(160)]
+folder = tempfile.mkdtemp()
+def work(k, done):
+    for _ in range(10):
+        pq.write_table(pa.Table.from_pylist(rows), f"{folder}/{k}.parquet")
+    done.wait()  # every thread of a wave alive at once, however loaded the machine
+out = []
+for wave in range(3):
+    done = threading.Barrier(12)
+    ts = [threading.Thread(target=work, args=(k, done)) for k in range(12)]
+    [t.start() for t in ts]
+    [t.join() for t in ts]
+    trim_heap()
+    out.append(rss_mb())
+print(pa.default_memory_pool().backend_name, *out)
+"""
+
+
+def test_arrow_tables_on_many_threads_hold_steady():
+    """Missions' threads writing Parquet tables, in waves as missions come and go: with ``steady_heap`` (pyarrow on
+    glibc, two arenas) the process's memory after each wave is the same to 3 MiB; on pyarrow's default mimalloc it
+    holds tens of MiB more (per-thread heaps), which made the soak's server memory move with its missions."""
+    def waves(mode: str) -> tuple[str, list[float]]:
+        out = subprocess.run([sys.executable, "-c", ARROW_CHILD, mode], capture_output=True, text=True, timeout=120,
+                             cwd=Path(__file__).resolve().parents[1], check=True).stdout.split()
+        return out[0], [float(x) for x in out[1:]]
+
+    backend, steady = waves("steady")
+    assert backend == "system", backend
+    assert max(steady) - min(steady) < 3.0, steady
+    backend, default = waves("default")
+    if backend != "mimalloc":
+        pytest.skip(f"pyarrow's default pool here is {backend}")
+    assert min(default) > max(steady) + 20, (default, steady)
