@@ -35,7 +35,9 @@ With ``hold_share`` (frames given with a :class:`FrameGeometry`: depth and the d
 BoW drift would admit is held back while its depth and the last keyframe's still see at least that share of each
 other (:func:`shared.covisibility.depth_share`, both directions, ~5000 pixels): at 4 frames a second a flight's
 BoW scores drop within two frames although the views still overlap, so the drift test alone keeps half the
-frames. The chain link to the last keyframe is then trusted on that share.
+frames. Earlier keyframes whose depth overlaps a new keyframe's by ``pair_share`` join the BoW candidates (best share
+first; revisits the BoW scores miss), trusted from ``hold_share`` on (the chain link to the last keyframe among them)
+and checked geometrically below it.
 
 Each :meth:`MatchSelector.add_frame` costs one feature extraction, one BoW transform and at most ``T_max``
 sparse scores; a new keyframe adds one inverted-index query and at most ``candidates`` geometric checks.
@@ -47,6 +49,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -83,9 +86,10 @@ class FrameGeometry:
         depth = cv2.resize(np.asarray(self.depth, np.float32), (cw, ch), interpolation=cv2.INTER_NEAREST)
         return FrameGeometry(self.camera.scaled_to(cw, ch), np.asarray(self.c2w, np.float64), depth)
 
-    @property
+    @cached_property
     def reach(self) -> float:
-        """The farthest valid depth (m; 0 without any)."""
+        """The farthest valid depth (m; 0 without any); once per view, as a keyframe's is read for every later
+        keyframe's pair candidates."""
         d = self.depth[np.isfinite(self.depth) & (self.depth > 0)]
         return float(d.max()) if d.size else 0.0
 
@@ -159,7 +163,7 @@ class MatchSelector:
         self._kf_geometry: list[FrameGeometry | None] = []  # each keyframe's coarse view (hold_share, pair_share)
         self._n = 0
         self._stats = _Stats()
-        self._t_hold = 0.0  # ms of this frame's keep_inliers check (counted as verify)
+        self._t_hold = 0.0  # ms of this frame's hold checks, hold_share and keep_inliers (counted as verify)
         self.keyframes: list[str] = []
         self.pairs: list[tuple[int, int]] = []
 
