@@ -161,6 +161,7 @@ class MatchSelector:
         self._kf_frames: list[int] = []
         self._kf_features: list[tuple[Features, np.ndarray | None] | None] = []
         self._kf_geometry: list[FrameGeometry | None] = []  # each keyframe's coarse view (hold_share, pair_share)
+        self._n_geometry = 0  # frames that came with depth and a pose (hold_share applied to them only)
         self._n = 0
         self._stats = _Stats()
         self._t_hold = 0.0  # ms of this frame's hold checks, hold_share and keep_inliers (counted as verify)
@@ -216,6 +217,7 @@ class MatchSelector:
                 s_ref = s
                 break
         coarse = geometry.coarse() if geometry is not None and cfg.hold_share > 0 else None
+        self._n_geometry += coarse is not None
         cur = _Recent(k, name, bow, s_ref, features, groups, coarse)
         eta_kf = None
         admit: _Recent | None = None
@@ -367,7 +369,8 @@ class MatchSelector:
         """Keyframes and pairs so far as a :class:`shared.pairs.PairSet` (strategy ``"bow"``)."""
         params = asdict(self.config)
         params.update({"vocabulary_words": self.vocabulary.n_words, "vocabulary_k": self.vocabulary.k,
-                       "vocabulary_levels": self.vocabulary.levels, "frames": self._n})
+                       "vocabulary_levels": self.vocabulary.levels, "frames": self._n,
+                       "frames_with_geometry": self._n_geometry})  # hold_share and pair_share acted on these only
         t = self.mean_timings_ms()
         return PairSet(list(self.keyframes), list(self.pairs), "bow", params, t["total"],
                        {"ms_per_frame_split": t, "keyframe_frames": list(self._kf_frames)})

@@ -210,6 +210,7 @@ def test_hold_share_keeps_fewer_keyframes_on_a_flight_with_depth() -> None:
     assert len(held.keyframes) < 0.8 * len(plain.keyframes), (len(held.keyframes), len(plain.keyframes))
     assert held.is_connected()
     assert held.params["hold_share"] == 0.4
+    assert held.params["frames_with_geometry"] == len(ds) and plain.params["frames_with_geometry"] == 0
     assert min(chain(held)) >= min(chain(plain)) - 0.01
     with pytest.raises(InputError):
         SelectorConfig(hold_share=1.0)
