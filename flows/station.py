@@ -321,7 +321,8 @@ class MissionWorker(threading.Thread):
         self.cfg = station.cfg.run_config(m)
         self.run_dir = m.root / "run"
         self.done_flag = m.root / "run" / ".done"
-        self._kf_at_align = 0
+        self._kf_at_align = 0  # keyframes at the last provisional alignment that succeeded
+        self._kf_failed = -1  # keyframes at the last one that failed: tried again at the next keyframe
         self._aligned = 0  # provisional alignments so far
         self._waits = ""  # why the in-flight work last waited
         self._scene: tuple[int, object] | None = None  # (alignment number, its training scene)
@@ -447,9 +448,14 @@ class MissionWorker(threading.Thread):
                           f"{nkf} keyframes, {len(ds)} views; pointmaps of {len(files)}/{len(ps.pairs)} pairs "
                           f"({new} new)" if route == "pointmaps" else f"{nkf} keyframes; route {route}: "
                           "the pair work runs at landing")
-            if nkf - self._kf_at_align >= self.station.cfg.points_every and (route != "pointmaps" or files):
+            due = nkf - self._kf_at_align >= self.station.cfg.points_every and nkf != self._kf_failed
+            if due and (route != "pointmaps" or files):
+                try:
+                    pipeline.align(cfg, run_dir)
+                except Exception:
+                    self._kf_failed = nkf  # e.g. too few points yet: not a reason to wait points_every more
+                    raise
                 self._kf_at_align = nkf
-                pipeline.align(cfg, run_dir)
                 self._aligned += 1
                 self.send_points("provisional alignment")
             elif new == 0 and self._aligned and self.station.cfg.train_steps > 0 and pipeline.anchored(cfg, ds):
