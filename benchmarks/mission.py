@@ -126,7 +126,7 @@ def train_one(dataset: str, run_dir: str, out: str, sets: list[str]) -> int:
     passive_openmp()
     import torch
 
-    from server.splat.api import evaluate, prepare_scene, schedule, train
+    from server.splat.api import evaluate, prepare_scene, refined_train_views, schedule, train
     from server.splat.config import TrainConfig
     from server.splat.evaluate import evaluate_views
     from shared.config import override
@@ -141,17 +141,47 @@ def train_one(dataset: str, run_dir: str, out: str, sets: list[str]) -> int:
     ev = evaluate(scene, outcome, Path(out), cfg, progress=False)
     t_eval = time.perf_counter() - t0
     step = max(1, len(scene.train_views) // 24)
-    sample = scene.train_views[step // 2::step][:24]
+    refined = refined_train_views(scene, outcome)
     bg = torch.tensor(cfg.background, dtype=torch.float32)
-    tr = evaluate_views(outcome.gaussians, sample, Path(out) / "train_views", [False] * len(sample), 0, bg,
-                        outcome.backend)
-    s = {"psnr": ev["psnr"], "ssim": ev["ssim"], "train_psnr": tr["psnr"], "iterations": n_it, "budget": budget,
+
+    def score(views: list, name: str) -> dict:
+        return evaluate_views(outcome.gaussians, views, Path(out) / name, [False] * len(views), 0, bg, outcome.backend)
+
+    tr = score(refined[step // 2::step][:24], "train_views")
+    cams = {}
+    if cfg.refine_cameras:  # the same views at the alignment's poses, and how far training moved the cameras
+        cams = {"psnr_aligned_poses": score(scene.test_views, "test_aligned_poses")["psnr"],
+                "train_psnr_aligned_poses": score(scene.train_views[step // 2::step][:24], "train_aligned")["psnr"],
+                **camera_motion(open_dataset(dataset), scene.train_views, refined)}
+    s = {"psnr": ev["psnr"], "ssim": ev["ssim"], "train_psnr": tr["psnr"], **cams, "iterations": n_it, "budget": budget,
          "rate": rate, "gaussians": len(outcome.gaussians), "initial_gaussians": outcome.initial_gaussians,
          "train_views": len(scene.train_views), "train_s": outcome.seconds, "it_per_s": outcome.it_per_s,
          "eval_s": t_eval, "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
          "per_view": ev["per_view"]}
     print("RESULT " + json.dumps(s, default=str))
     return 0
+
+
+def camera_motion(dataset, before: list, after: list) -> dict:
+    """How far training moved the training cameras (median centre shift, median rotation, the mean shift: a drift of
+    the whole frame) and their centres' error against the simulator's truth before and after (median, after a
+    Sim(3) fit of the truth to each)."""
+    from server.splat.evaluate import sim3_gt_to_est
+
+    b = np.stack([v.c2w.numpy() for v in before])
+    a = np.stack([v.c2w.numpy() for v in after])
+    shift = a[:, :3, 3] - b[:, :3, 3]
+    rel = np.einsum("nji,njk->nik", b[:, :3, :3], a[:, :3, :3])
+    ang = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    out = {"cam_shift_median": float(np.median(np.linalg.norm(shift, axis=1))),
+           "cam_rot_median_deg": float(np.median(ang)), "cam_drift": float(np.linalg.norm(shift.mean(0)))}
+    if dataset.has_poses:
+        gt = dataset.true_poses()[[v.index for v in before]]
+        for k, est in (("before", b), ("after", a)):
+            sc, r, t = sim3_gt_to_est(est, gt)
+            err = np.linalg.norm(sc * gt[:, :3, 3] @ r.T + t - est[:, :3, 3], axis=1) / sc
+            out[f"cam_error_median_{k}"] = float(np.median(err))
+    return out
 
 
 def true_pose_alignment(mission: Path, run_dir: Path, out: Path) -> Path:
@@ -318,6 +348,14 @@ def train_table(a: argparse.Namespace, variants: list[list[str]]) -> int:
         print(f"{spec:<16} {v:<48} {s['train_views']:>5} {s['iterations']:>6} {s.get('rate', 1.0):>5.2f} {g:>15} "
               f"{s['train_s']:>7.1f} {s['it_per_s']:>5.1f} {s['peak_gb']:>7.2f} {s['psnr']:>6.2f} {s['ssim']:>6.3f}"
               f" {s['train_psnr']:>15.2f}")
+        if "psnr_aligned_poses" in s:
+            print(f"{'':<16} cameras refined: held-out PSNR at the alignment's poses {s['psnr_aligned_poses']:.2f} "
+                  f"(above: moved with their nearest training view), training views at the alignment's poses "
+                  f"{s['train_psnr_aligned_poses']:.2f}; training cameras moved {1000 * s['cam_shift_median']:.1f} "
+                  f"mm / {s['cam_rot_median_deg']:.3f} deg (median), the frame drifted "
+                  f"{1000 * s['cam_drift']:.1f} mm; their centres' error against the truth "
+                  f"{1000 * s.get('cam_error_median_before', float('nan')):.1f} -> "
+                  f"{1000 * s.get('cam_error_median_after', float('nan')):.1f} mm (median)")
     if a.json:
         a.json.write_text(json.dumps([{"mission": r[0], "variant": r[1], "summary": r[2]} for r in rows], indent=2,
                                      default=str))

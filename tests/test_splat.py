@@ -291,3 +291,54 @@ def test_rasterize_checks_colour_shape() -> None:
     m, q, s, o, sh = g.render_args()
     with pytest.raises(InputError, match="SH colors"):
         rasterize(m, q, s, o, sh, torch.eye(4), torch.eye(3), 8, 8, sh_degree=2)
+
+
+def _scene_of(train: list[View], test: list[View]):
+    from server.splat.api import SplatScene
+
+    return SplatScene(train, test, [False] * len(test), np.zeros((0, 3)), np.zeros((0, 3)), None, 1.0)
+
+
+def test_test_views_follow_their_nearest_training_views_correction() -> None:
+    """A held-out view moves with the world-frame correction of the training view nearest in flight order (the
+    earlier one on a tie); without camera refinement nothing moves."""
+    from server.splat.api import TrainOutcome, corrected_test_views, refined_train_views
+
+    def view(i: int, x: float) -> View:
+        c2w = torch.tensor(look_at(np.array([x, 2.0, 0.5]), np.zeros(3)))
+        return View(f"{i:03d}.png", torch.zeros(4, 4, 3), torch.eye(3), c2w, i)
+
+    train, test = [view(1, 0.0), view(4, 1.0), view(6, 2.0)], [view(0, -0.5), view(5, 1.5), view(7, 2.5)]
+    deltas = [[0.0, 0.0, 0.0, 0.1, 0.0, 0.0], [0.0, 0.02, 0.0, 0.0, 0.0, -0.2], [0.01, 0.0, 0.0, 0.0, 0.3, 0.0]]
+    out = TrainOutcome(None, 0, 0.0, 0.0, {"camera_deltas": deltas}, 0, "cpu")
+    refined = refined_train_views(_scene_of(train, test), out)
+    moved = corrected_test_views(_scene_of(train, test), out)
+    for t, m, j in zip(test, moved, [0, 1, 2], strict=True):  # 5 is as near 4 as 6: the earlier
+        world = refined[j].c2w @ torch.linalg.inv(train[j].c2w)
+        assert torch.allclose(m.c2w, world @ t.c2w) and m.name == t.name and m.index == t.index
+        assert not torch.allclose(m.c2w, t.c2w)
+    # the correction is rigid: distances to the neighbour's centre are kept
+    d0 = (test[1].c2w[:3, 3] - train[1].c2w[:3, 3]).norm()
+    assert torch.isclose((moved[1].c2w[:3, 3] - refined[1].c2w[:3, 3]).norm(), d0)
+    none = TrainOutcome(None, 0, 0.0, 0.0, {"camera_deltas": None}, 0, "cpu")
+    assert corrected_test_views(_scene_of(train, test), none) is test
+
+
+def test_camera_lr_reaches_the_training_poses(synthetic, tmp_path: Path) -> None:
+    """refine_cameras moves the training cameras at camera_lr (0: not at all), and evaluation says so."""
+    from server.splat.api import prepare_scene, refined_train_views, train
+
+    root, (pts, cols, poses, cam, names) = synthetic
+    ds = open_dataset(root / "data")
+    align = _align_dir(tmp_path / "align", pts, cols, poses, cam, names, [i for i in range(len(names)) if i % 8])
+    shifts = []
+    for lr in (0.0, 1e-4, 1e-3):
+        cfg = TrainConfig(iterations=30, max_size=None, sh_degree=0, max_gaussians=1000, refine_steps=0,
+                          refine_cameras=True, camera_lr=lr)
+        scene = prepare_scene(ds, align, cfg)
+        outcome = train(scene, cfg, progress=False)
+        after = refined_train_views(scene, outcome)
+        shifts.append(max(float((a.c2w - b.c2w).abs().max()) for a, b in zip(after, scene.train_views, strict=True)))
+    assert shifts[0] == 0.0 and 0 < shifts[1] < shifts[2], shifts
+    out = train_dataset(ds, align, tmp_path / "out", cfg, progress=False)
+    assert "each test view moved with its nearest training view's correction" in out["test_view_registration"]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -25,7 +25,7 @@ from server.splat.config import TrainConfig
 from server.splat.evaluate import evaluate_views, map_pose, sim3_gt_to_est, stem_png
 from server.splat.model import PARAM_NAMES, Gaussians, downsample, init_from_points
 from server.splat.rasterize import pick_backend
-from server.splat.train import DensifyStrategy, View, default_lrs, fit
+from server.splat.train import DensifyStrategy, View, default_lrs, fit, refine_c2w
 from shared.camera import Camera
 from shared.datasets import Dataset
 from shared.errors import InputError
@@ -256,9 +256,37 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
     bg = torch.tensor(config.background, dtype=torch.float32)
     res = fit(g, scene.train_views, n_it, lrs, scene.scene_scale, seed=config.seed + step0,
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
-              means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras, background=bg,
+              means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras,
+              camera_lr=config.camera_lr, background=bg,
               backend=backend, progress=progress, step0=step0, schedule=total)
     return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes)
+
+
+def refined_train_views(scene: SplatScene, outcome: TrainOutcome) -> list[View]:
+    """The training views at the poses training ended with (``refine_cameras``), else as they were."""
+    deltas = outcome.curves.get("camera_deltas")
+    if deltas is None:
+        return scene.train_views
+    d = torch.tensor(deltas, dtype=torch.float64)
+    with torch.no_grad():
+        return [replace(v, c2w=refine_c2w(v.c2w, d[k])) for k, v in enumerate(scene.train_views)]
+
+
+def corrected_test_views(scene: SplatScene, outcome: TrainOutcome) -> list[View]:
+    """The held-out views moved the way training moved their nearest training view in flight order (dataset
+    index; the earlier one on a tie): ``c2w' = (T_j' T_j^-1) c2w``, the neighbour's correction in the world frame.
+    No held-out pixel is used, and a drift of the whole frame during training moves the held-out views with it.
+    Without ``refine_cameras``: the views as they were."""
+    if outcome.curves.get("camera_deltas") is None or not scene.train_views:
+        return scene.test_views
+    refined = refined_train_views(scene, outcome)
+    idx = np.array([v.index for v in scene.train_views])
+    out = []
+    for v in scene.test_views:
+        j = int(np.argmin(np.abs(idx - v.index)))
+        world = refined[j].c2w @ torch.linalg.inv(scene.train_views[j].c2w)
+        out.append(replace(v, c2w=world @ v.c2w))
+    return out
 
 
 def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: TrainConfig,
@@ -267,9 +295,12 @@ def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: Tr
     (with ``progress``) and in ``test_view_registration`` how the test views were placed."""
     _set_threads(config)
     bg = torch.tensor(config.background, dtype=torch.float32)
-    res = evaluate_views(outcome.gaussians, scene.test_views, Path(out_dir), scene.test_refine, config.refine_steps,
-                         bg, outcome.backend)
+    res = evaluate_views(outcome.gaussians, corrected_test_views(scene, outcome), Path(out_dir), scene.test_refine,
+                         config.refine_steps, bg, outcome.backend)
     summary = registration_summary(scene, config)
+    if outcome.curves.get("camera_deltas") is not None:
+        summary += ("; the training poses were refined during training and each test view moved with its nearest "
+                    "training view's correction")
     if progress:
         print(f"evaluate: {summary}", file=sys.stderr, flush=True)
     return {"psnr": res["psnr"], "ssim": res["ssim"], "test_images": [v.name for v in scene.test_views],
