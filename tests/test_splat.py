@@ -299,46 +299,60 @@ def _scene_of(train: list[View], test: list[View]):
     return SplatScene(train, test, [False] * len(test), np.zeros((0, 3)), np.zeros((0, 3)), None, 1.0)
 
 
-def test_test_views_follow_their_nearest_training_views_correction() -> None:
-    """A held-out view moves with the world-frame correction of the training view nearest in flight order (the
-    earlier one on a tie); without camera refinement nothing moves."""
+def test_test_views_take_the_correction_interpolated_at_their_place_in_the_flight() -> None:
+    """Corrections are world-frame (a turn about the camera centre, a shift of it), linear between knots: a
+    held-out view halfway between two training views moves by the mean of their shifts, one past the ends by the
+    end's; a turn leaves the centre where it was. Without camera refinement nothing moves."""
     from server.splat.api import TrainOutcome, corrected_test_views, refined_train_views
 
     def view(i: int, x: float) -> View:
         c2w = torch.tensor(look_at(np.array([x, 2.0, 0.5]), np.zeros(3)))
         return View(f"{i:03d}.png", torch.zeros(4, 4, 3), torch.eye(3), c2w, i)
 
-    train, test = [view(1, 0.0), view(4, 1.0), view(6, 2.0)], [view(0, -0.5), view(5, 1.5), view(7, 2.5)]
-    deltas = [[0.0, 0.0, 0.0, 0.1, 0.0, 0.0], [0.0, 0.02, 0.0, 0.0, 0.0, -0.2], [0.01, 0.0, 0.0, 0.0, 0.3, 0.0]]
-    out = TrainOutcome(None, 0, 0.0, 0.0, {"camera_deltas": deltas}, 0, "cpu")
-    refined = refined_train_views(_scene_of(train, test), out)
-    moved = corrected_test_views(_scene_of(train, test), out)
-    for t, m, j in zip(test, moved, [0, 1, 2], strict=True):  # 5 is as near 4 as 6: the earlier
-        world = refined[j].c2w @ torch.linalg.inv(train[j].c2w)
-        assert torch.allclose(m.c2w, world @ t.c2w) and m.name == t.name and m.index == t.index
-        assert not torch.allclose(m.c2w, t.c2w)
-    # the correction is rigid: distances to the neighbour's centre are kept
-    d0 = (test[1].c2w[:3, 3] - train[1].c2w[:3, 3]).norm()
-    assert torch.isclose((moved[1].c2w[:3, 3] - refined[1].c2w[:3, 3]).norm(), d0)
+    train, test = [view(1, 0.0), view(3, 1.0), view(6, 2.0)], [view(0, -0.5), view(2, 0.5), view(7, 2.5)]
+    deltas = [[0.0, 0.0, 0.0, 0.1, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, -0.2], [0.0, 0.0, 0.3, 0.0, 0.0, 0.0]]
+    out = TrainOutcome(None, 0, 0.0, 0.0, {"camera_deltas": deltas, "camera_knots": [1, 3, 6]}, 0, "cpu")
+    scene = _scene_of(train, test)
+    refined, moved = refined_train_views(scene, out), corrected_test_views(scene, out)
+    shift = [m.c2w[:3, 3] - t.c2w[:3, 3] for m, t in zip(moved, test, strict=True)]
+    assert torch.allclose(shift[0], torch.tensor([0.1, 0.0, 0.0], dtype=torch.float64))  # before the first knot
+    assert torch.allclose(shift[1], torch.tensor([0.05, 0.0, -0.1], dtype=torch.float64))  # halfway
+    assert torch.allclose(shift[2], torch.zeros(3, dtype=torch.float64))  # a turn past the last knot: centre kept
+    turned = moved[2].c2w[:3, :3] @ test[2].c2w[:3, :3].T
+    assert torch.isclose(turned[0, 0], torch.cos(torch.tensor(0.3, dtype=torch.float64)))  # 0.3 rad about z
+    assert torch.allclose(moved[2].c2w[:3, :3].T @ moved[2].c2w[:3, :3], torch.eye(3, dtype=torch.float64))
+    assert torch.allclose(refined[1].c2w[:3, 3] - train[1].c2w[:3, 3], torch.tensor([0.0, 0.0, -0.2],
+                                                                                  dtype=torch.float64))
     none = TrainOutcome(None, 0, 0.0, 0.0, {"camera_deltas": None}, 0, "cpu")
-    assert corrected_test_views(_scene_of(train, test), none) is test
+    assert corrected_test_views(scene, none) is test
+
+
+def test_correction_knots_span_the_flight() -> None:
+    from server.splat.train import correction_knots
+
+    assert correction_knots([5, 1, 9, 3], 0).tolist() == [1, 3, 5, 9]
+    assert correction_knots([5, 1, 9, 3], 4).tolist() == [1, 5, 9]
+    assert correction_knots([1, 10], 4).tolist() == [1, 5, 9, 13]
+    with pytest.raises(ValueError, match="dataset index"):
+        correction_knots([-1, 2], 0)
 
 
 def test_camera_lr_reaches_the_training_poses(synthetic, tmp_path: Path) -> None:
-    """refine_cameras moves the training cameras at camera_lr (0: not at all), and evaluation says so."""
+    """refine_cameras moves the training cameras at camera_lr (0: not at all), on knots or per view, and
+    evaluation says so."""
     from server.splat.api import prepare_scene, refined_train_views, train
 
     root, (pts, cols, poses, cam, names) = synthetic
     ds = open_dataset(root / "data")
     align = _align_dir(tmp_path / "align", pts, cols, poses, cam, names, [i for i in range(len(names)) if i % 8])
     shifts = []
-    for lr in (0.0, 1e-4, 1e-3):
+    for lr, span in ((0.0, 0), (1e-4, 0), (1e-3, 0), (1e-3, 4)):
         cfg = TrainConfig(iterations=30, max_size=None, sh_degree=0, max_gaussians=1000, refine_steps=0,
-                          refine_cameras=True, camera_lr=lr)
+                          refine_cameras=True, camera_lr=lr, camera_span=span)
         scene = prepare_scene(ds, align, cfg)
         outcome = train(scene, cfg, progress=False)
         after = refined_train_views(scene, outcome)
         shifts.append(max(float((a.c2w - b.c2w).abs().max()) for a, b in zip(after, scene.train_views, strict=True)))
-    assert shifts[0] == 0.0 and 0 < shifts[1] < shifts[2], shifts
+    assert shifts[0] == 0.0 and 0 < shifts[1] < shifts[2] and shifts[3] > 0, shifts
     out = train_dataset(ds, align, tmp_path / "out", cfg, progress=False)
-    assert "each test view moved with its nearest training view's correction" in out["test_view_registration"]
+    assert "each test view moved with the training views' corrections around it" in out["test_view_registration"]

@@ -25,7 +25,7 @@ from server.splat.config import TrainConfig
 from server.splat.evaluate import evaluate_views, map_pose, sim3_gt_to_est, stem_png
 from server.splat.model import PARAM_NAMES, Gaussians, downsample, init_from_points
 from server.splat.rasterize import pick_backend
-from server.splat.train import DensifyStrategy, View, default_lrs, fit, refine_c2w
+from server.splat.train import DensifyStrategy, View, correct_c2w, correction_at, default_lrs, fit
 from shared.camera import Camera
 from shared.datasets import Dataset
 from shared.errors import InputError
@@ -257,36 +257,31 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
     res = fit(g, scene.train_views, n_it, lrs, scene.scene_scale, seed=config.seed + step0,
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
               means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras,
-              camera_lr=config.camera_lr, background=bg,
+              camera_lr=config.camera_lr, camera_span=config.camera_span, background=bg,
               backend=backend, progress=progress, step0=step0, schedule=total)
     return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes)
 
 
-def refined_train_views(scene: SplatScene, outcome: TrainOutcome) -> list[View]:
-    """The training views at the poses training ended with (``refine_cameras``), else as they were."""
+def _corrected(views: list[View], outcome: TrainOutcome) -> list[View]:
     deltas = outcome.curves.get("camera_deltas")
     if deltas is None:
-        return scene.train_views
-    d = torch.tensor(deltas, dtype=torch.float64)
+        return views
+    d, knots = torch.tensor(deltas, dtype=torch.float64), np.asarray(outcome.curves["camera_knots"])
     with torch.no_grad():
-        return [replace(v, c2w=refine_c2w(v.c2w, d[k])) for k, v in enumerate(scene.train_views)]
+        return [replace(v, c2w=correct_c2w(v.c2w, correction_at(knots, d, v.index))) for v in views]
+
+
+def refined_train_views(scene: SplatScene, outcome: TrainOutcome) -> list[View]:
+    """The training views at the poses training ended with (``refine_cameras``), else as they were."""
+    return _corrected(scene.train_views, outcome)
 
 
 def corrected_test_views(scene: SplatScene, outcome: TrainOutcome) -> list[View]:
-    """The held-out views moved the way training moved their nearest training view in flight order (dataset
-    index; the earlier one on a tie): ``c2w' = (T_j' T_j^-1) c2w``, the neighbour's correction in the world frame.
-    No held-out pixel is used, and a drift of the whole frame during training moves the held-out views with it.
-    Without ``refine_cameras``: the views as they were."""
-    if outcome.curves.get("camera_deltas") is None or not scene.train_views:
-        return scene.test_views
-    refined = refined_train_views(scene, outcome)
-    idx = np.array([v.index for v in scene.train_views])
-    out = []
-    for v in scene.test_views:
-        j = int(np.argmin(np.abs(idx - v.index)))
-        world = refined[j].c2w @ torch.linalg.inv(scene.train_views[j].c2w)
-        out.append(replace(v, c2w=world @ v.c2w))
-    return out
+    """The held-out views moved the way training moved the training poses around them: the correction
+    interpolated at their dataset index between the neighbouring knots (with one knot per training view: between
+    the training views before and after them in the flight). No held-out pixel is used, and a drift of the whole
+    frame during training moves the held-out views with it. Without ``refine_cameras``: the views as they were."""
+    return _corrected(scene.test_views, outcome)
 
 
 def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: TrainConfig,
@@ -299,8 +294,8 @@ def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: Tr
                          config.refine_steps, bg, outcome.backend)
     summary = registration_summary(scene, config)
     if outcome.curves.get("camera_deltas") is not None:
-        summary += ("; the training poses were refined during training and each test view moved with its nearest "
-                    "training view's correction")
+        summary += ("; the training poses were refined during training and each test view moved with the "
+                    "training views' corrections around it")
     if progress:
         print(f"evaluate: {summary}", file=sys.stderr, flush=True)
     return {"psnr": res["psnr"], "ssim": res["ssim"], "test_images": [v.name for v in scene.test_views],

@@ -44,10 +44,14 @@ class TrainConfig:
     densify: bool = False
     """adaptive density control (clone, split, prune)"""
     refine_cameras: bool = False
-    """optimise the training poses too (an se(3) correction per view); the held-out views then take the
-    correction of their nearest training view in flight order (:func:`server.splat.api.corrected_test_views`)"""
+    """optimise the training poses too (world-frame corrections along the flight, see camera_span); the held-out
+    views then take the correction interpolated at their place in the flight, no held-out pixel used
+    (:func:`server.splat.api.corrected_test_views`)"""
     camera_lr: float = 1e-4
     """Adam's rate of the training poses' corrections (with refine_cameras; radians and scene units)"""
+    camera_span: int = 0
+    """frames (dataset index) between two pose corrections, each view's interpolated between its two (0: one per
+    training view)"""
     test_pose_refinement: Literal["auto", "on", "off"] = "auto"
     """refine each held-out view's pose with the Gaussians frozen before scoring it; auto: where the poses were
     estimated from the images alone (``--poses none``), not where they rest on the dataset's (odometry priors or

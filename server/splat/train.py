@@ -81,6 +81,34 @@ def refine_c2w(c2w: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
     return c2w @ upd
 
 
+def correct_c2w(c2w: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+    """A training pose's correction in the world frame: the rotation turned by ``exp(delta[:3])`` about the camera
+    centre, the centre moved by ``delta[3:]`` (so corrections of cameras that face different ways interpolate)."""
+    top = torch.cat([so3_exp(delta[:3]) @ c2w[:3, :3], (c2w[:3, 3] + delta[3:])[:, None]], 1)
+    return torch.cat([top, c2w[3:]], 0)
+
+
+def correction_knots(indices: list[int], span: int) -> np.ndarray:
+    """Where the training poses' corrections live along the flight (dataset indices): one per training view
+    (``span`` 0), else every ``span`` frames from the first training view past the last."""
+    idx = np.asarray(indices)
+    if len(idx) and idx.min() < 0:
+        raise ValueError("camera refinement needs each view's dataset index")
+    if span <= 0:
+        return np.unique(idx)
+    return np.arange(idx.min(), idx.max() + span, span)
+
+
+def correction_at(knots: np.ndarray, deltas: torch.Tensor, index: int) -> torch.Tensor:
+    """The correction at dataset ``index``: linear between its two neighbouring knots, the end knot's past the
+    ends."""
+    if len(knots) == 1:
+        return deltas[0]
+    k = int(np.clip(np.searchsorted(knots, index, side="right") - 1, 0, len(knots) - 2))
+    w = float(np.clip((index - knots[k]) / (knots[k + 1] - knots[k]), 0.0, 1.0))
+    return (1 - w) * deltas[k] + w * deltas[k + 1]
+
+
 def viewmat_of(c2w: torch.Tensor) -> torch.Tensor:
     """World-to-camera of a rigid camera-to-world (differentiable)."""
     r, t = c2w[:3, :3], c2w[:3, 3]
@@ -267,9 +295,15 @@ def default_lrs(scene_scale: float) -> dict[str, float]:
 def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float], scene_scale: float,
         seed: int = 0, ssim_lambda: float = 0.2, sh_degree: int | None = None, sh_every: int | None = None,
         strategy: DensifyStrategy | None = None, refine_cameras: bool = False, camera_lr: float = 1e-4,
+        camera_span: int = 0,
         means_lr_final: float = 0.01, lr_final: float = 1.0, background: torch.Tensor | None = None,
         backend: str = "auto", progress: bool = True, step0: int = 0, schedule: int | None = None) -> dict:
     """Optimise ``g`` in place on ``views``; returns curves, timings and (when refined) the camera corrections.
+
+    ``refine_cameras``: the training poses are optimised too, at ``camera_lr``, as world-frame corrections
+    (:func:`correct_c2w`) on knots along the flight (:func:`correction_knots`: one per view, or every
+    ``camera_span`` frames with each view's interpolated between its two, so views seen once or never share their
+    neighbours' steps); ``camera_knots`` and ``camera_deltas`` in the result.
 
     Learning rates decay exponentially over the run: the means' to ``means_lr_final`` of their start (as 3DGS),
     every other group's to ``lr_final`` of its start (1.0: constant, as 3DGS). A run that continues an earlier one
@@ -292,7 +326,8 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     for k in g.params():
         setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().to(dev).clone()))
     opt = make_optimizer(g, lrs)
-    deltas = torch.zeros(len(views), 6, dtype=torch.float64, requires_grad=True, device=dev)
+    knots = correction_knots([v.index for v in views], camera_span) if refine_cameras else np.zeros(1, int)
+    deltas = torch.zeros(len(knots), 6, dtype=torch.float64, requires_grad=True, device=dev)
     cam_opt = torch.optim.Adam([deltas], lr=camera_lr) if refine_cameras else None
     max_deg = g.sh_degree if sh_degree is None else min(sh_degree, g.sh_degree)
     total = schedule or step0 + iterations
@@ -310,7 +345,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
             order = list(rng.permutation(len(views)))
         v = views[order.pop()]
         deg = min(max_deg, (step0 + step) // sh_every)
-        c2w = refine_c2w(v.c2w, deltas[v_index(views, v)]) if refine_cameras else None
+        c2w = correct_c2w(v.c2w, correction_at(knots, deltas, v.index)) if refine_cameras else None
         t1 = time.perf_counter()
         res = render_view(g, v, c2w, deg, background, backend)
         loss = photometric_loss(res.image, v.image, ssim_lambda)
@@ -341,14 +376,8 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         setattr(g, k, getattr(g, k).detach().to(host))
     return {"loss": losses, "psnr": psnrs, "seconds": seconds, "render_seconds": t_render,
             "it_per_s": iterations / seconds if seconds > 0 else 0.0, "events": events,
-            "camera_deltas": deltas.detach().cpu().numpy().tolist() if refine_cameras else None}
-
-
-def v_index(views: list[View], v: View) -> int:
-    for i, w in enumerate(views):
-        if w is v:
-            return i
-    raise KeyError(v.name)
+            "camera_deltas": deltas.detach().cpu().numpy().tolist() if refine_cameras else None,
+            "camera_knots": knots.tolist() if refine_cameras else None}
 
 
 def downscaled(view: View, factor: int) -> View:
