@@ -345,14 +345,16 @@ def test_camera_lr_reaches_the_training_poses(synthetic, tmp_path: Path) -> None
     root, (pts, cols, poses, cam, names) = synthetic
     ds = open_dataset(root / "data")
     align = _align_dir(tmp_path / "align", pts, cols, poses, cam, names, [i for i in range(len(names)) if i % 8])
-    shifts = []
-    for lr, span in ((0.0, 0), (1e-4, 0), (1e-3, 0), (1e-3, 4)):
+    shifts, turns = [], []
+    for lr, span, rot_lr in ((0.0, 0, None), (1e-4, 0, None), (1e-3, 0, None), (1e-3, 4, None), (1e-3, 4, 0.0)):
         cfg = TrainConfig(iterations=30, max_size=None, sh_degree=0, max_gaussians=1000, refine_steps=0,
-                          refine_cameras=True, camera_lr=lr, camera_span=span)
+                          refine_cameras=True, camera_lr=lr, camera_span=span, camera_rot_lr=rot_lr)
         scene = prepare_scene(ds, align, cfg)
         outcome = train(scene, cfg, progress=False)
-        after = refined_train_views(scene, outcome)
-        shifts.append(max(float((a.c2w - b.c2w).abs().max()) for a, b in zip(after, scene.train_views, strict=True)))
+        pairs = list(zip(refined_train_views(scene, outcome), scene.train_views, strict=True))
+        shifts.append(max(float((a.c2w[:3, 3] - b.c2w[:3, 3]).abs().max()) for a, b in pairs))
+        turns.append(max(float((a.c2w[:3, :3] - b.c2w[:3, :3]).abs().max()) for a, b in pairs))
     assert shifts[0] == 0.0 and 0 < shifts[1] < shifts[2] and shifts[3] > 0, shifts
+    assert turns[0] == 0.0 and turns[3] > 0 and turns[4] == 0.0 and shifts[4] > 0, turns  # camera_rot_lr 0: no turn
     out = train_dataset(ds, align, tmp_path / "out", cfg, progress=False)
     assert "each test view moved with the training views' corrections around it" in out["test_view_registration"]

@@ -257,7 +257,8 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
     res = fit(g, scene.train_views, n_it, lrs, scene.scene_scale, seed=config.seed + step0,
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
               means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras,
-              camera_lr=config.camera_lr, camera_span=config.camera_span, background=bg,
+              camera_lr=config.camera_lr, camera_span=config.camera_span,
+              camera_rot_lr=config.camera_rot_lr, background=bg,
               backend=backend, progress=progress, step0=step0, schedule=total)
     return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes)
 

@@ -49,6 +49,8 @@ class TrainConfig:
     (:func:`server.splat.api.corrected_test_views`)"""
     camera_lr: float = 1e-4
     """Adam's rate of the training poses' corrections (with refine_cameras; radians and scene units)"""
+    camera_rot_lr: float | None = None
+    """Adam's rate of the corrections' rotations (radians); none: camera_lr"""
     camera_span: int = 0
     """frames (dataset index) between two pose corrections, each view's interpolated between its two (0: one per
     training view)"""

@@ -295,12 +295,13 @@ def default_lrs(scene_scale: float) -> dict[str, float]:
 def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float], scene_scale: float,
         seed: int = 0, ssim_lambda: float = 0.2, sh_degree: int | None = None, sh_every: int | None = None,
         strategy: DensifyStrategy | None = None, refine_cameras: bool = False, camera_lr: float = 1e-4,
-        camera_span: int = 0,
+        camera_span: int = 0, camera_rot_lr: float | None = None,
         means_lr_final: float = 0.01, lr_final: float = 1.0, background: torch.Tensor | None = None,
         backend: str = "auto", progress: bool = True, step0: int = 0, schedule: int | None = None) -> dict:
     """Optimise ``g`` in place on ``views``; returns curves, timings and (when refined) the camera corrections.
 
-    ``refine_cameras``: the training poses are optimised too, at ``camera_lr``, as world-frame corrections
+    ``refine_cameras``: the training poses are optimised too, at ``camera_lr`` (their rotations at
+    ``camera_rot_lr``, default the same), as world-frame corrections
     (:func:`correct_c2w`) on knots along the flight (:func:`correction_knots`: one per view, or every
     ``camera_span`` frames with each view's interpolated between its two, so views seen once or never share their
     neighbours' steps); ``camera_knots`` and ``camera_deltas`` in the result.
@@ -327,8 +328,10 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().to(dev).clone()))
     opt = make_optimizer(g, lrs)
     knots = correction_knots([v.index for v in views], camera_span) if refine_cameras else np.zeros(1, int)
-    deltas = torch.zeros(len(knots), 6, dtype=torch.float64, requires_grad=True, device=dev)
-    cam_opt = torch.optim.Adam([deltas], lr=camera_lr) if refine_cameras else None
+    rot = torch.zeros(len(knots), 3, dtype=torch.float64, requires_grad=True, device=dev)
+    shift = torch.zeros(len(knots), 3, dtype=torch.float64, requires_grad=True, device=dev)
+    cam_opt = torch.optim.Adam([{"params": [rot], "lr": camera_lr if camera_rot_lr is None else camera_rot_lr},
+                                {"params": [shift], "lr": camera_lr}]) if refine_cameras else None
     max_deg = g.sh_degree if sh_degree is None else min(sh_degree, g.sh_degree)
     total = schedule or step0 + iterations
     sh_every = sh_every or max(1, total // (max_deg + 1))
@@ -345,7 +348,8 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
             order = list(rng.permutation(len(views)))
         v = views[order.pop()]
         deg = min(max_deg, (step0 + step) // sh_every)
-        c2w = correct_c2w(v.c2w, correction_at(knots, deltas, v.index)) if refine_cameras else None
+        c2w = correct_c2w(v.c2w, correction_at(knots, torch.cat([rot, shift], 1), v.index)) if refine_cameras \
+            else None
         t1 = time.perf_counter()
         res = render_view(g, v, c2w, deg, background, backend)
         loss = photometric_loss(res.image, v.image, ssim_lambda)
@@ -376,7 +380,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         setattr(g, k, getattr(g, k).detach().to(host))
     return {"loss": losses, "psnr": psnrs, "seconds": seconds, "render_seconds": t_render,
             "it_per_s": iterations / seconds if seconds > 0 else 0.0, "events": events,
-            "camera_deltas": deltas.detach().cpu().numpy().tolist() if refine_cameras else None,
+            "camera_deltas": torch.cat([rot, shift], 1).detach().cpu().numpy().tolist() if refine_cameras else None,
             "camera_knots": knots.tolist() if refine_cameras else None}
 
 
