@@ -23,7 +23,8 @@ peer features + matching + mapping), ATE against the dataset's true poses (none 
 from the images; ``prior``: kept their odometry prior), held-out PSNR/SSIM; then the ratios against (c) and, per
 scene, which of issue 12's targets each row misses (:func:`misses`), and the time per stage. The rows run one after
 another in this process, so machine load is shared alike; the local engine is used so Prefect's start-up (5-15 s)
-does not blur the stage times. A row that raises is reported as failed and the run goes on.
+does not blur the stage times, and the trainer's kernels are loaded before the first row. A row that raises is
+reported as failed and the run goes on.
 """
 
 from __future__ import annotations
@@ -261,6 +262,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"--only {a.only}: rows are {','.join(ROWS)}", file=sys.stderr)
         return 2
     configure_prefect(a.out / ".cache")
+    from server.splat.cpu import warm_up
+
+    # numba's kernels loaded (or compiled) before the first row, so the first scene's first row does not pay it
+    print(f"trainer kernels ready in {warm_up():.1f} s (outside every row's time)", flush=True)
     results: dict[str, dict[str, dict]] = {}
     for sc in scenes:
         out = a.out if len(scenes) == 1 else a.out / sc.name
