@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/end_to_end.py [--dataset fox | --datasets fox,castle,entry,tum,demo]
                                               [--max-size 512] [--iterations N] [--out out/bench_e2e]
-                                              [--only a,kf,b,c] [--json FILE]
+                                              [--only a,kf,b,c] [--json FILE] [--set KEY=VALUE ...]
 
 A scene is a short name (``fox``, ``castle`` = strecha_castle_p19, ``entry`` = strecha_entry_p10, ``tum`` =
 tum_fr3_office_seq with its fr3 intrinsics, all in ../shared/data; ``demo`` = the built-in warehouse flight) or a
@@ -84,10 +84,10 @@ def resolve_scene(name: str) -> Scene:
 
 
 def ours(scene: Scene, out: Path, strategy: str, max_size: int, iterations: int | None,
-         views: str = "all") -> dict:
+         views: str = "all", settings: dict | None = None) -> dict:
     from server.align.api import read_alignment
 
-    changes = {"select.strategy": strategy, "align.max_size": max_size, "train.max_size": max_size,
+    changes = {**(settings or {}), "select.strategy": strategy, "align.max_size": max_size, "train.max_size": max_size,
                "align.views": views}
     if iterations is not None:
         changes["train.iterations"] = iterations
@@ -105,8 +105,9 @@ def ours(scene: Scene, out: Path, strategy: str, max_size: int, iterations: int 
             "total": time.perf_counter() - t0, "stages": sec}
 
 
-def peer(scene: Scene, out: Path, max_size: int, iterations: int | None) -> dict:
-    """pycolmap exhaustive + incremental over every frame; the same trainer from its sparse points."""
+def peer(scene: Scene, out: Path, max_size: int, iterations: int | None, settings: dict | None = None) -> dict:
+    """pycolmap exhaustive + incremental over every frame; the same trainer (``settings``' train.* too) from its
+    sparse points."""
     from server.align.api import AlignResult, write_alignment
     from server.align.sfm import run_sfm
     from server.splat.api import TrainConfig, evaluate, export, prepare_scene, train
@@ -131,7 +132,8 @@ def peer(scene: Scene, out: Path, max_size: int, iterations: int | None) -> dict
     out.mkdir(parents=True, exist_ok=True)
     write_alignment(res, out)
     kw = {"max_size": max_size} if iterations is None else {"max_size": max_size, "iterations": iterations}
-    tcfg = TrainConfig(**kw)
+    tcfg = override(TrainConfig(**kw), {k.partition(".")[2]: v for k, v in (settings or {}).items()
+                                         if k.startswith("train.")})
     t0 = time.perf_counter()
     scene = prepare_scene(ds, out, tcfg)
     outcome = train(scene, tcfg, progress=True)
@@ -188,12 +190,14 @@ def misses(rows: dict[str, dict]) -> dict[str, list[str]]:
     return out
 
 
-def run_scene(scene: Scene, out: Path, todo: set[str], max_size: int, iterations: int | None) -> dict[str, dict]:
+def run_scene(scene: Scene, out: Path, todo: set[str], max_size: int, iterations: int | None,
+              settings: dict | None = None) -> dict[str, dict]:
     """The rows of ``todo`` on one scene, one after another; a row that raises is kept as its error."""
-    jobs = {"a": lambda: ours(scene, out / "a_bow", "bow", max_size, iterations),
-            "kf": lambda: ours(scene, out / "kf_bow", "bow", max_size, iterations, views="keyframes"),
-            "b": lambda: ours(scene, out / "b_complete", "complete", max_size, iterations),
-            "c": lambda: peer(scene, out / "c_peer", max_size, iterations)}
+    jobs = {"a": lambda: ours(scene, out / "a_bow", "bow", max_size, iterations, settings=settings),
+            "kf": lambda: ours(scene, out / "kf_bow", "bow", max_size, iterations, views="keyframes",
+                               settings=settings),
+            "b": lambda: ours(scene, out / "b_complete", "complete", max_size, iterations, settings=settings),
+            "c": lambda: peer(scene, out / "c_peer", max_size, iterations, settings)}
     rows: dict[str, dict] = {}
     for key in ("a", "kf", "b", "c"):
         if key not in todo:
@@ -208,8 +212,9 @@ def run_scene(scene: Scene, out: Path, todo: set[str], max_size: int, iterations
     return rows
 
 
-def print_table(results: dict[str, dict[str, dict]], max_size: int) -> None:
-    print(f"\nend to end, max side {max_size} px, 2-core CPU, local engine")
+def print_table(results: dict[str, dict[str, dict]], max_size: int, settings: dict | None = None) -> None:
+    print(f"\nend to end, max side {max_size} px, 2-core CPU, local engine"
+          + (f", settings {settings}" if settings else ""))
     print(f"{'scene':<20} {'method':<34} {'kf':>4} {'views':>5} {'pairs':>6} {'reg':>4} {'prior':>5} {'ATE %':>6} "
           f"{'geom s':>7} {'train s':>7} {'eval s':>7} {'total s':>7} {'PSNR':>6} {'SSIM':>6}")
     for scene, rows in results.items():
@@ -240,6 +245,16 @@ def print_table(results: dict[str, dict[str, dict]], max_size: int) -> None:
                                                           if v is not None))
 
 
+def _setting(text: str) -> tuple[str, object]:
+    key, eq, value = text.partition("=")
+    if not eq or not key:
+        raise ValueError(f"--set {text!r}: expected KEY=VALUE")
+    try:
+        return key, json.loads(value)
+    except ValueError:
+        return key, value
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--dataset", default=None, help="one scene (a short name or a dataset path; default fox)")
@@ -250,7 +265,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=REPO / "out" / "bench_e2e")
     ap.add_argument("--only", default="a,kf,b,c")
     ap.add_argument("--json", type=Path, default=None, help="the rows by scene, rewritten after every scene")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a RunConfig setting for our rows, e.g. train.max_gaussians=20000 (train.* ones for the "
+                         "peer's trainer too); repeatable")
     a = ap.parse_args(argv)
+    try:
+        settings = dict(_setting(x) for x in a.set)
+    except ValueError as e:
+        print(str(e), file=sys.stderr)
+        return 2
     names = a.datasets.split(",") if a.datasets else [a.dataset or "fox"]
     try:
         scenes = [resolve_scene(n) for n in names]
@@ -269,12 +292,12 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, dict[str, dict]] = {}
     for sc in scenes:
         out = a.out if len(scenes) == 1 else a.out / sc.name
-        results[sc.name] = run_scene(sc, out, todo, a.max_size, a.iterations)
-        print_table({sc.name: results[sc.name]}, a.max_size)
+        results[sc.name] = run_scene(sc, out, todo, a.max_size, a.iterations, settings)
+        print_table({sc.name: results[sc.name]}, a.max_size, settings)
         if a.json:
             a.json.write_text(json.dumps(results, indent=2, default=float))
     if len(scenes) > 1:
-        print_table(results, a.max_size)
+        print_table(results, a.max_size, settings)
     return 0
 
 
