@@ -22,7 +22,9 @@ held-out PSNR / SSIM. Targets on 2 cores: every view posed, total <= 2x flight, 
 ``--budgets`` / ``--variant``: then the train stage alone on each mission's run folder (or, with ``--reuse DIR``,
 on ``DIR/NAME`` without running the pipeline), one child per Gaussian budget or settings variant: iterations,
 learning-rate factor, Gaussians, train s, peak memory, held-out PSNR / SSIM and the PSNR of 24 training views
-(under- or over-fitting); ``--true-poses`` adds each variant on the simulator's true poses.
+(under- or over-fitting); ``--true-poses`` adds each variant on the simulator's true poses. A variant that refines
+the training cameras (``refine_cameras=true``) also prints both PSNRs at the alignment's poses, how far the cameras
+moved and their centres' error against the simulator's truth before and after.
 """
 
 from __future__ import annotations
