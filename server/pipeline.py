@@ -238,11 +238,27 @@ def pointmap_path(config: RunConfig, run_dir: Path, ds: Dataset, a: str, b: str)
     """Where the pointmaps of pair (a, b) are cached: keyed by both images' files, the backend and the size, so
     a file there was made from these very images (the streaming server computes them while the drone flies)."""
     key = [a, b, config.align.backend, str(config.align.max_size)]
+    if odometry_seed(config, ds, a, b) is not None:  # a pair that failed before may pose from the seed now
+        key.append("seeded")
     for n in (a, b):
         st = ds.frames[ds.index_of(n)].path.stat()
         key.append(f"{st.st_size}:{st.st_mtime_ns}")
     safe = hashlib.sha1("|".join(key).encode()).hexdigest()[:16]
     return cache_dir(run_dir) / "pointmaps" / f"{safe}.npz"
+
+
+def odometry_seed(config: RunConfig, ds: Dataset, a: str, b: str) -> np.ndarray | None:
+    """Pose of frame ``b``'s camera in frame ``a``'s from the dataset's odometry, for a pointmap backend that
+    starts from it where image matching fails (``uses_seed``); None unless the run uses odometry priors."""
+    from server.pointmaps.base import get_backend_class
+
+    _, backend = resolve(config, ds)
+    if not get_backend_class(backend).uses_seed or resolve_poses(config, ds)[0] != "prior":
+        return None
+    pa, pb = (ds.frames[ds.index_of(n)].c2w for n in (a, b))
+    if pa is None or pb is None:
+        return None
+    return np.linalg.inv(pa) @ pb
 
 
 def pointmap_pairs(config: RunConfig, run_dir: Path) -> list[tuple[int, int]]:
@@ -325,7 +341,8 @@ def pointmap(config: RunConfig, run_dir: Path, i: int, j: int) -> str:
     out = pointmap_path(config, run_dir, ds, ps.keyframes[i], ps.keyframes[j])
     _, backend = resolve(config, ds)
     vi, vj = (_pair_view(config, ds, ps.keyframes[k]) for k in (i, j))
-    pm = _backend(run_dir, backend, config.align.max_size).infer(vi, vj, i, j)
+    pm = _backend(run_dir, backend, config.align.max_size).infer(
+        vi, vj, i, j, seed=odometry_seed(config, ds, ps.keyframes[i], ps.keyframes[j]))
     out.parent.mkdir(parents=True, exist_ok=True)
     pm.save(out)  # keeps the backend's relative pose and pair score, which the aligner needs
     return str(out)
@@ -383,7 +400,9 @@ def align(config: RunConfig, run_dir: Path) -> dict:
     stats["wall_seconds"] = time.perf_counter() - t0
     log(f"align (poses {stats.get('poses')}: {stats.get('poses_source')}): "
         f"{stats.get('n_registered')}/{stats.get('n_views')} views registered, "
-        f"{stats.get('n_placed_by_prior', 0)} placed by their prior, {len(result.points)} points "
+        f"{stats.get('n_placed_by_prior', 0)} placed by their prior"
+        + (f" ({stats['n_pairs_seeded']} pairs posed by ICP from the odometry)" if stats.get("n_pairs_seeded") else "")
+        + f", {len(result.points)} points "
         f"({stats.get('points_source')}), ATE {_pct(stats.get('ate_estimated'))} over the estimated views, "
         f"{_pct(stats.get('ate_all'))} over all")
     return json.loads(json.dumps(stats, default=json_default))

@@ -137,3 +137,78 @@ def test_pointmap_file_round_trip(tmp_path, two_views):
     (tmp_path / "bad.npz").write_bytes(b"junk")
     with pytest.raises(InputError, match="bad.npz"):
         PairPointmap.load(tmp_path / "bad.npz")
+
+
+def _textureless(v: View) -> View:
+    """``v`` with its image blanked (no SIFT features) and its depth kept: image matching fails, ICP need not."""
+    return View(v.name, np.full_like(v.image, 0.5), v.camera, v.depth, v.c2w_gt)
+
+
+def _nudge(t: np.ndarray, shift: float, deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    out = t.copy()
+    out[:3, :3] = r @ t[:3, :3]
+    out[:3, 3] += shift
+    return out
+
+
+def test_depth_backend_poses_from_the_odometry_seed_where_matching_fails():
+    """A pair of the demo flight that SIFT + PnP cannot pose (frames 13 and 25, a turn): it fails without a seed
+    (score 0); from the odometry's relative pose the ICP poses it closer to the truth than the odometry, and the
+    file says it was seeded; a seed past ``seed_max_baseline`` is refused, not kept."""
+    from server.config import RunConfig
+    from shared.datasets import open_dataset
+    from tests.procs import WAREHOUSE
+
+    ds = open_dataset(WAREHOUSE)
+    names = ["images/000013.jpg", "images/000025.jpg"]
+    vi, vj = load_views(ds, names, RunConfig().align.max_size, progress=False)
+    a, b = (ds.index_of(n) for n in names)
+    odo = invert_pose(ds.frames[a].c2w) @ ds.frames[b].c2w
+    truth = invert_pose(ds.true_pose(a)) @ ds.true_pose(b)
+    failed = get_backend("depth").infer(vi, vj, 0, 1)
+    assert failed.weight == 0 and failed.T_ij is None and not failed.seeded
+    pm = get_backend("depth").infer(vi, vj, 0, 1, seed=odo)
+    assert pm.seeded and pm.weight > 0 and pm.metric
+    err = np.linalg.norm(pm.T_ij[:3, 3] - truth[:3, 3])
+    assert err < 0.01 and err < 0.5 * np.linalg.norm(odo[:3, 3] - truth[:3, 3])
+    assert _rot_deg(pm.T_ij[:3, :3], truth[:3, :3]) < 0.1
+    far = get_backend("depth", seed_max_baseline=0.3).infer(vi, vj, 0, 1, seed=odo)  # the pair is 0.64 m apart
+    assert far.T_ij is None and not far.seeded
+
+
+def test_depth_backend_refuses_a_seed_on_planar_depth(two_views):
+    """ICP would slide along near-planar depth (this scene's, by the normals' spread), ending wherever the seed
+    put it: a seeded pair there fails instead of keeping the seed as a measurement."""
+    t, _, _ = _truth(two_views)
+    pm = get_backend("depth").infer(two_views[0], _textureless(two_views[1]), 0, 1, seed=_nudge(t, 0.02, 1.0))
+    assert pm.T_ij is None and not pm.seeded and pm.weight == 0
+
+
+def test_seeded_flag_round_trips(tmp_path, two_views):
+    pm = get_backend("depth").infer(two_views[0], two_views[1], 0, 1)
+    pm.seeded = True
+    pm.save(tmp_path / "p.npz")
+    assert PairPointmap.load(tmp_path / "p.npz").seeded is True
+
+
+def test_the_run_seeds_pairs_only_with_odometry_priors(tmp_path):
+    """``server.pipeline.odometry_seed``: the odometry's relative pose where the run uses it as priors (the demo
+    flight, ``--align.poses auto``), none with ``--align.poses none``; and the pair's cache file differs, so a
+    pair that failed before seeding existed is inferred again."""
+    from dataclasses import replace
+
+    from server import pipeline
+    from server.config import RunConfig
+    from tests.procs import WAREHOUSE
+
+    cfg = RunConfig(dataset=str(WAREHOUSE))
+    ds = pipeline.open_run_dataset(cfg)
+    a, b = "images/000013.jpg", "images/000025.jpg"
+    seed = pipeline.odometry_seed(cfg, ds, a, b)
+    want = invert_pose(ds.frames[ds.index_of(a)].c2w) @ ds.frames[ds.index_of(b)].c2w
+    np.testing.assert_allclose(seed, want)
+    plain = replace(cfg, align=replace(cfg.align, poses="none"))
+    assert pipeline.odometry_seed(plain, ds, a, b) is None
+    assert pipeline.pointmap_path(cfg, tmp_path, ds, a, b) != pipeline.pointmap_path(plain, tmp_path, ds, a, b)

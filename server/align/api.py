@@ -159,6 +159,8 @@ def align_pointmaps(views: list[View], pointmaps: list[PairPointmap], poses: str
     placed = al.placed_by_prior if al.placed_by_prior is not None else np.zeros(len(views), bool)
     stats = {"n_views": len(views), **_pose_stats(al.c2w, views, reg & ~placed, placed), "n_pairs": len(pointmaps),
              "n_pairs_used": len(al.edges), "dropped_pairs": [[int(i), int(j)] for i, j in al.dropped],
+             # used pairs whose relative pose the backend refined from the odometry (matching failed on them)
+             "n_pairs_seeded": sum(bool(p.seeded) for p in al.edges),
              "seconds": t_align + t_fuse, "route": "pointmaps",
              "backend": None, "poses": poses, "solver": cfg.solver.method,
              "seconds_detail": {"align": t_align, "fusion": t_fuse}, "n_points": len(pts),

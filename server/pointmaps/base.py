@@ -29,6 +29,7 @@ class PairPointmap:
     T_ij: np.ndarray | None = None
     score: float | None = None  # pair quality for the spanning tree (default: summed confidence)
     metric: bool = False  # T_ij and the points are in metres (depth backend), not up to scale
+    seeded: bool = False  # T_ij was refined from the odometry's relative pose, image matching having failed
 
     def validate(self, name: str | None = None) -> PairPointmap:
         """Raise InputError naming the pair when shapes disagree or values are not finite."""
@@ -56,7 +57,8 @@ class PairPointmap:
                  pts_j=self.pts_j.astype(np.float32), conf_i=self.conf_i.astype(np.float32),
                  conf_j=self.conf_j.astype(np.float32),
                  T_ij=np.full((4, 4), np.nan) if self.T_ij is None else np.asarray(self.T_ij, np.float64),
-                 score=np.nan if self.score is None else float(self.score), metric=bool(self.metric))
+                 score=np.nan if self.score is None else float(self.score), metric=bool(self.metric),
+                 seeded=bool(self.seeded))
 
     @classmethod
     def load(cls, path) -> PairPointmap:  # noqa: ANN001
@@ -67,7 +69,7 @@ class PairPointmap:
             sc = float(z["score"]) if "score" in z else float("nan")
             pm = cls(int(z["i"]), int(z["j"]), z["pts_i"], z["pts_j"], z["conf_i"], z["conf_j"],
                      None if np.isnan(t).any() else t, None if np.isnan(sc) else sc,
-                     bool(z["metric"]) if "metric" in z else False)
+                     bool(z["metric"]) if "metric" in z else False, bool(z["seeded"]) if "seeded" in z else False)
         except (OSError, KeyError, ValueError) as e:
             raise InputError(f"{path}: not a pointmap file ({e})") from e
         return pm.validate(str(path))
@@ -81,8 +83,11 @@ class PointmapBackend:
     """Turns a pair of views into a :class:`PairPointmap`."""
 
     name = "base"
+    uses_seed = False  # whether :meth:`infer` can start from the odometry's relative pose (``seed``)
 
-    def infer(self, vi, vj, i: int, j: int) -> PairPointmap:  # noqa: ANN001 - server.views.View
+    def infer(self, vi, vj, i: int, j: int, seed: np.ndarray | None = None) -> PairPointmap:  # noqa: ANN001
+        """The pair's pointmaps; ``seed`` (4x4, pose of camera j in camera i from the dataset's odometry, metres)
+        is given only to backends with ``uses_seed`` when the run uses odometry priors."""
         raise NotImplementedError
 
 
@@ -121,18 +126,24 @@ def check_pair_views(vi, vj) -> None:  # noqa: ANN001
                          f"({vi.image.shape[1]}x{vi.image.shape[0]} vs {vj.image.shape[1]}x{vj.image.shape[0]})")
 
 
-def get_backend(spec: str, **kwargs) -> PointmapBackend:
-    """``"stereo"`` | ``"depth"`` | ``"onnx:MODEL.onnx"`` to a backend instance."""
+def get_backend_class(spec: str) -> type[PointmapBackend]:
+    """The class of backend ``spec`` (``"stereo"`` | ``"depth"`` | ``"onnx:MODEL.onnx"``)."""
     if spec == "stereo":
         from server.pointmaps.stereo import StereoBackend
 
-        return StereoBackend(**kwargs)
+        return StereoBackend
     if spec == "depth":
         from server.pointmaps.depth import DepthBackend
 
-        return DepthBackend(**kwargs)
+        return DepthBackend
     if spec.startswith("onnx:"):
         from server.pointmaps.onnx import OnnxBackend
 
-        return OnnxBackend(spec[5:], **kwargs)
+        return OnnxBackend
     raise InputError(f"unknown pointmap backend {spec!r} (stereo, depth, onnx:MODEL.onnx)")
+
+
+def get_backend(spec: str, **kwargs) -> PointmapBackend:
+    """``"stereo"`` | ``"depth"`` | ``"onnx:MODEL.onnx"`` to a backend instance."""
+    cls = get_backend_class(spec)
+    return cls(spec[5:], **kwargs) if spec.startswith("onnx:") else cls(**kwargs)

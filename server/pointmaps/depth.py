@@ -5,7 +5,14 @@ so Eq. 10 pair scales come out near 1. Confidence: 1 where depth is valid, 0 els
 Settings measured on a simulated warehouse flight (``exploregs simulate --world warehouse --max-time 60``, 96
 keyframes, 149 selector pairs, 320x240, depth invalid beyond 8 m so far walls give no 3-D points): i->j only,
 30 inliers, SIFT contrast 0.04 posed 44 pairs; both ways, 20 inliers, contrast 0.02 pose 84, median rotation error
-0.49 deg against the simulator's poses (0.41 before)."""
+0.49 deg against the simulator's poses (0.41 before).
+
+Where SIFT + PnP fail (a white wall, a floor, a fast turn) and the run has odometry priors, the ICP starts from the
+odometry's relative pose instead (``seed_max_baseline``: cameras at most that far apart, where the drift between
+them is small against the ICP's reach; ``seeded`` in the pair's file, counted by the aligner). On the demo flight's
+19 pairs that matching lost: odometry 0.8 cm median error, ICP from it 0.2 cm (worst 0.6 cm, fitness 0.29-0.92);
+on 150 of warehouse:0's: 1.8 -> 0.2 cm, but 12-21 cm left on revisits 6-10 m apart, where the odometry had
+drifted 22-24 cm (beyond the 3 m default). Planar depth (which ICP slides along) is refused, not kept at the seed."""
 
 from __future__ import annotations
 
@@ -72,10 +79,11 @@ class DepthBackend(PointmapBackend):
     """Back-projected depth maps (simulated or a depth camera)."""
 
     name = "depth"
+    uses_seed = True
 
     def __init__(self, n_features: int = 3000, min_inliers: int = 20, contrast: float = 0.02, icp: bool = True,
                  icp_voxel: float = 0.02, min_fitness: float = 0.2, icp_iterations: int = 20,
-                 icp_coarse: bool = True, icp_tolerance: float = 1e-4) -> None:
+                 icp_coarse: bool = True, icp_tolerance: float = 1e-4, seed_max_baseline: float = 3.0) -> None:
         self.n_features = n_features
         self.min_inliers = min_inliers
         self.contrast = contrast  # SIFT contrast threshold (OpenCV's default 0.04 finds too few on renders)
@@ -87,6 +95,7 @@ class DepthBackend(PointmapBackend):
         # relative change of fitness and RMSE that ends a stage early (Open3D's default 1e-6 before): 1e-4 cut the
         # ICP time by 22-48% on four datasets' pairs with the same pose errors (README, "Whole missions")
         self.icp_tolerance = icp_tolerance
+        self.seed_max_baseline = seed_max_baseline  # metres; 0: never start the ICP from the odometry (module docs)
         self._cache = ViewCache()  # per view: SIFT features and the ICP cloud, reused across its pairs
         # wall seconds spent so far per phase (features: SIFT, cache misses only; match: matching and PnP;
         # icp: clouds and ICP; maps: the pair's pointmaps)
@@ -106,10 +115,12 @@ class DepthBackend(PointmapBackend):
 
         return self._cache.get(("cloud", v.name, round(voxel, 4)), make)
 
-    def refine(self, vi, vj, i: int, j: int, t_ij: np.ndarray) -> tuple[np.ndarray, float]:  # noqa: ANN001
+    def refine(self, vi, vj, i: int, j: int, t_ij: np.ndarray, seeded: bool = False  # noqa: ANN001
+               ) -> tuple[np.ndarray, float]:
         """Point-to-plane ICP (Tukey loss, coarse then fine) of view j's depth cloud onto view i's, from
         ``t_ij``; returns (pose of j in i, share of j's points with a partner). On a 30 s warehouse flight it
-        took the median translation error of PnP from 16 mm to 1.3 mm for ~0.15 s per pair."""
+        took the median translation error of PnP from 16 mm to 1.3 mm for ~0.15 s per pair. On (near-)planar
+        depth PnP's pose is kept (fitness 1), an odometry seed (``seeded``) refused (fitness 0)."""
         from open3d.pipelines import registration as reg
 
         z = vi.depth[vi.depth > 0]
@@ -119,7 +130,8 @@ class DepthBackend(PointmapBackend):
             return t_ij, 0.0
         nrm = np.asarray(ci.normals)
         if np.linalg.eigvalsh(nrm.T @ nrm / len(nrm))[0] < 0.02:
-            return t_ij, 1.0  # (near-)planar scene: point-to-plane ICP would slide along it; keep PnP's pose
+            # (near-)planar scene: point-to-plane ICP would slide along it; keep PnP's pose, refuse a seed
+            return t_ij, 0.0 if seeded else 1.0
         stop = reg.ICPConvergenceCriteria(relative_fitness=self.icp_tolerance, relative_rmse=self.icp_tolerance,
                                           max_iteration=self.icp_iterations)
         t = t_ij
@@ -130,7 +142,7 @@ class DepthBackend(PointmapBackend):
             reg.TukeyLoss(k=voxel / 2)), stop)
         return np.asarray(r.transformation), float(r.fitness)
 
-    def infer(self, vi, vj, i: int, j: int) -> PairPointmap:  # noqa: ANN001
+    def infer(self, vi, vj, i: int, j: int, seed: np.ndarray | None = None) -> PairPointmap:  # noqa: ANN001
         check_pair_views(vi, vj)
         for v in (vi, vj):
             if v.depth is None:
@@ -148,6 +160,12 @@ class DepthBackend(PointmapBackend):
             t_ij, fitness = self.refine(vi, vj, i, j, t_ij)
             if fitness < self.min_fitness:
                 t_ij = None
+        seeded = False
+        if t_ij is None and seed is not None and self.icp and self.seed_max_baseline > 0 and \
+                np.linalg.norm(np.asarray(seed)[:3, 3]) <= self.seed_max_baseline:
+            t_ij, fitness = self.refine(vi, vj, i, j, np.asarray(seed, np.float64), seeded=True)
+            t_ij, seeded = (t_ij, True) if fitness >= self.min_fitness else (None, False)
+            n_in = self.min_inliers  # the least a matched pair scores: seeded pairs come last in the spanning tree
         t3 = time.perf_counter()
         for k, dt in (("features", t1 - t0), ("match", t2 - t1), ("icp", t3 - t2)):
             self.seconds[k] += dt
@@ -161,6 +179,6 @@ class DepthBackend(PointmapBackend):
         cj = (vj.depth > 0).astype(np.float64)
         pi[ci == 0] = 0.0
         pj[cj == 0] = 0.0
-        pm = PairPointmap(i, j, pi, pj, ci, cj, t_ij, float(n_in), metric=True).validate()
+        pm = PairPointmap(i, j, pi, pj, ci, cj, t_ij, float(n_in), metric=True, seeded=seeded).validate()
         self.seconds["maps"] += time.perf_counter() - t3
         return pm

@@ -111,7 +111,7 @@ class OnnxBackend(PointmapBackend):
         res = self.session.run(list(OUTPUTS), {"img1": x1, "img2": x2})
         return dict(zip(OUTPUTS, res, strict=True))
 
-    def infer(self, vi, vj, i: int, j: int) -> PairPointmap:  # noqa: ANN001
+    def infer(self, vi, vj, i: int, j: int, seed: np.ndarray | None = None) -> PairPointmap:  # noqa: ANN001
         check_pair_views(vi, vj)
         x1, s1, o1 = dust3r_preprocess(vi.image, self.size)
         x2, s2, o2 = dust3r_preprocess(vj.image, self.size)

@@ -272,7 +272,7 @@ class StereoBackend(PointmapBackend):
     def features(self, view, idx: int) -> tuple:  # noqa: ANN001
         return self._cache.get(view.name, lambda: _sift(to_gray_u8(view.image), self.cfg.n_features))
 
-    def infer(self, vi, vj, i: int, j: int) -> PairPointmap:  # noqa: ANN001
+    def infer(self, vi, vj, i: int, j: int, seed: np.ndarray | None = None) -> PairPointmap:  # noqa: ANN001
         check_pair_views(vi, vj)
         h, w = vi.image.shape[:2]
         m = match_pair(vi.image, vj.image, vi.camera, vj.camera, self.cfg,
