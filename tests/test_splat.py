@@ -291,3 +291,44 @@ def test_rasterize_checks_colour_shape() -> None:
     m, q, s, o, sh = g.render_args()
     with pytest.raises(InputError, match="SH colors"):
         rasterize(m, q, s, o, sh, torch.eye(4), torch.eye(3), 8, 8, sh_degree=2)
+
+
+def test_fill_points_cover_what_the_cloud_misses() -> None:
+    """A camera at the origin looking down +z at a cloud over the left half of its view (depths 2 and 4 m): every
+    16-pixel cell of the right half gets one point on its centre ray at the 95th-percentile depth with the
+    image's colour there, the covered left half none; a view the cloud covers entirely gets none."""
+    from server.splat.api import fill_points
+
+    w, h, f, cell = 64, 48, 50.0, 16
+    K = torch.tensor([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1.0]])
+    img = torch.zeros(h, w, 3)
+    img[:, w // 2:] = torch.tensor([0.2, 0.4, 0.6])
+    view = View("v", img, K, torch.eye(4, dtype=torch.float64))
+    u, v = np.meshgrid(np.arange(0, w // 2) + 0.5, np.arange(h) + 0.5)
+    z = np.where(u < w // 4, 2.0, 4.0)
+    cloud = np.stack([(u - w / 2) / f * z, (v - h / 2) / f * z, z], -1).reshape(-1, 3)
+    pts, cols = fill_points([view], cloud, cell)
+    assert len(pts) == (w // 2 // cell) * (h // cell)
+    np.testing.assert_allclose(pts[:, 2], np.percentile(cloud[:, 2], 95))
+    px = f * pts[:, 0] / pts[:, 2] + w / 2
+    py = f * pts[:, 1] / pts[:, 2] + h / 2
+    assert np.all(px > w / 2) and np.allclose((px - w / 2) % cell, cell / 2) and np.allclose(py % cell, cell / 2)
+    np.testing.assert_allclose(cols, np.tile([0.2, 0.4, 0.6], (len(cols), 1)), atol=1e-6)
+    u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    full = np.stack([(u - w / 2) / f * 3, (v - h / 2) / f * 3, np.full_like(u, 3.0)], -1).reshape(-1, 3)
+    assert len(fill_points([view], full, cell)[0]) == 0
+
+
+def test_fill_keeps_the_budget_and_says_how_many(synthetic, tmp_path: Path) -> None:
+    """``fill_cell`` on a run whose cloud lost half the scene: Gaussians are added, the initial ones stay within
+    the budget, and train.json says how many filled."""
+    root, (pts, cols, poses, cam, names) = synthetic
+    ds = open_dataset(root / "data")
+    half = pts[:, 0] < np.median(pts[:, 0])
+    align = _align_dir(tmp_path / "align", pts[half], cols[half], poses, cam, names,
+                       [i for i in range(len(names)) if i % 8])
+    cfg = TrainConfig(iterations=3, max_size=None, sh_degree=0, max_gaussians=300, fill_cell=8, refine_steps=0)
+    train_dataset(ds, align, tmp_path / "t", cfg, progress=False)
+    t = json.loads((tmp_path / "t" / "train.json").read_text())
+    assert t["fill"]["cell"] == 8 and t["fill"]["gaussians"] > 0
+    assert t["initial_gaussians"] <= 300

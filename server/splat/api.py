@@ -59,6 +59,8 @@ class TrainOutcome:
     backend: str
     warm_start: dict | None = None
     """what a warm start began from (see :class:`WarmStart`); none: the Gaussians came from the cloud alone"""
+    fill: dict | None = None
+    """with ``fill_cell``: the cell size and how many Gaussians covered what the cloud missed"""
 
     def history(self, n: int = 100) -> dict[str, list[float]]:
         """The training loss and training-view PSNR per step, averaged down to at most ``n`` points each."""
@@ -124,6 +126,46 @@ def extend_model(prior: Gaussians, points: np.ndarray, colors: np.ndarray | None
     merged = {k: torch.cat([getattr(base, k), getattr(add, k)], 0) for k in PARAM_NAMES if k != "shN"}
     merged["shN"] = torch.cat([base.shN[:, :d], add.shN[:, :d]], 0)
     return Gaussians(**merged), len(far)
+
+
+def fill_points(views: list[View], points: np.ndarray, cell: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points for the parts of the training views the cloud leaves empty: per view, each ``cell`` x ``cell``
+    pixel cell that no point of ``points`` projects into (in front of the camera) gets one point on its centre
+    ray at the view's far depth (the 95th percentile of its cloud points' depths) with the mean colour of the
+    cell; returns ``(points, colours)`` (empty when everything is covered). The initial Gaussians then cover
+    every pixel, as the sparse SfM points' large Gaussians do for COLMAP-initialised splats."""
+    out_p, out_c = [], []
+    pts = np.asarray(points, np.float64)
+    for v in views:
+        w2c = np.linalg.inv(v.c2w.numpy().astype(np.float64))
+        pc = pts @ w2c[:3, :3].T + w2c[:3, 3]
+        z = pc[:, 2]
+        front = z > 1e-6
+        if not front.any():
+            continue
+        K = v.K.numpy().astype(np.float64)
+        u = K[0, 0] * pc[front, 0] / z[front] + K[0, 2]
+        w = K[1, 1] * pc[front, 1] / z[front] + K[1, 2]
+        inside = (u >= 0) & (u < v.width) & (w >= 0) & (w < v.height)
+        gw, gh = -(-v.width // cell), -(-v.height // cell)
+        hit = np.zeros((gh, gw), bool)
+        hit[(w[inside] // cell).astype(int), (u[inside] // cell).astype(int)] = True
+        if hit.all() or not inside.any():
+            continue
+        far = float(np.percentile(z[front][inside], 95))
+        cy, cx = np.nonzero(~hit)
+        px = np.minimum((cx + 0.5) * cell, v.width - 0.5)
+        py = np.minimum((cy + 0.5) * cell, v.height - 0.5)
+        rays = np.stack([(px - K[0, 2]) / K[0, 0], (py - K[1, 2]) / K[1, 1], np.ones_like(px)], 1)
+        c2w = v.c2w.numpy().astype(np.float64)
+        out_p.append((rays * far) @ c2w[:3, :3].T + c2w[:3, 3])
+        img = v.image.numpy()
+        cols = np.array([img[y * cell:(y + 1) * cell, x * cell:(x + 1) * cell].reshape(-1, 3).mean(0)
+                         for y, x in zip(cy, cx, strict=True)])
+        out_c.append(cols)
+    if not out_p:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.concatenate(out_p), np.concatenate(out_c)
 
 
 def _view(dataset: Dataset, i: int, cam: Camera, c2w: np.ndarray, max_size: int | None, where: str) -> View:
@@ -237,7 +279,7 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
     _set_threads(config)
     backend = pick_backend(config.rasterizer)
     total, budget, rate = schedule(config, len(scene.train_views))
-    step0, warm_notes = 0, None
+    step0, warm_notes, fill = 0, None, None
     if warm is not None:
         g, added = extend_model(warm.gaussians, scene.points, scene.colors, scene.confidence, config, budget) \
             if extend else (warm.gaussians.detach(), 0)
@@ -247,6 +289,8 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
     else:
         g = init_from_points(scene.points, scene.colors, scene.confidence, budget, config.sh_degree,
                              config.init_opacity, config.seed)
+        if config.fill_cell > 0:
+            g, fill = _with_fill(g, scene, config, budget)
     n_it = total - step0 if iterations is None else iterations
     n0 = len(g)
     lrs = {k: v * rate * config.lr_scale * (config.means_lr_scale if k == "means" else 1.0)
@@ -258,7 +302,24 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
               means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras, background=bg,
               backend=backend, progress=progress, step0=step0, schedule=total)
-    return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes)
+    return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes, fill)
+
+
+def _with_fill(g: Gaussians, scene: SplatScene, config: TrainConfig, budget: int) -> tuple[Gaussians, dict]:
+    """``g`` plus Gaussians for what the cloud misses (:func:`fill_points`), their scales from their own spacing;
+    the cloud's Gaussians give way past the budget; returns the model and a note (cell, how many added)."""
+    pts, cols = fill_points(scene.train_views, g.means.numpy(), config.fill_cell)
+    if len(pts) < 2:
+        return g, {"cell": config.fill_cell, "gaussians": 0}
+    add = init_from_points(pts, cols, None, min(len(pts), budget // 2), config.sh_degree, config.init_opacity,
+                           config.seed, name="fill points")
+    if len(g) + len(add) > budget:
+        g = g.subset(torch.from_numpy(np.sort(downsample(g.means.numpy().astype(np.float64), budget - len(add),
+                                                           None, config.seed))))
+    d = min(g.shN.shape[1], add.shN.shape[1])
+    merged = {k: torch.cat([getattr(g, k), getattr(add, k)], 0) for k in PARAM_NAMES if k != "shN"}
+    merged["shN"] = torch.cat([g.shN[:, :d], add.shN[:, :d]], 0)
+    return Gaussians(**merged), {"cell": config.fill_cell, "gaussians": len(add)}
 
 
 def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: TrainConfig,
@@ -333,7 +394,7 @@ def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: Trai
     out = {"psnr": ev["psnr"], "ssim": ev["ssim"], "iterations": outcome.iterations,
            "seconds": round(outcome.seconds, 3), "gaussians": len(outcome.gaussians),
            "it_per_s": round(outcome.it_per_s, 3), "test_images": ev["test_images"],
-           "initial_gaussians": outcome.initial_gaussians, "rasterizer": outcome.backend,
+           "initial_gaussians": outcome.initial_gaussians, "fill": outcome.fill, "rasterizer": outcome.backend,
            "resolution": scene.notes["resolution"], "train_views": scene.notes["train_views"],
            "pose_source": scene.notes["pose_source"], "test_view_registration": ev["test_view_registration"],
            "registration": ev["registration"],
