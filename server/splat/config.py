@@ -80,10 +80,11 @@ class TrainConfig:
     """CPU threads of torch and the numba kernels; none: torch's default"""
     init_opacity: float = 0.1
     """opacity of the initial Gaussians"""
-    fill_cell: int = 0
-    """cover what the cloud misses: every cell of this many pixels of a training view that no cloud point
-    projects into gets a Gaussian along its centre ray, at the far depth (the view's 95th-percentile cloud depth)
-    in the image's colour there (sky, far walls, what stereo could not match); 0: off"""
+    fill_cell: int = 16
+    """cover what the cloud misses: every cell of this many pixels of a training view that no initial Gaussian
+    projects into gets one on its centre ray, at the far depth (the view's 95th-percentile cloud depth) in the
+    image's colour there (sky, far walls, what stereo could not match); 0: off. 16 gained on all six scenes
+    measured (+0.18 to +1.99 dB; 8 and 32 each lost most of it on one scene: README, "Every scene, one table")"""
     warm_start: bool = True
     """where the run folder holds a model trained while the drone flew (the streaming server's), start from it,
     extended where the final cloud reaches further, instead of from the cloud alone"""
