@@ -212,7 +212,8 @@ def test_train_dataset_end_to_end(synthetic, tmp_path: Path) -> None:
     assert out["test_view_registration"].startswith("poses were given") and "no test-time pose refinement" in \
         out["test_view_registration"]
     assert out["psnr"] > 22, out["psnr"]
-    assert load_ply(tmp_path / "out" / "splat.ply").means.shape == (len(pts), 3)
+    # every cloud point and the cells of the views it leaves empty (fill_cell), nothing else
+    assert load_ply(tmp_path / "out" / "splat.ply").means.shape == (len(pts) + out["fill"]["gaussians"], 3)
     # the same run again with the same seed gives the same numbers (repeatable)
     again = train_dataset(ds, align, tmp_path / "out2", cfg, progress=False)
     assert again["psnr"] == out["psnr"] and again["loss_curve"] == out["loss_curve"]
