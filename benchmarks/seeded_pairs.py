@@ -12,6 +12,7 @@ line per pair (fitness, baseline, odometry and ICP errors) and the medians by ba
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import numpy as np
@@ -50,13 +51,15 @@ def main(argv: list[str] | None = None) -> int:
         truth = invert_pose(ds.true_pose(ia)) @ ds.true_pose(ib)
         odo = invert_pose(ds.frames[ia].c2w) @ ds.frames[ib].c2w
         vi, vj = (pipeline._pair_view(cfg, ds, ps.keyframes[k]) for k in (i, j))
+        t0 = time.perf_counter()
         t, fitness = backend.refine(vi, vj, i, j, odo, seeded=True)
+        dt = time.perf_counter() - t0
         e0, a0 = _error(odo, truth)
         e1, a1 = _error(t, truth)
         base = float(np.linalg.norm(truth[:3, 3]))
-        rows.append((fitness, base, e0, e1, a0, a1))
+        rows.append((fitness, base, e0, e1, a0, a1, dt))
         print(f"({i},{j}) fitness {fitness:.2f} baseline {base:.2f} m: odometry {100 * e0:.1f} cm {a0:.2f} deg -> "
-              f"ICP {100 * e1:.1f} cm {a1:.2f} deg", flush=True)
+              f"ICP {100 * e1:.1f} cm {a1:.2f} deg ({1e3 * dt:.0f} ms)", flush=True)
         if a.limit and len(rows) >= a.limit:
             break
     if not rows:
@@ -69,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         if k.any():
             print(f"baseline <= {bound} m: {k.sum()} of {len(r)} pairs at fitness >= {backend.min_fitness}; median "
                   f"error odometry {100 * np.median(r[k, 2]):.1f} cm -> ICP {100 * np.median(r[k, 3]):.1f} cm, worst "
-                  f"ICP {100 * r[k, 3].max():.1f} cm / {r[k, 5].max():.2f} deg")
+                  f"ICP {100 * r[k, 3].max():.1f} cm / {r[k, 5].max():.2f} deg; {1e3 * np.mean(r[k, 6]):.0f} ms a pair")
     return 0
 
 

@@ -12,7 +12,9 @@ odometry's relative pose instead (``seed_max_baseline``: cameras at most that fa
 them is small against the ICP's reach; ``seeded`` in the pair's file, counted by the aligner). On the demo flight's
 19 pairs that matching lost: odometry 0.8 cm median error, ICP from it 0.2 cm (worst 0.6 cm, fitness 0.29-0.92);
 on 150 of warehouse:0's: 1.8 -> 0.2 cm, but 12-21 cm left on revisits 6-10 m apart, where the odometry had
-drifted 22-24 cm (beyond the 3 m default). Planar depth (which ICP slides along) is refused, not kept at the seed."""
+drifted 22-24 cm. Each seeded ICP costs ~0.1 s: at 3 m warehouse:0 seeded 494 of its 1594 pairs and its
+pointmaps took 252 s instead of 150 s (2.01x the flight in all); the default 1 m keeps the neighbours in time.
+Planar depth (which ICP slides along) is refused, not kept at the seed."""
 
 from __future__ import annotations
 
@@ -83,7 +85,7 @@ class DepthBackend(PointmapBackend):
 
     def __init__(self, n_features: int = 3000, min_inliers: int = 20, contrast: float = 0.02, icp: bool = True,
                  icp_voxel: float = 0.02, min_fitness: float = 0.2, icp_iterations: int = 20,
-                 icp_coarse: bool = True, icp_tolerance: float = 1e-4, seed_max_baseline: float = 3.0) -> None:
+                 icp_coarse: bool = True, icp_tolerance: float = 1e-4, seed_max_baseline: float = 1.0) -> None:
         self.n_features = n_features
         self.min_inliers = min_inliers
         self.contrast = contrast  # SIFT contrast threshold (OpenCV's default 0.04 finds too few on renders)
