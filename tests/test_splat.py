@@ -375,9 +375,10 @@ def test_fill_points_cover_what_the_cloud_misses() -> None:
     u, v = np.meshgrid(np.arange(0, w // 2) + 0.5, np.arange(h) + 0.5)
     z = np.where(u < w // 4, 2.0, 4.0)
     cloud = np.stack([(u - w / 2) / f * z, (v - h / 2) / f * z, z], -1).reshape(-1, 3)
-    pts, cols = fill_points([view], cloud, cell)
+    pts, cols, sizes = fill_points([view], cloud, cell)
     assert len(pts) == (w // 2 // cell) * (h // cell)
     np.testing.assert_allclose(pts[:, 2], np.percentile(cloud[:, 2], 95))
+    np.testing.assert_allclose(sizes, cell * pts[:, 2] / f)
     px = f * pts[:, 0] / pts[:, 2] + w / 2
     py = f * pts[:, 1] / pts[:, 2] + h / 2
     assert np.all(px > w / 2) and np.allclose((px - w / 2) % cell, cell / 2) and np.allclose(py % cell, cell / 2)
@@ -385,6 +386,38 @@ def test_fill_points_cover_what_the_cloud_misses() -> None:
     u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     full = np.stack([(u - w / 2) / f * 3, (v - h / 2) / f * 3, np.full_like(u, 3.0)], -1).reshape(-1, 3)
     assert len(fill_points([view], full, cell)[0]) == 0
+
+
+@pytest.mark.parametrize("depth", ["far", "local"])
+def test_fill_levels_fill_holes_inside_covered_cells(depth: str) -> None:
+    """Two levels (16 then 8 px): the cloud covers the left half but for one 8-pixel hole inside a covered
+    16-pixel cell; the empty 16-pixel cells of the right half get one point each at the far depth, the hole one
+    8-pixel point (at the far depth, or with ``local`` at the depth of the surface around it), nothing else."""
+    from server.splat.api import fill_points
+
+    w, h, f = 64, 48, 50.0
+    K = torch.tensor([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1.0]])
+    view = View("v", torch.full((h, w, 3), 0.5), K, torch.eye(4, dtype=torch.float64))
+    u, v = np.meshgrid(np.arange(0, w // 2) + 0.5, np.arange(h) + 0.5)
+    keep = ~((u > 8) & (u < 16) & (v > 8) & (v < 16))
+    u, v = u[keep], v[keep]
+    z = np.where(u < w // 4, 2.0, 4.0)
+    cloud = np.stack([(u - w / 2) / f * z, (v - h / 2) / f * z, z], -1).reshape(-1, 3)
+    far = np.percentile(z, 95)
+    pts, _, sizes = fill_points([view], cloud, 16, levels=2, depth=depth)
+    assert len(pts) == 6 + 1
+    px, py = f * pts[:, 0] / pts[:, 2] + w / 2, f * pts[:, 1] / pts[:, 2] + h / 2
+    hole = np.flatnonzero(px < w / 2)
+    assert len(hole) == 1 and np.allclose([px[hole[0]], py[hole[0]]], [12, 12])
+    np.testing.assert_allclose(pts[hole, 2], 2.0 if depth == "local" else far)
+    np.testing.assert_allclose(sizes[hole], 8 * pts[hole, 2] / f)
+    np.testing.assert_allclose(np.delete(pts[:, 2], hole), far)
+    np.testing.assert_allclose(np.delete(sizes, hole), 16 * far / f)
+    # the first level further off (far_factor) and one level as before: the hole is not filled
+    pts3, _, _ = fill_points([view], cloud, 16, levels=1, far_factor=3.0)
+    assert len(pts3) == 6 and np.allclose(pts3[:, 2], 3 * far)
+    with pytest.raises(InputError, match="cannot be halved"):
+        fill_points([view], cloud, 12, levels=4)
 
 
 def test_fill_keeps_the_budget_and_says_how_many(synthetic, tmp_path: Path) -> None:

@@ -128,14 +128,34 @@ def extend_model(prior: Gaussians, points: np.ndarray, colors: np.ndarray | None
     return Gaussians(**merged), len(far)
 
 
-def fill_points(views: list[View], points: np.ndarray, cell: int) -> tuple[np.ndarray, np.ndarray]:
-    """Points for the parts of the training views the cloud leaves empty: per view, each ``cell`` x ``cell``
-    pixel cell that no point of ``points`` projects into (in front of the camera) gets one point on its centre
-    ray at the view's far depth (the 95th percentile of its cloud points' depths) with the mean colour of the
-    cell; returns ``(points, colours)`` (empty when everything is covered). The initial Gaussians then cover
-    every pixel, as the sparse SfM points' large Gaussians do for COLMAP-initialised splats."""
-    out_p, out_c = [], []
+def _block_max(a: np.ndarray, k: int) -> np.ndarray:
+    """``a`` reduced by the maximum over ``k`` x ``k`` blocks (the last row and column of blocks may be partial)."""
+    if k == 1:
+        return a
+    gh, gw = -(-a.shape[0] // k), -(-a.shape[1] // k)
+    pad = np.full((gh * k, gw * k), a.min(initial=0), a.dtype)
+    pad[:a.shape[0], :a.shape[1]] = a
+    return pad.reshape(gh, k, gw, k).max(axis=(1, 3))
+
+
+def fill_points(views: list[View], points: np.ndarray, cell: int, levels: int = 1, depth: str = "far",
+                far_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points for the parts of the training views the cloud leaves empty, on a quadtree of cells per view: each
+    ``cell`` x ``cell`` pixel cell that no point of ``points`` projects into (in front of the camera) gets one point
+    on its centre ray at the view's far depth (the 95th percentile of its cloud points' depths) times
+    ``far_factor``; with ``levels`` > 1, inside each cell the cloud does reach, every empty half-size cell gets one
+    too, down ``levels - 1`` halvings, at the far depth or (``depth`` "local") at the largest mean depth of the
+    cloud's points in the enclosing cell (the surface around the hole, or the background behind an edge). Each
+    point has the mean colour of its cell and a size, the cell's width at its depth. Returns ``(points, colours,
+    sizes)`` (empty when everything is covered). The initial Gaussians then cover every pixel, as the sparse SfM
+    points' large Gaussians do for COLMAP-initialised splats."""
+    if levels < 1 or cell % (1 << (levels - 1)):
+        raise InputError(f"fill: cell {cell} cannot be halved {levels - 1} times into whole pixels")
+    if depth not in ("far", "local"):
+        raise InputError(f"fill depth {depth!r}: expected far or local")
+    out_p, out_c, out_s = [], [], []
     pts = np.asarray(points, np.float64)
+    fine = cell >> (levels - 1)
     for v in views:
         w2c = np.linalg.inv(v.c2w.numpy().astype(np.float64))
         pc = pts @ w2c[:3, :3].T + w2c[:3, 3]
@@ -147,25 +167,46 @@ def fill_points(views: list[View], points: np.ndarray, cell: int) -> tuple[np.nd
         u = K[0, 0] * pc[front, 0] / z[front] + K[0, 2]
         w = K[1, 1] * pc[front, 1] / z[front] + K[1, 2]
         inside = (u >= 0) & (u < v.width) & (w >= 0) & (w < v.height)
-        gw, gh = -(-v.width // cell), -(-v.height // cell)
-        hit = np.zeros((gh, gw), bool)
-        hit[(w[inside] // cell).astype(int), (u[inside] // cell).astype(int)] = True
-        if hit.all() or not inside.any():
+        if not inside.any():
             continue
-        far = float(np.percentile(z[front][inside], 95))
-        cy, cx = np.nonzero(~hit)
-        px = np.minimum((cx + 0.5) * cell, v.width - 0.5)
-        py = np.minimum((cy + 0.5) * cell, v.height - 0.5)
-        rays = np.stack([(px - K[0, 2]) / K[0, 0], (py - K[1, 2]) / K[1, 1], np.ones_like(px)], 1)
+        zi = z[front][inside]
+        far = float(np.percentile(zi, 95))
+        cnt = np.zeros((-(-v.height // fine), -(-v.width // fine)))
+        dsum = np.zeros_like(cnt)
+        at = ((w[inside] // fine).astype(int), (u[inside] // fine).astype(int))
+        np.add.at(cnt, at, 1.0)
+        np.add.at(dsum, at, zi)
+        mean_depth = dsum / np.maximum(cnt, 1.0)
         c2w = v.c2w.numpy().astype(np.float64)
-        out_p.append((rays * far) @ c2w[:3, :3].T + c2w[:3, 3])
         img = v.image.numpy()
-        cols = np.array([img[y * cell:(y + 1) * cell, x * cell:(x + 1) * cell].reshape(-1, 3).mean(0)
-                         for y, x in zip(cy, cx, strict=True)])
-        out_c.append(cols)
+        parent_hit = None
+        for lvl in range(levels):
+            size = cell >> lvl
+            k = size // fine
+            hit = _block_max(cnt, k) > 0
+            if lvl == 0:
+                empty = ~hit
+                d_cell = np.full(hit.shape, far * far_factor)
+            else:
+                up = parent_hit.repeat(2, 0).repeat(2, 1)[:hit.shape[0], :hit.shape[1]]
+                empty = ~hit & up
+                local = _block_max(mean_depth, 2 * k).repeat(2, 0).repeat(2, 1)[:hit.shape[0], :hit.shape[1]]
+                d_cell = local if depth == "local" else np.full(hit.shape, far)
+            parent_hit = hit
+            if not empty.any():
+                continue
+            cy, cx = np.nonzero(empty)
+            d = d_cell[cy, cx]
+            px = np.minimum((cx + 0.5) * size, v.width - 0.5)
+            py = np.minimum((cy + 0.5) * size, v.height - 0.5)
+            rays = np.stack([(px - K[0, 2]) / K[0, 0], (py - K[1, 2]) / K[1, 1], np.ones_like(px)], 1)
+            out_p.append((rays * d[:, None]) @ c2w[:3, :3].T + c2w[:3, 3])
+            out_c.append(np.array([img[y * size:(y + 1) * size, x * size:(x + 1) * size].reshape(-1, 3).mean(0)
+                                   for y, x in zip(cy, cx, strict=True)]))
+            out_s.append(size * d / (0.5 * (K[0, 0] + K[1, 1])))
     if not out_p:
-        return np.zeros((0, 3)), np.zeros((0, 3))
-    return np.concatenate(out_p), np.concatenate(out_c)
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+    return np.concatenate(out_p), np.concatenate(out_c), np.concatenate(out_s)
 
 
 def _view(dataset: Dataset, i: int, cam: Camera, c2w: np.ndarray, max_size: int | None, where: str) -> View:
@@ -308,20 +349,24 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
 
 
 def _with_fill(g: Gaussians, scene: SplatScene, config: TrainConfig, budget: int) -> tuple[Gaussians, dict]:
-    """``g`` plus Gaussians for what the cloud misses (:func:`fill_points`), their scales from their own spacing;
-    the cloud's Gaussians give way past the budget; returns the model and a note (cell, how many added)."""
-    pts, cols = fill_points(scene.train_views, g.means.numpy(), config.fill_cell)
+    """``g`` plus Gaussians for what the cloud misses (:func:`fill_points`), each as wide as ``fill_scale`` times
+    its cell at its depth, at opacity ``fill_opacity``; the cloud's Gaussians give way past the budget; returns the
+    model and a note (cell, levels, how many added)."""
+    pts, cols, sizes = fill_points(scene.train_views, g.means.numpy(), config.fill_cell, config.fill_levels,
+                                   config.fill_depth, config.fill_far)
+    note = {"cell": config.fill_cell, "levels": config.fill_levels, "gaussians": 0}
     if len(pts) < 2:
-        return g, {"cell": config.fill_cell, "gaussians": 0}
-    add = init_from_points(pts, cols, None, min(len(pts), budget // 2), config.sh_degree, config.init_opacity,
-                           config.seed, name="fill points")
+        return g, note
+    opacity = config.init_opacity if config.fill_opacity is None else config.fill_opacity
+    add = init_from_points(pts, cols, None, min(len(pts), budget // 2), config.sh_degree, opacity, config.seed,
+                           name="fill points", sizes=config.fill_scale * sizes)
     if len(g) + len(add) > budget:
         g = g.subset(torch.from_numpy(np.sort(downsample(g.means.numpy().astype(np.float64), budget - len(add),
                                                            None, config.seed))))
     d = min(g.shN.shape[1], add.shN.shape[1])
     merged = {k: torch.cat([getattr(g, k), getattr(add, k)], 0) for k in PARAM_NAMES if k != "shN"}
     merged["shN"] = torch.cat([g.shN[:, :d], add.shN[:, :d]], 0)
-    return Gaussians(**merged), {"cell": config.fill_cell, "gaussians": len(add)}
+    return Gaussians(**merged), {**note, "gaussians": len(add)}
 
 
 def _corrected(views: list[View], outcome: TrainOutcome) -> list[View]:

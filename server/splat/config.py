@@ -85,6 +85,19 @@ class TrainConfig:
     projects into gets one on its centre ray, at the far depth (the view's 95th-percentile cloud depth) in the
     image's colour there (sky, far walls, what stereo could not match); 0: off. 16 gained on all six scenes
     measured (+0.18 to +1.99 dB; 8 and 32 each lost most of it on one scene: README, "Every scene, one table")"""
+    fill_levels: int = 1
+    """with fill_cell: quadtree levels of the fill; past the first, every empty half-size cell inside a cell the
+    cloud reaches gets a Gaussian too (holes in a surface, the background at an edge), down to
+    ``fill_cell / 2**(levels - 1)`` pixels"""
+    fill_depth: Literal["far", "local"] = "far"
+    """depth of the fill's finer levels: the view's far depth, or the largest mean depth of the cloud in the
+    enclosing cell"""
+    fill_far: float = 1.0
+    """the first level's cells (nothing of the cloud in them: sky, far walls) at this times the far depth"""
+    fill_scale: float = 1.0
+    """a fill Gaussian's standard deviation: this times its cell's width at its depth"""
+    fill_opacity: float | None = None
+    """opacity of the fill's Gaussians; none: init_opacity"""
     warm_start: bool = True
     """where the run folder holds a model trained while the drone flew (the streaming server's), start from it,
     extended where the final cloud reaches further, instead of from the cloud alone"""

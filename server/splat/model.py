@@ -111,10 +111,10 @@ def downsample(points: np.ndarray, budget: int, confidence: np.ndarray | None = 
 
 def init_from_points(points: np.ndarray, colors: np.ndarray | None = None, confidence: np.ndarray | None = None,
                      max_gaussians: int = 100_000, sh_degree: int = 3, init_opacity: float = 0.1,
-                     seed: int = 0, name: str = "points") -> Gaussians:
+                     seed: int = 0, name: str = "points", sizes: np.ndarray | None = None) -> Gaussians:
     """Gaussians at the points of a fused cloud: colours from the points, isotropic scales from the mean distance
-    to the 3 nearest neighbours, identity rotations, opacity ``init_opacity``; down-sampled to ``max_gaussians``
-    with :func:`downsample` (confidence-aware)."""
+    to the 3 nearest neighbours (or ``sizes``, one standard deviation per point), identity rotations, opacity
+    ``init_opacity``; down-sampled to ``max_gaussians`` with :func:`downsample` (confidence-aware)."""
     from scipy.spatial import cKDTree
 
     pts = np.asarray(points, np.float64)
@@ -135,9 +135,15 @@ def init_from_points(points: np.ndarray, colors: np.ndarray | None = None, confi
             raise InputError(f"{name}: confidence must be finite with one value per point")
     if max_gaussians < 1:
         raise InputError(f"max_gaussians must be positive, got {max_gaussians}")
+    if sizes is not None:
+        sizes = np.asarray(sizes, np.float64).reshape(-1)
+        if len(sizes) != len(pts) or not np.all(np.isfinite(sizes)) or not np.all(sizes > 0):
+            raise InputError(f"{name}: sizes must be finite, positive, one per point")
     keep = downsample(pts, max_gaussians, confidence, seed)
     pts, cols = pts[keep], cols[keep]
-    if len(pts) > 1:
+    if sizes is not None:
+        nn = sizes[keep]
+    elif len(pts) > 1:
         k = min(4, len(pts))
         d, _ = cKDTree(pts).query(pts, k=k)
         nn = np.sqrt((d[:, 1:] ** 2).mean(1))
