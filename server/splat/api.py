@@ -446,6 +446,14 @@ def export(outcome: TrainOutcome, out_dir: Path) -> None:
     save_splat(outcome.gaussians, Path(out_dir) / "splat.splat")
 
 
+def _fit_psnr(curve: list[float]) -> float | None:
+    """Mean training-view PSNR over the last tenth of the steps (each step's view before its update): how well
+    the model fits what it trains on, beside the held-out PSNR."""
+    if not curve:
+        return None
+    return round(float(np.mean(curve[-max(1, len(curve) // 10):])), 3)
+
+
 def _thin(curve: list[float], n: int = 100) -> list[float]:
     if len(curve) <= n:
         return [round(x, 5) for x in curve]
@@ -472,6 +480,7 @@ def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: Trai
            "registration": ev["registration"],
            "per_view": ev["per_view"], "lpips": ev["lpips"], "eval_seconds": round(time.perf_counter() - t_train, 3),
            "total_seconds": round(time.perf_counter() - t0, 3), "loss_curve": outcome.history()["loss"],
+           "train_psnr_end": _fit_psnr(outcome.curves["psnr"]),
            "densify_events": outcome.curves["events"], "config": asdict(config),
            "skipped_files": list(dataset.skipped)}
     write_json(Path(out_dir) / "train.json", out, default=float)
