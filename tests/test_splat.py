@@ -433,3 +433,29 @@ def test_fill_keeps_the_budget_and_says_how_many(synthetic, tmp_path: Path) -> N
     t = json.loads((tmp_path / "t" / "train.json").read_text())
     assert t["fill"]["cell"] == 8 and t["fill"]["gaussians"] > 0
     assert t["initial_gaussians"] <= 300
+
+
+def test_fill_gaussians_take_their_cells_size_and_opacity(synthetic, tmp_path: Path) -> None:
+    """The fill's Gaussians (the model's last ones before training) sit at :func:`fill_points`' points, each as wide
+    as ``fill_scale`` times its cell at its depth, at ``fill_opacity``; the cloud's keep ``init_opacity``."""
+    from server.splat.api import fill_points, train
+    from server.splat.model import init_from_points
+
+    root, (pts, cols, poses, cam, names) = synthetic
+    ds = open_dataset(root / "data")
+    half = pts[:, 0] < np.median(pts[:, 0])
+    align = _align_dir(tmp_path / "align", pts[half], cols[half], poses, cam, names,
+                       [i for i in range(len(names)) if i % 8])
+    cfg = TrainConfig(max_size=None, sh_degree=0, max_gaussians=100_000, fill_cell=16, fill_levels=2,
+                      fill_depth="local", fill_scale=0.5, fill_opacity=0.4, refine_steps=0)
+    scene = prepare_scene(ds, align, cfg)
+    out = train(scene, cfg, progress=False, iterations=0)
+    cloud = init_from_points(scene.points, scene.colors, None, cfg.max_gaussians, 0).means.numpy()
+    want, _, sizes = fill_points(scene.train_views, cloud, 16, 2, "local")
+    n = out.fill["gaussians"]
+    assert n == len(want) > 0 and out.fill["levels"] == 2 and len(out.gaussians) == len(cloud) + n
+    g = out.gaussians
+    np.testing.assert_allclose(g.means[-n:].numpy(), want, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(torch.exp(g.scales[-n:]).numpy(), np.repeat(0.5 * sizes[:, None], 3, 1), rtol=1e-5)
+    np.testing.assert_allclose(torch.sigmoid(g.opacities[-n:]).numpy(), 0.4, rtol=1e-5)
+    np.testing.assert_allclose(torch.sigmoid(g.opacities[:-n]).numpy(), cfg.init_opacity, rtol=1e-5)
