@@ -253,10 +253,12 @@ def _time_phases(acc: dict[str, float]) -> None:
     wrap(torch.optim.Adam, "step", "Adam")
 
 
-def train_case(dataset: str, align: str, out: str, iterations: int, threads: int, phases: bool = False) -> dict:
+def train_case(dataset: str, align: str, out: str, iterations: int, threads: int, phases: bool = False,
+               changes: dict | None = None) -> dict:
     """One run of the checkout this process imports (``sys.path[0]``), kernels warmed first: ``prepare_scene``,
     ``train`` (timed: wall and CPU seconds of this process, i.e. the loop and the initialisation), ``evaluate``.
-    ``phases``: the kernels' wall seconds per iteration too (their wrappers add a little time)."""
+    ``phases``: the kernels' wall seconds per iteration too (their wrappers add a little time); ``changes``:
+    ``TrainConfig`` settings changed from the defaults (``{"fill_cell": 0}``)."""
     import torch
 
     from server.splat.api import TrainConfig, evaluate, prepare_scene, train
@@ -267,6 +269,10 @@ def train_case(dataset: str, align: str, out: str, iterations: int, threads: int
     set_threads(threads)
     warm = warm_up()
     cfg = TrainConfig(iterations=iterations, threads=threads)
+    if changes:
+        from shared.config import override
+
+        cfg = override(cfg, changes)
     scene = prepare_scene(open_dataset(Path(dataset)), Path(align), cfg)
     acc: dict[str, float] = {}
     if phases:
@@ -282,8 +288,22 @@ def train_case(dataset: str, align: str, out: str, iterations: int, threads: int
             "phase_ms": {k: 1e3 * v / iterations for k, v in spent.items()}}
 
 
+def _variant(text: str) -> dict:
+    """``"fill_cell=0;coarse_fraction=0.5"`` as TrainConfig changes (values JSON where they parse, else text)."""
+    changes = {}
+    for item in filter(None, text.split(";")):
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise SystemExit(f"--variant {text!r}: expected KEY=VALUE[;KEY=VALUE...]")
+        try:
+            changes[key.strip()] = json.loads(value)
+        except ValueError:
+            changes[key.strip()] = value
+    return changes
+
+
 def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset: Path = CASTLE,
-              phases: bool = False) -> None:
+              phases: bool = False, variants: tuple[str, ...] = ()) -> None:
     import shutil
     import tempfile
 
@@ -299,9 +319,12 @@ def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset:
         arch = subprocess.run(["git", "-C", str(REPO), "archive", baseline], capture_output=True, check=True).stdout
         subprocess.run(["tar", "-x", "-C", str(old)], input=arch, check=True)
         rows = {}
-        for name, tree in ((f"before ({baseline})", old), ("this checkout", REPO)):
+        cases = [(f"before ({baseline})", old, ""), ("this checkout", REPO, "")]
+        cases += [(f"this, {v}", REPO, v) for v in variants]
+        for i, (name, tree, variant) in enumerate(cases):
             cmd = [sys.executable, str(Path(__file__).resolve()), "--train-case", str(tree), str(dataset), str(align),
-                   str(work / f"train_{tree.name}"), str(iterations), str(threads), str(int(phases))]
+                   str(work / f"train_{i}_{tree.name}"), str(iterations), str(threads), str(int(phases)),
+                   json.dumps(_variant(variant))]
             out = subprocess.run(cmd, capture_output=True, text=True, cwd=tree)
             if out.returncode != 0:
                 print(f"{name}: failed: {out.stderr.strip().splitlines()[-1:]}")
@@ -310,16 +333,18 @@ def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset:
             print(json.dumps({name: rows[name]}), file=sys.stderr)
     finally:
         shutil.rmtree(old, ignore_errors=True)
-    a, b = rows.values()
+    a, b = list(rows.values())[:2]
     print(f"\ntrainer on {dataset.name}: {iterations} iterations at {b['resolution']}, {b['gaussians']} Gaussians, "
           f"{b['train_views']} training views, {threads} threads (load avg {os.getloadavg()[0]:.1f} on "
           f"{os.cpu_count()} cores; CPU s: this process while training, all threads)")
-    print(f"{'trainer':<24} {'train s':>8} {'CPU s':>8} {'it/s':>6} {'CPU ms/it':>9} {'PSNR':>6} {'SSIM':>6}")
+    w = max(24, *(len(n) for n in rows))
+    print(f"{'trainer':<{w}} {'train s':>8} {'CPU s':>8} {'it/s':>6} {'CPU ms/it':>9} {'PSNR':>6} {'SSIM':>6}")
     for name, r in rows.items():
-        print(f"{name:<24} {r['seconds']:>8.1f} {r['cpu_seconds']:>8.1f} {iterations / r['seconds']:>6.2f} "
+        print(f"{name:<{w}} {r['seconds']:>8.1f} {r['cpu_seconds']:>8.1f} {iterations / r['seconds']:>6.2f} "
               f"{1e3 * r['cpu_seconds'] / iterations:>9.1f} {r['psnr']:>6.2f} {r['ssim']:>6.3f}")
-    print(f"speed-up {a['seconds'] / b['seconds']:.2f}x wall, {a['cpu_seconds'] / b['cpu_seconds']:.2f}x CPU; "
-          f"PSNR {b['psnr'] - a['psnr']:+.2f} dB")
+    for name, r in list(rows.items())[1:]:
+        print(f"{name}: speed-up {a['seconds'] / r['seconds']:.2f}x wall, {a['cpu_seconds'] / r['cpu_seconds']:.2f}x "
+              f"CPU against the baseline; PSNR {r['psnr'] - a['psnr']:+.2f} dB")
     if phases:
         print("\nper iteration, wall ms (2 threads, the kernels' own time; 'rest': torch autograd and glue)")
         labels = list(dict.fromkeys(lab for _, _, lab in PHASES)) + ["Adam"]
@@ -341,7 +366,9 @@ def main() -> int:
         sys.path.insert(0, sys.argv[2])  # the checkout under test (this one or the baseline's archive)
         for m in [m for m in sys.modules if m.split(".")[0] in ("server", "shared")]:
             del sys.modules[m]
-        print(json.dumps(train_case(*sys.argv[3:6], int(sys.argv[6]), int(sys.argv[7]), sys.argv[8:9] == ["1"])))
+        changes = json.loads(sys.argv[9]) if len(sys.argv) > 9 else None  # a baseline's train_case takes no changes
+        print(json.dumps(train_case(*sys.argv[3:6], int(sys.argv[6]), int(sys.argv[7]), sys.argv[8:9] == ["1"],
+                                    **({"changes": changes} if changes else {}))))
         return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--counts", type=int, nargs="+", default=[10_000, 50_000, 200_000])
@@ -360,9 +387,12 @@ def main() -> int:
     ap.add_argument("--train-iterations", type=int, default=400)
     ap.add_argument("--train-dataset", type=Path, default=CASTLE)
     ap.add_argument("--phases", action="store_true", help="--train: the kernels' ms per iteration too")
+    ap.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE[;KEY=VALUE...]",
+                    help="--train: one more row, this checkout with these TrainConfig settings (repeatable)")
     args = ap.parse_args()
     if args.train:
-        run_train(args.work, args.baseline, args.train_iterations, args.threads, args.train_dataset, args.phases)
+        run_train(args.work, args.baseline, args.train_iterations, args.threads, args.train_dataset, args.phases,
+                  tuple(args.variant))
         return 0
     if not args.no_speed:
         print_speed(run_speed(args.counts, args.reps, args.backends, args.threads), args.threads)

@@ -67,6 +67,40 @@ def test_three_gaussians_fit_target_image() -> None:
     assert before < 25 and after > 35, (before, after)
 
 
+def test_coarse_to_fine_trains_the_first_steps_on_filtered_views(monkeypatch) -> None:
+    import server.splat.train as train_mod
+
+    target_g = _three_gaussians()
+    K = torch.tensor([[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]])
+    view = View("t", torch.zeros(48, 64, 3), K, torch.eye(4, dtype=torch.float64))
+    with torch.no_grad():
+        view.image = render_view(target_g, view, background=torch.full((3,), 0.1)).image.contiguous()
+    sizes = []
+
+    def recorded(g, v, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
+        sizes.append((v.width, v.height))
+        return render_view(g, v, *a, **k)
+
+    monkeypatch.setattr(train_mod, "render_view", recorded)
+    g = _three_gaussians()
+    gen = torch.Generator().manual_seed(0)
+    g.means = g.means + 0.08 * torch.randn(3, 3, generator=gen)
+    g.sh0 = torch.zeros_like(g.sh0)
+    lrs = {"means": 5e-3, "scales": 2e-2, "quats": 1e-2, "opacities": 5e-2, "sh0": 2e-2}
+    out = fit(g, [view], 300, lrs, 1.0, ssim_lambda=0.0, background=torch.full((3,), 0.1), backend="cpu",
+              progress=False, means_lr_final=0.1, coarse_fraction=0.5)
+    assert sizes[:150] == [(32, 24)] * 150 and sizes[150:] == [(64, 48)] * 150
+    assert out["coarse_steps"] == 150
+    monkeypatch.undo()
+    after = psnr(render_view(g, view, background=torch.full((3,), 0.1)).image.numpy(), view.image.numpy())
+    assert after > 35, after
+    # a warm start past the coarse steps trains at full resolution only
+    sizes.clear()
+    monkeypatch.setattr(train_mod, "render_view", recorded)
+    out = fit(g, [view], 10, lrs, 1.0, backend="cpu", progress=False, coarse_fraction=0.5, step0=300, schedule=310)
+    assert sizes == [(64, 48)] * 10 and out["coarse_steps"] == 0
+
+
 def test_ply_and_splat_round_trip(tmp_path: Path) -> None:
     gen = torch.Generator().manual_seed(0)
     n = 50

@@ -302,7 +302,8 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
               means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras,
               camera_lr=config.camera_lr, camera_span=config.camera_span,
-              camera_rot_lr=config.camera_rot_lr, background=bg,
+              camera_rot_lr=config.camera_rot_lr, background=bg, coarse_factor=config.coarse_factor,
+              coarse_fraction=config.coarse_fraction,
               backend=backend, progress=progress, step0=step0, schedule=total)
     return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes, fill)
 

@@ -78,6 +78,11 @@ class TrainConfig:
     """background colour, RGB in [0, 1]"""
     threads: int | None = None
     """CPU threads of torch and the numba kernels; none: torch's default"""
+    coarse_fraction: float = 0.0
+    """the first fraction of the iterations trains on the views box-filtered by coarse_factor (coarse to fine:
+    fewer pixels and smaller footprints per step); 0: every step at full resolution"""
+    coarse_factor: int = 2
+    """the box filter's factor of the coarse steps"""
     init_opacity: float = 0.1
     """opacity of the initial Gaussians"""
     fill_cell: int = 16

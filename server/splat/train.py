@@ -297,7 +297,8 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         strategy: DensifyStrategy | None = None, refine_cameras: bool = False, camera_lr: float = 1e-4,
         camera_span: int = 0, camera_rot_lr: float | None = None,
         means_lr_final: float = 0.01, lr_final: float = 1.0, background: torch.Tensor | None = None,
-        backend: str = "auto", progress: bool = True, step0: int = 0, schedule: int | None = None) -> dict:
+        backend: str = "auto", progress: bool = True, step0: int = 0, schedule: int | None = None,
+        coarse_factor: int = 2, coarse_fraction: float = 0.0) -> dict:
     """Optimise ``g`` in place on ``views``; returns curves, timings and (when refined) the camera corrections.
 
     ``refine_cameras``: the training poses are optimised too, at ``camera_lr`` (their rotations at
@@ -309,7 +310,10 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     Learning rates decay exponentially over the run: the means' to ``means_lr_final`` of their start (as 3DGS),
     every other group's to ``lr_final`` of its start (1.0: constant, as 3DGS). A run that continues an earlier one
     (a warm start) runs ``iterations`` steps from step ``step0`` of a ``schedule``-step run (default
-    ``step0 + iterations``): its learning rates and SH degree start where that run's would be at ``step0``."""
+    ``step0 + iterations``): its learning rates and SH degree start where that run's would be at ``step0``.
+
+    Coarse to fine: the first ``coarse_fraction`` of the run's steps render and compare the views box-filtered by
+    ``coarse_factor`` (a quarter of the pixels at 2), the rest at full resolution."""
     from shared.progress import progress as make_bar
 
     torch.manual_seed(seed)
@@ -339,6 +343,8 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     decay_rest = lr_final ** (1.0 / max(1, total))
     for group in opt.param_groups:
         group["lr"] *= (decay if group["name"] == "means" else decay_rest) ** step0
+    n_coarse = int(coarse_fraction * total) if coarse_factor > 1 else 0
+    coarse = [downscaled(v, coarse_factor) for v in views] if step0 < n_coarse else views
     losses, psnrs, t_render, events = [], [], 0.0, []
     order: list[int] = []
     t0 = time.perf_counter()
@@ -346,7 +352,8 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     for step in bar:
         if not order:
             order = list(rng.permutation(len(views)))
-        v = views[order.pop()]
+        k = order.pop()
+        v = coarse[k] if step0 + step < n_coarse else views[k]
         deg = min(max_deg, (step0 + step) // sh_every)
         c2w = correct_c2w(v.c2w, correction_at(knots, torch.cat([rot, shift], 1), v.index)) if refine_cameras \
             else None
@@ -380,6 +387,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         setattr(g, k, getattr(g, k).detach().to(host))
     return {"loss": losses, "psnr": psnrs, "seconds": seconds, "render_seconds": t_render,
             "it_per_s": iterations / seconds if seconds > 0 else 0.0, "events": events,
+            "coarse_steps": max(0, min(iterations, n_coarse - step0)),
             "camera_deltas": torch.cat([rot, shift], 1).detach().cpu().numpy().tolist() if refine_cameras else None,
             "camera_knots": knots.tolist() if refine_cameras else None}
 
