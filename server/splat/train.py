@@ -344,7 +344,6 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     for group in opt.param_groups:
         group["lr"] *= (decay if group["name"] == "means" else decay_rest) ** step0
     n_coarse = int(coarse_fraction * total) if coarse_factor > 1 else 0
-    coarse = [downscaled(v, coarse_factor) for v in views] if step0 < n_coarse else views
     losses, psnrs, t_render, events = [], [], 0.0, []
     order: list[int] = []
     t0 = time.perf_counter()
@@ -352,8 +351,9 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     for step in bar:
         if not order:
             order = list(rng.permutation(len(views)))
-        k = order.pop()
-        v = coarse[k] if step0 + step < n_coarse else views[k]
+        v = views[order.pop()]
+        if step0 + step < n_coarse:  # filtered per step, not kept: a mission's views would take a quarter more memory
+            v = downscaled(v, coarse_factor)
         deg = min(max_deg, (step0 + step) // sh_every)
         c2w = correct_c2w(v.c2w, correction_at(knots, torch.cat([rot, shift], 1), v.index)) if refine_cameras \
             else None
