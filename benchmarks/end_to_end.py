@@ -30,7 +30,7 @@ reported as failed and the run goes on.
 ``--reuse OUT`` (an earlier run's ``--out``) runs no geometry: the train stage alone on each scene's (a) alignment
 (``OUT/<scene>/a_bow``), once per ``--variant`` (``TrainConfig`` settings, ``KEY=VALUE;KEY=VALUE``; ``''``: the
 defaults), one after another in this process, and prints the training's wall and CPU seconds (CPU: this process,
-all threads, which a loaded machine moves less than wall time), held-out PSNR and SSIM.
+all threads, which a loaded machine moves less than wall time), the evaluation's seconds, held-out PSNR and SSIM.
 """
 
 from __future__ import annotations
@@ -279,12 +279,15 @@ def train_variants(scene: Scene, run_dir: Path, variants: list[str], max_size: i
         c0 = time.process_time()
         outcome = train(prepared, cfg, progress=False)
         cpu = time.process_time() - c0
+        t0 = time.perf_counter()
         ev = evaluate(prepared, outcome, run_dir.parent / "variants" / f"v{len(rows)}", cfg, progress=False)
         rows.append({"scene": scene.name, "variant": v or "(defaults)", "train": outcome.seconds, "cpu": cpu,
+                     "eval": time.perf_counter() - t0,
                      "iterations": outcome.iterations, "psnr": ev["psnr"], "ssim": ev["ssim"],
                      "load": os.getloadavg()[0]})
         r = rows[-1]
         print(f"{r['scene']:<20} {r['variant']:<40} {r['iterations']:>5} {r['train']:>8.1f} {r['cpu']:>8.1f} "
+              f"{r['eval']:>7.1f} "
               f"{r['psnr']:>6.2f} {r['ssim']:>6.3f} {r['load']:>5.1f}", flush=True)
     return rows
 
@@ -322,8 +325,8 @@ def main(argv: list[str] | None = None) -> int:
         from server.splat.cpu import warm_up
 
         warm_up()
-        print(f"{'scene':<20} {'variant':<40} {'it':>5} {'train s':>8} {'CPU s':>8} {'PSNR':>6} {'SSIM':>6} "
-              f"{'load':>5}", flush=True)
+        print(f"{'scene':<20} {'variant':<40} {'it':>5} {'train s':>8} {'CPU s':>8} {'eval s':>7} {'PSNR':>6} "
+              f"{'SSIM':>6} {'load':>5}", flush=True)
         rows = [r for sc in scenes for r in train_variants(sc, a.reuse / sc.name / "a_bow", a.variant or [""],
                                                            a.max_size)]
         if a.json:
