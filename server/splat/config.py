@@ -86,15 +86,15 @@ class TrainConfig:
     """the box filter's factor of the coarse steps"""
     init_opacity: float = 0.1
     """opacity of the initial Gaussians"""
-    fill_cell: int = 16
+    fill_cell: int = 32
     """cover what the cloud misses: every cell of this many pixels of a training view that no initial Gaussian
     projects into gets one on its centre ray, at the far depth (the view's 95th-percentile cloud depth) in the
-    image's colour there (sky, far walls, what stereo could not match); 0: off. 16 gained on all six scenes
-    measured (+0.18 to +1.99 dB; 8 and 32 each lost most of it on one scene: README, "Every scene, one table")"""
-    fill_levels: int = 1
+    image's colour there, as wide as the cell (sky, far walls, what stereo could not match); 0: off"""
+    fill_levels: int = 3
     """with fill_cell: quadtree levels of the fill; past the first, every empty half-size cell inside a cell the
     cloud reaches gets a Gaussian too (holes in a surface, the background at an edge), down to
-    ``fill_cell / 2**(levels - 1)`` pixels"""
+    ``fill_cell / 2**(levels - 1)`` pixels. 32 px in 3 levels (32, 16, 8) against one level of 16 px, coarse to
+    fine training: entry +0.66, castle -0.20, TUM +0.01, fox -0.02, the demo +0.38 dB (README, "Coverage")"""
     fill_depth: Literal["far", "local"] = "far"
     """depth of the fill's finer levels: the view's far depth, or the largest mean depth of the cloud in the
     enclosing cell"""
