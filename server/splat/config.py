@@ -81,7 +81,7 @@ class TrainConfig:
     coarse_fraction: float = 0.5
     """the first fraction of the iterations trains on the views box-filtered by coarse_factor (coarse to fine:
     a quarter of the pixels and of most footprints per step); 0: every step at full resolution. 0.5 on five
-    scenes: training CPU time 0.66-0.80x, PSNR -0.06 to +0.89 dB (README, "Splat rasterizer and training")"""
+    scenes: training in 0.58-0.77x the time, PSNR -0.06 to +0.89 dB (README, "Splat rasterizer and training")"""
     coarse_factor: int = 2
     """the box filter's factor of the coarse steps"""
     init_opacity: float = 0.1
