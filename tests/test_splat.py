@@ -99,6 +99,11 @@ def test_coarse_to_fine_trains_the_first_steps_on_filtered_views(monkeypatch) ->
     monkeypatch.setattr(train_mod, "render_view", recorded)
     out = fit(g, [view], 10, lrs, 1.0, backend="cpu", progress=False, coarse_fraction=0.5, step0=300, schedule=310)
     assert sizes == [(64, 48)] * 10 and out["coarse_steps"] == 0
+    # a view too small to filter keeps its resolution (SSIM needs 11x11 pixels)
+    sizes.clear()
+    tiny = View("s", view.image[:20, :30].contiguous(), K, view.c2w)
+    out = fit(g, [tiny], 4, lrs, 1.0, backend="cpu", progress=False, coarse_fraction=1.0)
+    assert sizes == [(30, 20)] * 4 and out["coarse_steps"] == 0
 
 
 def test_ply_and_splat_round_trip(tmp_path: Path) -> None:

@@ -313,7 +313,8 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     ``step0 + iterations``): its learning rates and SH degree start where that run's would be at ``step0``.
 
     Coarse to fine: the first ``coarse_fraction`` of the run's steps render and compare the views box-filtered by
-    ``coarse_factor`` (a quarter of the pixels at 2), the rest at full resolution."""
+    ``coarse_factor`` (a quarter of the pixels at 2), the rest at full resolution; views under 16 pixels a side once
+    filtered stay at full resolution."""
     from shared.progress import progress as make_bar
 
     torch.manual_seed(seed)
@@ -343,7 +344,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     decay_rest = lr_final ** (1.0 / max(1, total))
     for group in opt.param_groups:
         group["lr"] *= (decay if group["name"] == "means" else decay_rest) ** step0
-    n_coarse = int(coarse_fraction * total) if coarse_factor > 1 else 0
+    n_coarse, coarse_steps = (int(coarse_fraction * total) if coarse_factor > 1 else 0), 0
     losses, psnrs, t_render, events = [], [], 0.0, []
     order: list[int] = []
     t0 = time.perf_counter()
@@ -352,8 +353,9 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         if not order:
             order = list(rng.permutation(len(views)))
         v = views[order.pop()]
-        if step0 + step < n_coarse:  # filtered per step, not kept: a mission's views would take a quarter more memory
-            v = downscaled(v, coarse_factor)
+        if step0 + step < n_coarse and min(v.width, v.height) >= 16 * coarse_factor:
+            v = downscaled(v, coarse_factor)  # per step, not kept: a mission's views would take a quarter more memory
+            coarse_steps += 1
         deg = min(max_deg, (step0 + step) // sh_every)
         c2w = correct_c2w(v.c2w, correction_at(knots, torch.cat([rot, shift], 1), v.index)) if refine_cameras \
             else None
@@ -387,7 +389,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         setattr(g, k, getattr(g, k).detach().to(host))
     return {"loss": losses, "psnr": psnrs, "seconds": seconds, "render_seconds": t_render,
             "it_per_s": iterations / seconds if seconds > 0 else 0.0, "events": events,
-            "coarse_steps": max(0, min(iterations, n_coarse - step0)),
+            "coarse_steps": coarse_steps,
             "camera_deltas": torch.cat([rot, shift], 1).detach().cpu().numpy().tolist() if refine_cameras else None,
             "camera_knots": knots.tolist() if refine_cameras else None}
 
