@@ -251,6 +251,7 @@ def test_train_dataset_end_to_end(synthetic, tmp_path: Path) -> None:
     assert out["test_view_registration"].startswith("poses were given") and "no test-time pose refinement" in \
         out["test_view_registration"]
     assert out["psnr"] > 22, out["psnr"]
+    assert out["coarse_steps"] == 75  # the default coarse half of the 150 steps, said in train.json
     # every cloud point and the cells of the views it leaves empty (fill_cell), nothing else
     assert load_ply(tmp_path / "out" / "splat.ply").means.shape == (len(pts) + out["fill"]["gaussians"], 3)
     # the same run again with the same seed gives the same numbers (repeatable)

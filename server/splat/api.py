@@ -423,6 +423,7 @@ def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: Trai
            "seconds": round(outcome.seconds, 3), "gaussians": len(outcome.gaussians),
            "it_per_s": round(outcome.it_per_s, 3), "test_images": ev["test_images"],
            "initial_gaussians": outcome.initial_gaussians, "fill": outcome.fill, "rasterizer": outcome.backend,
+           "coarse_steps": outcome.curves.get("coarse_steps", 0),
            "resolution": scene.notes["resolution"], "train_views": scene.notes["train_views"],
            "pose_source": scene.notes["pose_source"], "test_view_registration": ev["test_view_registration"],
            "registration": ev["registration"],
