@@ -364,3 +364,77 @@ def test_fusion_cleans_the_cloud():
     out, col, _ = fuse_pointmaps([img, img], [pm], [(2.0, np.eye(3), np.array([0.0, 0.0, 1.0]))], 0.5, 0.0, 1, 0,
                                  progress=False)
     assert len(out) == 200 and np.allclose(out[:, 2], 7.0) and np.allclose(col, 0.25)
+
+
+def _irls_per_side(prob, m: int) -> dict:  # noqa: ANN001 - a _Problem
+    """The solver's flat IRLS weights as the per-pair, per-side arrays they stand for (0 where no confidence)."""
+    out, k = {}, 0
+    for e in prob.edges:
+        for side, c in (("i", e.ci), ("j", e.cj)):
+            out[id(e), side] = np.zeros(m)
+            out[id(e), side][c > 0] = prob.irls[k:k + int((c > 0).sum())]
+            k += int((c > 0).sum())
+    return out
+
+
+def test_batched_sweeps_match_per_pair_fits():
+    """The closed solver's sweeps run on all pairs at once: each view's chi is the confidence x IRLS-weighted mean
+    of its pairs' moved points, the cost is Eq. 10's, and each pair's new Sim(3) is :func:`weighted_umeyama` of its
+    points to chi (points of zero confidence, and pixels no pair sees, weigh nothing), with and without priors."""
+    from server.align.global_align import _apply, _Edge, _Problem
+
+    rng = np.random.default_rng(7)
+    n, m = 5, 40
+    pairs = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 2), (1, 4)]
+    priors = np.stack([np.eye(4)] * n)
+    for p in priors:
+        p[:3, :3], p[:3, 3] = _rand_rot(rng), rng.normal(size=3)
+    for pri in (None, priors):
+        edges = []
+        for i, j in pairs:
+            ci, cj = rng.random(m) * (rng.random(m) > 0.3), rng.random(m) * (rng.random(m) > 0.3)
+            ci[:3] = 0.0  # pixels 0-2 of every view: no pair sees them
+            cj[:3] = 0.0
+            t_ij = np.eye(4)
+            t_ij[:3, :3], t_ij[:3, 3] = _rand_rot(rng), rng.normal(size=3)
+            e = _Edge(i, j, rng.normal(size=(m, 3)), rng.normal(size=(m, 3)), ci, cj, t_ij, 1.0, 5.0,
+                      float(np.exp(rng.normal(0, 0.3))), _rand_rot(rng), rng.normal(size=3))
+            edges.append(e)
+        prob = _Problem(n, edges, [m] * n, pri, 0.7, AlignConfig())
+        prob.irls = rng.random(len(prob.flat.c)) + 0.5
+
+        irls = _irls_per_side(prob, m)
+        prob.update_chi()
+        for v in range(n):
+            num, den = np.zeros((m, 3)), np.zeros(m)
+            for e in edges:
+                for vv, x, c, side in ((e.i, e.xi, e.ci, "i"), (e.j, e.xj, e.cj, "j")):
+                    if vv == v:
+                        num += (c * irls[id(e), side])[:, None] * _apply(e.s, e.r, e.t, x)
+                        den += c * irls[id(e), side]
+            ok = den > 0
+            assert np.allclose(prob.chi[v][ok], num[ok] / den[ok, None], atol=1e-12)
+            assert np.allclose(prob.chi_w[v], den) and not ok[:3].any()
+        cost = prob.residuals()
+        tot = sum(float((c * np.linalg.norm(prob.chi[v] - _apply(e.s, e.r, e.t, x), axis=1)).sum())
+                  for e in edges for v, x, c in ((e.i, e.xi, e.ci), (e.j, e.xj, e.cj)))
+        assert abs(cost - tot / sum(float(e.ci.sum() + e.cj.sum()) for e in edges)) < 1e-12
+        irls = _irls_per_side(prob, m)  # refreshed by the cost: 1 / max(r, delta)
+        r0 = np.linalg.norm(prob.chi[edges[0].i] - _apply(edges[0].s, edges[0].r, edges[0].t, edges[0].xi), axis=1)
+        assert np.allclose(irls[id(edges[0]), "i"][edges[0].ci > 0], 1 / np.maximum(r0, prob.delta)[edges[0].ci > 0])
+        want = []
+        for e in edges:
+            src = np.vstack([e.xi[e.ci > 0], e.xj[e.cj > 0]])
+            dst = np.vstack([prob.chi[e.i][e.ci > 0], prob.chi[e.j][e.cj > 0]])
+            w = np.concatenate([(e.ci * irls[id(e), "i"])[e.ci > 0], (e.cj * irls[id(e), "j"])[e.cj > 0]])
+            if pri is not None:  # the priors' pseudo-points: both centres and a point along each axis
+                length = float(np.median(np.linalg.norm(e.xi[e.ci > 0], axis=1)))
+                mass = float(w.sum())
+                for cam_r, cam_t, p in ((np.eye(3), np.zeros(3), pri[e.i]), (e.t_ij[:3, :3], e.t_ij[:3, 3], pri[e.j])):
+                    src = np.vstack([src, cam_t, cam_t + length * cam_r.T])
+                    dst = np.vstack([dst, p[:3, 3], p[:3, 3] + e.s * length * p[:3, :3].T])
+                    w = np.concatenate([w, [0.7 * mass / 2], [0.7 * AlignConfig().priors.rot_share * mass / 6] * 3])
+            want.append(weighted_umeyama(src, dst, w))
+        prob.update_edges()
+        for e, (s, r, t) in zip(edges, want, strict=True):
+            assert abs(e.s - s) < 1e-9 and np.abs(e.r - r).max() < 1e-9 and np.abs(e.t - t).max() < 1e-9

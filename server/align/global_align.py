@@ -207,6 +207,52 @@ def _subsample(p: PairPointmap, stride: int) -> tuple[np.ndarray, ...]:
     return xi, xj, ci, cj
 
 
+class _Flat:
+    """Every edge's points of positive confidence in one array (edge by edge, view i's side then view j's), so a
+    closed-form sweep is a few array operations instead of a Python loop over the pairs (warehouse:0's 1593 pairs:
+    ~1 s a sweep in the loop). Points of zero confidence weigh nothing in any block; they only count towards a
+    pair's three points (``support``)."""
+
+    def __init__(self, edges: list[_Edge], offs: np.ndarray) -> None:
+        x, c, pt, pt_all, n_edge = [], [], [], [], []
+        for e in edges:
+            n = 0
+            for v, xx, cc in ((e.i, e.xi, e.ci), (e.j, e.xj, e.cj)):
+                m = cc > 0
+                x.append(xx[m])
+                c.append(cc[m])
+                pt.append(offs[v] + np.nonzero(m)[0])
+                pt_all.append(offs[v] + np.arange(len(xx)))
+                n += int(m.sum())
+            n_edge.append(n)
+        self.x = np.vstack(x) if x else np.zeros((0, 3))
+        self.c = np.concatenate(c) if c else np.zeros(0)
+        self.pt = np.concatenate(pt) if pt else np.zeros(0, int)  # row of each point in the views' stacked chi
+        self.pt_all = np.concatenate(pt_all) if pt_all else np.zeros(0, int)
+        self.n_edge = np.asarray(n_edge, int)
+        self.start = np.concatenate([[0], np.cumsum(self.n_edge)[:-1]]).astype(int)
+        self.edge = np.repeat(np.arange(len(edges)), self.n_edge)
+        self.edge_all = np.repeat(np.arange(len(edges)), [len(e.xi) + len(e.xj) for e in edges])
+        # the prior pseudo-points' lever: the median distance of view i's points (its camera point included)
+        self.length = np.array([float(np.median(np.linalg.norm(e.xi[e.ci > 0], axis=1))) if (e.ci > 0).any()
+                                else 1.0 for e in edges])
+
+    def sums(self, a: np.ndarray) -> np.ndarray:
+        """Per edge: the sum of ``a`` (one value or row per point) over its points."""
+        ne = len(self.n_edge)
+        if a.ndim == 1:
+            return np.bincount(self.edge, a, minlength=ne)
+        return np.stack([np.bincount(self.edge, a[:, k], minlength=ne) for k in range(a.shape[1])], 1)
+
+    def transformed(self, edges: list[_Edge]) -> np.ndarray:
+        """Every point moved by its pair's current Sim(3) (world frame)."""
+        y = np.empty_like(self.x)
+        for k, e in enumerate(edges):
+            a, b = self.start[k], self.start[k] + self.n_edge[k]
+            y[a:b] = _apply(e.s, e.r, e.t, self.x[a:b])
+        return y
+
+
 class _Problem:
     def __init__(self, n: int, edges: list[_Edge], sizes: list[int], priors: np.ndarray | None,
                  prior_w: float, cfg: AlignConfig) -> None:
@@ -214,7 +260,9 @@ class _Problem:
         self.priors, self.prior_w = priors, prior_w
         self.chi = [np.zeros((m, 3)) for m in sizes]
         self.chi_w = [np.zeros(m) for m in sizes]
-        self.irls = [(np.ones_like(e.ci), np.ones_like(e.cj)) for e in edges]
+        self.offs = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.flat = _Flat(edges, self.offs)
+        self.irls = np.ones(len(self.flat.c))  # per point of the flat arrays
         self.delta = 1e-3
 
     # camera poses implied by pair transforms
@@ -237,62 +285,93 @@ class _Problem:
             reg[v] = True
         return c2w, reg
 
-    def update_chi(self) -> None:
-        for v in range(self.n):
-            self.chi[v][:] = 0.0
-            self.chi_w[v][:] = 0.0
-        for e, (wi, wj) in zip(self.edges, self.irls, strict=True):
-            for v, x, c, w in ((e.i, e.xi, e.ci, wi), (e.j, e.xj, e.cj, wj)):
-                ww = c * w
-                self.chi[v] += ww[:, None] * _apply(e.s, e.r, e.t, x)
-                self.chi_w[v] += ww
-        for v in range(self.n):
-            ok = self.chi_w[v] > 0
-            self.chi[v][ok] /= self.chi_w[v][ok, None]
+    def _stacked(self, arrays: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate(arrays) if arrays else np.zeros(0)
 
-    def _prior_points(self, e: _Edge, mass: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Pseudo-correspondences (src in frame i, dst in world, weight) from the priors of e's cameras."""
-        src, dst, w = [], [], []
-        length = float(np.median(np.linalg.norm(e.xi[e.ci > 0], axis=1))) if (e.ci > 0).any() else 1.0
+    def update_chi(self) -> None:
+        """Each view's world pointmap: the confidence x IRLS-weighted mean of its pairs' points."""
+        f, total = self.flat, int(self.offs[-1])
+        ww = f.c * self.irls
+        y = f.transformed(self.edges)
+        w = np.bincount(f.pt, ww, minlength=total)
+        chi = np.stack([np.bincount(f.pt, ww * y[:, k], minlength=total) for k in range(3)], 1)
+        ok = w > 0
+        chi[ok] /= w[ok, None]
+        for v in range(self.n):
+            a, b = self.offs[v], self.offs[v + 1]
+            self.chi[v], self.chi_w[v] = chi[a:b], w[a:b]
+
+    def _prior_points(self, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pseudo-correspondences of every edge (src in frame i, dst in world, weight; ``(E, 8, ...)``) from the
+        priors of its cameras: each centre, and a point ``length`` along each axis."""
+        ne = len(self.edges)
+        tij = np.stack([e.t_ij for e in self.edges])
+        s = np.array([e.s for e in self.edges])
+        length = self.flat.length
+        src, dst = np.zeros((ne, 8, 3)), np.zeros((ne, 8, 3))
+        for side, (cam_r, cam_t, prior) in enumerate((
+                (np.tile(np.eye(3), (ne, 1, 1)), np.zeros((ne, 3)), self.priors[[e.i for e in self.edges]]),
+                (tij[:, :3, :3], tij[:, :3, 3], self.priors[[e.j for e in self.edges]]))):
+            o = 4 * side
+            src[:, o] = cam_t
+            dst[:, o] = prior[:, :3, 3]
+            src[:, o + 1:o + 4] = cam_t[:, None] + length[:, None, None] * cam_r.transpose(0, 2, 1)
+            dst[:, o + 1:o + 4] = prior[:, None, :3, 3] + (s * length)[:, None, None] * prior[:, :3, :3].transpose(
+                0, 2, 1)
         wc = self.prior_w * mass / 2
         wr = self.prior_w * self.cfg.priors.rot_share * mass / 6
-        for cam_r, cam_t, prior in ((np.eye(3), np.zeros(3), self.priors[e.i]),
-                                    (e.t_ij[:3, :3], e.t_ij[:3, 3], self.priors[e.j])):
-            src.append(cam_t)
-            dst.append(prior[:3, 3])
-            w.append(wc)
-            for k in range(3):
-                src.append(cam_t + length * cam_r[:, k])
-                dst.append(prior[:3, 3] + e.s * length * prior[:3, k])
-                w.append(wr)
-        w = np.array(w)
-        return np.array(src), np.array(dst), w
+        w = np.stack([wc, wr, wr, wr, wc, wr, wr, wr], 1)
+        return src, dst, w
 
     def update_edges(self) -> None:
-        for e, (wi, wj) in zip(self.edges, self.irls, strict=True):
-            mi, mj = self.chi_w[e.i] > 0, self.chi_w[e.j] > 0
-            src = np.vstack([e.xi[mi], e.xj[mj]])
-            dst = np.vstack([self.chi[e.i][mi], self.chi[e.j][mj]])
-            w = np.concatenate([(e.ci * wi)[mi], (e.cj * wj)[mj]])
-            if self.priors is not None:
-                ps, pd, pw = self._prior_points(e, float(w.sum()) or e.weight_mass)
-                src, dst, w = np.vstack([src, ps]), np.vstack([dst, pd]), np.concatenate([w, pw])
-            if w.sum() > 0 and len(src) >= 3:
-                e.s, e.r, e.t = weighted_umeyama(src, dst, w)
+        """Each pair's Sim(3): the weighted Umeyama fit of its points (and the priors' pseudo-points) to chi,
+        all pairs at once (:func:`weighted_umeyama`'s steps, batched)."""
+        if not self.edges:
+            return
+        f = self.flat
+        chi = self._stacked(self.chi).reshape(-1, 3)
+        support = np.bincount(f.edge_all, self._stacked(self.chi_w)[f.pt_all] > 0, minlength=len(self.edges))
+        w = f.c * self.irls
+        dst = chi[f.pt]
+        wsum = f.sums(w)
+        if self.priors is not None:
+            fallback = np.array([e.weight_mass for e in self.edges])
+            ps, pd, pw = self._prior_points(np.where(wsum > 0, wsum, fallback))
+            support = support + 8
+        else:
+            ps, pd, pw = np.zeros((len(self.edges), 0, 3)), np.zeros((len(self.edges), 0, 3)), \
+                np.zeros((len(self.edges), 0))
+        ws = wsum + pw.sum(1)
+        safe = np.where(ws > 0, ws, 1.0)
+        mu_s = (f.sums(w[:, None] * f.x) + (pw[..., None] * ps).sum(1)) / safe[:, None]
+        mu_d = (f.sums(w[:, None] * dst) + (pw[..., None] * pd).sum(1)) / safe[:, None]
+        xs, xd = f.x - mu_s[f.edge], dst - mu_d[f.edge]
+        pxs, pxd = ps - mu_s[:, None], pd - mu_d[:, None]
+        wxd, pwxd = w[:, None] * xd, pw[..., None] * pxd
+        cov = np.stack([f.sums(wxd * xs[:, k:k + 1]) + (pwxd * pxs[..., k:k + 1]).sum(1) for k in range(3)],
+                       2) / safe[:, None, None]
+        var = (f.sums(w * (xs * xs).sum(1)) + (pw * (pxs * pxs).sum(2)).sum(1)) / safe
+        u, d, vt = np.linalg.svd(cov)
+        fix = np.ones((len(self.edges), 3))
+        fix[np.linalg.det(u) * np.linalg.det(vt) < 0, 2] = -1.0
+        r = (u * fix[:, None, :]) @ vt
+        s = np.where(var > 0, (d * fix).sum(1) / np.where(var > 0, var, 1.0), 1.0)
+        t = mu_d - s[:, None] * np.einsum("kab,kb->ka", r, mu_s)
+        for k, e in enumerate(self.edges):
+            if ws[k] > 0 and support[k] >= 3:
+                e.s, e.r, e.t = float(s[k]), r[k], t[k]
 
     def residuals(self) -> float:
         """Eq. 10 cost (confidence-weighted non-squared norm; squared when not robust), normalised by the
         confidence mass, and refresh the IRLS weights."""
-        tot, mass = 0.0, 0.0
-        for k, e in enumerate(self.edges):
-            out = []
-            for v, x, c in ((e.i, e.xi, e.ci), (e.j, e.xj, e.cj)):
-                r = np.linalg.norm(self.chi[v] - _apply(e.s, e.r, e.t, x), axis=1)
-                tot += float((c * (r if self.cfg.solver.robust else r * r)).sum())
-                mass += float(c.sum())
-                out.append(1.0 / np.maximum(r, self.delta) if self.cfg.solver.robust else np.ones_like(r))
-            self.irls[k] = (out[0], out[1])
-        return tot / max(mass, 1e-12)
+        f = self.flat
+        if not len(f.c):
+            return 0.0
+        chi = self._stacked(self.chi).reshape(-1, 3)
+        r = np.linalg.norm(chi[f.pt] - f.transformed(self.edges), axis=1)
+        tot = float((f.c * (r if self.cfg.solver.robust else r * r)).sum())
+        self.irls = 1.0 / np.maximum(r, self.delta) if self.cfg.solver.robust else np.ones_like(r)
+        return tot / max(float(f.c.sum()), 1e-12)
 
     def normalise_gauge(self) -> None:
         if self.priors is not None or not self.edges:
