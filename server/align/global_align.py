@@ -231,18 +231,18 @@ class _Flat:
         self.pt_all = np.concatenate(pt_all) if pt_all else np.zeros(0, int)
         self.n_edge = np.asarray(n_edge, int)
         self.start = np.concatenate([[0], np.cumsum(self.n_edge)[:-1]]).astype(int)
-        self.edge = np.repeat(np.arange(len(edges)), self.n_edge)
         self.edge_all = np.repeat(np.arange(len(edges)), [len(e.xi) + len(e.xj) for e in edges])
         # the prior pseudo-points' lever: the median distance of view i's points (its camera point included)
         self.length = np.array([float(np.median(np.linalg.norm(e.xi[e.ci > 0], axis=1))) if (e.ci > 0).any()
                                 else 1.0 for e in edges])
 
     def sums(self, a: np.ndarray) -> np.ndarray:
-        """Per edge: the sum of ``a`` (one value or row per point) over its points."""
-        ne = len(self.n_edge)
-        if a.ndim == 1:
-            return np.bincount(self.edge, a, minlength=ne)
-        return np.stack([np.bincount(self.edge, a[:, k], minlength=ne) for k in range(a.shape[1])], 1)
+        """Per edge: the sum of ``a`` (one value or row per point) over its points (0 for an edge with none)."""
+        full = self.n_edge > 0
+        out = np.zeros((len(self.n_edge),) + a.shape[1:])
+        if full.any():
+            out[full] = np.add.reduceat(a, self.start[full], axis=0)
+        return out
 
     def transformed(self, edges: list[_Edge]) -> np.ndarray:
         """Every point moved by its pair's current Sim(3) (world frame)."""
@@ -345,12 +345,17 @@ class _Problem:
         safe = np.where(ws > 0, ws, 1.0)
         mu_s = (f.sums(w[:, None] * f.x) + (pw[..., None] * ps).sum(1)) / safe[:, None]
         mu_d = (f.sums(w[:, None] * dst) + (pw[..., None] * pd).sum(1)) / safe[:, None]
-        xs, xd = f.x - mu_s[f.edge], dst - mu_d[f.edge]
         pxs, pxd = ps - mu_s[:, None], pd - mu_d[:, None]
-        wxd, pwxd = w[:, None] * xd, pw[..., None] * pxd
-        cov = np.stack([f.sums(wxd * xs[:, k:k + 1]) + (pwxd * pxs[..., k:k + 1]).sum(1) for k in range(3)],
-                       2) / safe[:, None, None]
-        var = (f.sums(w * (xs * xs).sum(1)) + (pw * (pxs * pxs).sum(2)).sum(1)) / safe
+        cov = np.einsum("kpa,kpb->kab", pw[..., None] * pxd, pxs)
+        var = (pw * (pxs * pxs).sum(2)).sum(1)
+        for k in np.nonzero(f.n_edge)[0]:  # centred per pair, as weighted_umeyama (small products, no loop cost)
+            a, b = f.start[k], f.start[k] + f.n_edge[k]
+            xs = f.x[a:b] - mu_s[k]
+            wxd = w[a:b, None] * (dst[a:b] - mu_d[k])
+            cov[k] += wxd.T @ xs
+            var[k] += float(w[a:b] @ (xs * xs).sum(1))
+        cov /= safe[:, None, None]
+        var /= safe
         u, d, vt = np.linalg.svd(cov)
         fix = np.ones((len(self.edges), 3))
         fix[np.linalg.det(u) * np.linalg.det(vt) < 0, 2] = -1.0
