@@ -3,7 +3,6 @@
     .venv/bin/python benchmarks/end_to_end.py [--dataset fox | --datasets fox,castle,entry,tum,demo]
                                               [--max-size 512] [--iterations N] [--out out/bench_e2e]
                                               [--only a,kf,b,c] [--json FILE] [--set KEY=VALUE ...]
-    .venv/bin/python benchmarks/end_to_end.py --datasets ... --reuse OUT --variant '' --variant 'coarse_fraction=0.5'
 
 A scene is a short name (``fox``, ``castle`` = strecha_castle_p19, ``entry`` = strecha_entry_p10, ``tum`` =
 tum_fr3_office_seq with its fr3 intrinsics, all in ../shared/data; ``demo`` = the built-in warehouse flight) or a
@@ -26,11 +25,6 @@ scene, which of issue 12's targets each row misses (:func:`misses`), and the tim
 another in this process, so machine load is shared alike; the local engine is used so Prefect's start-up (5-15 s)
 does not blur the stage times, and the trainer's kernels are loaded before the first row. A row that raises is
 reported as failed and the run goes on.
-
-``--reuse OUT`` (an earlier run's ``--out``) runs no geometry: the train stage alone on each scene's (a) alignment
-(``OUT/<scene>/a_bow``), once per ``--variant`` (``TrainConfig`` settings, ``KEY=VALUE;KEY=VALUE``; ``''``: the
-defaults), one after another in this process, and prints the training's wall and CPU seconds (CPU: this process,
-all threads, which a loaded machine moves less than wall time), the evaluation's seconds, held-out PSNR and SSIM.
 """
 
 from __future__ import annotations
@@ -261,37 +255,6 @@ def _setting(text: str) -> tuple[str, object]:
         return key, value
 
 
-def train_variants(scene: Scene, run_dir: Path, variants: list[str], max_size: int) -> list[dict]:
-    """The train stage alone on ``run_dir``'s alignment, once per variant (``TrainConfig`` changes)."""
-    import os
-
-    from server.splat.api import TrainConfig, evaluate, prepare_scene, train
-    from shared.datasets import open_dataset
-
-    base = TrainConfig(max_size=max_size)
-    ds = open_dataset(scene.path, intrinsics=scene.intrinsics)
-    prepared = prepare_scene(ds, run_dir, base)
-    train(prepared, override(base, {"iterations": 5, "iterations_per_view": 0}), progress=False)  # one-time costs
-    rows = []
-    for v in variants:
-        changes = dict(_setting(x) for x in v.split(";") if x)
-        cfg = override(base, changes)
-        c0 = time.process_time()
-        outcome = train(prepared, cfg, progress=False)
-        cpu = time.process_time() - c0
-        t0 = time.perf_counter()
-        ev = evaluate(prepared, outcome, run_dir.parent / "variants" / f"v{len(rows)}", cfg, progress=False)
-        rows.append({"scene": scene.name, "variant": v or "(defaults)", "train": outcome.seconds, "cpu": cpu,
-                     "eval": time.perf_counter() - t0,
-                     "iterations": outcome.iterations, "psnr": ev["psnr"], "ssim": ev["ssim"],
-                     "load": os.getloadavg()[0]})
-        r = rows[-1]
-        print(f"{r['scene']:<20} {r['variant']:<40} {r['iterations']:>5} {r['train']:>8.1f} {r['cpu']:>8.1f} "
-              f"{r['eval']:>7.1f} "
-              f"{r['psnr']:>6.2f} {r['ssim']:>6.3f} {r['load']:>5.1f}", flush=True)
-    return rows
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--dataset", default=None, help="one scene (a short name or a dataset path; default fox)")
@@ -305,10 +268,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a RunConfig setting for our rows, e.g. train.max_gaussians=20000 (train.* ones for the "
                          "peer's trainer too); repeatable")
-    ap.add_argument("--reuse", type=Path, default=None, metavar="OUT",
-                    help="the train stage alone on OUT/<scene>/a_bow (an earlier run's --out), once per --variant")
-    ap.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE[;KEY=VALUE...]",
-                    help="with --reuse: TrainConfig settings of one row ('' for the defaults); repeatable")
     a = ap.parse_args(argv)
     try:
         settings = dict(_setting(x) for x in a.set)
@@ -321,17 +280,6 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as e:
         print(str(e), file=sys.stderr)
         return 2
-    if a.reuse is not None:
-        from server.splat.cpu import warm_up
-
-        warm_up()
-        print(f"{'scene':<20} {'variant':<40} {'it':>5} {'train s':>8} {'CPU s':>8} {'eval s':>7} {'PSNR':>6} "
-              f"{'SSIM':>6} {'load':>5}", flush=True)
-        rows = [r for sc in scenes for r in train_variants(sc, a.reuse / sc.name / "a_bow", a.variant or [""],
-                                                           a.max_size)]
-        if a.json:
-            a.json.write_text(json.dumps(rows, indent=2, default=float))
-        return 0
     todo = set(a.only.split(","))
     if todo - set(ROWS):
         print(f"--only {a.only}: rows are {','.join(ROWS)}", file=sys.stderr)

@@ -63,7 +63,7 @@ def train_one(scene: str, align_dir: Path, run_dir: Path, changes: dict, out: Pa
     res = train_dataset(open_dataset(sc.path, sc.intrinsics), align_dir, out, cfg, progress=False)
     return {"psnr": res["psnr"], "ssim": res["ssim"], "train_s": res["seconds"], "total_s": time.perf_counter() - t0,
             "initial": res["initial_gaussians"], "fill": (res["fill"] or {}).get("gaussians", 0),
-            "iterations": res["iterations"],
+            "iterations": res["iterations"], "eval_s": res["eval_seconds"],
             "train_psnr": res["train_psnr_end"], "per_view": [round(v["psnr"], 2) for v in res["per_view"]]}
 
 
@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
             r = train_one(s, align_dir, run_dir, changes, a.out / f"v{k}" / label.replace(" ", "_"))
             results.setdefault(spec or "(run's settings)", {})[label] = r
             print(f"{spec or '(run settings)':40s} {label:10s} PSNR {r['psnr']:6.2f} SSIM {r['ssim']:.3f} "
-                  f"fit {r['train_psnr']:5.2f} train {r['train_s']:6.1f} s it {r['iterations']} init {r['initial']:6d} "
+                  f"fit {r['train_psnr']:5.2f} train {r['train_s']:6.1f} s eval {r['eval_s']:5.1f} s "
+                  f"it {r['iterations']} init {r['initial']:6d} "
                   f"fill {r['fill']:5d} "
                   f"per view {r['per_view']}", flush=True)
     names = list(results)
