@@ -288,20 +288,6 @@ def train_case(dataset: str, align: str, out: str, iterations: int, threads: int
             "phase_ms": {k: 1e3 * v / iterations for k, v in spent.items()}}
 
 
-def _variant(text: str) -> dict:
-    """``"fill_cell=0;coarse_fraction=0.5"`` as TrainConfig changes (values JSON where they parse, else text)."""
-    changes = {}
-    for item in filter(None, text.split(";")):
-        key, eq, value = item.partition("=")
-        if not eq or not key:
-            raise SystemExit(f"--variant {text!r}: expected KEY=VALUE[;KEY=VALUE...]")
-        try:
-            changes[key.strip()] = json.loads(value)
-        except ValueError:
-            changes[key.strip()] = value
-    return changes
-
-
 def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset: Path = CASTLE,
               phases: bool = False, variants: tuple[str, ...] = ()) -> None:
     import shutil
@@ -321,10 +307,12 @@ def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset:
         rows = {}
         cases = [(f"before ({baseline})", old, ""), ("this checkout", REPO, "")]
         cases += [(f"this, {v}", REPO, v) for v in variants]
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from train_variants import parse_variant  # one reading of KEY=VALUE;KEY=VALUE for the benchmarks
         for i, (name, tree, variant) in enumerate(cases):
             cmd = [sys.executable, str(Path(__file__).resolve()), "--train-case", str(tree), str(dataset), str(align),
                    str(work / f"train_{i}_{tree.name}"), str(iterations), str(threads), str(int(phases)),
-                   json.dumps(_variant(variant))]
+                   json.dumps(parse_variant(variant))]
             out = subprocess.run(cmd, capture_output=True, text=True, cwd=tree)
             if out.returncode != 0:
                 print(f"{name}: failed: {out.stderr.strip().splitlines()[-1:]}")
