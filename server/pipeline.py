@@ -333,8 +333,10 @@ def pointmap(config: RunConfig, run_dir: Path, i: int, j: int) -> str:
     """Pointmaps of one pair (keyframe indices into pairs.json), saved to the cache; returns the file."""
 
     started("pointmaps")
-    ds = open_run_dataset(config)
-    ps = PairSet.load(Path(run_dir) / "pairs.json")
+    return _pointmap(config, run_dir, open_run_dataset(config), PairSet.load(Path(run_dir) / "pairs.json"), i, j)
+
+
+def _pointmap(config: RunConfig, run_dir: Path, ds: Dataset, ps: PairSet, i: int, j: int) -> str:
     cached = _cached(config, run_dir, ds, ps, i, j)
     if cached is not None:
         return cached
@@ -352,9 +354,13 @@ def pointmaps(config: RunConfig, run_dir: Path) -> dict:
     """Every pair's pointmaps, in this process (the Prefect flow maps :func:`pointmap` over the pairs)."""
     t0 = time.perf_counter()
     todo = pointmap_pairs(config, run_dir)
+    started("pointmaps")
+    # the dataset and the pair set opened once, not per pair: checking that an 808-frame mission's files are
+    # unchanged (open_run_dataset) and reading its pairs.json took ~30 ms a pair, a third of the ICP's time
+    ds, ps = open_run_dataset(config), PairSet.load(Path(run_dir) / "pairs.json")
     # in flight order of the later view, so a view's pairs come close together and its features are reused
     for k, (i, j) in enumerate(sorted(todo, key=lambda p: (max(p), min(p))), 1):
-        pointmap(config, run_dir, i, j)
+        _pointmap(config, run_dir, ds, ps, i, j)
         if k % max(1, len(todo) // 10) == 0 or k == len(todo):
             log(f"pointmaps: {k}/{len(todo)} pairs, {(time.perf_counter() - t0) / k:.3f} s per pair")
     sec = time.perf_counter() - t0

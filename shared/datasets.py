@@ -70,6 +70,7 @@ class Dataset:
     kind: str
     meta: dict = field(default_factory=dict)
     skipped: list[dict] = field(default_factory=list)
+    _names: tuple | None = field(default=None, init=False, repr=False, compare=False)  # index_of's (frames, index)
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -137,8 +138,21 @@ class Dataset:
         return Dataset(self.root, [self.frames[i] for i in indices], self.kind, dict(self.meta), list(self.skipped))
 
     def index_of(self, name: str) -> int:
-        for i, f in enumerate(self.frames):
+        """The first frame named ``name`` (its name or its file name), by an index of the names made on first
+        use and checked on every hit, so a frame list changed since is scanned again (a mission's pointmaps
+        looked up 808 names by a linear scan for each of their 1593 pairs)."""
+        if self._names is None or self._names[0] is not self.frames:
+            names: dict[str, int] = {}
+            for i, f in enumerate(self.frames):
+                names.setdefault(f.name, i)
+                names.setdefault(Path(f.name).name, i)
+            self._names = (self.frames, names)
+        i = self._names[1].get(name)
+        if i is not None and i < len(self.frames) and name in (self.frames[i].name, Path(self.frames[i].name).name):
+            return i
+        for i, f in enumerate(self.frames):  # the list changed in place since the index was made
             if f.name == name or Path(f.name).name == name:
+                self._names = None
                 return i
         raise InputError(f"no frame named {name!r} in {self.root}")
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from shared.camera import rotation_angle_deg
 from shared.errors import InputError
 
 
@@ -55,17 +54,20 @@ def ate(est_c2w: np.ndarray, gt_c2w: np.ndarray) -> dict:
 
 def rre_deg(est_c2w: np.ndarray, gt_c2w: np.ndarray) -> float:
     """Mean relative rotation error (degrees) over all ordered view pairs (invariant to the gauge)."""
-    est, gt = np.asarray(est_c2w), np.asarray(gt_c2w)
+    est, gt = np.asarray(est_c2w, np.float64), np.asarray(gt_c2w, np.float64)
     n = len(est)
     if n < 2:
         return 0.0
-    errs = []
-    for i in range(n):
-        for j in range(i + 1, n):
-            re = est[i, :3, :3].T @ est[j, :3, :3]
-            rg = gt[i, :3, :3].T @ gt[j, :3, :3]
-            errs.append(rotation_angle_deg(re.T @ rg))
-    return float(np.mean(errs))
+    # the error of pair (i, j) is the angle of (Re_i^T Re_j)^T (Rg_i^T Rg_j), whose trace is that of
+    # A_i A_j^T with A = Re Rg^T: the dot product of the two flattened A, so every pair at once (a mission's
+    # 808 views: 326k pairs), in blocks of rows to bound the memory
+    a = (est[:, :3, :3] @ np.transpose(gt[:, :3, :3], (0, 2, 1))).reshape(n, 9)
+    total = 0.0
+    for i0 in range(0, n - 1, 1024):
+        tr = a[i0:i0 + 1024] @ a.T
+        rows, cols = np.nonzero(np.arange(i0, i0 + len(tr))[:, None] < np.arange(n)[None, :])
+        total += float(np.degrees(np.arccos(np.clip((tr[rows, cols] - 1.0) / 2.0, -1.0, 1.0))).sum())
+    return total / (n * (n - 1) / 2)
 
 
 def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:

@@ -68,6 +68,22 @@ def test_depth_backend_known_geometry(two_views):
     assert np.median(np.linalg.norm(pm.pts_j[m] - gj[m], axis=1)) < 5e-3
 
 
+def test_depth_backend_makes_each_cloud_once(two_views):
+    """The ICP's clouds are made once per view and voxel and reused by the view's other pairs; only a target gets
+    normals; the voxel is the median depth's share rounded to a quarter octave (within 9 %)."""
+    be = get_backend("depth")
+    v0, v1 = two_views
+    first = be.infer(v0, v1, 0, 1)
+    vox = be.voxel(v0)
+    exact = be.icp_voxel * float(np.median(v0.depth[v0.depth > 0]))
+    assert abs(np.log2(vox / exact)) <= 0.125 + 1e-12 and vox != exact
+    clouds = sorted(k for k in be._cache._d if k[0].startswith("cloud"))
+    assert clouds == [("cloud", "v0.png", vox), ("cloud", "v1.png", vox), ("cloud+normals", "v0.png", vox)]
+    again = be.infer(v0, v1, 0, 1)
+    assert sorted(k for k in be._cache._d if k[0].startswith("cloud")) == clouds
+    np.testing.assert_array_equal(again.T_ij, first.T_ij)
+
+
 def test_images_of_different_sizes(two_views):
     small = View("small.png", two_views[1].image[:200], Camera(320, 200, 260, 260, 159.5, 99.5), None, None)
     for be in ("stereo", "depth"):

@@ -26,6 +26,21 @@ def test_ate_zero_under_similarity_and_positive_with_noise():
     assert 1e-4 < ate(noisy, gt)["ate"] < 0.05
 
 
+def test_rre_is_the_mean_relative_rotation_error_over_every_pair():
+    """The all-pairs formula against the definition, pair by pair, on random rotations (errors up to 180 deg)."""
+    from shared.camera import rotation_angle_deg
+    from shared.metrics import rre_deg
+
+    rng = np.random.default_rng(5)
+    est, gt = (np.tile(np.eye(4), (9, 1, 1)) for _ in range(2))
+    for k in range(9):
+        est[k, :3, :3], gt[k, :3, :3] = qvec_to_rotmat(rng.normal(size=4)), qvec_to_rotmat(rng.normal(size=4))
+    errs = [rotation_angle_deg((est[i, :3, :3].T @ est[j, :3, :3]).T @ (gt[i, :3, :3].T @ gt[j, :3, :3]))
+            for i in range(9) for j in range(i + 1, 9)]
+    assert max(errs) > 120
+    assert rre_deg(est, gt) == pytest.approx(np.mean(errs), rel=1e-9)
+
+
 def test_psnr_and_ssim():
     rng = np.random.default_rng(4)
     a = rng.random((40, 50, 3))

@@ -231,6 +231,7 @@ class _Flat:
         self.pt_all = np.concatenate(pt_all) if pt_all else np.zeros(0, int)
         self.n_edge = np.asarray(n_edge, int)
         self.start = np.concatenate([[0], np.cumsum(self.n_edge)[:-1]]).astype(int)
+        self.edge_of = np.repeat(np.arange(len(edges)), self.n_edge)  # the edge of each point of ``x``
         self.edge_all = np.repeat(np.arange(len(edges)), [len(e.xi) + len(e.xj) for e in edges])
         # the prior pseudo-points' lever: the median distance of view i's points (its camera point included)
         self.length = np.array([float(np.median(np.linalg.norm(e.xi[e.ci > 0], axis=1))) if (e.ci > 0).any()
@@ -245,12 +246,16 @@ class _Flat:
         return out
 
     def transformed(self, edges: list[_Edge]) -> np.ndarray:
-        """Every point moved by its pair's current Sim(3) (world frame)."""
-        y = np.empty_like(self.x)
-        for k, e in enumerate(edges):
-            a, b = self.start[k], self.start[k] + self.n_edge[k]
-            y[a:b] = _apply(e.s, e.r, e.t, self.x[a:b])
-        return y
+        """Every point moved by its pair's current Sim(3) (world frame): ``s R x + t`` one output axis at a time,
+        each pair's numbers gathered per point (a loop over warehouse:0's 1593 pairs took ~60 ms a sweep)."""
+        if not edges:
+            return np.empty_like(self.x)
+        k = self.edge_of
+        sr = np.stack([e.s * e.r for e in edges])
+        t = np.stack([e.t for e in edges])
+        x = self.x
+        return np.stack([sr[k, a, 0] * x[:, 0] + sr[k, a, 1] * x[:, 1] + sr[k, a, 2] * x[:, 2] + t[k, a]
+                         for a in range(3)], 1)
 
 
 class _Problem:
@@ -348,12 +353,12 @@ class _Problem:
         pxs, pxd = ps - mu_s[:, None], pd - mu_d[:, None]
         cov = np.einsum("kpa,kpb->kab", pw[..., None] * pxd, pxs)
         var = (pw * (pxs * pxs).sum(2)).sum(1)
-        for k in np.nonzero(f.n_edge)[0]:  # centred per pair, as weighted_umeyama (small products, no loop cost)
-            a, b = f.start[k], f.start[k] + f.n_edge[k]
-            xs = f.x[a:b] - mu_s[k]
-            wxd = w[a:b, None] * (dst[a:b] - mu_d[k])
-            cov[k] += wxd.T @ xs
-            var[k] += float(w[a:b] @ (xs * xs).sum(1))
+        # centred on each pair's own means, as weighted_umeyama, every pair at once (segment sums per component)
+        xs = f.x - mu_s[f.edge_of]
+        wxd = w[:, None] * (dst - mu_d[f.edge_of])
+        for a in range(3):
+            cov[:, a] += f.sums(wxd[:, a:a + 1] * xs)
+        var += f.sums(w * (xs * xs).sum(1))
         cov /= safe[:, None, None]
         var /= safe
         u, d, vt = np.linalg.svd(cov)

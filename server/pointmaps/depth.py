@@ -18,6 +18,7 @@ Planar depth (which ICP slides along) is refused, not kept at the seed."""
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -106,16 +107,34 @@ class DepthBackend(PointmapBackend):
     def _features(self, v, idx: int) -> tuple:  # noqa: ANN001
         return self._cache.get(("sift", v.name), lambda: _sift(to_gray_u8(v.image), self.n_features, self.contrast))
 
-    def _cloud(self, v, idx: int, voxel: float):  # noqa: ANN001, ANN202
-        def make():  # noqa: ANN202
-            import open3d as o3d
+    def _cloud(self, v, voxel: float, normals: bool):  # noqa: ANN001, ANN202
+        """View ``v``'s depth cloud downsampled to ``voxel``, with normals when ``normals`` (only an ICP target
+        needs them): each made once per view and voxel and kept for the view's other pairs."""
+        import open3d as o3d
 
+        def make():  # noqa: ANN202
             pts = v.camera.backproject(v.depth)[v.depth > 0]
-            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64))).voxel_down_sample(voxel)
-            pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel, max_nn=20))
+            return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64))).voxel_down_sample(voxel)
+
+        pc = self._cache.get(("cloud", v.name, voxel), make)
+        if not normals:
             return pc
 
-        return self._cache.get(("cloud", v.name, round(voxel, 4)), make)
+        def with_normals():  # noqa: ANN202
+            pn = o3d.geometry.PointCloud(pc)
+            pn.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel, max_nn=20))
+            return pn
+
+        return self._cache.get(("cloud+normals", v.name, voxel), with_normals)
+
+    def voxel(self, v) -> float:  # noqa: ANN001
+        """The ICP voxel of a pair whose target is view ``v``: ``icp_voxel`` times its median depth, rounded to a
+        quarter octave (within 9 %), so neighbouring views share one size and each view's cloud is made once for
+        its pairs (the exact size made 131 clouds for the demo's 50 views, a third of its pointmaps' time)."""
+        z = v.depth[v.depth > 0]
+        if not z.size:
+            return 0.05
+        return float(2.0 ** (round(4 * math.log2(self.icp_voxel * float(np.median(z)))) / 4))
 
     def refine(self, vi, vj, i: int, j: int, t_ij: np.ndarray, seeded: bool = False  # noqa: ANN001
                ) -> tuple[np.ndarray, float]:
@@ -125,9 +144,8 @@ class DepthBackend(PointmapBackend):
         depth PnP's pose is kept (fitness 1), an odometry seed (``seeded``) refused (fitness 0)."""
         from open3d.pipelines import registration as reg
 
-        z = vi.depth[vi.depth > 0]
-        voxel = self.icp_voxel * float(np.median(z)) if z.size else 0.05
-        ci, cj = self._cloud(vi, i, voxel), self._cloud(vj, j, voxel)
+        voxel = self.voxel(vi)
+        ci, cj = self._cloud(vi, voxel, normals=True), self._cloud(vj, voxel, normals=False)
         if len(ci.points) < 10 or len(cj.points) < 10:
             return t_ij, 0.0
         nrm = np.asarray(ci.normals)
