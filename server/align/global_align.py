@@ -231,7 +231,6 @@ class _Flat:
         self.pt_all = np.concatenate(pt_all) if pt_all else np.zeros(0, int)
         self.n_edge = np.asarray(n_edge, int)
         self.start = np.concatenate([[0], np.cumsum(self.n_edge)[:-1]]).astype(int)
-        self.edge_of = np.repeat(np.arange(len(edges)), self.n_edge)  # the edge of each point of ``x``
         self.edge_all = np.repeat(np.arange(len(edges)), [len(e.xi) + len(e.xj) for e in edges])
         # the prior pseudo-points' lever: the median distance of view i's points (its camera point included)
         self.length = np.array([float(np.median(np.linalg.norm(e.xi[e.ci > 0], axis=1))) if (e.ci > 0).any()
@@ -246,16 +245,23 @@ class _Flat:
         return out
 
     def transformed(self, edges: list[_Edge]) -> np.ndarray:
-        """Every point moved by its pair's current Sim(3) (world frame): ``s R x + t`` one output axis at a time,
-        each pair's numbers gathered per point (a loop over warehouse:0's 1593 pairs took ~60 ms a sweep)."""
+        """Every point moved by its pair's current Sim(3) (world frame): ``s R x + t``, one coefficient at a
+        time over every point (a loop over warehouse:0's 1593 pairs took 0.43 s a call, this 0.14 s)."""
+        y = np.empty_like(self.x)
         if not edges:
-            return np.empty_like(self.x)
-        k = self.edge_of
+            return y
         sr = np.stack([e.s * e.r for e in edges])
         t = np.stack([e.t for e in edges])
-        x = self.x
-        return np.stack([sr[k, a, 0] * x[:, 0] + sr[k, a, 1] * x[:, 1] + sr[k, a, 2] * x[:, 2] + t[k, a]
-                         for a in range(3)], 1)
+        for a in range(3):
+            y[:, a] = self.per_point(t[:, a])
+            for b in range(3):
+                y[:, a] += self.per_point(sr[:, a, b]) * self.x[:, b]
+        return y
+
+    def per_point(self, v: np.ndarray) -> np.ndarray:
+        """A value (or row) per edge repeated for each of its points (a sequential copy: 3x faster than
+        gathering by each point's edge, and than the loop over the pairs, at warehouse:0's 3.8M points)."""
+        return np.repeat(v, self.n_edge, axis=0)
 
 
 class _Problem:
@@ -354,8 +360,8 @@ class _Problem:
         cov = np.einsum("kpa,kpb->kab", pw[..., None] * pxd, pxs)
         var = (pw * (pxs * pxs).sum(2)).sum(1)
         # centred on each pair's own means, as weighted_umeyama, every pair at once (segment sums per component)
-        xs = f.x - mu_s[f.edge_of]
-        wxd = w[:, None] * (dst - mu_d[f.edge_of])
+        xs = f.x - f.per_point(mu_s)
+        wxd = w[:, None] * (dst - f.per_point(mu_d))
         for a in range(3):
             cov[:, a] += f.sums(wxd[:, a:a + 1] * xs)
         var += f.sums(w * (xs * xs).sum(1))
