@@ -245,23 +245,12 @@ class _Flat:
         return out
 
     def transformed(self, edges: list[_Edge]) -> np.ndarray:
-        """Every point moved by its pair's current Sim(3) (world frame): ``s R x + t``, one coefficient at a
-        time over every point (a loop over warehouse:0's 1593 pairs took 0.43 s a call, this 0.14 s)."""
+        """Every point moved by its pair's current Sim(3) (world frame)."""
         y = np.empty_like(self.x)
-        if not edges:
-            return y
-        sr = np.stack([e.s * e.r for e in edges])
-        t = np.stack([e.t for e in edges])
-        for a in range(3):
-            y[:, a] = self.per_point(t[:, a])
-            for b in range(3):
-                y[:, a] += self.per_point(sr[:, a, b]) * self.x[:, b]
+        for k, e in enumerate(edges):
+            a, b = self.start[k], self.start[k] + self.n_edge[k]
+            y[a:b] = _apply(e.s, e.r, e.t, self.x[a:b])
         return y
-
-    def per_point(self, v: np.ndarray) -> np.ndarray:
-        """A value (or row) per edge repeated for each of its points (a sequential copy: 3x faster than
-        gathering by each point's edge, and than the loop over the pairs, at warehouse:0's 3.8M points)."""
-        return np.repeat(v, self.n_edge, axis=0)
 
 
 class _Problem:
@@ -359,9 +348,7 @@ class _Problem:
         pxs, pxd = ps - mu_s[:, None], pd - mu_d[:, None]
         cov = np.einsum("kpa,kpb->kab", pw[..., None] * pxd, pxs)
         var = (pw * (pxs * pxs).sum(2)).sum(1)
-        for k in np.nonzero(f.n_edge)[0]:  # centred per pair, as weighted_umeyama (a loop over the pairs of
-            # cache-sized products: half the time of the same sums over every point at once, 0.26 against 0.54 s a
-            # sweep at warehouse:0's 3.8M points)
+        for k in np.nonzero(f.n_edge)[0]:  # centred per pair, as weighted_umeyama (small products, no loop cost)
             a, b = f.start[k], f.start[k] + f.n_edge[k]
             xs = f.x[a:b] - mu_s[k]
             wxd = w[a:b, None] * (dst[a:b] - mu_d[k])
