@@ -523,6 +523,8 @@ class MissionWorker(threading.Thread):
         finally:
             stop.set()
             hb.join()
+        # the last progress message, once the heartbeat has stopped: a beat of "report" could otherwise follow it
+        self.progress("done", len(STAGES), len(STAGES), f"PSNR {summary.get('psnr')} dB")
         self.done_flag.write_text(json.dumps({"finished": time.time()}))
         LOG.info("%s: done in %.1f s: PSNR %s dB", m.name, time.time() - t0, summary.get("psnr"))
 
@@ -607,7 +609,6 @@ class MissionWorker(threading.Thread):
         if not self._splat_sent:
             self.send_splat("with the summary")
         self.station.publish(key, "result/summary", {"text": json.dumps(summary, default=str)})
-        self.progress("done", len(STAGES), len(STAGES), f"PSNR {summary.get('psnr')} dB")
 
 
 def configure_logging(log_file: str | None) -> None:
