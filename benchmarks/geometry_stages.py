@@ -8,8 +8,9 @@ ATE, then this checkout's speed-up per stage (a speed-up must leave the poses as
 
 DATASET: any ``exploregs run`` dataset, e.g. a mission of ``benchmarks/mission.py`` (``/work/cache/missions/
 warehouse_s0``) or ``exploregs/data/warehouse_flight``. REV's code runs from a ``git archive`` of it in a temporary
-folder, with this checkout's virtual environment (the package's editable-install hook is taken out of the child's
-import path, so ``server`` and ``shared`` are REV's). ``--set``: RunConfig settings for both (``align.backend=depth``).
+folder, with this checkout's virtual environment (the child runs in that folder with it first on its import path,
+so ``server`` and ``shared`` are REV's). ``--set``: RunConfig settings for both (``align.backend=depth``), read as
+``benchmarks/end_to_end.py`` reads its own.
 """
 
 from __future__ import annotations
@@ -28,10 +29,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def child(code: Path, dataset: str, run_dir: Path, settings: list[str]) -> dict:
+def child(code: Path, dataset: str, run_dir: Path, changes: dict) -> dict:
     """Select, pointmaps and align of ``dataset`` into ``run_dir`` with the package at ``code``."""
-    sys.meta_path[:] = [f for f in sys.meta_path if "__editable__" not in type(f).__module__
-                        and "__editable__" not in str(getattr(f, "__module__", ""))]
     sys.path.insert(0, str(code))
     from shared.runtime import passive_openmp
 
@@ -41,13 +40,7 @@ def child(code: Path, dataset: str, run_dir: Path, settings: list[str]) -> dict:
     from server.config import RunConfig
     from shared.config import override
 
-    cfg = RunConfig(dataset=dataset, engine="local")
-    for kv in settings:
-        key, _, value = kv.partition("=")
-        try:
-            cfg = override(cfg, {key: json.loads(value)})
-        except ValueError:
-            cfg = override(cfg, {key: value})
+    cfg = override(RunConfig(dataset=dataset, engine="local"), changes)
     run_dir.mkdir(parents=True, exist_ok=True)
     sec = {}
     t = time.perf_counter()
@@ -67,18 +60,17 @@ def child(code: Path, dataset: str, run_dir: Path, settings: list[str]) -> dict:
 
 
 def archive(rev: str, dest: Path) -> Path:
-    """The tree of git revision ``rev`` extracted into ``dest``."""
+    """The tree of git revision ``rev`` extracted into ``dest`` (the benchmarks that compare with a revision)."""
     data = subprocess.run(["git", "-C", str(REPO), "archive", rev], capture_output=True, check=True).stdout
     with tarfile.open(fileobj=io.BytesIO(data)) as tar:
         tar.extractall(dest, filter="data")
     return dest
 
 
-def run_child(code: Path, dataset: str, run_dir: Path, settings: list[str]) -> dict:
-    cmd = [sys.executable, __file__, "--child", str(code), dataset, "--out", str(run_dir)]
-    for kv in settings:
-        cmd += ["--set", kv]
-    out = subprocess.run(cmd, capture_output=True, text=True, cwd=str(code), env=dict(os.environ))
+def run_child(code: Path, dataset: str, run_dir: Path, changes: dict) -> dict:
+    cmd = [sys.executable, __file__, "--child", str(code), dataset, "--out", str(run_dir), "--changes",
+           json.dumps(changes)]
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=str(code))
     if out.returncode:
         raise SystemExit(f"{code}: failed\n{out.stderr[-3000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -91,10 +83,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "exploregs_geometry")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--child", type=Path, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--changes", default="{}", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child is not None:
-        print(json.dumps(child(a.child, a.dataset, a.out, a.set), default=float))
+        print(json.dumps(child(a.child, a.dataset, a.out, json.loads(a.changes)), default=float))
         return 0
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from end_to_end import _setting
+
+    changes = dict(_setting(kv) for kv in a.set)
     dataset = str(Path(a.dataset).resolve())
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -105,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = a.out / f"run{k}"
             subprocess.run(["rm", "-rf", str(run_dir)], check=True)
             print(f"{label}: select, pointmaps, align of {dataset} ...", file=sys.stderr, flush=True)
-            rows.append((label, run_child(code, dataset, run_dir, a.set)))
+            rows.append((label, run_child(code, dataset, run_dir, changes)))
     load = os.getloadavg()[0]
     print(f"\ngeometry stages of {dataset} (load average {load:.1f} at the end)")
     print(f"{'code':18s} {'pairs':>6s} {'select s':>9s} {'pointmaps s':>12s} {'s/pair':>7s} {'align s':>8s} "

@@ -302,13 +302,14 @@ def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset:
                        cwd=REPO, check=True)
     old = Path(tempfile.mkdtemp(prefix="exploregs-baseline-"))
     try:
-        arch = subprocess.run(["git", "-C", str(REPO), "archive", baseline], capture_output=True, check=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(old)], input=arch, check=True)
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from geometry_stages import archive
+        from train_variants import parse_variant  # one reading of KEY=VALUE;KEY=VALUE for the benchmarks
+
+        archive(baseline, old)
         rows = {}
         cases = [(f"before ({baseline})", old, ""), ("this checkout", REPO, "")]
         cases += [(f"this, {v}", REPO, v) for v in variants]
-        sys.path.insert(0, str(REPO / "benchmarks"))
-        from train_variants import parse_variant  # one reading of KEY=VALUE;KEY=VALUE for the benchmarks
         for i, (name, tree, variant) in enumerate(cases):
             cmd = [sys.executable, str(Path(__file__).resolve()), "--train-case", str(tree), str(dataset), str(align),
                    str(work / f"train_{i}_{tree.name}"), str(iterations), str(threads), str(int(phases)),
