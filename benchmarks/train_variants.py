@@ -51,20 +51,36 @@ def run_config(run_dir: Path) -> TrainConfig:
     return read_config(cfg, RunConfig).train if cfg.is_file() else TrainConfig()
 
 
+def scene_of(name: str, run_dir: Path):  # noqa: ANN201 - end_to_end.Scene
+    """The scene of short name ``name``, else the dataset that ``run_dir``'s config.json names (a mission's
+    run folder, ``DIR/w0``)."""
+    from end_to_end import SCENES, Scene
+
+    if name in SCENES or not (run_dir / "config.json").is_file():
+        return resolve_scene(name)
+    from server.config import RunConfig
+
+    rc = read_config(run_dir / "config.json", RunConfig)
+    return Scene(run_dir.name, Path(rc.dataset), rc.intrinsics)
+
+
 def train_one(scene: str, align_dir: Path, run_dir: Path, changes: dict, out: Path) -> dict:
     """``exploregs train`` on ``align_dir`` with ``changes`` over ``run_dir``'s train settings; train.json's
     numbers."""
     from server.splat.api import train_dataset
     from shared.datasets import open_dataset
 
-    sc = resolve_scene(scene)
+    sc = scene_of(scene, run_dir)
     cfg = override(run_config(run_dir), changes)
     t0 = time.perf_counter()
     res = train_dataset(open_dataset(sc.path, sc.intrinsics), align_dir, out, cfg, progress=False)
     return {"psnr": res["psnr"], "ssim": res["ssim"], "train_s": res["seconds"], "total_s": time.perf_counter() - t0,
             "initial": res["initial_gaussians"], "fill": (res["fill"] or {}).get("gaussians", 0),
             "iterations": res["iterations"], "eval_s": res["eval_seconds"],
-            "train_psnr": res["train_psnr_end"], "per_view": [round(v["psnr"], 2) for v in res["per_view"]]}
+            "train_psnr": res["train_psnr_end"],
+            "pruned": None if res["pruning"] is None else
+            {k: round(v, 2) if isinstance(v, float) else v for k, v in res["pruning"].items() if k != "skipped"},
+            "per_view": [round(v["psnr"], 2) for v in res["per_view"]]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"fit {r['train_psnr']:5.2f} train {r['train_s']:6.1f} s eval {r['eval_s']:5.1f} s "
                   f"it {r['iterations']} init {r['initial']:6d} "
                   f"fill {r['fill']:5d} "
+                  f"pruned {r['pruned'] or '-'} "
                   f"per view {r['per_view']}", flush=True)
     names = list(results)
     labels = list(results[names[0]])

@@ -527,7 +527,8 @@ def evaluate(config: RunConfig, run_dir: Path) -> dict:
     metrics.update({"iterations": outcome.iterations, "seconds": outcome.seconds, "gaussians": len(outcome.gaussians),
                     "it_per_s": outcome.it_per_s, "rasterizer": outcome.backend, "history": outcome.history(),
                     "warm_start": getattr(outcome, "warm_start", None), "fill": getattr(outcome, "fill", None),
-                    "coarse_steps": outcome.curves.get("coarse_steps", 0), "skipped_files": list(ds.skipped)})
+                    "coarse_steps": outcome.curves.get("coarse_steps", 0), "pruning": outcome.curves.get("pruning"),
+                    "skipped_files": list(ds.skipped)})
     write_json(Path(run_dir) / "train.json", metrics, default=json_default)
     log(f"eval: PSNR {metrics.get('psnr')} dB, SSIM {metrics.get('ssim')} on {len(metrics.get('test_images', []))} "
         "held-out views")

@@ -18,12 +18,15 @@ from server.splat.rasterize import rasterize
 from server.splat.train import (
     DensifyStrategy,
     View,
+    contributions,
     downscaled,
     fit,
     make_optimizer,
+    prune_to_mass,
     refine_c2w,
     refine_pose,
     render_view,
+    viewmat_of,
 )
 from shared.camera import Camera, look_at
 from shared.datasets import open_dataset, write_points_ply, write_transforms
@@ -186,6 +189,62 @@ def test_densify_strategy_grows_and_prunes() -> None:
     assert all(opt.state[p]["exp_avg"].shape == p.shape for grp in opt.param_groups for p in grp["params"])
 
 
+def test_contributions_are_each_gaussians_blending_weight_and_pruning_keeps_the_heaviest() -> None:
+    g = _three_gaussians()
+    K = torch.tensor([[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]])
+    views = [View("a", torch.zeros(48, 64, 3), K, torch.eye(4, dtype=torch.float64)),
+             View("b", torch.zeros(48, 64, 3), K, refine_c2w(torch.eye(4, dtype=torch.float64),
+                                                            torch.tensor([0.0, 0.1, 0.0, 0.3, 0.0, 0.0],
+                                                                         dtype=torch.float64)))]
+    w = contributions(g, views, backend="cpu")
+    # compositing is linear in the colours: Gaussian j's weight is the image sum with only j coloured (bg black)
+    means, quats, scales, opac, _ = g.render_args(0)
+    for j in range(3):
+        col = torch.zeros(3, 3)
+        col[j, 0] = 1.0
+        expect = sum(float(rasterize(means, quats, scales, opac, col, viewmat_of(v.c2w).float(), K, 64, 48,
+                                     backend="reference").image[..., 0].sum()) for v in views)
+        assert w[j].item() == pytest.approx(expect, rel=1e-4)
+    assert (w > 0).all()
+    # prune to the mass the heaviest two carry: the lightest goes, from the parameters and Adam's moments alike
+    for k in g.params():
+        setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().clone()))
+    opt = make_optimizer(g, {"means": 1e-3, "scales": 1e-3, "quats": 1e-3, "opacities": 1e-3, "sh0": 1e-3})
+    for t in g.params().values():
+        t.grad = torch.ones_like(t)
+    opt.step()
+    heavy = torch.argsort(w, descending=True)[:2]
+    kept_means = g.means.detach()[torch.sort(heavy).values].clone()
+    ev = prune_to_mass(g, opt, w, float(w[heavy].sum() / w.sum()) - 1e-6)
+    assert ev == {"pruned": 1, "gaussians": 2, "mass": pytest.approx(float(w[heavy].sum() / w.sum()) - 1e-6)}
+    assert torch.equal(g.means.detach(), kept_means)
+    assert all(opt.state[p]["exp_avg"].shape == p.shape for grp in opt.param_groups for p in grp["params"])
+    assert prune_to_mass(g, opt, w[torch.sort(heavy).values], 1.0)["pruned"] == 0
+
+
+def test_fit_prunes_what_no_view_sees_at_the_step_asked() -> None:
+    target_g = _three_gaussians()
+    K = torch.tensor([[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]])
+    view = View("t", torch.zeros(48, 64, 3), K, torch.eye(4, dtype=torch.float64))
+    with torch.no_grad():
+        view.image = render_view(target_g, view).image.contiguous()
+    g = _three_gaussians()
+    behind = _three_gaussians()
+    behind.means = behind.means * torch.tensor([1.0, 1.0, -1.0])  # behind the camera: no weight in any view
+    g = Gaussians(**{k: torch.cat([getattr(g, k), getattr(behind, k)]) for k in g.params()})
+    lrs = {"means": 5e-3, "scales": 2e-2, "quats": 1e-2, "opacities": 5e-2, "sh0": 2e-2}
+    out = fit(g, [view], 40, lrs, 1.0, ssim_lambda=0.0, backend="cpu", progress=False, prune_mass=0.999,
+              prune_at=0.25)
+    ev = out["events"]
+    assert out["pruning"] == ev[0]
+    assert len(ev) == 1 and ev[0]["step"] == 10 and ev[0]["pruned"] >= 3 and ev[0]["gaussians"] == len(g) <= 3
+    assert psnr(render_view(g, view).image.detach().numpy(), view.image.numpy()) > 30
+    assert fit(g, [view], 5, lrs, 1.0, backend="cpu", progress=False)["events"] == []  # off by default
+    # more views than steps before pruning (a mission): no pass over them, and the event says why
+    ev = fit(g, [view] * 12, 40, lrs, 1.0, backend="cpu", progress=False, prune_mass=0.5, prune_at=0.25)["events"]
+    assert ev[0]["pruned"] == 0 and "12 training views" in ev[0]["skipped"] and len(g) <= 3
+
+
 def _synthetic_dataset(root: Path, n_views: int = 12, size: tuple[int, int] = (64, 48)) -> tuple:
     """A textured blob of Gaussians seen from a ring of cameras; images rendered with the reference rules."""
     rng = np.random.default_rng(0)
@@ -252,8 +311,12 @@ def test_train_dataset_end_to_end(synthetic, tmp_path: Path) -> None:
         out["test_view_registration"]
     assert out["psnr"] > 22, out["psnr"]
     assert out["coarse_steps"] == 75  # the default coarse half of the 150 steps, said in train.json
-    # every cloud point and the cells of the views it leaves empty (fill_cell), nothing else
-    assert load_ply(tmp_path / "out" / "splat.ply").means.shape == (len(pts) + out["fill"]["gaussians"], 3)
+    # every cloud point and the cells of the views it leaves empty (fill_cell), nothing else, less what the pruning
+    # at the end of the coarse half took away (train.json says how many)
+    assert out["initial_gaussians"] == len(pts) + out["fill"]["gaussians"]
+    assert out["pruning"]["step"] == 75 and out["pruning"]["mass"] == cfg.prune_mass
+    assert load_ply(tmp_path / "out" / "splat.ply").means.shape == (out["initial_gaussians"]
+                                                                     - out["pruning"]["pruned"], 3)
     # the same run again with the same seed gives the same numbers (repeatable)
     again = train_dataset(ds, align, tmp_path / "out2", cfg, progress=False)
     assert again["psnr"] == out["psnr"] and again["loss_curve"] == out["loss_curve"]

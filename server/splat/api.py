@@ -344,7 +344,7 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
               means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras,
               camera_lr=config.camera_lr, camera_span=config.camera_span,
               camera_rot_lr=config.camera_rot_lr, background=bg, coarse_factor=config.coarse_factor,
-              coarse_fraction=config.coarse_fraction,
+              coarse_fraction=config.coarse_fraction, prune_mass=config.prune_mass, prune_at=config.prune_at,
               backend=backend, progress=progress, step0=step0, schedule=total)
     return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes, fill)
 
@@ -476,7 +476,7 @@ def train_dataset(dataset: Dataset, align_dir: Path, out_dir: Path, config: Trai
            "seconds": round(outcome.seconds, 3), "gaussians": len(outcome.gaussians),
            "it_per_s": round(outcome.it_per_s, 3), "test_images": ev["test_images"],
            "initial_gaussians": outcome.initial_gaussians, "fill": outcome.fill, "rasterizer": outcome.backend,
-           "coarse_steps": outcome.curves.get("coarse_steps", 0),
+           "coarse_steps": outcome.curves.get("coarse_steps", 0), "pruning": outcome.curves.get("pruning"),
            "resolution": scene.notes["resolution"], "train_views": scene.notes["train_views"],
            "pose_source": scene.notes["pose_source"], "test_view_registration": ev["test_view_registration"],
            "registration": ev["registration"],

@@ -84,6 +84,14 @@ class TrainConfig:
     scenes: training in 0.58-0.77x the time, PSNR -0.06 to +0.89 dB (README, "Splat rasterizer and training")"""
     coarse_factor: int = 2
     """the box filter's factor of the coarse steps"""
+    prune_mass: float = 0.97
+    """at ``prune_at`` of the schedule keep only the fewest Gaussians that carry this fraction of all blending
+    weight (alpha T summed over the training views' pixels) and train those on, where the steps before it are at
+    least as many as the training views (not on a mission: a pass over its views costs more than it saves); 0: no
+    pruning. 0.97 on five
+    scenes and their peers: train + eval in 0.62-0.86x the time, PSNR -0.17 to +0.23 dB (README, "Pruning")"""
+    prune_at: float = 0.5
+    """with prune_mass: the fraction of the schedule at which to prune (0.5: where coarse to fine turns fine)"""
     init_opacity: float = 0.1
     """opacity of the initial Gaussians"""
     fill_cell: int = 32

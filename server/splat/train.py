@@ -254,6 +254,39 @@ class DensifyStrategy:
         _replace_params(g, opt, reset)
 
 
+# ------------------------------------------------------------------------------------------ pruning
+
+
+def contributions(g: Gaussians, views: list[View], c2ws: list[torch.Tensor | None] | None = None,
+                  backend: str = "auto") -> torch.Tensor:
+    """Each Gaussian's blending weight ``alpha T`` summed over every pixel of ``views`` (the pixels' share of
+    its colour, as in LightGaussian's global significance): the gradient of the rendered images' sum with
+    respect to plain, constant per-Gaussian colours, one forward and backward pass per view."""
+    means, quats, scales, opac, _ = (t.detach() for t in g.render_args(0))
+    total = torch.zeros(len(g), dtype=torch.float64, device=means.device)
+    for k, v in enumerate(views):
+        c2w = v.c2w if c2ws is None or c2ws[k] is None else c2ws[k]
+        ones = torch.ones(len(g), 3, dtype=means.dtype, device=means.device, requires_grad=True)
+        m = viewmat_of(c2w.to(torch.float64)).to(means.dtype)
+        res = rasterize(means, quats, scales, opac, ones, m, v.K, v.width, v.height, backend=backend)
+        res.image[..., 0].sum().backward()
+        total += ones.grad[:, 0].to(torch.float64)
+    return total
+
+
+def prune_to_mass(g: Gaussians, opt: torch.optim.Adam, weight: torch.Tensor, mass: float) -> dict:
+    """Keep the fewest Gaussians whose ``weight`` (:func:`contributions`) adds up to ``mass`` of the total, the
+    rest removed from ``g`` and from Adam's moments; returns the counts."""
+    order = torch.argsort(weight, descending=True)
+    csum = torch.cumsum(weight[order], 0)
+    n = len(g)
+    n_keep = n if float(csum[-1]) <= 0 else min(n, int(torch.searchsorted(csum, mass * csum[-1])) + 1)
+    if n_keep < n:
+        keep = torch.sort(order[:n_keep]).values
+        _replace_params(g, opt, lambda k, t, st: t[keep].clone())
+    return {"pruned": n - n_keep, "gaussians": n_keep, "mass": mass}
+
+
 # ------------------------------------------------------------------------------------------ training
 
 
@@ -298,7 +331,8 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         camera_span: int = 0, camera_rot_lr: float | None = None,
         means_lr_final: float = 0.01, lr_final: float = 1.0, background: torch.Tensor | None = None,
         backend: str = "auto", progress: bool = True, step0: int = 0, schedule: int | None = None,
-        coarse_factor: int = 2, coarse_fraction: float = 0.0) -> dict:
+        coarse_factor: int = 2, coarse_fraction: float = 0.0, prune_mass: float = 0.0,
+        prune_at: float = 0.5) -> dict:
     """Optimise ``g`` in place on ``views``; returns curves, timings and (when refined) the camera corrections.
 
     ``refine_cameras``: the training poses are optimised too, at ``camera_lr`` (their rotations at
@@ -314,7 +348,14 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
 
     Coarse to fine: the first ``coarse_fraction`` of the run's steps render and compare the views box-filtered by
     ``coarse_factor`` (a quarter of the pixels at 2), the rest at full resolution; views under 16 pixels a side once
-    filtered stay at full resolution."""
+    filtered stay at full resolution.
+
+    Pruning: with ``0 < prune_mass < 1``, at step ``prune_at`` of the schedule the Gaussians are ranked by their
+    blending weight over the training views (:func:`contributions`, at the coarse steps' resolution) and only the
+    fewest that carry ``prune_mass`` of it train on (:func:`prune_to_mass`); an event in ``events`` says how many.
+    Where there are more training views than steps before ``prune_at`` (a mission, each view drawn about once) the
+    pass over them would cost more than the pruning saves (warehouse:0: 22 s for 770 views, against 17 s saved):
+    it is skipped, and the event says so; so is it where a continued run (``step0``) starts at or past it."""
     from shared.progress import progress as make_bar
 
     torch.manual_seed(seed)
@@ -345,6 +386,9 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     for group in opt.param_groups:
         group["lr"] *= (decay if group["name"] == "means" else decay_rest) ** step0
     n_coarse, coarse_steps = (int(coarse_fraction * total) if coarse_factor > 1 else 0), 0
+    # a continued run (warm start) prunes only where at least one of its own steps comes first: the Gaussians it
+    # added to the warm model are weighed after they have trained, not as they were initialised
+    prune_step = int(prune_at * total) if 0 < prune_mass < 1 and int(prune_at * total) > step0 else -1
     losses, psnrs, t_render, events = [], [], 0.0, []
     order: list[int] = []
     t0 = time.perf_counter()
@@ -352,6 +396,18 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     for step in bar:
         if not order:
             order = list(rng.permutation(len(views)))
+        if step0 + step == prune_step and len(views) > prune_step:
+            events.append({"step": prune_step, "pruned": 0, "gaussians": len(g), "mass": prune_mass, "seconds": 0.0,
+                           "skipped": f"{len(views)} training views, more than the {prune_step} steps before "
+                                      "pruning: a pass over them would cost more than it saves"})
+        elif step0 + step == prune_step:
+            t1 = time.perf_counter()
+            seen = [downscaled(u, coarse_factor) if min(u.width, u.height) >= 16 * coarse_factor else u
+                    for u in views]
+            c2ws = [correct_c2w(u.c2w, correction_at(knots, torch.cat([rot, shift], 1), u.index)).detach()
+                    if refine_cameras else None for u in views]
+            ev = prune_to_mass(g, opt, contributions(g, seen, c2ws, backend), prune_mass)
+            events.append({"step": step0 + step, **ev, "seconds": time.perf_counter() - t1})
         v = views[order.pop()]
         if step0 + step < n_coarse and min(v.width, v.height) >= 16 * coarse_factor:
             v = downscaled(v, coarse_factor)  # per step, not kept: a mission's views would take a quarter more memory
@@ -389,7 +445,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
         setattr(g, k, getattr(g, k).detach().to(host))
     return {"loss": losses, "psnr": psnrs, "seconds": seconds, "render_seconds": t_render,
             "it_per_s": iterations / seconds if seconds > 0 else 0.0, "events": events,
-            "coarse_steps": coarse_steps,
+            "coarse_steps": coarse_steps, "pruning": next((e for e in events if "mass" in e), None),
             "camera_deltas": torch.cat([rot, shift], 1).detach().cpu().numpy().tolist() if refine_cameras else None,
             "camera_knots": knots.tolist() if refine_cameras else None}
 
