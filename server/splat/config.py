@@ -88,8 +88,8 @@ class TrainConfig:
     """at ``prune_at`` of the schedule keep only the fewest Gaussians that carry this fraction of all blending
     weight (alpha T summed over the training views' pixels) and train those on, where the steps before it are at
     least as many as the training views (not on a mission: a pass over its views costs more than it saves); 0: no
-    pruning. 0.97 on five
-    scenes and their peers: train + eval in 0.62-0.86x the time, PSNR -0.17 to +0.23 dB (README, "Pruning")"""
+    pruning. 0.97 on five scenes and their peers: train + eval in 0.65-0.83x the time, PSNR -0.17 to +0.23 dB
+    (README, "Pruning by contribution")"""
     prune_at: float = 0.5
     """with prune_mass: the fraction of the schedule at which to prune (0.5: where coarse to fine turns fine)"""
     init_opacity: float = 0.1
