@@ -206,6 +206,8 @@ def test_contributions_are_each_gaussians_blending_weight_and_pruning_keeps_the_
                                      backend="reference").image[..., 0].sum()) for v in views)
         assert w[j].item() == pytest.approx(expect, rel=1e-4)
     assert (w > 0).all()
+    # the CPU kernels' forward-only twin (the path above) against the gradient route of another backend
+    assert torch.allclose(contributions(g, views, backend="torch"), w, rtol=1e-4)
     # prune to the mass the heaviest two carry: the lightest goes, from the parameters and Adam's moments alike
     for k in g.params():
         setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().clone()))

@@ -221,6 +221,52 @@ def _forward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, 
 
 
 @nb.njit(parallel=True, cache=True, fastmath=True)
+def _weights(means2d, conics, opac, logo, box, inst, starts, width, height, winst):
+    """:func:`_forward`'s compositing without colours: ``winst[k]`` is instance ``k``'s blending weight
+    ``alpha T`` summed over its tile's pixels (the same rules, so the same weights the colours get)."""
+    tw = (width + TILE - 1) // TILE
+    th = (height + TILE - 1) // TILE
+    dt = opac.dtype
+    for t in nb.prange(tw * th):
+        px0 = (t % tw) * TILE
+        py0 = (t // tw) * TILE
+        zero = opac[0] * _F32(0.0)
+        one, half = zero + _F32(1.0), zero + _F32(0.5)
+        amax, tmin, smax = zero + _F32(_ALPHA_MAX), zero + _F32(_T_MIN), zero + _F32(6.0)
+        S = np.zeros((3, TILE * TILE), dt)  # T (negative once stopped), the pixel centre x, y
+        for i in range(TILE * TILE):
+            S[0, i] = one
+            S[1, i] = px0 + i % TILE + half
+            S[2, i] = py0 + i // TILE + half
+        ndone = zero
+        for k in range(starts[t], starts[t + 1]):
+            g = inst[k]
+            by0, by1 = max(box[g, 2], py0), min(box[g, 3], py0 + TILE - 1)
+            mx, my = means2d[g, 0], means2d[g, 1]
+            a, b, c, o = half * conics[g, 0], conics[g, 1], half * conics[g, 2], opac[g]
+            lo = logo[g]
+            ws = zero
+            nd = zero
+            for i in range(_U((by0 - py0) * TILE), _U((by1 - py0 + 1) * TILE)):
+                dx = mx - S[1, i]
+                dy = my - S[2, i]
+                sigma = (a * dx + b * dy) * dx + c * dy * dy
+                tp = S[0, i]
+                al = min(amax, o * _exp_neg(min(max(sigma, zero), smax), one))
+                nt = tp * (one - al)
+                live = (sigma <= lo) & (tp > zero)
+                use = live & (nt >= tmin)
+                stop = live & (nt < tmin)
+                ws += al * tp if use else zero
+                S[0, i] = nt if use else (-tp if stop else tp)
+                nd += one if stop else zero
+            winst[k] = ws
+            ndone += nd
+            if ndone >= TILE * TILE:
+                break
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True)
 def _backward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, height, tfinal, last, g_img, g_alpha,
               ginst):
     """Back to front per tile (one flat lane loop per Gaussian as in :func:`_forward`); writes
@@ -343,6 +389,21 @@ def backward_np(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, color
     out = np.zeros((9, means2d.shape[0]), colors.dtype)
     _scatter(inst, ginst, out)
     return out.T
+
+
+def blend_weights(means2d: np.ndarray, conics: np.ndarray, opac: np.ndarray, depths: np.ndarray, width: int,
+                  height: int) -> np.ndarray:
+    """Each projected Gaussian's blending weight ``alpha T`` summed over the image's pixels, forward only (what
+    :func:`server.splat.train.contributions` gets from the gradient route on any backend, in about a third of
+    the time)."""
+    if means2d.shape[0] == 0:
+        return np.zeros(0, opac.dtype)
+    box, inst, starts = _bin(means2d, conics, opac, depth_order(depths), width, height, TILE)
+    winst = np.zeros((1, inst.shape[0]), opac.dtype)  # a tile that stops early leaves its later instances at 0
+    _weights(means2d, conics, opac, _logo(opac), box, inst, starts, width, height, winst[0])
+    out = np.zeros((1, means2d.shape[0]), opac.dtype)
+    _scatter(inst, winst, out)
+    return out[0]
 
 
 def _view(t: torch.Tensor, dtype: np.dtype) -> np.ndarray:

@@ -261,13 +261,26 @@ def contributions(g: Gaussians, views: list[View], c2ws: list[torch.Tensor | Non
                   backend: str = "auto") -> torch.Tensor:
     """Each Gaussian's blending weight ``alpha T`` summed over every pixel of ``views`` (the pixels' share of
     its colour, as in LightGaussian's global significance): the gradient of the rendered images' sum with
-    respect to plain, constant per-Gaussian colours, one forward and backward pass per view."""
+    respect to plain, constant per-Gaussian colours, one forward and backward pass per view; on the CPU backend the
+    same sums from a forward-only kernel (:func:`server.splat.cpu.blend_weights`)."""
+    from server.splat.rasterize import pick_backend, prepare
+
     means, quats, scales, opac, _ = (t.detach() for t in g.render_args(0))
     total = torch.zeros(len(g), dtype=torch.float64, device=means.device)
+    fast = pick_backend(backend) == "cpu" and means.dtype == torch.float32
     for k, v in enumerate(views):
         c2w = v.c2w if c2ws is None or c2ws[k] is None else c2ws[k]
-        ones = torch.ones(len(g), 3, dtype=means.dtype, device=means.device, requires_grad=True)
         m = viewmat_of(c2w.to(torch.float64)).to(means.dtype)
+        if fast:  # the CPU kernels' forward-only twin (tests compare the two)
+            from server.splat.cpu import blend_weights
+
+            with torch.no_grad():
+                p = prepare(means, quats, scales, opac, torch.zeros(len(g), 3, dtype=means.dtype), m, v.K, v.width,
+                            v.height, fused=True)
+            w = blend_weights(*(t.numpy() for t in (p.means2d, p.conics, p.opacities, p.depths)), v.width, v.height)
+            total.index_add_(0, p.ids, torch.from_numpy(w).to(torch.float64))
+            continue
+        ones = torch.ones(len(g), 3, dtype=means.dtype, device=means.device, requires_grad=True)
         res = rasterize(means, quats, scales, opac, ones, m, v.K, v.width, v.height, backend=backend)
         res.image[..., 0].sum().backward()
         total += ones.grad[:, 0].to(torch.float64)
