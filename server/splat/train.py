@@ -367,7 +367,7 @@ def fit(g: Gaussians, views: list[View], iterations: int, lrs: dict[str, float],
     blending weight over the training views (:func:`contributions`, at the coarse steps' resolution) and only the
     fewest that carry ``prune_mass`` of it train on (:func:`prune_to_mass`); an event in ``events`` says how many.
     Where there are more training views than steps before ``prune_at`` (a mission, each view drawn about once) the
-    pass over them would cost more than the pruning saves (warehouse:0: 22 s for 770 views, against 4.8 s saved):
+    pass over them would cost more than the pruning saves (warehouse:0: 22 s for 784 views, against 4.8 s saved):
     it is skipped, and the event says so; so is it where a continued run (``step0``) starts at or past it."""
     from shared.progress import progress as make_bar
 
