@@ -465,13 +465,14 @@ def rasterize_2d(means2d: torch.Tensor, conics: torch.Tensor, opacities: torch.T
 
 
 def warm_up(dtypes: tuple[torch.dtype, ...] = (torch.float32,)) -> float:
-    """Compile the CPU backend's kernels (projection, compositing and the loss, forward and backward) for
-    ``dtypes`` with one tiny render, or load them from numba's on-disk cache (every kernel is ``cache=True``:
-    compiled once per checkout, in ``__pycache__``); returns the seconds it took. ``make setup`` runs it, so that a
-    fresh checkout's first training step does not compile (``benchmarks/numba_cache.py`` measures both)."""
+    """Compile the CPU backend's kernels (projection, compositing and the loss, forward and backward, and the pruning
+    pass's blending weights) for ``dtypes`` with one tiny render, or load them from numba's on-disk cache (every
+    kernel is ``cache=True``: compiled once per checkout, in ``__pycache__``); returns the seconds it took.
+    ``make setup`` runs it, so that a fresh checkout's first training step does not compile
+    (``benchmarks/numba_cache.py`` measures both)."""
     import time
 
-    from server.splat.rasterize import rasterize
+    from server.splat.rasterize import prepare, rasterize
     from server.splat.train import photometric_loss
 
     t0 = time.perf_counter()
@@ -485,4 +486,7 @@ def warm_up(dtypes: tuple[torch.dtype, ...] = (torch.float32,)) -> float:
         K = torch.tensor([[20.0, 0, 16], [0, 20.0, 16], [0, 0, 1]], dtype=dt)
         r = rasterize(*params, torch.eye(4, dtype=dt), K, 32, 32, backend="cpu")
         (photometric_loss(r.image, torch.zeros_like(r.image)) + r.alpha.sum()).backward()
+        with torch.no_grad():  # the pruning pass's kernel (server.splat.train.contributions)
+            p = prepare(*(t.detach() for t in params), torch.eye(4, dtype=dt), K, 32, 32, fused=True)
+        blend_weights(*(t.numpy() for t in (p.means2d, p.conics, p.opacities, p.depths)), 32, 32)
     return time.perf_counter() - t0
