@@ -322,7 +322,10 @@ class MissionWorker(threading.Thread):
         self.run_dir = m.root / "run"
         self.done_flag = m.root / "run" / ".done"
         self._kf_at_align = 0  # keyframes at the last provisional alignment that succeeded
-        self._kf_failed = -1  # keyframes at the last one that failed: tried again at the next keyframe
+        # (keyframes, views) at the last one that failed: tried again once either has grown (a failure on the first
+        # keyframes' views alone, before their attached frames arrived, was never retried while the keyframe count
+        # stood still, so nothing trained in flight; tests/test_station.py caught it once in CI)
+        self._failed_at: tuple[int, int] | None = None
         self._aligned = 0  # provisional alignments so far
         self._waits = ""  # why the in-flight work last waited
         self._scene: tuple[int, object] | None = None  # (alignment number, its training scene)
@@ -448,12 +451,12 @@ class MissionWorker(threading.Thread):
                           f"{nkf} keyframes, {len(ds)} views; pointmaps of {len(files)}/{len(ps.pairs)} pairs "
                           f"({new} new)" if route == "pointmaps" else f"{nkf} keyframes; route {route}: "
                           "the pair work runs at landing")
-            due = nkf - self._kf_at_align >= self.station.cfg.points_every and nkf != self._kf_failed
+            due = nkf - self._kf_at_align >= self.station.cfg.points_every and (nkf, len(ds)) != self._failed_at
             if due and (route != "pointmaps" or files):
                 try:
                     pipeline.align(cfg, run_dir)
                 except Exception:
-                    self._kf_failed = nkf  # e.g. too few points yet: not a reason to wait points_every more
+                    self._failed_at = (nkf, len(ds))  # e.g. too few points yet: not a reason to wait points_every
                     raise
                 self._kf_at_align = nkf
                 self._aligned += 1
