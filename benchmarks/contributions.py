@@ -23,24 +23,7 @@ from shared.runtime import passive_openmp  # noqa: E402
 
 passive_openmp()  # before torch loads (see shared/runtime.py)
 
-import torch  # noqa: E402
 from end_to_end import resolve_scene  # noqa: E402
-
-
-def gradient_route(g, views: list) -> torch.Tensor:  # noqa: ANN001 - server.splat.model.Gaussians
-    """The weights as the gradient of the images' sum with respect to constant colours, on the CPU kernels."""
-    from server.splat.rasterize import rasterize
-    from server.splat.train import viewmat_of
-
-    means, quats, scales, opac, _ = (t.detach() for t in g.render_args(0))
-    total = torch.zeros(len(g), dtype=torch.float64)
-    for v in views:
-        ones = torch.ones(len(g), 3, requires_grad=True)
-        res = rasterize(means, quats, scales, opac, ones, viewmat_of(v.c2w.to(torch.float64)).float(), v.K, v.width,
-                        v.height, backend="cpu")
-        res.image[..., 0].sum().backward()
-        total += ones.grad[:, 0].double()
-    return total
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,11 +47,11 @@ def main(argv: list[str] | None = None) -> int:
     views = [downscaled(v, a.factor) for v in scene.train_views]
     warm_up()
     contributions(g, views[:1], backend="cpu")
-    gradient_route(g, views[:1])
+    contributions(g, views[:1], backend="cpu", gradient=True)
     t0 = time.perf_counter()
     fast = contributions(g, views, backend="cpu")
     t1 = time.perf_counter()
-    slow = gradient_route(g, views)
+    slow = contributions(g, views, backend="cpu", gradient=True)
     t2 = time.perf_counter()
     diff = float(((fast - slow).abs() / (slow.abs() + 1e-3)).max())
     print(f"{sc.name}: {len(views)} views at {views[0].width}x{views[0].height}, {len(g)} Gaussians: forward-only "

@@ -208,6 +208,7 @@ def test_contributions_are_each_gaussians_blending_weight_and_pruning_keeps_the_
     assert (w > 0).all()
     # the CPU kernels' forward-only twin (the path above) against the gradient route of another backend
     assert torch.allclose(contributions(g, views, backend="torch"), w, rtol=1e-4)
+    assert torch.allclose(contributions(g, views, backend="cpu", gradient=True), w, rtol=1e-4)
     # prune to the mass the heaviest two carry: the lightest goes, from the parameters and Adam's moments alike
     for k in g.params():
         setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().clone()))

@@ -156,6 +156,19 @@ def _exp_neg(s, one):
     return q * q
 
 
+@nb.njit(cache=True, inline="always", fastmath=True)
+def _blend(sigma, tp, o, lo, zero, one, amax, tmin, smax):
+    """One pixel's compositing step of a Gaussian (the INRIA rules, shared by :func:`_forward` and
+    :func:`_weights`): ``(weight alpha T, the pixel's new T, whether it contributes, whether it stops here)``; a
+    stopped pixel's T is kept negative, its magnitude unchanged."""
+    al = min(amax, o * _exp_neg(min(max(sigma, zero), smax), one))
+    nt = tp * (one - al)
+    live = (sigma <= lo) & (tp > zero)
+    use = live & (nt >= tmin)
+    stop = live & (nt < tmin)
+    return (al * tp if use else zero), (nt if use else (-tp if stop else tp)), use, stop
+
+
 @nb.njit(parallel=True, cache=True, fastmath=True)
 def _forward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, height, img, tfinal, last):
     """Front to back per tile; a Gaussian's rows of the tile are one flat branch-free lane loop (SIMD)."""
@@ -193,17 +206,10 @@ def _forward(means2d, conics, opac, logo, colors, bg, box, inst, starts, width, 
                 dx = mx - S[5, i]
                 dy = my - S[6, i]
                 sigma = (a * dx + b * dy) * dx + c * dy * dy
-                tp = S[0, i]
-                al = min(amax, o * _exp_neg(min(max(sigma, zero), smax), one))
-                nt = tp * (one - al)
-                live = (sigma <= lo) & (tp > zero)
-                use = live & (nt >= tmin)
-                stop = live & (nt < tmin)
-                wt = al * tp if use else zero
+                wt, S[0, i], use, stop = _blend(sigma, S[0, i], o, lo, zero, one, amax, tmin, smax)
                 S[1, i] += wt * cr
                 S[2, i] += wt * cg
                 S[3, i] += wt * cb
-                S[0, i] = nt if use else (-tp if stop else tp)
                 S[4, i] = kk if use else S[4, i]
                 nd += one if stop else zero
             ndone += nd
@@ -251,14 +257,8 @@ def _weights(means2d, conics, opac, logo, box, inst, starts, width, height, wins
                 dx = mx - S[1, i]
                 dy = my - S[2, i]
                 sigma = (a * dx + b * dy) * dx + c * dy * dy
-                tp = S[0, i]
-                al = min(amax, o * _exp_neg(min(max(sigma, zero), smax), one))
-                nt = tp * (one - al)
-                live = (sigma <= lo) & (tp > zero)
-                use = live & (nt >= tmin)
-                stop = live & (nt < tmin)
-                ws += al * tp if use else zero
-                S[0, i] = nt if use else (-tp if stop else tp)
+                wt, S[0, i], _, stop = _blend(sigma, S[0, i], o, lo, zero, one, amax, tmin, smax)
+                ws += wt
                 nd += one if stop else zero
             winst[k] = ws
             ndone += nd

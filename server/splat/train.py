@@ -258,16 +258,17 @@ class DensifyStrategy:
 
 
 def contributions(g: Gaussians, views: list[View], c2ws: list[torch.Tensor | None] | None = None,
-                  backend: str = "auto") -> torch.Tensor:
+                  backend: str = "auto", gradient: bool = False) -> torch.Tensor:
     """Each Gaussian's blending weight ``alpha T`` summed over every pixel of ``views`` (the pixels' share of
     its colour, as in LightGaussian's global significance): the gradient of the rendered images' sum with
     respect to plain, constant per-Gaussian colours, one forward and backward pass per view; on the CPU backend the
-    same sums from a forward-only kernel (:func:`server.splat.cpu.blend_weights`)."""
+    same sums from a forward-only kernel (:func:`server.splat.cpu.blend_weights`), unless ``gradient`` (the tests and
+    ``benchmarks/contributions.py`` compare the two routes on the same kernels)."""
     from server.splat.rasterize import pick_backend, prepare
 
     means, quats, scales, opac, _ = (t.detach() for t in g.render_args(0))
     total = torch.zeros(len(g), dtype=torch.float64, device=means.device)
-    fast = pick_backend(backend) == "cpu" and means.dtype == torch.float32
+    fast = not gradient and pick_backend(backend) == "cpu" and means.dtype == torch.float32
     for k, v in enumerate(views):
         c2w = v.c2w if c2ws is None or c2ws[k] is None else c2ws[k]
         m = viewmat_of(c2w.to(torch.float64)).to(means.dtype)
