@@ -29,6 +29,7 @@ from server.splat.train import (
     viewmat_of,
 )
 from shared.camera import Camera, look_at
+from shared.config import override
 from shared.datasets import open_dataset, write_points_ply, write_transforms
 from shared.errors import InputError
 from shared.images import save_image
@@ -320,6 +321,9 @@ def test_train_dataset_end_to_end(synthetic, tmp_path: Path) -> None:
     assert out["pruning"]["step"] == 75 and out["pruning"]["mass"] == cfg.prune_mass
     assert load_ply(tmp_path / "out" / "splat.ply").means.shape == (out["initial_gaussians"]
                                                                      - out["pruning"]["pruned"], 3)
+    for bad in ({"prune_mass": 1.5}, {"prune_mass": -0.1}, {"prune_at": 1.0}):  # named, nothing trained
+        with pytest.raises(InputError, match="prune_mass .* prune_at"):
+            train_dataset(ds, align, tmp_path / "bad", override(cfg, bad), progress=False)
     # the same run again with the same seed gives the same numbers (repeatable)
     again = train_dataset(ds, align, tmp_path / "out2", cfg, progress=False)
     assert again["psnr"] == out["psnr"] and again["loss_curve"] == out["loss_curve"]

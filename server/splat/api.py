@@ -317,6 +317,9 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
     at step ``min(warm.iterations, (1 - warm_min_fraction) * schedule)`` of the schedule, and train
     ``iterations`` steps (default: to the schedule's end, at least ``warm_min_fraction`` of it); ``extend``
     false: the model as it is (the scene's cloud is the one it was extended with already)."""
+    if not 0.0 <= config.prune_mass <= 1.0 or not 0.0 < config.prune_at < 1.0:
+        raise InputError(f"train: prune_mass {config.prune_mass} must be in [0, 1] (0: no pruning) and prune_at "
+                         f"{config.prune_at} in (0, 1)")
     _set_threads(config)
     backend = pick_backend(config.rasterizer)
     total, budget, rate = schedule(config, len(scene.train_views))
