@@ -12,7 +12,10 @@ that many threads share the backend, as Prefect's task runner runs the pointmap 
 threads' time). Printed per variant: s per pair split into the backend's phases (features, match + PnP, ICP, maps),
 pairs posed, and the relative pose error of each posed pair against the simulator's true poses
 (``ground_truth.json``): median and 90th percentile of rotation (deg) and translation (mm), and how many posed pairs
-are off by more than 1 deg or 50 mm."""
+are off by more than 1 deg or 50 mm. ``--from-odometry``: every pair whose cameras are at most the backend's
+``seed_max_baseline`` apart is refined by the ICP from the odometry's relative pose instead (the seeded path,
+:meth:`DepthBackend.refine` with ``seeded=True``, on every such pair rather than only where matching failed);
+posed then counts the pairs at ``min_fitness`` or more."""
 
 from __future__ import annotations
 
@@ -69,6 +72,23 @@ def stage(mission: Path, ps: PairSet, todo: list[tuple[int, int]]) -> tuple[Dept
     return be, pms
 
 
+def seeded(be: DepthBackend, views: dict, todo: list[tuple[int, int]]) -> list[PairPointmap]:
+    """Each pair of ``todo`` within ``be.seed_max_baseline`` refined by ``be``'s ICP from the odometry's relative
+    pose (views' ``c2w_prior``); a pair's ``T_ij`` is None below ``be.min_fitness``."""
+    out = []
+    for i, j in todo:
+        vi, vj = views[i], views[j]
+        odo = np.linalg.inv(vi.c2w_prior) @ vj.c2w_prior
+        if np.linalg.norm(odo[:3, 3]) > be.seed_max_baseline:
+            continue
+        t0 = time.perf_counter()
+        t, fitness = be.refine(vi, vj, i, j, odo, seeded=True)
+        be.seconds["icp"] += time.perf_counter() - t0
+        z = np.zeros((1, 1, 3))
+        out.append(PairPointmap(i, j, z, z, z[..., 0], z[..., 0], t if fitness >= be.min_fitness else None))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("mission", type=Path)
@@ -76,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first", type=int, default=300, help="pairs taken, in flight order (0: all)")
     ap.add_argument("--max-size", type=int, default=512)
     ap.add_argument("--variant", action="append", default=None)
+    ap.add_argument("--from-odometry", action="store_true",
+                    help="refine each pair from the odometry's relative pose (the seeded ICP), not from PnP")
     ap.add_argument("--workers", type=int, default=1,
                     help="threads sharing one backend (as Prefect's task runner runs the pointmap tasks)")
     a = ap.parse_args(argv)
@@ -96,7 +118,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{'rot med':>7} {'rot p90':>7} {'mm med':>6} {'mm p90':>7} {'>1deg|50mm':>10}")
     for text in a.variant or ["default"]:
         t0 = time.perf_counter()
-        if text == "stage":
+        if a.from_odometry:
+            be = DepthBackend(**parse_variant(text))
+            pms = seeded(be, views, todo)
+        elif text == "stage":
             be, pms = stage(a.mission, ps, todo)
         else:
             be = DepthBackend(**parse_variant(text))

@@ -346,7 +346,7 @@ def test_retrieval_pairs_and_similarity():
 
 
 def test_fusion_cleans_the_cloud():
-    from server.align.fusion import clean_cloud, fuse_pointmaps
+    from server.align.fusion import clean_cloud, clean_cloud_open3d, fuse_pointmaps
     from server.pointmaps.base import PairPointmap
 
     rng = np.random.default_rng(1)
@@ -354,6 +354,16 @@ def test_fusion_cleans_the_cloud():
     pts = np.vstack([pts, [[50.0, 50.0, 50.0]]])  # one far outlier
     p, c, conf = clean_cloud(pts, np.full(pts.shape, 0.5), np.ones(len(pts)), voxel=0.02, neighbors=20)
     assert np.abs(p).max() < 2 and len(p) < len(pts) and np.allclose(c, 0.5) and np.allclose(conf, 1.0)
+    # the same cloud as open3d's voxel grid and outlier removal (its voxels in hash order), on a cloud with
+    # clusters and stragglers so that both steps remove something
+    blob = np.vstack([rng.normal(0, 0.05, (3000, 3)), rng.normal(1, 0.2, (3000, 3)), rng.uniform(-3, 3, (60, 3))])
+    col, cf = rng.uniform(0, 1, blob.shape), rng.uniform(0.3, 1, len(blob))
+    ours = clean_cloud(blob, col, cf, voxel=0.01, neighbors=20, std_ratio=1.0)
+    ref = clean_cloud_open3d(blob, col, cf, voxel=0.01, neighbors=20, std_ratio=1.0)
+    assert 1000 < len(ours[0]) < 6060 and len(ours[0]) == len(ref[0])
+    order = [np.lexsort(x[0].T) for x in (ours, ref)]
+    for a, b in zip(ours, ref, strict=True):
+        np.testing.assert_allclose(a[order[0]], b[order[1]], atol=1e-12)
     # confidence threshold: only the confident half of a pointmap survives, transformed by its pair's Sim(3)
     gx, gy = np.meshgrid(np.linspace(-1, 1, 20), np.linspace(-1, 1, 20), indexing="ij")
     x = np.stack([gx, gy, np.full((20, 20), 3.0)], -1)

@@ -68,20 +68,40 @@ def test_depth_backend_known_geometry(two_views):
     assert np.median(np.linalg.norm(pm.pts_j[m] - gj[m], axis=1)) < 5e-3
 
 
-def test_depth_backend_makes_each_cloud_once(two_views):
-    """The ICP's clouds are made once per view and voxel and reused by the view's other pairs; only a target gets
-    normals; the voxel is the median depth's share rounded to a quarter octave (within 9 %)."""
-    be = get_backend("depth")
+@pytest.mark.parametrize("icp", ["projective", "open3d"])
+def test_depth_backend_makes_each_cloud_once(two_views, icp):
+    """The ICP's inputs are made once per view and reused by the view's other pairs: projective ICP keeps the
+    target's organised points and normals and the source's strided points; open3d's voxel clouds, normals only on
+    a target, the voxel the median depth's share rounded to a quarter octave (within 9 %)."""
+    be = get_backend("depth", icp=icp)
     v0, v1 = two_views
     first = be.infer(v0, v1, 0, 1)
     vox = be.voxel(v0)
     exact = be.icp_voxel * float(np.median(v0.depth[v0.depth > 0]))
     assert abs(np.log2(vox / exact)) <= 0.125 + 1e-12 and vox != exact
-    clouds = sorted(k for k in be._cache._d if k[0].startswith("cloud"))
-    assert clouds == [("cloud", "v0.png", vox), ("cloud", "v1.png", vox), ("cloud+normals", "v0.png", vox)]
+    made = sorted(k for k in be._cache._d if k[0] != "sift")
+    assert made == ([("source", "v1.png", be.icp_stride), ("target", "v0.png")] if icp == "projective" else
+                    [("cloud", "v0.png", vox), ("cloud", "v1.png", vox), ("cloud+normals", "v0.png", vox)])
     again = be.infer(v0, v1, 0, 1)
-    assert sorted(k for k in be._cache._d if k[0].startswith("cloud")) == clouds
+    assert sorted(k for k in be._cache._d if k[0] != "sift") == made
     np.testing.assert_array_equal(again.T_ij, first.T_ij)
+
+
+def test_projective_icp_against_the_nearest_neighbour_reference(two_views):
+    """From a pose pushed 2 cm and 1 deg off, onto view 1's depth (view 0's is near-planar, where no ICP runs),
+    projective ICP lands within 2 mm and 0.05 deg of the true relative pose (1.6 mm, 0.014 deg), closer than
+    open3d's nearest-neighbour ICP (10.9 mm, 0.031 deg); an unknown ICP name is an error naming the setting."""
+    t = invert_pose(_truth(two_views)[0])
+    v0, v1 = two_views
+    err = {}
+    for icp in ("projective", "open3d"):
+        pose, fitness = get_backend("depth", icp=icp).refine(v1, v0, 1, 0, _nudge(t, 0.02, 1.0))
+        assert fitness > 0.5
+        err[icp] = np.linalg.norm(pose[:3, 3] - t[:3, 3]), _rot_deg(pose[:3, :3], t[:3, :3])
+    assert err["projective"][0] < 2e-3 and err["projective"][1] < 0.05
+    assert err["projective"][0] <= err["open3d"][0] and err["projective"][1] <= err["open3d"][1]
+    with pytest.raises(InputError, match="icp must be projective, open3d or off"):
+        get_backend("depth", icp="kdtree")
 
 
 def test_images_of_different_sizes(two_views):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Literal
 
 import numpy as np
 
@@ -84,13 +85,19 @@ class DepthBackend(PointmapBackend):
     name = "depth"
     uses_seed = True
 
-    def __init__(self, n_features: int = 3000, min_inliers: int = 20, contrast: float = 0.02, icp: bool = True,
-                 icp_voxel: float = 0.02, min_fitness: float = 0.2, icp_iterations: int = 20,
-                 icp_coarse: bool = True, icp_tolerance: float = 1e-4, seed_max_baseline: float = 1.0) -> None:
+    def __init__(self, n_features: int = 3000, min_inliers: int = 20, contrast: float = 0.02,
+                 icp: Literal["projective", "open3d", "off"] = "projective", icp_voxel: float = 0.02,
+                 min_fitness: float = 0.15, icp_iterations: int = 20, icp_coarse: bool = True,
+                 icp_tolerance: float = 1e-4, icp_stride: int = 4, seed_max_baseline: float = 1.0) -> None:
+        if icp not in ("projective", "open3d", "off"):
+            raise InputError(f"depth backend: icp must be projective, open3d or off, got {icp!r}")
         self.n_features = n_features
         self.min_inliers = min_inliers
         self.contrast = contrast  # SIFT contrast threshold (OpenCV's default 0.04 finds too few on renders)
-        self.icp = icp  # refine the PnP pose by point-to-plane ICP on the two depth clouds
+        # refine the PnP pose by point-to-plane ICP of the two depth maps: projective (server.pointmaps.icp, numpy)
+        # or open3d's nearest-neighbour ICP on voxel clouds (the reference it was measured against); off: PnP's
+        self.icp = icp
+        self.icp_stride = icp_stride  # projective ICP: every icp_stride-th pixel of view j's depth is a source point
         self.icp_voxel = icp_voxel  # ICP voxel as a share of view i's median depth
         self.min_fitness = min_fitness  # ICP overlap below this drops the pair
         self.icp_iterations = icp_iterations  # most ICP iterations per stage
@@ -142,9 +149,11 @@ class DepthBackend(PointmapBackend):
         ``t_ij``; returns (pose of j in i, share of j's points with a partner). On a 30 s warehouse flight it
         took the median translation error of PnP from 16 mm to 1.3 mm for ~0.15 s per pair. On (near-)planar
         depth PnP's pose is kept (fitness 1), an odometry seed (``seeded``) refused (fitness 0)."""
+        voxel = self.voxel(vi)
+        if self.icp == "projective":
+            return self._refine_projective(vi, vj, voxel, t_ij, seeded)
         from open3d.pipelines import registration as reg
 
-        voxel = self.voxel(vi)
         ci, cj = self._cloud(vi, voxel, normals=True), self._cloud(vj, voxel, normals=False)
         if len(ci.points) < 10 or len(cj.points) < 10:
             return t_ij, 0.0
@@ -162,6 +171,26 @@ class DepthBackend(PointmapBackend):
             reg.TukeyLoss(k=voxel / 2)), stop)
         return np.asarray(r.transformation), float(r.fitness)
 
+    def _refine_projective(self, vi, vj, voxel: float, t_ij: np.ndarray, seeded: bool  # noqa: ANN001
+                           ) -> tuple[np.ndarray, float]:
+        """:meth:`refine` by projective ICP (:mod:`server.pointmaps.icp`) on view i's full depth map, from every
+        ``icp_stride``-th pixel of view j's, with the same reaches, Tukey widths and planarity test."""
+        from server.pointmaps.icp import depth_source, depth_target, projective_icp
+
+        target = self._cache.get(("target", vi.name), lambda: depth_target(vi.camera, vi.depth))
+        source = self._cache.get(("source", vj.name, self.icp_stride),
+                                 lambda: depth_source(vj.camera, vj.depth, self.icp_stride))
+        if target.valid.sum() < 10 or len(source) < 10:
+            return t_ij, 0.0
+        if target.planarity() < 0.015:  # per-pixel normals: 0.015 agreed with the voxel clouds' 0.02 on 402 of
+            return t_ij, 0.0 if seeded else 1.0  # warehouse:0's 404 views (benchmarks/pairs.py's module notes)
+        t = t_ij
+        if self.icp_coarse:
+            t = projective_icp(source, target, 3 * voxel, voxel, t, self.icp_iterations,
+                               self.icp_tolerance).transformation
+        r = projective_icp(source, target, voxel, voxel / 2, t, self.icp_iterations, self.icp_tolerance)
+        return r.transformation, r.fitness
+
     def infer(self, vi, vj, i: int, j: int, seed: np.ndarray | None = None) -> PairPointmap:  # noqa: ANN001
         check_pair_views(vi, vj)
         for v in (vi, vj):
@@ -176,12 +205,12 @@ class DepthBackend(PointmapBackend):
         t_ij, n_in = relative_pose_rgbd(vi, vj, feats, self.min_inliers)
         t2 = time.perf_counter()
         h, w = vi.image.shape[:2]
-        if t_ij is not None and self.icp:
+        if t_ij is not None and self.icp != "off":
             t_ij, fitness = self.refine(vi, vj, i, j, t_ij)
             if fitness < self.min_fitness:
                 t_ij = None
         seeded = False
-        if t_ij is None and seed is not None and self.icp and self.seed_max_baseline > 0 and \
+        if t_ij is None and seed is not None and self.icp != "off" and self.seed_max_baseline > 0 and \
                 np.linalg.norm(np.asarray(seed)[:3, 3]) <= self.seed_max_baseline:
             t_ij, fitness = self.refine(vi, vj, i, j, np.asarray(seed, np.float64), seeded=True)
             t_ij, seeded = (t_ij, True) if fitness >= self.min_fitness else (None, False)
