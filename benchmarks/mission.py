@@ -137,7 +137,7 @@ def train_one(dataset: str, run_dir: str, out: str, sets: list[str]) -> int:
     changes = {k.removeprefix("train."): v for k, v in _changes(sets).items()}
     cfg = override(TrainConfig(), changes)
     scene = prepare_scene(open_dataset(dataset), Path(run_dir), cfg)
-    n_it, budget, rate = schedule(cfg, len(scene.train_views))
+    n_it, budget, rate = schedule(cfg, len(scene.train_views), sum(v.width * v.height for v in scene.train_views))
     outcome = train(scene, cfg, progress=False)
     t0 = time.perf_counter()
     ev = evaluate(scene, outcome, Path(out), cfg, progress=False)

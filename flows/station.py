@@ -311,6 +311,15 @@ class Station:
             pass
 
 
+def alignment_due(keyframes: int, views: int, aligned_at: int, failed_at: tuple[int, int] | None,
+                  every: int) -> bool:
+    """Whether a mission's next provisional alignment is due: ``every`` keyframes past the last one that landed
+    (``aligned_at``), unless the last try failed on these very keyframes and views (``failed_at``); it is tried
+    again once either has grown, so a failure on the first keyframes alone, before their attached frames
+    arrived, is retried when they do."""
+    return keyframes - aligned_at >= every and (keyframes, views) != failed_at
+
+
 class MissionWorker(threading.Thread):
     """One mission: keep its dataset current, work in flight, run the reconstruction once complete."""
 
@@ -451,7 +460,7 @@ class MissionWorker(threading.Thread):
                           f"{nkf} keyframes, {len(ds)} views; pointmaps of {len(files)}/{len(ps.pairs)} pairs "
                           f"({new} new)" if route == "pointmaps" else f"{nkf} keyframes; route {route}: "
                           "the pair work runs at landing")
-            due = nkf - self._kf_at_align >= self.station.cfg.points_every and (nkf, len(ds)) != self._failed_at
+            due = alignment_due(nkf, len(ds), self._kf_at_align, self._failed_at, self.station.cfg.points_every)
             if due and (route != "pointmaps" or files):
                 try:
                     pipeline.align(cfg, run_dir)

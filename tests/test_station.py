@@ -196,3 +196,17 @@ def test_fleet_demo_brings_each_drones_results_back(tmp_path):
         assert s["mission"]["drone"] == d and np.isfinite(s["psnr"])
         assert (tmp_path / "demo" / d / "splat.splat").stat().st_size == 32 * s["gaussians"]
     assert "2 drone(s) done" in r.stdout
+
+
+def test_a_failed_provisional_alignment_is_tried_again_once_views_or_keyframes_grow():
+    """The rule behind the in-flight test's one CI failure: the first alignment, on the first keyframes' views
+    alone, failed and was retried only at a new keyframe, so attached frames arriving after it never got aligned
+    and nothing trained in flight. A failure waits for more data, never for ``points_every`` more keyframes."""
+    from flows.station import alignment_due
+
+    assert alignment_due(3, 3, 0, None, 3)  # the first alignment: 3 keyframes
+    assert not alignment_due(3, 3, 0, (3, 3), 3)  # it failed on exactly these: not again
+    assert alignment_due(3, 9, 0, (3, 3), 3)  # their attached frames arrived: again
+    assert alignment_due(4, 3, 0, (3, 3), 3)  # a new keyframe: again
+    assert not alignment_due(5, 20, 3, None, 3)  # landed at 3 keyframes: the next at 6
+    assert alignment_due(6, 20, 3, None, 3)

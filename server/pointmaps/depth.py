@@ -14,7 +14,8 @@ them is small against the ICP's reach; ``seeded`` in the pair's file, counted by
 on 150 of warehouse:0's: 1.8 -> 0.2 cm, but 12-21 cm left on revisits 6-10 m apart, where the odometry had
 drifted 22-24 cm. Each seeded ICP costs ~0.1 s: at 3 m warehouse:0 seeded 494 of its 1594 pairs and its
 pointmaps took 252 s instead of 150 s (2.01x the flight in all); the default 1 m keeps the neighbours in time.
-Planar depth (which ICP slides along) is refused, not kept at the seed."""
+Planar depth (which ICP slides along) is refused, not kept at the seed. (Those costs were open3d's ICP; the
+projective ICP of :mod:`server.pointmaps.icp`, the default since, costs a quarter to a third of them.)"""
 
 from __future__ import annotations
 
@@ -145,10 +146,12 @@ class DepthBackend(PointmapBackend):
 
     def refine(self, vi, vj, i: int, j: int, t_ij: np.ndarray, seeded: bool = False  # noqa: ANN001
                ) -> tuple[np.ndarray, float]:
-        """Point-to-plane ICP (Tukey loss, coarse then fine) of view j's depth cloud onto view i's, from
-        ``t_ij``; returns (pose of j in i, share of j's points with a partner). On a 30 s warehouse flight it
-        took the median translation error of PnP from 16 mm to 1.3 mm for ~0.15 s per pair. On (near-)planar
-        depth PnP's pose is kept (fitness 1), an odometry seed (``seeded``) refused (fitness 0)."""
+        """Point-to-plane ICP (Tukey loss, coarse then fine, reaches of 3 voxels then 1) of view j's depth onto
+        view i's, from ``t_ij``; returns (pose of j in i, share of j's points with a partner). ``icp``
+        projective: :meth:`_refine_projective`; open3d: nearest neighbours between voxel clouds (on a 30 s
+        warehouse flight it took PnP's median translation error from 16 mm to 1.3 mm; projective ICP 0.3 mm on the
+        demo's pairs in a third of the time, README "Whole missions"). On (near-)planar depth PnP's pose is kept
+        (fitness 1), an odometry seed (``seeded``) refused (fitness 0)."""
         voxel = self.voxel(vi)
         if self.icp == "projective":
             return self._refine_projective(vi, vj, voxel, t_ij, seeded)

@@ -297,13 +297,16 @@ class Schedule(NamedTuple):
     """every learning rate times this, on top of ``lr_scale``"""
 
 
-def schedule(config: TrainConfig, n_views: int) -> Schedule:
-    """Iterations, Gaussian budget and learning-rate factor of a run on ``n_views`` training views: at least
-    ``iterations`` and ``iterations_per_view`` per view; at least ``max_gaussians`` and ``gaussians_per_view`` per
-    view, at most ``max_gaussians_cap``; the rates times ``sqrt(lr_views / n_views)`` past ``lr_views`` views (a
-    50-frame demo and a 700-frame mission get what their size needs)."""
+def schedule(config: TrainConfig, n_views: int, pixels: int = 0) -> Schedule:
+    """Iterations, Gaussian budget and learning-rate factor of a run on ``n_views`` training views of ``pixels``
+    pixels in all: at least ``iterations`` and ``iterations_per_view`` per view; at least ``max_gaussians`` and
+    ``gaussians_per_view`` per view, at most ``max_gaussians_cap`` and ``gaussians_per_megapixel`` per megapixel
+    (where ``pixels`` is given); the rates times ``sqrt(lr_views / n_views)`` past ``lr_views`` views (a 50-frame
+    demo and a 700-frame mission get what their size needs)."""
     iterations = max(config.iterations, math.ceil(config.iterations_per_view * n_views))
     budget = max(config.max_gaussians, min(config.gaussians_per_view * n_views, config.max_gaussians_cap))
+    if config.gaussians_per_megapixel > 0 and pixels > 0:
+        budget = max(1, min(budget, math.ceil(config.gaussians_per_megapixel * pixels / 1e6)))
     rate = math.sqrt(config.lr_views / n_views) if 0 < config.lr_views < n_views else 1.0
     return Schedule(iterations, budget, rate)
 
@@ -322,7 +325,8 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
                          f"{config.prune_at} in (0, 1)")
     _set_threads(config)
     backend = pick_backend(config.rasterizer)
-    total, budget, rate = schedule(config, len(scene.train_views))
+    total, budget, rate = schedule(config, len(scene.train_views),
+                                   sum(v.width * v.height for v in scene.train_views))
     step0, warm_notes, fill = 0, None, None
     if warm is not None:
         g, added = extend_model(warm.gaussians, scene.points, scene.colors, scene.confidence, config, budget) \

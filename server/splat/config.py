@@ -39,6 +39,11 @@ class TrainConfig:
     alone); the fused cloud (align.fusion.max_points) bounds what initialisation can use"""
     max_gaussians_cap: int = 500_000
     """the most Gaussians gaussians_per_view grows the budget to"""
+    gaussians_per_megapixel: int = 14_000
+    """the budget is at most this many Gaussians per megapixel of training views (their pixels summed at the
+    training size: 8 photos at 512x341 get 19.6k, a 42-frame 320x240 flight 45k, fox's 58 views and missions keep
+    max_gaussians); 0: no such bound. 14k against none, five scenes: train + eval 0.66x on entry, 0.85x on the demo,
+    PSNR -0.19 (castle) to +0.22 dB (entry); 10k cost castle 0.50 dB (README, "Gaussians per megapixel")"""
     max_size: int | None = DEFAULT_MAX_SIZE
     """long image side (pixels) of training and evaluation"""
     densify: bool = False
