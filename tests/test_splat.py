@@ -301,7 +301,8 @@ def test_train_dataset_end_to_end(synthetic, tmp_path: Path) -> None:
     ds = open_dataset(root / "data")
     train_ids = [i for i in range(len(names)) if i % 8]
     align = _align_dir(tmp_path / "align", pts, cols, poses, cam, names, train_ids)
-    cfg = TrainConfig(iterations=150, max_size=None, sh_degree=0, max_gaussians=1000, refine_steps=0)
+    cfg = TrainConfig(iterations=150, max_size=None, sh_degree=0, max_gaussians=1000, refine_steps=0,
+                      gaussians_per_megapixel=0)  # the budget max_gaussians alone (the bound by pixels: below)
     out = train_dataset(ds, align, tmp_path / "out", cfg, progress=False)
     check = subprocess.run([sys.executable, str(REPO.parent / "shared" / "checks" / "outputs.py"), "train",
                             str(tmp_path / "out")], capture_output=True, text=True)
@@ -324,6 +325,13 @@ def test_train_dataset_end_to_end(synthetic, tmp_path: Path) -> None:
     for bad in ({"prune_mass": 1.5}, {"prune_mass": -0.1}, {"prune_at": 1.0}):  # named, nothing trained
         with pytest.raises(InputError, match="prune_mass .* prune_at"):
             train_dataset(ds, align, tmp_path / "bad", override(cfg, bad), progress=False)
+    # by default the budget is bound by the training views' pixels too: cloud and fill share what it gives
+    from server.splat.api import schedule
+
+    small = override(cfg, {"gaussians_per_megapixel": 14_000, "iterations": 4})
+    bound = schedule(small, len(train_ids), len(train_ids) * cam.width * cam.height).budget
+    assert bound < len(pts) + out["fill"]["gaussians"]
+    assert train_dataset(ds, align, tmp_path / "small", small, progress=False)["initial_gaussians"] == bound
     # the same run again with the same seed gives the same numbers (repeatable)
     again = train_dataset(ds, align, tmp_path / "out2", cfg, progress=False)
     assert again["psnr"] == out["psnr"] and again["loss_curve"] == out["loss_curve"]
