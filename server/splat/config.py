@@ -29,9 +29,10 @@ class TrainConfig:
     rasterizer: Literal["auto", "cpu", "torch", "gsplat"] = "auto"
     """splat rasterizer: cpu (numba tiles), torch (the dense reference), gsplat (CUDA); auto: gsplat on a CUDA
     device, else cpu"""
-    iterations_per_view: float = 0.75
+    iterations_per_view: float = 3.0
     """at least this many iterations per training view (0: iterations alone); one iteration trains on one view
-    (0.75: a 780-view mission gets 588 iterations, the demo and fox keep 400; README, "Whole missions")"""
+    (3: a 784-view mission gets 2352 iterations, any scene under 134 views keeps 400; against 0.75 on warehouse:0 and
+    :1, +1.46 / +1.49 dB in +50 / +44 s of training; README, "Whole missions")"""
     max_gaussians: int = 50_000
     """Gaussians initialised from the fused cloud at most (and the densification budget)"""
     gaussians_per_view: int = 0
