@@ -311,10 +311,17 @@ def run_train(work: Path, baseline: str, iterations: int, threads: int, dataset:
         cases = [(f"before ({baseline})", old, ""), ("this checkout", REPO, "")]
         cases += [(f"this, {v}", REPO, v) for v in variants]
         for i, (name, tree, variant) in enumerate(cases):
-            cmd = [sys.executable, str(Path(__file__).resolve()), "--train-case", str(tree), str(dataset), str(align),
-                   str(work / f"train_{i}_{tree.name}"), str(iterations), str(threads), str(int(phases)),
-                   json.dumps(parse_variant(variant))]
-            out = subprocess.run(cmd, capture_output=True, text=True, cwd=tree)
+            def case(its: int, tag: str, tree: Path = tree, variant: str = variant, i: int = i) -> list[str]:
+                return [sys.executable, str(Path(__file__).resolve()), "--train-case", str(tree), str(dataset),
+                        str(align), str(work / f"train_{i}_{tree.name}{tag}"), str(its), str(threads),
+                        str(int(phases)), json.dumps(parse_variant(variant))]
+
+            # a short untimed run first, so the timed one loads every kernel from numba's cache as any run after a
+            # checkout's first does: a run that compiles them itself pays the compile inside its training and
+            # computes slightly differently (gradients ~1e-11 apart; castle ends 0.25 dB off), which put an archive
+            # of the very commit under test at 1.20x the CPU time and another PSNR (README, "Numba's cache")
+            subprocess.run(case(2, "_warm"), capture_output=True, text=True, cwd=tree)
+            out = subprocess.run(case(iterations, ""), capture_output=True, text=True, cwd=tree)
             if out.returncode != 0:
                 print(f"{name}: failed: {out.stderr.strip().splitlines()[-1:]}")
                 return

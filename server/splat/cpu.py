@@ -431,10 +431,13 @@ class _Rasterize2D(torch.autograd.Function):
         means2d, conics, opac, colors, bg = ctx.arrs
         width, height = ctx.size
         dt = colors.dtype
-        # the incoming gradients as they are (the loss's is a channel-last view of planar storage): the kernel
-        # reads any strides, so no copy
-        gi = np.zeros((height, width, colors.shape[1]), dt) if g_img is None else _view(g_img, dt)
-        ga = np.zeros((height, width), dt) if g_alpha is None else _view(g_alpha, dt)
+        # the incoming gradients made C-contiguous (the loss's is a channel-last view of planar storage): one
+        # specialisation of the kernel, the one warm_up compiles. With both layouts a run that compiled the strided
+        # one mid-training and a run that loaded it from numba's cache ended at different PSNRs (castle: 24.27
+        # against 24.02 dB) and the first paid the compile inside its timed training (README, "Numba's cache")
+        gi = np.zeros((height, width, colors.shape[1]), dt) if g_img is None else \
+            np.ascontiguousarray(_view(g_img, dt))
+        ga = np.zeros((height, width), dt) if g_alpha is None else np.ascontiguousarray(_view(g_alpha, dt))
         g = backward_np(means2d, conics, opac, colors, bg, width, height, ctx.state, gi, ga)
         g = torch.from_numpy(g)
         gbg = None
