@@ -14,7 +14,8 @@ from shared.datasets import open_dataset
 from shared.pairs import PairSet
 from tests.procs import WAREHOUSE, Fleet, stop, wait_line
 
-FAST = ("--train.iterations", "20", "--align.max-size", "128", "--train.max-size", "128")
+FAST = ("--train.iterations", "20", "--train.iterations-per-view", "0", "--align.max-size", "128",
+        "--train.max-size", "128")
 
 
 def _keyframes_among(n: int) -> int:
