@@ -19,6 +19,10 @@ class SolverConfig:
     """closed: sweeps at most (stops earlier at tol)"""
     tol: float = 1e-6
     """closed: relative cost change that stops the sweeps"""
+    tol_deg: float = 0.001
+    """closed: the sweeps also stop once no camera turned by this many degrees in the last one (0: off): the demo
+    flight stops at ~21 of 60 (its largest turn a sweep 0.10 deg at the first, 0.0009 at the 22nd), a mission's 808
+    views still turn 0.007 deg at the 60th and keep every sweep (README, "Whole missions")"""
     adam_steps: int = 300
     """adam: optimisation steps (cosine schedule)"""
     adam_lr: float = 0.01
