@@ -20,7 +20,8 @@ class SolverConfig:
     tol: float = 1e-6
     """closed: relative cost change that stops the sweeps"""
     tol_deg: float = 0.001
-    """closed: the sweeps also stop once no camera turned by this many degrees in the last one (0: off): the demo
+    """closed: the sweeps also stop once no pair's rotation into the world (its first camera's, as the pair sees
+    it) turned by this many degrees in the last one (0: off): the demo
     flight stops at ~21 of 60 (its largest turn a sweep 0.10 deg at the first, 0.0009 at the 22nd), a mission's 808
     views still turn 0.007 deg at the 60th and keep every sweep (README, "Whole missions")"""
     adam_steps: int = 300

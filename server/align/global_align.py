@@ -258,7 +258,7 @@ class _Problem:
                  prior_w: float, cfg: AlignConfig) -> None:
         self.n, self.edges, self.sizes, self.cfg = n, edges, sizes, cfg
         self.priors, self.prior_w = priors, prior_w
-        self.moved_deg: list[float] = []  # with solver.tol_deg: the largest camera rotation of each sweep
+        self.moved_deg: list[float] = []  # with solver.tol_deg: the largest turn of a pair's rotation each sweep
         self.chi = [np.zeros((m, 3)) for m in sizes]
         self.chi_w = [np.zeros(m) for m in sizes]
         self.offs = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
@@ -644,7 +644,7 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
             prob.update_chi()
             prev = prob.residuals()
             hist.append(prev)
-            rot = prob.camera_poses()[0][:, :3, :3] if cfg.solver.tol_deg > 0 else None
+            rot = np.stack([e.r for e in prob.edges]) if cfg.solver.tol_deg > 0 else None
             for _ in it:
                 prob.update_edges()
                 prob.update_chi()
@@ -654,8 +654,8 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
                 if abs(prev - cur) <= cfg.solver.tol * max(abs(prev), 1e-12):
                     break
                 prev = cur
-                if rot is not None:  # every camera turned by less than tol_deg in this sweep: converged
-                    new = prob.camera_poses()[0][:, :3, :3]
+                if rot is not None:  # every pair's rotation into the world (a camera's, as that pair sees it)
+                    new = np.stack([e.r for e in prob.edges])  # turned by less than tol_deg in this sweep: converged
                     tr = np.einsum("nij,nij->n", rot, new)
                     moved = float(np.degrees(np.arccos(np.clip((tr.min() - 1) / 2, -1.0, 1.0))))
                     prob.moved_deg.append(moved)
