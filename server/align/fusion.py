@@ -80,6 +80,12 @@ def clean_cloud(points: np.ndarray, colors: np.ndarray, conf: np.ndarray, voxel:
         avg = d.mean(axis=1)
         keep = (avg > 0) & (avg < avg.mean() + std_ratio * avg.std(ddof=1))
         p, c, n = p[keep], c[keep], n[keep]
+    return _at_most(p, c, n, max_points)
+
+
+def _at_most(p: np.ndarray, c: np.ndarray, n: np.ndarray, max_points: int
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At most ``max_points`` of the cloud, drawn at random (seed 0)."""
     if len(p) > max_points:
         k = np.random.default_rng(0).choice(len(p), max_points, replace=False)
         p, c, n = p[k], c[k], n[k]
@@ -110,7 +116,4 @@ def clean_cloud_open3d(points: np.ndarray, colors: np.ndarray, conf: np.ndarray,
     if neighbors > 0 and len(pc.points) > neighbors:
         pc, _ = pc.remove_statistical_outlier(nb_neighbors=neighbors, std_ratio=std_ratio)
     p, c, n = np.asarray(pc.points), np.asarray(pc.colors), np.asarray(pc.normals)[:, 0]
-    if len(p) > max_points:
-        k = np.random.default_rng(0).choice(len(p), max_points, replace=False)
-        p, c, n = p[k], c[k], n[k]
-    return p, c, n
+    return _at_most(p, c, n, max_points)

@@ -258,7 +258,6 @@ class _Problem:
                  prior_w: float, cfg: AlignConfig) -> None:
         self.n, self.edges, self.sizes, self.cfg = n, edges, sizes, cfg
         self.priors, self.prior_w = priors, prior_w
-        self.moved_deg: list[float] = []  # with solver.tol_deg: the largest turn of a pair's rotation each sweep
         self.chi = [np.zeros((m, 3)) for m in sizes]
         self.chi_w = [np.zeros(m) for m in sizes]
         self.offs = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
@@ -657,10 +656,8 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
                 if rot is not None:  # every pair's rotation into the world (a camera's, as that pair sees it)
                     new = np.stack([e.r for e in prob.edges])  # turned by less than tol_deg in this sweep: converged
                     tr = np.einsum("nij,nij->n", rot, new)
-                    moved = float(np.degrees(np.arccos(np.clip((tr.min() - 1) / 2, -1.0, 1.0))))
-                    prob.moved_deg.append(moved)
                     rot = new
-                    if moved < cfg.solver.tol_deg:
+                    if np.degrees(np.arccos(np.clip((tr.min() - 1) / 2, -1.0, 1.0))) < cfg.solver.tol_deg:
                         break
         else:
             prob.update_chi()

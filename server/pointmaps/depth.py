@@ -186,7 +186,7 @@ class DepthBackend(PointmapBackend):
         if target.valid.sum() < 10 or len(source) < 10:
             return t_ij, 0.0
         if target.planarity() < 0.015:  # per-pixel normals: 0.015 agreed with the voxel clouds' 0.02 on 402 of
-            return t_ij, 0.0 if seeded else 1.0  # warehouse:0's 404 views (benchmarks/pairs.py's module notes)
+            return t_ij, 0.0 if seeded else 1.0  # warehouse:0's 404 views (README, "Projective ICP")
         t = t_ij
         if self.icp_coarse:
             t = projective_icp(source, target, 3 * voxel, voxel, t, self.icp_iterations,
