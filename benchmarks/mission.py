@@ -151,7 +151,7 @@ def train_one(dataset: str, run_dir: str, out: str, sets: list[str]) -> int:
 
     tr = score(refined[step // 2::step][:24], "train_views")
     cams = {}
-    if cfg.refine_cameras:  # the same views at the alignment's poses, and how far training moved the cameras
+    if outcome.curves.get("camera_deltas") is not None:  # the views at the alignment's poses; how far cameras moved
         cams = {"psnr_aligned_poses": score(scene.test_views, "test_aligned_poses")["psnr"],
                 "train_psnr_aligned_poses": score(scene.train_views[step // 2::step][:24], "train_aligned")["psnr"],
                 **camera_motion(open_dataset(dataset), scene.train_views, refined)}

@@ -15,7 +15,9 @@ pairs posed, and the relative pose error of each posed pair against the simulato
 are off by more than 1 deg or 50 mm. ``--from-odometry``: every pair whose cameras are at most the backend's
 ``seed_max_baseline`` apart is refined by the ICP from the odometry's relative pose instead (the seeded path,
 :meth:`DepthBackend.refine` with ``seeded=True``, on every such pair rather than only where matching failed);
-posed then counts the pairs at ``min_fitness`` or more."""
+posed then counts the pairs at ``min_fitness`` or more. ``--seeds``: the backend's ``infer`` gets each pair's
+odometry pose as its seed, as a run with odometry priors gives it (the seeded ICP where matching fails, or first
+with ``seed_first=true``)."""
 
 from __future__ import annotations
 
@@ -72,13 +74,18 @@ def stage(mission: Path, ps: PairSet, todo: list[tuple[int, int]]) -> tuple[Dept
     return be, pms
 
 
+def odometry(views: dict, pair: tuple[int, int]) -> np.ndarray:
+    """Pose of the pair's second camera in its first's from the odometry (views' ``c2w_prior``)."""
+    return np.linalg.inv(views[pair[0]].c2w_prior) @ views[pair[1]].c2w_prior
+
+
 def seeded(be: DepthBackend, views: dict, todo: list[tuple[int, int]]) -> list[PairPointmap]:
     """Each pair of ``todo`` within ``be.seed_max_baseline`` refined by ``be``'s ICP from the odometry's relative
     pose (views' ``c2w_prior``); a pair's ``T_ij`` is None below ``be.min_fitness``."""
     out = []
     for i, j in todo:
         vi, vj = views[i], views[j]
-        odo = np.linalg.inv(vi.c2w_prior) @ vj.c2w_prior
+        odo = odometry(views, (i, j))
         if np.linalg.norm(odo[:3, 3]) > be.seed_max_baseline:
             continue
         t0 = time.perf_counter()
@@ -98,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variant", action="append", default=None)
     ap.add_argument("--from-odometry", action="store_true",
                     help="refine each pair from the odometry's relative pose (the seeded ICP), not from PnP")
+    ap.add_argument("--seeds", action="store_true",
+                    help="give each pair the odometry's relative pose as infer's seed, as a run with priors does")
     ap.add_argument("--workers", type=int, default=1,
                     help="threads sharing one backend (as Prefect's task runner runs the pointmap tasks)")
     a = ap.parse_args(argv)
@@ -126,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             be = DepthBackend(**parse_variant(text))
             with ThreadPoolExecutor(a.workers) as pool:
-                pms = list(pool.map(lambda p, be=be: be.infer(views[p[0]], views[p[1]], *p), todo))
+                pms = list(pool.map(lambda p, be=be: be.infer(views[p[0]], views[p[1]], *p,
+                                                              seed=odometry(views, p) if a.seeds else None), todo))
         per = (time.perf_counter() - t0) / len(todo)
         errs = [pose_error(pm.T_ij, views[pm.i].c2w_gt, views[pm.j].c2w_gt) for pm in pms if pm.T_ij is not None]
         e = np.array(errs).reshape(-1, 2)

@@ -39,7 +39,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -380,7 +380,7 @@ def align(config: RunConfig, run_dir: Path) -> dict:
     route, backend = resolve(config, ds)
     t0 = time.perf_counter()
     if route == "pointmaps":
-        from server.pointmaps.base import PairPointmap
+        from server.pointmaps.base import PairPointmap, backend_settings
         from server.views import load_views
 
         files = [pointmap_path(config, run_dir, ds, ps.keyframes[i], ps.keyframes[j]) for i, j in ps.pairs]
@@ -392,7 +392,8 @@ def align(config: RunConfig, run_dir: Path) -> dict:
         poses, poses_why = resolve_poses(config, ds)
         result = api.align_pointmaps(views, [PairPointmap.load(f) for f in files], poses=poses,
                                      config=config.align, progress=True)
-        result.stats.update({"route": route, "backend": backend, "skipped_files": list(ds.skipped),
+        result.stats.update({"route": route, "backend": backend, "backend_settings": backend_settings(backend),
+                             "skipped_files": list(ds.skipped),
                              "poses_source": poses_why})
     else:
         result = api.align_dataset(ds, ps, config.align, progress=True)
@@ -499,8 +500,10 @@ def train_in_flight(config: RunConfig, run_dir: Path, iterations: int, scene=Non
     warm = _read_in_flight(run_dir)
     if warm is not None and (new_scene and api.warm_start_drift(warm, scene) or 0.0) > WARM_START_MAX_DRIFT:
         warm = None  # the provisional alignment moved: start again from its cloud
-    # on the views so far; the schedule holds where the after-landing run takes over
-    g = api.train(scene, config.train, progress=False, warm=warm, iterations=iterations, extend=new_scene).gaussians
+    # on the views so far; the schedule holds where the after-landing run takes over. No camera refinement here:
+    # its corrections would not carry over to the next call, and the warm model stays in the alignment's frame
+    cfg = replace(config.train, refine_cameras="off")
+    g = api.train(scene, cfg, progress=False, warm=warm, iterations=iterations, extend=new_scene).gaussians
     done = (warm.iterations if warm else 0) + iterations
     model = api.WarmStart(g, done, len(scene.train_views), api.view_centres(scene))
     write_bytes(in_flight_path(run_dir), pickle.dumps(model))
@@ -528,6 +531,7 @@ def evaluate(config: RunConfig, run_dir: Path) -> dict:
                     "it_per_s": outcome.it_per_s, "rasterizer": outcome.backend, "history": outcome.history(),
                     "warm_start": getattr(outcome, "warm_start", None), "fill": getattr(outcome, "fill", None),
                     "coarse_steps": outcome.curves.get("coarse_steps", 0), "pruning": outcome.curves.get("pruning"),
+                    "camera_refinement": api.camera_refinement_note(config.train, outcome),
                     "skipped_files": list(ds.skipped)})
     write_json(Path(run_dir) / "train.json", metrics, default=json_default)
     log(f"eval: PSNR {metrics.get('psnr')} dB, SSIM {metrics.get('ssim')} on {len(metrics.get('test_images', []))} "

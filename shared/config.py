@@ -332,6 +332,8 @@ def _value(tp: Any, v: Any, where: str) -> Any:
     if _is_config(base):
         return from_dict(base, v, where)
     if get_origin(base) is Literal:
+        if isinstance(v, bool) and {"on", "off"} <= set(get_args(base)):  # a switch that was a boolean before
+            v = "on" if v else "off"
         if v not in get_args(base):
             raise InputError(f"{where}: {v!r} is not one of {', '.join(map(str, get_args(base)))}")
         return v

@@ -203,6 +203,9 @@ def test_pair_graph_errors():
         align_pointmaps(views, bad, progress=False)
     with pytest.raises(InputError, match="--poses 'maybe'"):
         align_pointmaps(views, exact_pointmaps(CAM, gt, [(0, 1), (1, 2), (2, 3)]), poses="maybe", progress=False)
+    with pytest.raises(InputError, match=r"align.solver.tol_deg -1.0 must not be negative"):
+        align_pointmaps(views, exact_pointmaps(CAM, gt, [(0, 1), (1, 2), (2, 3)]),
+                        config=override(AlignConfig(), {"solver.tol_deg": -1.0}), progress=False)
 
 
 def test_align_pointmaps_output_contract(tmp_path):

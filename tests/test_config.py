@@ -324,6 +324,7 @@ def test_a_runs_config_json_reruns_to_the_same_outputs(plane, tmp_path):
     assert json.loads((first / "summary.json").read_text())["pairs_source"] == "swin-2"  # the strategy asked ran
     a1, a2 = (json.loads((d / "align.json").read_text()) for d in (first, again))
     assert (a1["n_registered"], a1["n_pairs"]) == (a2["n_registered"], a2["n_pairs"])
+    assert a1["backend"] == "depth" and a1["backend_settings"]["icp"] == "projective"  # which ICP ran, said
     assert a1["ate"] == pytest.approx(a2["ate"], rel=1e-6, abs=1e-9)
     t1, t2 = (json.loads((d / "train.json").read_text()) for d in (first, again))
     assert t1["test_images"] == t2["test_images"] and t1["iterations"] == t2["iterations"] == 30

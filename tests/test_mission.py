@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from shared.camera import Camera, look_at
+from shared.errors import InputError
 from shared.pairs import held_out
 
 REPO = Path(__file__).resolve().parents[1]
@@ -135,6 +136,9 @@ def test_schedule_follows_the_number_of_views() -> None:
     cfg = TrainConfig(iterations_per_view=1.5, gaussians_per_view=400, max_gaussians_cap=200_000, lr_views=0)
     assert schedule(cfg, 40) == (400, 50_000, 1.0) and schedule(cfg, 300) == (450, 120_000, 1.0)
     assert schedule(cfg, 700) == (1050, 200_000, 1.0)
+    for name in ("gaussians_per_megapixel", "iterations_per_view", "max_gaussians"):  # refused, not read as off
+        with pytest.raises(InputError, match=f"train: {name} -1 must not be negative"):
+            schedule(TrainConfig(**{name: -1}), 40)
 
 
 def test_keep_inliers_holds_keyframes_back_on_a_dense_stream() -> None:

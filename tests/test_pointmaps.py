@@ -214,6 +214,31 @@ def test_depth_backend_poses_from_the_odometry_seed_where_matching_fails():
     assert far.T_ij is None and not far.seeded
 
 
+def test_depth_backend_starts_from_the_seed_and_matches_only_where_it_fails(two_views):
+    """seed_first (the default): a neighbouring pair of the demo flight is posed by the ICP from the odometry
+    without computing a feature, as close to the truth as matching + ICP poses it; on near-planar depth the
+    seeded ICP is refused and SIFT + PnP pose the pair instead (not seeded)."""
+    from server.config import RunConfig
+    from shared.datasets import open_dataset
+    from tests.procs import WAREHOUSE
+
+    ds = open_dataset(WAREHOUSE)
+    names = ["images/000010.jpg", "images/000011.jpg"]
+    vi, vj = load_views(ds, names, RunConfig().align.max_size, progress=False)
+    a, b = (ds.index_of(n) for n in names)
+    odo = invert_pose(ds.frames[a].c2w) @ ds.frames[b].c2w
+    truth = invert_pose(ds.true_pose(a)) @ ds.true_pose(b)
+    first = get_backend("depth")
+    pm = first.infer(vi, vj, 0, 1, seed=odo)
+    matched = get_backend("depth", seed_first=False).infer(vi, vj, 0, 1, seed=odo)
+    assert pm.seeded and first.seconds["features"] == 0.0 and not matched.seeded
+    for p in (pm, matched):
+        assert np.linalg.norm(p.T_ij[:3, 3] - truth[:3, 3]) < 0.005 and _rot_deg(p.T_ij[:3, :3], truth[:3, :3]) < 0.1
+    t, _, _ = _truth(two_views)
+    planar = get_backend("depth").infer(two_views[0], two_views[1], 0, 1, seed=_nudge(t, 0.02, 1.0))
+    assert planar.T_ij is not None and not planar.seeded and planar.weight > get_backend("depth").min_inliers
+
+
 def test_depth_backend_refuses_a_seed_on_planar_depth(two_views):
     """ICP would slide along near-planar depth (this scene's, by the normals' spread), ending wherever the seed
     put it: a seeded pair there fails instead of keeping the seed as a measurement."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -467,7 +468,7 @@ def test_camera_lr_reaches_the_training_poses(synthetic, tmp_path: Path) -> None
     shifts, turns = [], []
     for lr, span, rot_lr in ((0.0, 0, None), (1e-4, 0, None), (1e-3, 0, None), (1e-3, 4, None), (1e-3, 4, 0.0)):
         cfg = TrainConfig(iterations=30, max_size=None, sh_degree=0, max_gaussians=1000, refine_steps=0,
-                          refine_cameras=True, camera_lr=lr, camera_span=span, camera_rot_lr=rot_lr)
+                          refine_cameras="on", camera_lr=lr, camera_span=span, camera_rot_lr=rot_lr)
         scene = prepare_scene(ds, align, cfg)
         outcome = train(scene, cfg, progress=False)
         pairs = list(zip(refined_train_views(scene, outcome), scene.train_views, strict=True))
@@ -477,6 +478,34 @@ def test_camera_lr_reaches_the_training_poses(synthetic, tmp_path: Path) -> None
     assert turns[0] == 0.0 and turns[3] > 0 and turns[4] == 0.0 and shifts[4] > 0, turns  # camera_rot_lr 0: no turn
     out = train_dataset(ds, align, tmp_path / "out", cfg, progress=False)
     assert "each test view moved with the training views' corrections around it" in out["test_view_registration"]
+
+
+def test_camera_refinement_auto_follows_the_poses(synthetic, tmp_path: Path) -> None:
+    """refine_cameras auto refines where the poses rest on odometry priors, not where they were estimated from the
+    images or given; train.json's note says what ran; a config that wrote the old boolean still reads."""
+    from server.splat.api import camera_refinement_note, prepare_scene, refines_cameras, train
+    from shared.config import from_dict, to_dict
+
+    root, (pts, cols, poses, cam, names) = synthetic
+    ds = open_dataset(root / "data")
+    keep = [i for i in range(len(names)) if i % 8]
+    cfg = TrainConfig(iterations=20, max_size=None, sh_degree=0, max_gaussians=500, refine_steps=0)
+    ran = {}
+    for kind in ("prior", "none", "given"):
+        scene = prepare_scene(ds, _align_dir(tmp_path / kind, pts, cols, poses, cam, names, keep, poses_kind=kind),
+                              cfg)
+        ran[kind] = refines_cameras(cfg, scene)
+        assert not refines_cameras(replace(cfg, refine_cameras="off"), scene)
+        assert refines_cameras(replace(cfg, refine_cameras="on"), scene)
+    assert ran == {"prior": True, "none": False, "given": False}
+    note = camera_refinement_note(cfg, train(scene, replace(cfg, refine_cameras="on"), progress=False))
+    assert note["ran"] and note["knots"] >= 2 and note["max_shift"] > 0
+    assert camera_refinement_note(cfg, train(scene, cfg, progress=False)) == {"setting": "auto", "ran": False}
+    old = to_dict(cfg)
+    old["refine_cameras"] = True  # written before the setting took auto|on|off
+    assert from_dict(TrainConfig, old).refine_cameras == "on"
+    with pytest.raises(InputError, match="refine_cameras 'maybe'"):
+        refines_cameras(replace(cfg, refine_cameras="maybe"), scene)
 
 
 def test_fill_points_cover_what_the_cloud_misses() -> None:

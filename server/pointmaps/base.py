@@ -143,6 +143,16 @@ def get_backend_class(spec: str) -> type[PointmapBackend]:
     raise InputError(f"unknown pointmap backend {spec!r} (stereo, depth, onnx:MODEL.onnx)")
 
 
+def backend_settings(spec: str) -> dict[str, object]:
+    """The settings backend ``spec`` runs with when built as the pipeline builds it (``get_backend(spec)``, no
+    overrides): its constructor's defaults, e.g. the depth backend's ``icp`` variant, for the run's records."""
+    import inspect
+
+    params = list(inspect.signature(get_backend_class(spec).__init__).parameters.values())[1:]
+    return {p.name: p.default for p in params if p.default is not inspect.Parameter.empty
+            and isinstance(p.default, (bool, int, float, str, type(None)))}
+
+
 def get_backend(spec: str, **kwargs) -> PointmapBackend:
     """``"stereo"`` | ``"depth"`` | ``"onnx:MODEL.onnx"`` to a backend instance."""
     cls = get_backend_class(spec)

@@ -15,7 +15,13 @@ on 150 of warehouse:0's: 1.8 -> 0.2 cm, but 12-21 cm left on revisits 6-10 m apa
 drifted 22-24 cm. Each seeded ICP costs ~0.1 s: at 3 m warehouse:0 seeded 494 of its 1594 pairs and its
 pointmaps took 252 s instead of 150 s (2.01x the flight in all); the default 1 m keeps the neighbours in time.
 Planar depth (which ICP slides along) is refused, not kept at the seed. (Those costs were open3d's ICP; the
-projective ICP of :mod:`server.pointmaps.icp`, the default since, costs a quarter to a third of them.)"""
+projective ICP of :mod:`server.pointmaps.icp`, the default since, costs a quarter to a third of them.)
+
+``seed_first`` (the default): where the seed is given and within ``seed_max_baseline``, the seeded ICP runs first
+and SIFT + PnP only where it fails (fitness under ``min_fitness``, planar depth). With the odometry's seed on every
+pair (``benchmarks/pairs.py MISSION --seeds --variant default --variant seed_first=true``): the demo's 86 pairs
+0.022 against 0.031 s a pair, warehouse:0's first 400 0.024 against 0.037 s, the same pairs posed (83, 325) at the
+same errors (median 0.4 / 0.5 mm, 0.007 deg). A run without odometry priors gives no seed: matching as before."""
 
 from __future__ import annotations
 
@@ -89,7 +95,8 @@ class DepthBackend(PointmapBackend):
     def __init__(self, n_features: int = 3000, min_inliers: int = 20, contrast: float = 0.02,
                  icp: Literal["projective", "open3d", "off"] = "projective", icp_voxel: float = 0.02,
                  min_fitness: float = 0.15, icp_iterations: int = 20, icp_coarse: bool = True,
-                 icp_tolerance: float = 1e-4, icp_stride: int = 4, seed_max_baseline: float = 1.0) -> None:
+                 icp_tolerance: float = 1e-4, icp_stride: int = 4, seed_max_baseline: float = 1.0,
+                 seed_first: bool = True) -> None:
         if icp not in ("projective", "open3d", "off"):
             raise InputError(f"depth backend: icp must be projective, open3d or off, got {icp!r}")
         self.n_features = n_features
@@ -107,6 +114,9 @@ class DepthBackend(PointmapBackend):
         # ICP time by 22-48% on four datasets' pairs with the same pose errors (README, "Whole missions")
         self.icp_tolerance = icp_tolerance
         self.seed_max_baseline = seed_max_baseline  # metres; 0: never start the ICP from the odometry (module docs)
+        # start from the odometry (within seed_max_baseline) before matching, SIFT + PnP only where that ICP fails
+        # (module docs)
+        self.seed_first = seed_first
         self._cache = ViewCache()  # per view: SIFT features and the ICP cloud, reused across its pairs
         # wall seconds spent so far per phase (features: SIFT, cache misses only; match: matching and PnP;
         # icp: clouds and ICP; maps: the pair's pointmaps)
@@ -202,24 +212,35 @@ class DepthBackend(PointmapBackend):
             if v.depth.shape != v.image.shape[:2]:
                 raise InputError(f"view {v.name!r}: depth {v.depth.shape} does not match image "
                                  f"{v.image.shape[:2]}")
-        t0 = time.perf_counter()
-        feats = (self._features(vi, i), self._features(vj, j))
-        t1 = time.perf_counter()
-        t_ij, n_in = relative_pose_rgbd(vi, vj, feats, self.min_inliers)
-        t2 = time.perf_counter()
         h, w = vi.image.shape[:2]
-        if t_ij is not None and self.icp != "off":
-            t_ij, fitness = self.refine(vi, vj, i, j, t_ij)
-            if fitness < self.min_fitness:
-                t_ij = None
-        seeded = False
-        if t_ij is None and seed is not None and self.icp != "off" and self.seed_max_baseline > 0 and \
-                np.linalg.norm(np.asarray(seed)[:3, 3]) <= self.seed_max_baseline:
-            t_ij, fitness = self.refine(vi, vj, i, j, np.asarray(seed, np.float64), seeded=True)
-            t_ij, seeded = (t_ij, True) if fitness >= self.min_fitness else (None, False)
+        near = seed is not None and self.icp != "off" and self.seed_max_baseline > 0 and \
+            np.linalg.norm(np.asarray(seed)[:3, 3]) <= self.seed_max_baseline
+        t_ij, n_in, seeded, tried = None, 0, False, False
+
+        def from_seed() -> tuple[np.ndarray | None, bool]:
+            t, fitness = self.refine(vi, vj, i, j, np.asarray(seed, np.float64), seeded=True)
+            return (t, True) if fitness >= self.min_fitness else (None, False)
+
+        t0 = time.perf_counter()
+        if self.seed_first and near:
+            t_ij, seeded = from_seed()
+            tried = True
+        t1 = t2 = t_seed = time.perf_counter()
+        if t_ij is None:
+            feats = (self._features(vi, i), self._features(vj, j))
+            t1 = time.perf_counter()
+            t_ij, n_in = relative_pose_rgbd(vi, vj, feats, self.min_inliers)
+            t2 = time.perf_counter()
+            if t_ij is not None and self.icp != "off":
+                t_ij, fitness = self.refine(vi, vj, i, j, t_ij)
+                if fitness < self.min_fitness:
+                    t_ij = None
+            if t_ij is None and near and not tried:
+                t_ij, seeded = from_seed()
+        if seeded:
             n_in = self.min_inliers  # the least a matched pair scores: seeded pairs come last in the spanning tree
         t3 = time.perf_counter()
-        for k, dt in (("features", t1 - t0), ("match", t2 - t1), ("icp", t3 - t2)):
+        for k, dt in (("features", t1 - t_seed), ("match", t2 - t1), ("icp", t3 - t2 + t_seed - t0)):
             self.seconds[k] += dt
         if t_ij is None:
             z, zc = np.zeros((h, w, 3)), np.zeros((h, w))

@@ -302,7 +302,12 @@ def schedule(config: TrainConfig, n_views: int, pixels: int = 0) -> Schedule:
     pixels in all: at least ``iterations`` and ``iterations_per_view`` per view; at least ``max_gaussians`` and
     ``gaussians_per_view`` per view, at most ``max_gaussians_cap`` and ``gaussians_per_megapixel`` per megapixel
     (where ``pixels`` is given); the rates times ``sqrt(lr_views / n_views)`` past ``lr_views`` views (a 50-frame
-    demo and a 700-frame mission get what their size needs)."""
+    demo and a 700-frame mission get what their size needs). A negative setting is an InputError naming it (0 is
+    each one's "off")."""
+    for name in ("iterations", "iterations_per_view", "max_gaussians", "gaussians_per_view", "max_gaussians_cap",
+                 "gaussians_per_megapixel", "lr_views"):
+        if getattr(config, name) < 0:
+            raise InputError(f"train: {name} {getattr(config, name)} must not be negative")
     iterations = max(config.iterations, math.ceil(config.iterations_per_view * n_views))
     budget = max(config.max_gaussians, min(config.gaussians_per_view * n_views, config.max_gaussians_cap))
     if config.gaussians_per_megapixel > 0 and pixels > 0:
@@ -348,12 +353,32 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
     bg = torch.tensor(config.background, dtype=torch.float32)
     res = fit(g, scene.train_views, n_it, lrs, scene.scene_scale, seed=config.seed + step0,
               ssim_lambda=config.ssim_lambda, sh_degree=config.sh_degree, strategy=strategy, lr_final=config.lr_final,
-              means_lr_final=config.means_lr_final, refine_cameras=config.refine_cameras,
+              means_lr_final=config.means_lr_final, refine_cameras=refines_cameras(config, scene),
               camera_lr=config.camera_lr, camera_span=config.camera_span,
               camera_rot_lr=config.camera_rot_lr, background=bg, coarse_factor=config.coarse_factor,
               coarse_fraction=config.coarse_fraction, prune_mass=config.prune_mass, prune_at=config.prune_at,
               backend=backend, progress=progress, step0=step0, schedule=total)
     return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes, fill)
+
+
+def refines_cameras(config: TrainConfig, scene: SplatScene) -> bool:
+    """Whether training refines the training poses: ``refine_cameras`` on, or auto where the poses rest on
+    odometry priors (the scene's ``pose_source``)."""
+    if config.refine_cameras not in ("auto", "on", "off"):
+        raise InputError(f"train: refine_cameras {config.refine_cameras!r}: expected auto, on or off")
+    return config.refine_cameras == "on" or (config.refine_cameras == "auto"
+                                             and scene.notes.get("pose_source") == "prior")
+
+
+def camera_refinement_note(config: TrainConfig, outcome: TrainOutcome) -> dict:
+    """What train.json says of camera refinement: the setting, whether it ran, its knots and how far it moved the
+    knots' centres (median and largest, scene units)."""
+    deltas = outcome.curves.get("camera_deltas")
+    if deltas is None:
+        return {"setting": config.refine_cameras, "ran": False}
+    shift = np.linalg.norm(np.asarray(deltas)[:, 3:], axis=1)
+    return {"setting": config.refine_cameras, "ran": True, "knots": len(deltas), "span": config.camera_span,
+            "median_shift": float(np.median(shift)), "max_shift": float(shift.max())}
 
 
 def _with_fill(g: Gaussians, scene: SplatScene, config: TrainConfig, budget: int) -> tuple[Gaussians, dict]:

@@ -49,15 +49,19 @@ class TrainConfig:
     """long image side (pixels) of training and evaluation"""
     densify: bool = False
     """adaptive density control (clone, split, prune)"""
-    refine_cameras: bool = False
-    """optimise the training poses too (world-frame corrections along the flight, see camera_span); the held-out
-    views then take the correction interpolated at their place in the flight, no held-out pixel used
-    (:func:`server.splat.api.corrected_test_views`)"""
-    camera_lr: float = 1e-4
-    """Adam's rate of the training poses' corrections (with refine_cameras; radians and scene units)"""
-    camera_rot_lr: float | None = None
-    """Adam's rate of the corrections' rotations (radians); none: camera_lr"""
-    camera_span: int = 0
+    refine_cameras: Literal["auto", "on", "off"] = "auto"
+    """optimise the training poses too, as world-frame corrections of their centres on knots every camera_span
+    frames along the flight (each view's interpolated between its two); the held-out views then take the correction
+    interpolated at their place in the flight, no held-out pixel used (:func:`server.splat.api.corrected_test_views`).
+    auto: where the poses rest on odometry priors (a mission, the demo flight: their error is a drift, smooth along
+    the flight), not where the images alone or the dataset gave them (warehouse:0 +1.00 dB, README "Camera
+    refinement")"""
+    camera_lr: float = 1e-3
+    """Adam's rate of the training poses' corrections (with refine_cameras; scene units)"""
+    camera_rot_lr: float | None = 0.0
+    """Adam's rate of the corrections' rotations (radians); 0: centres only (the priors' rotations are within
+    ~0.06 deg, turning them cost 0.5 dB); none: camera_lr"""
+    camera_span: int = 32
     """frames (dataset index) between two pose corrections, each view's interpolated between its two (0: one per
     training view)"""
     test_pose_refinement: Literal["auto", "on", "off"] = "auto"
