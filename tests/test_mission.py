@@ -126,7 +126,7 @@ def test_schedule_follows_the_number_of_views() -> None:
 
     # defaults: the demo (~43 training views) and fox (~59) keep what was measured on them
     assert schedule(TrainConfig(), 43) == (400, 50_000, 1.0) and schedule(TrainConfig(), 59) == (400, 50_000, 1.0)
-    assert schedule(TrainConfig(), 784) == (2352, 50_000, (200 / 784) ** 0.5)  # a whole mission: 3 per view
+    assert schedule(TrainConfig(), 784) == (2352, 50_000, (100 / 784) ** 0.5)  # a whole mission: 3 per view
     assert schedule(TrainConfig(), 133).iterations == 400 and schedule(TrainConfig(), 134).iterations == 402
     # the budget follows the training pixels: 8 photos at 512x341 (entry) get 14k a megapixel, a mission's 784
     # views of 320x240 keep the 50k

@@ -74,10 +74,11 @@ class TrainConfig:
     """weight of the D-SSIM term in the loss (1 - lambda on L1)"""
     lr_scale: float = 5.0
     """every learning rate times this (gsplat's defaults at 1.0, see train.default_lrs)"""
-    lr_views: int = 200
+    lr_views: int = 100
     """past this many training views every learning rate is scaled by ``sqrt(lr_views / views)`` (0: never): the
-    rates measured on fox (~60 views, ~7 passes over them) are too large for a mission's ~780 views seen less
-    than once each (warehouse:0, 400 iterations: rates x0.5 +0.5 dB, x2 -3.8 dB)"""
+    rates measured on fox (~60 views, ~7 passes over them) are too large for a mission's ~780 views seen three
+    times each (warehouse:0, 400 iterations: rates x0.5 +0.5 dB, x2 -3.8 dB; with camera refinement at 3 a view,
+    100 against 200: +0.20 / +0.08 dB on warehouse:0 / :1, README "Camera refinement")"""
     means_lr_scale: float = 2.0
     """the means' learning rate times this, on top of lr_scale"""
     lr_final: float = 1.0
