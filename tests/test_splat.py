@@ -356,16 +356,22 @@ def test_estimated_frame_is_registered_and_refined(synthetic, tmp_path: Path) ->
     assert out["pose_source"] == "estimated" and out["psnr"] > 22, out["psnr"]
 
 
-@pytest.mark.parametrize("coarse_factor", [1, 2])
-def test_pose_refinement_recovers_offset(synthetic, coarse_factor: int) -> None:
+@pytest.mark.parametrize(("coarse_factor", "patience"), [(1, 0), (2, 0), (2, 20)])
+def test_pose_refinement_recovers_offset(synthetic, coarse_factor: int, patience: int) -> None:
+    """A pushed pose comes back to within half its error, every step run (with patience 20 too: its loss never
+    stalls that long here; 5 or 10 stop it on a plateau at 27 or 72 steps, 6 and 4 cm off)."""
     root, (pts, cols, poses, cam, names) = synthetic
     g = init_from_points(pts, cols, sh_degree=0, init_opacity=0.8)
     ds = open_dataset(root / "data")
     v = View(names[3], torch.from_numpy(ds.image(3)), torch.tensor(cam.K, dtype=torch.float32),
              torch.tensor(poses[3]))
     off = refine_c2w(v.c2w, torch.tensor([0.02, -0.03, 0.01, 0.05, -0.04, 0.03], dtype=torch.float64))
-    ref, note = refine_pose(g, v, off, steps=150, lr=3e-3, coarse_factor=coarse_factor)
+    ref, note = refine_pose(g, v, off, steps=150, lr=3e-3, coarse_factor=coarse_factor, patience=patience)
     assert note["coarse_steps"] == (90 if coarse_factor == 2 else 0)
+    assert note["steps_run"] == 150, note["steps_run"]
+    if patience:  # the same view already at its pose: the loss stalls at once and the stages end early
+        _, still = refine_pose(g, v, ref, steps=150, lr=3e-3, coarse_factor=coarse_factor, patience=5)
+        assert still["steps_run"] < 150, still["steps_run"]
     err0 = float((off[:3, 3] - v.c2w[:3, 3]).norm())
     err1 = float((ref[:3, 3] - v.c2w[:3, 3]).norm())
     assert note["loss_after"] < note["loss_before"] and err1 < 0.5 * err0, (err0, err1)

@@ -431,7 +431,7 @@ def evaluate(scene: SplatScene, outcome: TrainOutcome, out_dir: Path, config: Tr
     _set_threads(config)
     bg = torch.tensor(config.background, dtype=torch.float32)
     res = evaluate_views(outcome.gaussians, corrected_test_views(scene, outcome), Path(out_dir), scene.test_refine,
-                         config.refine_steps, bg, outcome.backend)
+                         config.refine_steps, bg, outcome.backend, config.refine_patience)
     summary = registration_summary(scene, config)
     if outcome.curves.get("camera_deltas") is not None:
         summary += ("; the training poses were refined during training and each test view moved with the "

@@ -68,8 +68,14 @@ class TrainConfig:
     """refine each held-out view's pose with the Gaussians frozen before scoring it; auto: where the poses were
     estimated from the images alone (``--poses none``), not where they rest on the dataset's (odometry priors or
     given poses)"""
-    refine_steps: int = 40
-    """Adam steps of test-time pose refinement (fox: 60 -> 40 steps changes PSNR by -0.002 dB)"""
+    refine_steps: int = 20
+    """Adam steps of test-time pose refinement at most (40 before: on four scenes and their peers 20 changed PSNR by
+    -0.09 to +0.02 dB in 0.50-0.68x the evaluation time, fox 34.6 -> 18.0 s; README, "Test-time pose
+    refinement")"""
+    refine_patience: int = 0
+    """test-time pose refinement: a stage (coarse, fine) ends once this many steps in a row did not lower its loss
+    (0: every step of refine_steps). 5 was PSNR-neutral on the real scenes (their test poses start close) but
+    stopped a 7 cm push on a plateau at 27 of 150 steps (tests): off"""
     ssim_lambda: float = 0.2
     """weight of the D-SSIM term in the loss (1 - lambda on L1)"""
     lr_scale: float = 5.0

@@ -46,14 +46,16 @@ def stem_png(name: str) -> str:
 
 
 def evaluate_views(g, tests: list[View], out_dir: Path, refine: list[bool], refine_steps: int = 100,
-                   background: torch.Tensor | None = None, backend: str = "auto") -> dict:
-    """Render every test view, write ``renders/test`` and ``renders/gt``, return mean and per-view scores."""
+                   background: torch.Tensor | None = None, backend: str = "auto", refine_patience: int = 0) -> dict:
+    """Render every test view, write ``renders/test`` and ``renders/gt``, return mean and per-view scores
+    (``refine_patience``: :func:`server.splat.train.refine_pose`'s early stop)."""
     out = Path(out_dir)
     per = []
     for v, do_refine in zip(tests, refine, strict=True):
         c2w, note = v.c2w, None
         if do_refine and refine_steps > 0:
-            c2w, note = refine_pose(g, v, v.c2w, steps=refine_steps, background=background, backend=backend)
+            c2w, note = refine_pose(g, v, v.c2w, steps=refine_steps, background=background, backend=backend,
+                                    patience=refine_patience)
         with torch.no_grad():
             img = render_view(g, v, c2w, None, background, backend).image.clamp(0, 1).numpy()
         gt = v.image.numpy()

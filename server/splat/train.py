@@ -477,13 +477,15 @@ def downscaled(view: View, factor: int) -> View:
 
 def refine_pose(g: Gaussians, view: View, c2w: torch.Tensor, steps: int = 100, lr: float = 2e-3,
                 ssim_lambda: float = 0.2, degree: int | None = None, background: torch.Tensor | None = None,
-                backend: str = "auto", coarse_factor: int = 2, coarse_fraction: float = 0.6
+                backend: str = "auto", coarse_factor: int = 2, coarse_fraction: float = 0.6, patience: int = 0
                 ) -> tuple[torch.Tensor, dict]:
     """Test-time pose refinement with the Gaussians frozen (InstantSplat): Adam on an se(3) correction of
     ``c2w`` minimising the photometric loss against ``view.image``; returns the refined pose and a note.
 
     Coarse to fine: the first ``coarse_fraction`` of the steps run on the image box-filtered by
-    ``coarse_factor`` (cheaper, and a wider basin), the rest at full resolution, where the best step is kept."""
+    ``coarse_factor`` (cheaper, and a wider basin), the rest at full resolution, where the best step is kept.
+    ``patience`` > 0: a stage ends once that many steps in a row did not lower its loss below its best so far
+    (the note's ``steps_run`` counts the steps taken)."""
     gf = g.detach()
     delta = torch.zeros(6, dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([delta], lr=lr)
@@ -491,14 +493,20 @@ def refine_pose(g: Gaussians, view: View, c2w: torch.Tensor, steps: int = 100, l
     n_coarse = 0 if coarse_factor <= 1 or small else int(steps * coarse_fraction)
     stages = [(downscaled(view, coarse_factor), n_coarse)] if n_coarse else []
     stages.append((view, max(1, steps - n_coarse)))
-    best, best_loss = delta.detach().clone(), float("inf")
+    best, best_loss, ran = delta.detach().clone(), float("inf"), 0
     for target, n in stages:
+        stage_best, stale = float("inf"), 0
         for _ in range(n):
             res = render_view(gf, target, refine_c2w(c2w, delta), degree, background, backend)
             loss = photometric_loss(res.image, target.image, ssim_lambda)
             lv = float(loss.detach())
+            ran += 1
             if target is view and lv < best_loss:  # the best full-resolution step is kept
                 best, best_loss = delta.detach().clone(), lv
+            stale = 0 if lv < stage_best else stale + 1
+            stage_best = min(stage_best, lv)
+            if patience > 0 and stale >= patience:
+                break
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -509,5 +517,5 @@ def refine_pose(g: Gaussians, view: View, c2w: torch.Tensor, steps: int = 100, l
         best, best_loss = torch.zeros(6, dtype=torch.float64), before
     out = refine_c2w(c2w, best).detach()
     moved = (out[:3, 3] - c2w[:3, 3]).norm().item()
-    return out, {"steps": steps, "coarse_steps": n_coarse, "loss_before": before, "loss_after": best_loss,
-                 "moved": moved}
+    return out, {"steps": steps, "coarse_steps": n_coarse, "steps_run": ran, "loss_before": before,
+                 "loss_after": best_loss, "moved": moved}
