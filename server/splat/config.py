@@ -70,7 +70,7 @@ class TrainConfig:
     given poses)"""
     refine_steps: int = 20
     """Adam steps of test-time pose refinement at most (40 before: on four scenes and their peers 20 changed PSNR by
-    -0.09 to +0.02 dB in 0.50-0.68x the evaluation time, fox 34.6 -> 18.0 s; README, "Test-time pose
+    -0.09 to +0.02 dB in 0.47-0.68x the evaluation time, fox 34.6 -> 18.0 s; README, "Test-time pose
     refinement")"""
     refine_patience: int = 0
     """test-time pose refinement: a stage (coarse, fine) ends once this many steps in a row did not lower its loss
