@@ -215,7 +215,7 @@ def test_depth_backend_poses_from_the_odometry_seed_where_matching_fails():
 
 
 def test_depth_backend_starts_from_the_seed_and_matches_only_where_it_fails(two_views):
-    """seed_first (the default): a neighbouring pair of the demo flight is posed by the ICP from the odometry
+    """seed_first: a neighbouring pair of the demo flight is posed by the ICP from the odometry
     without computing a feature, as close to the truth as matching + ICP poses it; on near-planar depth the
     seeded ICP is refused and SIFT + PnP pose the pair instead (not seeded)."""
     from server.config import RunConfig
@@ -228,14 +228,14 @@ def test_depth_backend_starts_from_the_seed_and_matches_only_where_it_fails(two_
     a, b = (ds.index_of(n) for n in names)
     odo = invert_pose(ds.frames[a].c2w) @ ds.frames[b].c2w
     truth = invert_pose(ds.true_pose(a)) @ ds.true_pose(b)
-    first = get_backend("depth")
+    first = get_backend("depth", seed_first=True)
     pm = first.infer(vi, vj, 0, 1, seed=odo)
-    matched = get_backend("depth", seed_first=False).infer(vi, vj, 0, 1, seed=odo)
+    matched = get_backend("depth").infer(vi, vj, 0, 1, seed=odo)
     assert pm.seeded and first.seconds["features"] == 0.0 and not matched.seeded
     for p in (pm, matched):
         assert np.linalg.norm(p.T_ij[:3, 3] - truth[:3, 3]) < 0.005 and _rot_deg(p.T_ij[:3, :3], truth[:3, :3]) < 0.1
     t, _, _ = _truth(two_views)
-    planar = get_backend("depth").infer(two_views[0], two_views[1], 0, 1, seed=_nudge(t, 0.02, 1.0))
+    planar = get_backend("depth", seed_first=True).infer(two_views[0], two_views[1], 0, 1, seed=_nudge(t, 0.02, 1.0))
     assert planar.T_ij is not None and not planar.seeded and planar.weight > get_backend("depth").min_inliers
 
 

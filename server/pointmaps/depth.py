@@ -17,11 +17,14 @@ pointmaps took 252 s instead of 150 s (2.01x the flight in all); the default 1 m
 Planar depth (which ICP slides along) is refused, not kept at the seed. (Those costs were open3d's ICP; the
 projective ICP of :mod:`server.pointmaps.icp`, the default since, costs a quarter to a third of them.)
 
-``seed_first`` (the default): where the seed is given and within ``seed_max_baseline``, the seeded ICP runs first
-and SIFT + PnP only where it fails (fitness under ``min_fitness``, planar depth). With the odometry's seed on every
-pair (``benchmarks/pairs.py MISSION --seeds --variant default --variant seed_first=true``): the demo's 86 pairs
-0.022 against 0.031 s a pair, warehouse:0's first 400 0.024 against 0.037 s, the same pairs posed (83, 325) at the
-same errors (median 0.4 / 0.5 mm, 0.007 deg). A run without odometry priors gives no seed: matching as before."""
+``seed_first`` (off): where the seed is given and within ``seed_max_baseline``, the seeded ICP runs first and
+SIFT + PnP only where it fails (fitness under ``min_fitness``, planar depth). With the odometry's seed on every pair
+(``benchmarks/pairs.py MISSION --seeds --variant default --variant seed_first=true``): the demo's 86 pairs 0.022
+against 0.031 s a pair, warehouse:0's first 400 0.024 against 0.037 s, the same pairs posed (83, 325) at the same
+errors (median 0.4 / 0.5 mm, 0.007 deg). But on the whole of warehouse:0 the alignment's relative rotation error
+rose from 0.103 to 0.155 deg and held-out PSNR fell 22.85 -> 22.21 dB: a seeded pair scores ``min_inliers``, and
+with 1132 of 1593 pairs seeded the matched revisits outweigh them in each camera's rotation mean and the spanning
+tree. Off until seeded pairs get a weight of their own (README, "The odometry first")."""
 
 from __future__ import annotations
 
@@ -96,7 +99,7 @@ class DepthBackend(PointmapBackend):
                  icp: Literal["projective", "open3d", "off"] = "projective", icp_voxel: float = 0.02,
                  min_fitness: float = 0.15, icp_iterations: int = 20, icp_coarse: bool = True,
                  icp_tolerance: float = 1e-4, icp_stride: int = 4, seed_max_baseline: float = 1.0,
-                 seed_first: bool = True) -> None:
+                 seed_first: bool = False) -> None:
         if icp not in ("projective", "open3d", "off"):
             raise InputError(f"depth backend: icp must be projective, open3d or off, got {icp!r}")
         self.n_features = n_features
