@@ -512,6 +512,8 @@ def test_camera_refinement_auto_follows_the_poses(synthetic, tmp_path: Path) -> 
     assert from_dict(TrainConfig, old).refine_cameras == "on"
     with pytest.raises(InputError, match="refine_cameras 'maybe'"):
         refines_cameras(replace(cfg, refine_cameras="maybe"), scene)
+    with pytest.raises(InputError, match="refine_steps -1 must not be negative"):
+        prepare_scene(ds, tmp_path / "given", replace(cfg, refine_steps=-1))
 
 
 def test_fill_points_cover_what_the_cloud_misses() -> None:

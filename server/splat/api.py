@@ -245,6 +245,9 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
     refine_mode = config.test_pose_refinement
     if refine_mode not in ("auto", "on", "off"):
         raise InputError(f"test_pose_refinement {refine_mode!r}: expected auto, on or off")
+    for name in ("refine_steps", "refine_patience"):
+        if getattr(config, name) < 0:
+            raise InputError(f"train: {name} {getattr(config, name)} must not be negative")
     do_refine = refine_mode == "on" or (refine_mode == "auto" and pose_source == "estimated")
     trains = [_view(dataset, i, cams[reg[i]], c2w[reg[i]], config.max_size, where) for i in train_ids]
     tests, refine, reg_notes = [], [], {}
