@@ -294,6 +294,14 @@ def override(cfg: T, changes: dict[str, Any]) -> T:
 # ------------------------------------------------------------------------------------------- config.json
 
 
+def check_non_negative(cfg: Any, names: tuple[str, ...], where: str) -> None:
+    """An InputError naming the first of ``cfg``'s settings ``names`` that is negative (``where`` prefixes the
+    setting's name: ``"train: "``, ``"align.solver."``)."""
+    for name in names:
+        if getattr(cfg, name) < 0:
+            raise InputError(f"{where}{name} {getattr(cfg, name)} must not be negative")
+
+
 def to_dict(cfg: Any) -> dict[str, Any]:
     """The settings as plain JSON values (nested dicts; tuples as lists)."""
     return json.loads(json.dumps(dataclasses.asdict(cfg), default=_path_text))

@@ -189,20 +189,26 @@ def _nudge(t: np.ndarray, shift: float, deg: float) -> np.ndarray:
     return out
 
 
-def test_depth_backend_poses_from_the_odometry_seed_where_matching_fails():
-    """A pair of the demo flight that SIFT + PnP cannot pose (frames 13 and 25, a turn): it fails without a seed
-    (score 0); from the odometry's relative pose the ICP poses it closer to the truth than the odometry, and the
-    file says it was seeded; a seed past ``seed_max_baseline`` is refused, not kept."""
+def _demo_pair(a: int, b: int) -> tuple[View, View, np.ndarray, np.ndarray]:
+    """Frames ``a`` and ``b`` of the demo flight at the run's size, with the pose of b's camera in a's by the
+    odometry and by the truth."""
     from server.config import RunConfig
     from shared.datasets import open_dataset
     from tests.procs import WAREHOUSE
 
     ds = open_dataset(WAREHOUSE)
-    names = ["images/000013.jpg", "images/000025.jpg"]
+    names = [f"images/{a:06d}.jpg", f"images/{b:06d}.jpg"]
     vi, vj = load_views(ds, names, RunConfig().align.max_size, progress=False)
-    a, b = (ds.index_of(n) for n in names)
-    odo = invert_pose(ds.frames[a].c2w) @ ds.frames[b].c2w
-    truth = invert_pose(ds.true_pose(a)) @ ds.true_pose(b)
+    ia, ib = (ds.index_of(n) for n in names)
+    odo = invert_pose(ds.frames[ia].c2w) @ ds.frames[ib].c2w
+    return vi, vj, odo, invert_pose(ds.true_pose(ia)) @ ds.true_pose(ib)
+
+
+def test_depth_backend_poses_from_the_odometry_seed_where_matching_fails():
+    """A pair of the demo flight that SIFT + PnP cannot pose (frames 13 and 25, a turn): it fails without a seed
+    (score 0); from the odometry's relative pose the ICP poses it closer to the truth than the odometry, and the
+    file says it was seeded; a seed past ``seed_max_baseline`` is refused, not kept."""
+    vi, vj, odo, truth = _demo_pair(13, 25)
     failed = get_backend("depth").infer(vi, vj, 0, 1)
     assert failed.weight == 0 and failed.T_ij is None and not failed.seeded
     pm = get_backend("depth").infer(vi, vj, 0, 1, seed=odo)
@@ -218,16 +224,7 @@ def test_depth_backend_starts_from_the_seed_and_matches_only_where_it_fails(two_
     """seed_first: a neighbouring pair of the demo flight is posed by the ICP from the odometry
     without computing a feature, as close to the truth as matching + ICP poses it; on near-planar depth the
     seeded ICP is refused and SIFT + PnP pose the pair instead (not seeded)."""
-    from server.config import RunConfig
-    from shared.datasets import open_dataset
-    from tests.procs import WAREHOUSE
-
-    ds = open_dataset(WAREHOUSE)
-    names = ["images/000010.jpg", "images/000011.jpg"]
-    vi, vj = load_views(ds, names, RunConfig().align.max_size, progress=False)
-    a, b = (ds.index_of(n) for n in names)
-    odo = invert_pose(ds.frames[a].c2w) @ ds.frames[b].c2w
-    truth = invert_pose(ds.true_pose(a)) @ ds.true_pose(b)
+    vi, vj, odo, truth = _demo_pair(10, 11)
     first = get_backend("depth", seed_first=True)
     pm = first.infer(vi, vj, 0, 1, seed=odo)
     matched = get_backend("depth").infer(vi, vj, 0, 1, seed=odo)

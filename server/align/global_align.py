@@ -42,6 +42,7 @@ import numpy as np
 from server.align.config import AlignConfig
 from server.pointmaps.base import PairPointmap
 from shared.camera import Camera
+from shared.config import check_non_negative
 from shared.errors import InputError
 from shared.pairs import pair_components
 
@@ -575,9 +576,7 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
     cfg = config or AlignConfig()
     if cfg.solver.method not in ("closed", "adam"):
         raise InputError(f"unknown alignment solver {cfg.solver.method!r} (closed, adam)")
-    for name in ("iters", "tol", "tol_deg", "adam_steps"):
-        if getattr(cfg.solver, name) < 0:
-            raise InputError(f"align.solver.{name} {getattr(cfg.solver, name)} must not be negative")
+    check_non_negative(cfg.solver, ("iters", "tol", "tol_deg", "adam_steps"), "align.solver.")
     if priors is not None:
         priors = np.asarray(priors, np.float64)
         if priors.shape != (n_views, 4, 4) or not np.all(np.isfinite(priors)):

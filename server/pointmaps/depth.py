@@ -218,7 +218,7 @@ class DepthBackend(PointmapBackend):
         h, w = vi.image.shape[:2]
         near = seed is not None and self.icp != "off" and self.seed_max_baseline > 0 and \
             np.linalg.norm(np.asarray(seed)[:3, 3]) <= self.seed_max_baseline
-        t_ij, n_in, seeded, tried = None, 0, False, False
+        t_ij, n_in, seeded = None, 0, False
 
         def from_seed() -> tuple[np.ndarray | None, bool]:
             t, fitness = self.refine(vi, vj, i, j, np.asarray(seed, np.float64), seeded=True)
@@ -227,7 +227,6 @@ class DepthBackend(PointmapBackend):
         t0 = time.perf_counter()
         if self.seed_first and near:
             t_ij, seeded = from_seed()
-            tried = True
         t1 = t2 = t_seed = time.perf_counter()
         if t_ij is None:
             feats = (self._features(vi, i), self._features(vj, j))
@@ -238,7 +237,7 @@ class DepthBackend(PointmapBackend):
                 t_ij, fitness = self.refine(vi, vj, i, j, t_ij)
                 if fitness < self.min_fitness:
                     t_ij = None
-            if t_ij is None and near and not tried:
+            if t_ij is None and near and not self.seed_first:  # not tried already
                 t_ij, seeded = from_seed()
         if seeded:
             n_in = self.min_inliers  # the least a matched pair scores: seeded pairs come last in the spanning tree

@@ -27,6 +27,7 @@ from server.splat.model import PARAM_NAMES, Gaussians, downsample, init_from_poi
 from server.splat.rasterize import pick_backend
 from server.splat.train import DensifyStrategy, View, correct_c2w, correction_at, default_lrs, fit
 from shared.camera import Camera
+from shared.config import check_non_negative
 from shared.datasets import Dataset
 from shared.errors import InputError
 from shared.files import write_json
@@ -245,9 +246,7 @@ def prepare_scene(dataset: Dataset, align_dir: Path, config: TrainConfig) -> Spl
     refine_mode = config.test_pose_refinement
     if refine_mode not in ("auto", "on", "off"):
         raise InputError(f"test_pose_refinement {refine_mode!r}: expected auto, on or off")
-    for name in ("refine_steps", "refine_patience"):
-        if getattr(config, name) < 0:
-            raise InputError(f"train: {name} {getattr(config, name)} must not be negative")
+    check_non_negative(config, ("refine_steps", "refine_patience"), "train: ")
     do_refine = refine_mode == "on" or (refine_mode == "auto" and pose_source == "estimated")
     trains = [_view(dataset, i, cams[reg[i]], c2w[reg[i]], config.max_size, where) for i in train_ids]
     tests, refine, reg_notes = [], [], {}
@@ -307,10 +306,8 @@ def schedule(config: TrainConfig, n_views: int, pixels: int = 0) -> Schedule:
     (where ``pixels`` is given); the rates times ``sqrt(lr_views / n_views)`` past ``lr_views`` views (a 50-frame
     demo and a 700-frame mission get what their size needs). A negative setting is an InputError naming it (0 is
     each one's "off")."""
-    for name in ("iterations", "iterations_per_view", "max_gaussians", "gaussians_per_view", "max_gaussians_cap",
-                 "gaussians_per_megapixel", "lr_views"):
-        if getattr(config, name) < 0:
-            raise InputError(f"train: {name} {getattr(config, name)} must not be negative")
+    check_non_negative(config, ("iterations", "iterations_per_view", "max_gaussians", "gaussians_per_view",
+                                "max_gaussians_cap", "gaussians_per_megapixel", "lr_views"), "train: ")
     iterations = max(config.iterations, math.ceil(config.iterations_per_view * n_views))
     budget = max(config.max_gaussians, min(config.gaussians_per_view * n_views, config.max_gaussians_cap))
     if config.gaussians_per_megapixel > 0 and pixels > 0:
