@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     views = load_views(ds, ps.keyframes, cfg.align.max_size, progress=False)
     t2 = time.perf_counter()
     files = [pipeline.pointmap_path(cfg, a.run_dir, ds, ps.keyframes[i], ps.keyframes[j]) for i, j in ps.pairs]
-    pms = [PairPointmap.load(f) for f in files]
+    pms = [PairPointmap.load(f, views) for f in files]
     t3 = time.perf_counter()
     print(f"{a.run_dir}: {len(views)} views, {len(pms)} pairs; open {t1 - t0:.1f} s, load views {t2 - t1:.1f} s, "
           f"load pointmaps {t3 - t2:.1f} s; load average {os.getloadavg()[0]:.1f}", flush=True)

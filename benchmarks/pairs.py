@@ -69,7 +69,9 @@ def stage(mission: Path, ps: PairSet, todo: list[tuple[int, int]]) -> tuple[Dept
         ps.save(Path(d) / "pairs.json")
         cfg = RunConfig(dataset=str(mission), engine="local")
         files = [pipeline.pointmap(cfg, Path(d), i, j) for i, j in todo]
-        pms = [PairPointmap.load(f) for f in files]
+        ds = pipeline.open_run_dataset(cfg)
+        views = {k: pipeline._pair_view(cfg, ds, ps.keyframes[k]) for k in sorted({k for p in todo for k in p})}
+        pms = [PairPointmap.load(f, views) for f in files]
         be = pipeline._backend(Path(d), "depth", cfg.align.max_size)
     return be, pms
 

@@ -45,12 +45,14 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for i, j in ps.pairs:
         f = unseeded_path(cfg, a.run_dir, ds, ps.keyframes[i], ps.keyframes[j])
-        if not f.is_file() or PairPointmap.load(f).weight > 0:
+        if not f.is_file():
+            continue
+        vi, vj = (pipeline._pair_view(cfg, ds, ps.keyframes[k]) for k in (i, j))
+        if PairPointmap.load(f, {i: vi, j: vj}).weight > 0:
             continue
         ia, ib = ds.index_of(ps.keyframes[i]), ds.index_of(ps.keyframes[j])
         truth = invert_pose(ds.true_pose(ia)) @ ds.true_pose(ib)
         odo = invert_pose(ds.frames[ia].c2w) @ ds.frames[ib].c2w
-        vi, vj = (pipeline._pair_view(cfg, ds, ps.keyframes[k]) for k in (i, j))
         t0 = time.perf_counter()
         t, fitness = backend.refine(vi, vj, i, j, odo, seeded=True)
         dt = time.perf_counter() - t0

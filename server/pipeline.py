@@ -276,10 +276,8 @@ def _cached(config: RunConfig, run_dir: Path, ds: Dataset, ps: PairSet, i: int, 
         return None
     from server.pointmaps.base import PairPointmap
 
-    pm = PairPointmap.load(out)
-    if (pm.i, pm.j) != (i, j):  # the pair graph grew since: the same views sit at other indices now
-        pm.i, pm.j = i, j
-        pm.save(out)
+    if PairPointmap.indices(out) != (i, j):  # the pair graph grew since: the same views sit at other indices now
+        PairPointmap.reindex(out, i, j)
     return str(out)
 
 
@@ -390,7 +388,7 @@ def align(config: RunConfig, run_dir: Path) -> dict:
                              f"stage first), e.g. {missing[0]}")
         views = load_views(ds, ps.keyframes, config.align.max_size, progress=False)
         poses, poses_why = resolve_poses(config, ds)
-        result = api.align_pointmaps(views, [PairPointmap.load(f) for f in files], poses=poses,
+        result = api.align_pointmaps(views, [PairPointmap.load(f, views) for f in files], poses=poses,
                                      config=config.align, progress=True)
         result.stats.update({"route": route, "backend": backend, "backend_settings": backend_settings(backend),
                              "skipped_files": list(ds.skipped),

@@ -28,6 +28,7 @@ OpenCV calibration's ``cx`` is 0.5 less).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -113,10 +114,9 @@ class Camera:
         return np.stack([u, v], axis=-1), z
 
     def pixel_rays(self) -> np.ndarray:
-        """HxWx3 camera-frame rays with z = 1 through pixel centres ``(u + 0.5, v + 0.5)`` (no distortion)."""
-        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64) + PIXEL_CENTRE,
-                           np.arange(self.height, dtype=np.float64) + PIXEL_CENTRE)
-        return np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=-1)
+        """HxWx3 camera-frame rays with z = 1 through pixel centres ``(u + 0.5, v + 0.5)`` (no distortion);
+        read-only, shared by the calls on equal cameras (a mission's views share one)."""
+        return _pixel_rays(self)
 
     def backproject(self, depth: np.ndarray) -> np.ndarray:
         """HxW z-depth to an HxWx3 pointmap in the camera frame."""
@@ -129,6 +129,15 @@ class Camera:
         return {"w": self.width, "h": self.height, "fl_x": self.fx, "fl_y": self.fy, "cx": self.cx,
                 "cy": self.cy, "k1": self.dist[0], "k2": self.dist[1], "p1": self.dist[2], "p2": self.dist[3],
                 "k3": self.dist[4]}
+
+
+@functools.lru_cache(maxsize=4)
+def _pixel_rays(camera: Camera) -> np.ndarray:
+    u, v = np.meshgrid(np.arange(camera.width, dtype=np.float64) + PIXEL_CENTRE,
+                       np.arange(camera.height, dtype=np.float64) + PIXEL_CENTRE)
+    rays = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)], axis=-1)
+    rays.setflags(write=False)
+    return rays
 
 
 def undistort_image(image: np.ndarray, camera: Camera) -> np.ndarray:

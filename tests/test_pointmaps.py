@@ -64,7 +64,7 @@ def test_depth_backend_known_geometry(two_views):
     assert np.abs(pm.T_ij - t).max() < 2e-3
     m = pm.conf_j > 0
     assert m.mean() > 0.99
-    np.testing.assert_allclose(pm.pts_i[pm.conf_i > 0], gi[pm.conf_i > 0], atol=1e-9)
+    np.testing.assert_allclose(pm.pts_i[pm.conf_i > 0], gi[pm.conf_i > 0], rtol=1e-6, atol=1e-6)  # float32
     assert np.median(np.linalg.norm(pm.pts_j[m] - gj[m], axis=1)) < 5e-3
 
 
@@ -162,17 +162,35 @@ def test_stereo_on_fox_pair(fox_dir):
 def test_pointmap_file_round_trip(tmp_path, two_views):
     pm = get_backend("depth").infer(two_views[0], two_views[1], 0, 1)
     pm.save(tmp_path / "p.npz")
-    back = PairPointmap.load(tmp_path / "p.npz")
-    assert (back.i, back.j, back.score, back.metric) == (0, 1, pm.score, True)
+    # a depth pair's file keeps its pose alone (the maps are the views' depth moved by it), not ~2 x 4 bytes x
+    # 4 channels a pixel
+    assert pm.from_depth and (tmp_path / "p.npz").stat().st_size < 4000 < 16 * pm.conf_i.size
+    back = PairPointmap.load(tmp_path / "p.npz", two_views)
+    assert (back.i, back.j, back.score, back.metric, back.from_depth) == (0, 1, pm.score, True, True)
     np.testing.assert_allclose(back.T_ij, pm.T_ij)
-    np.testing.assert_allclose(back.pts_j, pm.pts_j, rtol=1e-6, atol=1e-6)
+    for a, b in ((back.pts_i, pm.pts_i), (back.pts_j, pm.pts_j), (back.conf_i, pm.conf_i), (back.conf_j, pm.conf_j)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(InputError, match="p.npz.*needs the views"):
+        PairPointmap.load(tmp_path / "p.npz")
+    small = [View(v.name, v.image[::2, ::2], v.camera, v.depth[::2, ::2], None) for v in two_views]
+    with pytest.raises(InputError, match="p.npz.*depth map of the pair's size"):
+        PairPointmap.load(tmp_path / "p.npz", small)
+    with pytest.raises(InputError, match="p.npz.*not given"):
+        PairPointmap.load(tmp_path / "p.npz", two_views[:1])
+    assert PairPointmap.indices(tmp_path / "p.npz") == (0, 1)
+    PairPointmap.reindex(tmp_path / "p.npz", 1, 0)  # the graph grew: the same views at other indices
+    assert PairPointmap.indices(tmp_path / "p.npz") == (1, 0)
+    flipped = PairPointmap.load(tmp_path / "p.npz", two_views[::-1])
+    np.testing.assert_array_equal(flipped.pts_j, pm.pts_j)
     z = np.zeros((2, 2, 3))
     PairPointmap(0, 1, z, z, np.zeros((2, 2)), np.zeros((2, 2))).save(tmp_path / "q.npz")
-    q = PairPointmap.load(tmp_path / "q.npz")
-    assert q.T_ij is None and q.score is None and not q.metric
+    q = PairPointmap.load(tmp_path / "q.npz")  # other backends' maps are in the file
+    assert q.T_ij is None and q.score is None and not q.metric and not q.from_depth
     (tmp_path / "bad.npz").write_bytes(b"junk")
     with pytest.raises(InputError, match="bad.npz"):
         PairPointmap.load(tmp_path / "bad.npz")
+    with pytest.raises(InputError, match="bad.npz"):
+        PairPointmap.indices(tmp_path / "bad.npz")
 
 
 def _textureless(v: View) -> View:
@@ -248,7 +266,7 @@ def test_seeded_flag_round_trips(tmp_path, two_views):
     pm = get_backend("depth").infer(two_views[0], two_views[1], 0, 1)
     pm.seeded = True
     pm.save(tmp_path / "p.npz")
-    assert PairPointmap.load(tmp_path / "p.npz").seeded is True
+    assert PairPointmap.load(tmp_path / "p.npz", two_views).seeded is True
 
 
 def test_the_run_seeds_pairs_only_with_odometry_priors(tmp_path):

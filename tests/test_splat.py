@@ -172,6 +172,22 @@ def test_init_scales_and_confidence_downsampling() -> None:
     assert np.all(spread > 0.7)  # spread out over the cloud, not a corner
 
 
+def test_downsampling_by_spacing_keeps_near_surfaces_denser() -> None:
+    # two equal walls of points, one 1 m from the camera and one 8 m: one world grid thins both alike, cells
+    # that grow with the distance to the camera keep the near wall ~8x denser per area (3 octaves apart)
+    ax = np.linspace(0.0, 1.0, 60)
+    wall = np.stack(np.meshgrid(ax, ax), -1).reshape(-1, 2)
+    pts = np.concatenate([np.c_[wall, np.full(len(wall), 1.0)], np.c_[wall + 5.0, np.full(len(wall), 8.0)]])
+    near = np.arange(len(pts)) < len(wall)
+    world = downsample(pts, 400)
+    assert 0.4 < near[world].mean() < 0.6
+    views = downsample(pts, 400, spacing=pts[:, 2])
+    assert len(views) == 400 and near[views].sum() > 8 * (~near[views]).sum()
+    assert np.array_equal(downsample(pts, 400, spacing=np.ones(len(pts))), world)  # one octave: the world grid
+    with pytest.raises(InputError, match="spacing"):
+        downsample(pts, 400, spacing=np.zeros(len(pts)))
+
+
 def test_densify_strategy_grows_and_prunes() -> None:
     g = init_from_points(np.random.default_rng(1).random((20, 3)) + [0, 0, 3], sh_degree=0)
     g.opacities[:5] = -10.0  # nearly transparent: pruned

@@ -30,6 +30,7 @@ class PairPointmap:
     score: float | None = None  # pair quality for the spanning tree (default: summed confidence)
     metric: bool = False  # T_ij and the points are in metres (depth backend), not up to scale
     seeded: bool = False  # T_ij was refined from the odometry's relative pose, image matching having failed
+    from_depth: bool = False  # the maps are the views' depth maps, view j's moved by T_ij (:func:`depth_pair_maps`)
 
     def validate(self, name: str | None = None) -> PairPointmap:
         """Raise InputError naming the pair when shapes disagree or values are not finite."""
@@ -52,27 +53,69 @@ class PairPointmap:
         return self
 
     def save(self, path) -> None:  # noqa: ANN001 - str | Path
-        """Write to ``.npz`` (float32 maps; ``T_ij`` and ``score`` kept, NaN when absent)."""
-        np.savez(path, i=self.i, j=self.j, pts_i=self.pts_i.astype(np.float32),
-                 pts_j=self.pts_j.astype(np.float32), conf_i=self.conf_i.astype(np.float32),
-                 conf_j=self.conf_j.astype(np.float32),
-                 T_ij=np.full((4, 4), np.nan) if self.T_ij is None else np.asarray(self.T_ij, np.float64),
-                 score=np.nan if self.score is None else float(self.score), metric=bool(self.metric),
-                 seeded=bool(self.seeded))
+        """Write to ``.npz``: float32 maps, ``T_ij`` and ``score`` (NaN when absent); a ``from_depth`` pair keeps
+        its pose, score and map sizes alone (a few hundred bytes instead of ~2.3 MB at 320x240), since
+        :meth:`load` rebuilds its maps from the views' depth."""
+        head = {"i": self.i, "j": self.j, "score": np.nan if self.score is None else float(self.score),
+                "T_ij": np.full((4, 4), np.nan) if self.T_ij is None else np.asarray(self.T_ij, np.float64),
+                "metric": bool(self.metric), "seeded": bool(self.seeded), "from_depth": bool(self.from_depth)}
+        if self.from_depth:
+            np.savez(path, shape_i=np.array(self.conf_i.shape), shape_j=np.array(self.conf_j.shape), **head)
+        else:
+            np.savez(path, pts_i=self.pts_i.astype(np.float32), pts_j=self.pts_j.astype(np.float32),
+                     conf_i=self.conf_i.astype(np.float32), conf_j=self.conf_j.astype(np.float32), **head)
 
     @classmethod
-    def load(cls, path) -> PairPointmap:  # noqa: ANN001
-        """Read what :meth:`save` wrote (InputError naming the file when it is not such a file)."""
+    def load(cls, path, views=None) -> PairPointmap:  # noqa: ANN001 - str | Path, list or dict of View
+        """Read what :meth:`save` wrote; a ``from_depth`` pair's maps are rebuilt from ``views[i]`` and
+        ``views[j]`` (a list or dict of the views the pair's indices refer to, with their depth at the size the
+        backend saw).
+        InputError naming the file when it is not such a file or the views do not fit it."""
         try:
-            z = np.load(path)
-            t = z["T_ij"] if "T_ij" in z else np.full((4, 4), np.nan)
-            sc = float(z["score"]) if "score" in z else float("nan")
-            pm = cls(int(z["i"]), int(z["j"]), z["pts_i"], z["pts_j"], z["conf_i"], z["conf_j"],
-                     None if np.isnan(t).any() else t, None if np.isnan(sc) else sc,
-                     bool(z["metric"]) if "metric" in z else False, bool(z["seeded"]) if "seeded" in z else False)
-        except (OSError, KeyError, ValueError) as e:
+            with np.load(path) as z:
+                t = z["T_ij"] if "T_ij" in z else np.full((4, 4), np.nan)
+                sc = float(z["score"]) if "score" in z else float("nan")
+                flags = {k: bool(z[k]) if k in z else False for k in ("metric", "seeded", "from_depth")}
+                i, j, t = int(z["i"]), int(z["j"]), None if np.isnan(t).any() else t
+                if flags["from_depth"]:
+                    shapes = (tuple(int(x) for x in z["shape_i"]), tuple(int(x) for x in z["shape_j"]))
+                else:
+                    maps = (z["pts_i"], z["pts_j"], z["conf_i"], z["conf_j"])
+        except (OSError, KeyError, ValueError, EOFError) as e:
             raise InputError(f"{path}: not a pointmap file ({e})") from e
+        if flags["from_depth"]:
+            if views is None:
+                raise InputError(f"{path}: a depth pair's file keeps its pose alone; loading it needs the views")
+            try:
+                if min(i, j) < 0:
+                    raise IndexError(min(i, j))
+                vi, vj = views[i], views[j]
+            except (IndexError, KeyError) as e:
+                raise InputError(f"{path}: pair ({i}, {j}) refers to a view not given ({e})") from e
+            for v, shape in ((vi, shapes[0]), (vj, shapes[1])):
+                if v.depth is None or v.depth.shape != shape:
+                    raise InputError(f"{path}: view {v.name!r} has no depth map of the pair's size {shape} "
+                                     f"({'none' if v.depth is None else v.depth.shape})")
+            maps = depth_pair_maps(vi, vj, t)
+        pm = cls(i, j, *maps, t, None if np.isnan(sc) else sc, **flags)
         return pm.validate(str(path))
+
+    @staticmethod
+    def indices(path) -> tuple[int, int]:  # noqa: ANN001 - str | Path
+        """The pair's view indices ``(i, j)`` as the file stores them (its maps not read)."""
+        try:
+            with np.load(path) as z:
+                return int(z["i"]), int(z["j"])
+        except (OSError, KeyError, ValueError, EOFError) as e:
+            raise InputError(f"{path}: not a pointmap file ({e})") from e
+
+    @staticmethod
+    def reindex(path, i: int, j: int) -> None:  # noqa: ANN001 - str | Path
+        """Rewrite the file's view indices (the pair graph grew: the same two views sit at other indices)."""
+        with np.load(path) as z:
+            data = {k: z[k] for k in z.files}
+        data["i"], data["j"] = i, j
+        np.savez(path, **data)
 
     @property
     def weight(self) -> float:
@@ -117,6 +160,22 @@ class ViewCache:
 
     def __len__(self) -> int:
         return len(self._d)
+
+
+def depth_pair_maps(vi, vj, t_ij: np.ndarray | None) -> tuple[np.ndarray, ...]:  # noqa: ANN001 - View
+    """A depth pair's maps ``pts_i, pts_j, conf_i, conf_j`` (float32): both views' depth back-projected, view
+    ``j``'s moved into view ``i``'s frame by ``t_ij``; confidence 1 where a view has depth, else 0 and a zero point;
+    all zero where ``t_ij`` is None (the pair failed)."""
+    if t_ij is None:
+        return (np.zeros((*vi.depth.shape, 3), np.float32), np.zeros((*vj.depth.shape, 3), np.float32),
+                np.zeros(vi.depth.shape, np.float32), np.zeros(vj.depth.shape, np.float32))
+    t = np.asarray(t_ij, np.float32)
+    pi = vi.camera.backproject(vi.depth).astype(np.float32)
+    pj = vj.camera.backproject(vj.depth).astype(np.float32) @ t[:3, :3].T + t[:3, 3]
+    ci, cj = (vi.depth > 0).astype(np.float32), (vj.depth > 0).astype(np.float32)
+    pi[ci == 0] = 0.0
+    pj[cj == 0] = 0.0
+    return pi, pj, ci, cj
 
 
 def check_pair_views(vi, vj) -> None:  # noqa: ANN001

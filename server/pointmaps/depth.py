@@ -34,7 +34,7 @@ from typing import Literal
 
 import numpy as np
 
-from server.pointmaps.base import PairPointmap, PointmapBackend, ViewCache, check_pair_views
+from server.pointmaps.base import PairPointmap, PointmapBackend, ViewCache, check_pair_views, depth_pair_maps
 from server.pointmaps.stereo import _sift
 from shared.camera import pixel_index
 from shared.errors import InputError
@@ -244,16 +244,7 @@ class DepthBackend(PointmapBackend):
         t3 = time.perf_counter()
         for k, dt in (("features", t1 - t_seed), ("match", t2 - t1), ("icp", t3 - t2 + t_seed - t0)):
             self.seconds[k] += dt
-        if t_ij is None:
-            z, zc = np.zeros((h, w, 3)), np.zeros((h, w))
-            return PairPointmap(i, j, z, z.copy(), zc, zc.copy(), None, 0.0)
-        pi = vi.camera.backproject(vi.depth)
-        pj = vj.camera.backproject(vj.depth)
-        pj = pj @ t_ij[:3, :3].T + t_ij[:3, 3]
-        ci = (vi.depth > 0).astype(np.float64)
-        cj = (vj.depth > 0).astype(np.float64)
-        pi[ci == 0] = 0.0
-        pj[cj == 0] = 0.0
-        pm = PairPointmap(i, j, pi, pj, ci, cj, t_ij, float(n_in), metric=True, seeded=seeded).validate()
+        pm = PairPointmap(i, j, *depth_pair_maps(vi, vj, t_ij), t_ij, float(n_in) if t_ij is not None else 0.0,
+                          metric=t_ij is not None, seeded=seeded, from_depth=True).validate()
         self.seconds["maps"] += time.perf_counter() - t3
         return pm

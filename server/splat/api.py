@@ -98,19 +98,21 @@ def view_centres(scene: SplatScene) -> dict[str, list[float]]:
 
 
 def extend_model(prior: Gaussians, points: np.ndarray, colors: np.ndarray | None, confidence: np.ndarray | None,
-                 config: TrainConfig, budget: int | None = None) -> tuple[Gaussians, int]:
+                 config: TrainConfig, budget: int | None = None,
+                 spacing: np.ndarray | None = None) -> tuple[Gaussians, int]:
     """``prior`` plus new Gaussians where the cloud reaches parts the prior does not cover: the cloud's Gaussians
     (as :func:`init_from_points` places them) whose nearest prior mean is more than 1.5 of their own scales (the
     cloud's local spacing) away. Past the budget (``max_gaussians``) the union is thinned on a voxel grid that
     keeps the prior's Gaussian where a cell has one (:func:`server.splat.model.downsample`), so the newly seen
-    parts get their share (``budget``: the run's, default ``max_gaussians``); returns the model and how many were
-    added."""
+    parts get their share (``budget``: the run's, default ``max_gaussians``; ``spacing``: the cloud's, as
+    :func:`init_spacing` gives it); returns the model and how many were added."""
     from scipy.spatial import cKDTree
 
     budget = budget or config.max_gaussians
     if len(points) == 0:
         return prior, 0
-    cand = init_from_points(points, colors, confidence, budget, config.sh_degree, config.init_opacity, config.seed)
+    cand = init_from_points(points, colors, confidence, budget, config.sh_degree, config.init_opacity, config.seed,
+                            spacing=spacing)
     dist, _ = cKDTree(prior.means.detach().numpy()).query(cand.means.numpy())
     far = np.flatnonzero(dist > 1.5 * np.exp(cand.scales.numpy()).max(1))
     if len(far) == 0:
@@ -333,15 +335,16 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
     total, budget, rate = schedule(config, len(scene.train_views),
                                    sum(v.width * v.height for v in scene.train_views))
     step0, warm_notes, fill = 0, None, None
+    spacing = init_spacing(config, scene.points, scene.train_views)
     if warm is not None:
-        g, added = extend_model(warm.gaussians, scene.points, scene.colors, scene.confidence, config, budget) \
-            if extend else (warm.gaussians.detach(), 0)
+        g, added = extend_model(warm.gaussians, scene.points, scene.colors, scene.confidence, config, budget,
+                                spacing) if extend else (warm.gaussians.detach(), 0)
         step0 = min(warm.iterations, int((1.0 - config.warm_min_fraction) * total))
         warm_notes = {"from_iterations": warm.iterations, "from_views": warm.n_views, "kept": len(warm.gaussians),
                       "added": added, "schedule_step": step0}
     else:
         g = init_from_points(scene.points, scene.colors, scene.confidence, budget, config.sh_degree,
-                             config.init_opacity, config.seed)
+                             config.init_opacity, config.seed, spacing=spacing)
         if config.fill_cell > 0:
             g, fill = _with_fill(g, scene, config, budget)
     n_it = total - step0 if iterations is None else iterations
@@ -359,6 +362,23 @@ def train(scene: SplatScene, config: TrainConfig, progress: bool = True, warm: W
               coarse_fraction=config.coarse_fraction, prune_mass=config.prune_mass, prune_at=config.prune_at,
               backend=backend, progress=progress, step0=step0, schedule=total)
     return TrainOutcome(g, n_it, res["seconds"], res["it_per_s"], res, n0, backend, warm_notes, fill)
+
+
+def init_spacing(config: TrainConfig, points: np.ndarray, views: list[View]) -> np.ndarray | None:
+    """How far apart the initial Gaussians may be at each point of the cloud, relative to each other
+    (``init_spacing``): ``views``, its distance to the nearest training camera centre, clipped to within 16x of the
+    median (so a pixel's footprint, not one world grid, sets how densely the budget covers a surface); ``world``:
+    none (one grid)."""
+    if config.init_spacing not in ("world", "views"):
+        raise InputError(f"train: init_spacing {config.init_spacing!r}: expected world or views")
+    if config.init_spacing == "world" or len(points) == 0 or not views:
+        return None
+    from scipy.spatial import cKDTree
+
+    centres = np.stack([v.c2w[:3, 3].numpy() for v in views]).astype(np.float64)
+    d, _ = cKDTree(centres).query(np.asarray(points, np.float64))
+    med = max(float(np.median(d)), 1e-9)
+    return np.clip(d, med / 16, med * 16)
 
 
 def refines_cameras(config: TrainConfig, scene: SplatScene) -> bool:
@@ -394,8 +414,9 @@ def _with_fill(g: Gaussians, scene: SplatScene, config: TrainConfig, budget: int
     add = init_from_points(pts, cols, None, min(len(pts), budget // 2), config.sh_degree, opacity, config.seed,
                            name="fill points", sizes=config.fill_scale * sizes)
     if len(g) + len(add) > budget:
-        g = g.subset(torch.from_numpy(np.sort(downsample(g.means.numpy().astype(np.float64), budget - len(add),
-                                                           None, config.seed))))
+        means = g.means.numpy().astype(np.float64)
+        g = g.subset(torch.from_numpy(np.sort(downsample(means, budget - len(add), None, config.seed,
+                                                           init_spacing(config, means, scene.train_views)))))
     d = min(g.shN.shape[1], add.shN.shape[1])
     merged = {k: torch.cat([getattr(g, k), getattr(add, k)], 0) for k in PARAM_NAMES if k != "shN"}
     merged["shN"] = torch.cat([g.shN[:, :d], add.shN[:, :d]], 0)

@@ -35,11 +35,17 @@ class TrainConfig:
     :1, +1.46 / +1.49 dB in +50 / +44 s of training; README, "Whole missions")"""
     max_gaussians: int = 50_000
     """Gaussians initialised from the fused cloud at most (and the densification budget)"""
-    gaussians_per_view: int = 0
+    gaussians_per_view: int = 128
     """the budget grows to this many Gaussians per training view, up to max_gaussians_cap (0: max_gaussians
-    alone); the fused cloud (align.fusion.max_points) bounds what initialisation can use"""
+    alone); the fused cloud (align.fusion.max_points) bounds what initialisation can use. 128 grows it past 390 views
+    only (a mission: 784 views 100k, 620 views 79k; +0.40 / +0.26 dB on warehouse:0 / :1 for ~1.1x the training,
+    README "Whole missions")"""
     max_gaussians_cap: int = 500_000
     """the most Gaussians gaussians_per_view grows the budget to"""
+    init_spacing: Literal["world", "views"] = "world"
+    """how the cloud is thinned to the budget: one voxel grid in the world (``world``), or cells that grow with
+    each point's distance to the nearest training camera (``views``: near surfaces, which cover more pixels, keep
+    more Gaussians; :func:`server.splat.api.init_spacing`)"""
     gaussians_per_megapixel: int = 14_000
     """the budget is at most this many Gaussians per megapixel of training views (their pixels summed at the
     training size: 8 photos at 512x341 get 19.6k, a 42-frame 320x240 flight 45k, fox's 58 views and missions keep

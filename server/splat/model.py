@@ -79,24 +79,39 @@ class Gaussians:
                 raise InputError(f"{name}: {k} contains NaN or infinite values")
 
 
-def downsample(points: np.ndarray, budget: int, confidence: np.ndarray | None = None, seed: int = 0) -> np.ndarray:
+def downsample(points: np.ndarray, budget: int, confidence: np.ndarray | None = None, seed: int = 0,
+               spacing: np.ndarray | None = None) -> np.ndarray:
     """Indices of at most ``budget`` points: a voxel grid keeps the most confident point per cell (so the cloud
-    stays spread out), the cell size found by bisection; ties and the last few are settled by confidence."""
+    stays spread out), the cell size found by bisection; ties and the last few are settled by confidence.
+
+    ``spacing`` (one positive value per point, e.g. its distance to the nearest camera): cells grow with it, in
+    octaves (a point whose spacing is twice another's sits in a grid of cells twice as wide), so the points keep the
+    density the views see them at rather than one density in the world."""
     n = len(points)
     if n <= budget:
         return np.arange(n)
     conf = np.ones(n) if confidence is None else np.asarray(confidence, np.float64)
     rng = np.random.default_rng(seed)
     conf = conf + 1e-9 * rng.random(n)
-    lo_, hi_ = points.min(0), points.max(0)
-    lo, hi = 0.0, float(np.max(hi_ - lo_)) + 1e-9
     by_conf = np.argsort(-conf, kind="stable")
+    pts = np.asarray(points, np.float64)[by_conf]
+    if spacing is None:
+        level = np.zeros(len(pts), np.int64)
+    else:
+        sp = np.asarray(spacing, np.float64).reshape(-1)
+        if len(sp) != n or not np.all(np.isfinite(sp)) or not np.all(sp > 0):
+            raise InputError("downsample: spacing must be finite, positive, one per point")
+        level = np.round(np.log2(sp[by_conf] / np.median(sp))).astype(np.int64)
+        level -= level.min()
+    unit = np.exp2(level)[:, None]
+    lo_, hi_ = pts.min(0), pts.max(0)
+    lo, hi = 0.0, float(np.max(hi_ - lo_)) + 1e-9
     best = by_conf[:budget]
     for _ in range(30):
         size = 0.5 * (lo + hi)
-        cells = np.floor((points[by_conf] - lo_) / size).astype(np.int64)
+        cells = np.floor((pts - lo_) / (size * unit)).astype(np.int64)
         dims = cells.max(0) + 1
-        key = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+        key = ((level * dims[0] + cells[:, 0]) * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
         _, first = np.unique(key, return_index=True)
         kept = by_conf[np.sort(first)]  # most confident per cell, ordered by confidence
         if len(kept) >= budget:
@@ -111,10 +126,12 @@ def downsample(points: np.ndarray, budget: int, confidence: np.ndarray | None = 
 
 def init_from_points(points: np.ndarray, colors: np.ndarray | None = None, confidence: np.ndarray | None = None,
                      max_gaussians: int = 100_000, sh_degree: int = 3, init_opacity: float = 0.1,
-                     seed: int = 0, name: str = "points", sizes: np.ndarray | None = None) -> Gaussians:
+                     seed: int = 0, name: str = "points", sizes: np.ndarray | None = None,
+                     spacing: np.ndarray | None = None) -> Gaussians:
     """Gaussians at the points of a fused cloud: colours from the points, isotropic scales from the mean distance
     to the 3 nearest neighbours (or ``sizes``, one standard deviation per point), identity rotations, opacity
-    ``init_opacity``; down-sampled to ``max_gaussians`` with :func:`downsample` (confidence-aware)."""
+    ``init_opacity``; down-sampled to ``max_gaussians`` with :func:`downsample` (confidence-aware; ``spacing``
+    scales its cells per point)."""
     from scipy.spatial import cKDTree
 
     pts = np.asarray(points, np.float64)
@@ -139,7 +156,7 @@ def init_from_points(points: np.ndarray, colors: np.ndarray | None = None, confi
         sizes = np.asarray(sizes, np.float64).reshape(-1)
         if len(sizes) != len(pts) or not np.all(np.isfinite(sizes)) or not np.all(sizes > 0):
             raise InputError(f"{name}: sizes must be finite, positive, one per point")
-    keep = downsample(pts, max_gaussians, confidence, seed)
+    keep = downsample(pts, max_gaussians, confidence, seed, spacing)
     pts, cols = pts[keep], cols[keep]
     if sizes is not None:
         nn = sizes[keep]
