@@ -137,11 +137,18 @@ def test_local_engine_writes_the_same_contract(plane, tmp_path):
     summary = run_local(cfg, out)
     assert set(summary["seconds"]) >= {"select", "pointmaps", "align", "train", "eval", "total"}
     check_outputs(out)
-    # the pair files between the pointmap and align tasks keep the backend's relative pose and score
+    # the pair files between the pointmap and align tasks keep the backend's relative pose and score (a depth
+    # pair its pose alone: its maps are rebuilt from the views' depth)
+    from server.pipeline import open_run_dataset
     from server.pointmaps.base import PairPointmap
+    from server.views import load_views
+    from shared.pairs import PairSet
 
-    pms = [PairPointmap.load(f) for f in sorted((out / ".cache" / "pointmaps").glob("*.npz"))]
+    ps = PairSet.load(out / "pairs.json")
+    views = load_views(open_run_dataset(cfg), ps.keyframes, cfg.align.max_size, progress=False)
+    pms = [PairPointmap.load(f, views) for f in sorted((out / ".cache" / "pointmaps").glob("*.npz"))]
     assert pms and any(p.T_ij is not None and p.score for p in pms)
+    assert all(p.from_depth and p.pts_j.shape[:2] == views[p.j].depth.shape for p in pms)
 
 
 def test_run_fails_at_once_on_missing_or_empty_dataset(tmp_path, capsys):
