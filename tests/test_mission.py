@@ -126,19 +126,23 @@ def test_schedule_follows_the_number_of_views() -> None:
 
     # defaults: the demo (~43 training views) and fox (~59) keep what was measured on them
     assert schedule(TrainConfig(), 43) == (400, 50_000, 1.0) and schedule(TrainConfig(), 59) == (400, 50_000, 1.0)
-    # a whole mission: 3 iterations and 128 Gaussians a view
-    assert schedule(TrainConfig(), 784) == (2352, 100_352, (100 / 784) ** 0.5)
-    assert schedule(TrainConfig(), 390).budget == 50_000 and schedule(TrainConfig(), 391).budget == 50_048
+    # a whole mission: 3 iterations a view, the budget grown in proportion past 390 views (a smaller max_gaussians,
+    # for a quicker model, stays smaller)
+    assert schedule(TrainConfig(), 784) == (2352, 100_513, (100 / 784) ** 0.5)
+    assert schedule(TrainConfig(), 390).budget == 50_000 and schedule(TrainConfig(), 391).budget == 50_129
+    assert schedule(TrainConfig(max_gaussians=30_000), 784).budget == 60_308
+    assert schedule(TrainConfig(budget_views=0), 784).budget == 50_000
     assert schedule(TrainConfig(), 133).iterations == 400 and schedule(TrainConfig(), 134).iterations == 402
     # the budget follows the training pixels: 8 photos at 512x341 (entry) get 14k a megapixel, a mission's 784
     # views of 320x240 (60 Mpx) are not bounded by it
     assert schedule(TrainConfig(), 8, 8 * 512 * 341).budget == 19_555
-    assert schedule(TrainConfig(), 784, 784 * 320 * 240).budget == 100_352
+    assert schedule(TrainConfig(), 784, 784 * 320 * 240).budget == 100_513
     assert schedule(TrainConfig(gaussians_per_megapixel=0), 8, 8 * 512 * 341).budget == 50_000
-    cfg = TrainConfig(iterations_per_view=1.5, gaussians_per_view=400, max_gaussians_cap=200_000, lr_views=0)
+    cfg = TrainConfig(iterations_per_view=1.5, gaussians_per_view=400, max_gaussians_cap=200_000, lr_views=0,
+                      budget_views=0)
     assert schedule(cfg, 40) == (400, 50_000, 1.0) and schedule(cfg, 300) == (450, 120_000, 1.0)
     assert schedule(cfg, 700) == (1050, 200_000, 1.0)
-    for name in ("gaussians_per_megapixel", "iterations_per_view", "max_gaussians"):  # refused, not read as off
+    for name in ("gaussians_per_megapixel", "iterations_per_view", "max_gaussians", "budget_views"):  # refused
         with pytest.raises(InputError, match=f"train: {name} -1 must not be negative"):
             schedule(TrainConfig(**{name: -1}), 40)
 

@@ -303,15 +303,20 @@ class Schedule(NamedTuple):
 
 def schedule(config: TrainConfig, n_views: int, pixels: int = 0) -> Schedule:
     """Iterations, Gaussian budget and learning-rate factor of a run on ``n_views`` training views of ``pixels``
-    pixels in all: at least ``iterations`` and ``iterations_per_view`` per view; at least ``max_gaussians`` and
-    ``gaussians_per_view`` per view, at most ``max_gaussians_cap`` and ``gaussians_per_megapixel`` per megapixel
+    pixels in all: at least ``iterations`` and ``iterations_per_view`` per view; at least ``max_gaussians``, grown in
+    proportion past ``budget_views`` views and to ``gaussians_per_view`` per view, at most ``max_gaussians_cap``
+    and ``gaussians_per_megapixel`` per megapixel
     (where ``pixels`` is given); the rates times ``sqrt(lr_views / n_views)`` past ``lr_views`` views (a 50-frame
     demo and a 700-frame mission get what their size needs). A negative setting is an InputError naming it (0 is
     each one's "off")."""
-    check_non_negative(config, ("iterations", "iterations_per_view", "max_gaussians", "gaussians_per_view",
-                                "max_gaussians_cap", "gaussians_per_megapixel", "lr_views"), "train: ")
+    check_non_negative(config, ("iterations", "iterations_per_view", "max_gaussians", "budget_views",
+                                "gaussians_per_view", "max_gaussians_cap", "gaussians_per_megapixel", "lr_views"),
+                       "train: ")
     iterations = max(config.iterations, math.ceil(config.iterations_per_view * n_views))
-    budget = max(config.max_gaussians, min(config.gaussians_per_view * n_views, config.max_gaussians_cap))
+    grown = config.gaussians_per_view * n_views
+    if 0 < config.budget_views < n_views:
+        grown = max(grown, math.ceil(config.max_gaussians * n_views / config.budget_views))
+    budget = max(config.max_gaussians, min(grown, config.max_gaussians_cap))
     if config.gaussians_per_megapixel > 0 and pixels > 0:
         budget = max(1, min(budget, math.ceil(config.gaussians_per_megapixel * pixels / 1e6)))
     rate = math.sqrt(config.lr_views / n_views) if 0 < config.lr_views < n_views else 1.0

@@ -34,14 +34,17 @@ class TrainConfig:
     (3: a 784-view mission gets 2352 iterations, any scene under 134 views keeps 400; against 0.75 on warehouse:0 and
     :1, +1.46 / +1.49 dB in +50 / +44 s of training; README, "Whole missions")"""
     max_gaussians: int = 50_000
-    """Gaussians initialised from the fused cloud at most (and the densification budget)"""
-    gaussians_per_view: int = 128
-    """the budget grows to this many Gaussians per training view, up to max_gaussians_cap (0: max_gaussians
-    alone); the fused cloud (align.fusion.max_points) bounds what initialisation can use. 128 grows it past 390 views
-    only (a mission: 784 views 100k, 620 views 79k; +0.40 / +0.26 dB on warehouse:0 / :1 for ~1.1x the training,
-    README "Whole missions")"""
+    """Gaussians initialised from the fused cloud at most (and the densification budget) on a scene of up to
+    budget_views training views; past that the budget grows in proportion"""
+    budget_views: int = 390
+    """max_gaussians serves up to this many training views, and the budget grows in proportion past it, up to
+    max_gaussians_cap (0: never; a mission's 784 views get 100.5k, 620 views 79.5k: +0.40 / +0.26 dB on
+    warehouse:0 / :1 for ~1.1-1.2x the training, README "Whole missions"; every other scene here has under 100)"""
+    gaussians_per_view: int = 0
+    """the budget grows to at least this many Gaussians per training view, up to max_gaussians_cap (0: off); the
+    fused cloud (align.fusion.max_points) bounds what initialisation can use"""
     max_gaussians_cap: int = 500_000
-    """the most Gaussians gaussians_per_view grows the budget to"""
+    """the most Gaussians budget_views and gaussians_per_view grow the budget to"""
     init_spacing: Literal["world", "views"] = "world"
     """how the cloud is thinned to the budget: one voxel grid in the world (``world``), or cells that grow with
     each point's distance to the nearest training camera (``views``: near surfaces, which cover more pixels, keep
