@@ -39,7 +39,7 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "fox"
 def peer(ds, names: list[str], max_size: int) -> dict:  # noqa: ANN001
     t0, c0 = time.perf_counter(), time.process_time()  # the image load counts for the peer as for ours
     views = load_views(ds, names, max_size, progress=False)
-    r = run_sfm(views, None, "incremental", progress=False, max_features=8192, first_octave=-1)
+    r = run_sfm(views, None, "incremental", progress=False, max_features=8192, first_octave=-1, repeatable=False)
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
     gt = np.stack([v.c2w_gt for v in views])
     reg = r.registered

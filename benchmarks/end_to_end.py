@@ -120,7 +120,8 @@ def peer(scene: Scene, out: Path, max_size: int, iterations: int | None, setting
     names = [f.name for f in ds.frames]
     views = load_views(ds, names, max_size, progress=False)
     t0 = time.perf_counter()
-    r = run_sfm(views, None, "incremental", progress=True, max_features=8192, first_octave=-1)
+    r = run_sfm(views, None, "incremental", progress=True, max_features=8192, first_octave=-1,
+                repeatable=False)  # COLMAP as it comes: threaded mapping
     t_sfm = time.perf_counter() - t0
     reg = r.registered
     has_gt = all(v.c2w_gt is not None for v in views)

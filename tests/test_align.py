@@ -241,6 +241,20 @@ def test_sfm_route_on_fox(fox_dir, tmp_path):
     check_contract("align", tmp_path)
 
 
+def test_sfm_is_repeatable(fox_dir):
+    """Two SfM runs on the same views give the same poses and points, bit for bit (``repeatable``: seeded, one
+    thread; threaded mapping moved entry's poses by up to 0.76 between runs)."""
+    from server.align.sfm import run_sfm
+    from server.views import load_views
+    from shared.datasets import open_dataset
+
+    ds = open_dataset(fox_dir)
+    views = load_views(ds, ds.names[:24:3], 384, progress=False)
+    a, b = (run_sfm(views, sliding_window_pairs(len(views), 3), progress=False) for _ in range(2))
+    assert a.registered.all() and np.array_equal(a.registered, b.registered)
+    assert np.array_equal(a.c2w, b.c2w) and np.array_equal(a.points, b.points)
+
+
 def test_cli_align_sfm(fox_dir, tmp_path):
     from shared.datasets import open_dataset
 
@@ -293,8 +307,8 @@ def test_sfm_priors_register_low_overlap_fox(fox_dir):
                         AlignConfig(route="sfm", poses="prior"), progress=False)
     s = res.stats
     assert s["n_registered"] == 7 and s["n_placed_by_prior"] == 0, s
-    # the issue's target (<= 1%) and well under the priors' own 0.82%; multithreaded pycolmap runs differ: usually
-    # 0.17-0.18%, once 0.47% in about ten runs under load
+    # the issue's target (<= 1%) and well under the priors' own 0.82% (multithreaded pycolmap runs differed, before
+    # the SfM was made repeatable: usually 0.17-0.18%, once 0.47% in about ten runs under load)
     assert s["ate"] < 0.01 and s["ate"] < 0.75 * s["prior_metrics"]["ate"], s
 
 

@@ -235,7 +235,7 @@ def _sfm_route(views: list[View], pairs: list[tuple[int, int]], poses: str, cfg:
     def sfm(first_octave: int):  # noqa: ANN202
         return run_sfm(views, pairs, cfg.sfm.mapper, priors, prior_std, progress=progress,
                        max_features=cfg.sfm.max_features, first_octave=first_octave, bridge=cfg.sfm.bridge,
-                       prior_mode=cfg.sfm.prior_mode)
+                       prior_mode=cfg.sfm.prior_mode, repeatable=cfg.sfm.repeatable)
 
     sr = sfm(fo)
     retried = False

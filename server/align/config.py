@@ -115,6 +115,10 @@ class SfmConfig:
     """with priors: triangulate at the priors + pose-prior bundle adjustment, or the mapper with priors"""
     dense_pairs: Literal["per-view", "all"] = "per-view"
     """dense stereo on each view's best pair, or on all pairs"""
+    repeatable: bool = True
+    """the same poses on every run: pycolmap's random seed fixed, its extraction, matching and mapping on one thread
+    (threaded, entry's poses moved by up to 0.76 between runs, and by 0.009 with the mapping alone on one thread;
+    one thread costs entry ~1 s of geometry, fox none; README "Repeatable SfM"); false: all threads"""
 
 
 @dataclass

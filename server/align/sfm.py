@@ -142,17 +142,22 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
             priors: np.ndarray | None = None, prior_std: float | None = None, num_threads: int = -1,
             progress: bool = True, workdir: str | Path | None = None, verbose: bool = False,
             max_features: int = 4096, first_octave: int = -1, bridge: int = 0,
-            prior_mode: str = "triangulate", min_obs: int = 20) -> SfmResult:
+            prior_mode: str = "triangulate", min_obs: int = 20, repeatable: bool = True) -> SfmResult:
     """Poses of ``views`` with pycolmap. ``pairs=None`` matches exhaustively (the classic peer). SIFT keeps at
     most ``max_features`` per image, from octave ``first_octave`` (-1 upsamples the image first, COLMAP's default).
     ``priors`` (N,4,4) c2w add position priors with standard deviation ``prior_std`` (world units).
     ``bridge > 0``: views left unregistered are matched with their ``bridge`` most similar views (retrieval by
     quick SIFT matching, :func:`retrieval_similarity`) and the mapping runs once more. With priors, ``prior_mode`` is
     ``triangulate`` (start every image at its prior, triangulate, pose-prior BA) or ``mapper`` (incremental
-    mapping with position priors, which still needs an initial pair with enough overlap)."""
+    mapping with position priors, which still needs an initial pair with enough overlap). ``repeatable``: the
+    random seed fixed and extraction, matching and mapping on one thread (threaded, their results depend on the
+    threads' timing), so two runs give the same poses."""
     import pycolmap
 
     pycolmap.logging.minloglevel = 0 if verbose else 2
+    map_threads = 1 if repeatable else num_threads
+    if repeatable:
+        pycolmap.set_random_seed(0)
     if mapper not in ("incremental", "global"):
         raise InputError(f"unknown mapper {mapper!r} (incremental, global)")
     if len({v.image.shape for v in views}) != 1:
@@ -175,7 +180,7 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
     if len(cams) == 1:
         reader.camera_params = ",".join(repr(float(x)) for x in next(iter(cams)))
     ext = pycolmap.FeatureExtractionOptions()
-    ext.num_threads = num_threads
+    ext.num_threads = map_threads
     ext.sift.max_num_features = max_features
     ext.sift.first_octave = first_octave
     pycolmap.extract_features(db_path, img_dir, image_names=names, camera_mode=mode, reader_options=reader,
@@ -201,7 +206,7 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
     _log(f"features {sec['features']:.2f}s", progress)
     t0 = time.perf_counter()
     mopt = pycolmap.FeatureMatchingOptions()
-    mopt.num_threads = num_threads
+    mopt.num_threads = map_threads
 
     def match(pp: list[tuple[int, int]], tag: str) -> None:
         lst = root / f"pairs_{tag}.txt"
@@ -226,18 +231,18 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
             opt.ba_refine_focal_length = False
             opt.ba_refine_principal_point = False
             opt.ba_refine_extra_params = False
-            opt.num_threads = num_threads
+            opt.num_threads = map_threads
             if priors is not None:
                 opt.use_prior_position = True
                 opt.use_robust_loss_on_prior_position = True
             return pycolmap.incremental_mapping(db_path, img_dir, out, opt)
         opt = pycolmap.GlobalPipelineOptions()
-        opt.num_threads = num_threads
+        opt.num_threads = map_threads
         return pycolmap.global_mapping(db_path, img_dir, out, opt)
 
     if priors is not None and prior_mode == "triangulate":
         recs = {0: _prior_reconstruction(db_path, img_dir, out, names, priors, float(prior_std or 1.0),
-                                         num_threads=num_threads)}
+                                         num_threads=map_threads)}
     else:
         recs = mapping()
     sec["mapping"] = time.perf_counter() - t0
