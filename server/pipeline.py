@@ -235,14 +235,18 @@ def select(config: RunConfig, run_dir: Path, selector: Selector | None = None) -
 
 
 def pointmap_path(config: RunConfig, run_dir: Path, ds: Dataset, a: str, b: str) -> Path:
-    """Where the pointmaps of pair (a, b) are cached: keyed by both images' files, the backend and the size, so
-    a file there was made from these very images (the streaming server computes them while the drone flies)."""
+    """Where the pointmaps of pair (a, b) are cached: keyed by both images' files (and depth files, which a depth
+    pair's maps are rebuilt from on load), the backend and the size, so a file there was made from these very
+    images (the streaming server computes them while the drone flies)."""
     key = [a, b, config.align.backend, str(config.align.max_size)]
     if odometry_seed(config, ds, a, b) is not None:  # a pair that failed before may pose from the seed now
         key.append("seeded")
     for n in (a, b):
-        st = ds.frames[ds.index_of(n)].path.stat()
-        key.append(f"{st.st_size}:{st.st_mtime_ns}")
+        fr = ds.frames[ds.index_of(n)]
+        for f in (fr.path, fr.depth_path):
+            if f is not None:
+                st = f.stat()
+                key.append(f"{st.st_size}:{st.st_mtime_ns}")
     safe = hashlib.sha1("|".join(key).encode()).hexdigest()[:16]
     return cache_dir(run_dir) / "pointmaps" / f"{safe}.npz"
 

@@ -288,3 +288,24 @@ def test_the_run_seeds_pairs_only_with_odometry_priors(tmp_path):
     plain = replace(cfg, align=replace(cfg.align, poses="none"))
     assert pipeline.odometry_seed(plain, ds, a, b) is None
     assert pipeline.pointmap_path(cfg, tmp_path, ds, a, b) != pipeline.pointmap_path(plain, tmp_path, ds, a, b)
+
+
+def test_a_pairs_cache_file_follows_its_depth_files(tmp_path):
+    """A depth pair's maps are rebuilt from the views' depth on load, so its cache key covers the depth files: a
+    changed depth map is a new pair file, an unchanged one the same."""
+    import shutil
+
+    from server import pipeline
+    from server.config import RunConfig
+    from tests.procs import WAREHOUSE
+
+    data = tmp_path / "flight"
+    shutil.copytree(WAREHOUSE, data)
+    cfg = RunConfig(dataset=str(data))
+    ds = pipeline.open_run_dataset(cfg)
+    a, b = ds.names[0], ds.names[1]
+    before = pipeline.pointmap_path(cfg, tmp_path, ds, a, b)
+    assert pipeline.pointmap_path(cfg, tmp_path, pipeline.open_run_dataset(cfg), a, b) == before
+    depth = ds.frames[ds.index_of(b)].depth_path
+    depth.write_bytes(depth.read_bytes() + b"\0")  # same image, another depth file
+    assert pipeline.pointmap_path(cfg, tmp_path, pipeline.open_run_dataset(cfg), a, b) != before
