@@ -155,7 +155,7 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
     import pycolmap
 
     pycolmap.logging.minloglevel = 0 if verbose else 2
-    map_threads = 1 if repeatable else num_threads
+    threads = 1 if repeatable else num_threads
     if repeatable:
         pycolmap.set_random_seed(0)
     if mapper not in ("incremental", "global"):
@@ -180,7 +180,7 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
     if len(cams) == 1:
         reader.camera_params = ",".join(repr(float(x)) for x in next(iter(cams)))
     ext = pycolmap.FeatureExtractionOptions()
-    ext.num_threads = map_threads
+    ext.num_threads = threads
     ext.sift.max_num_features = max_features
     ext.sift.first_octave = first_octave
     pycolmap.extract_features(db_path, img_dir, image_names=names, camera_mode=mode, reader_options=reader,
@@ -206,7 +206,7 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
     _log(f"features {sec['features']:.2f}s", progress)
     t0 = time.perf_counter()
     mopt = pycolmap.FeatureMatchingOptions()
-    mopt.num_threads = map_threads
+    mopt.num_threads = threads
 
     def match(pp: list[tuple[int, int]], tag: str) -> None:
         lst = root / f"pairs_{tag}.txt"
@@ -231,18 +231,18 @@ def run_sfm(views: list[View], pairs: list[tuple[int, int]] | None, mapper: str 
             opt.ba_refine_focal_length = False
             opt.ba_refine_principal_point = False
             opt.ba_refine_extra_params = False
-            opt.num_threads = map_threads
+            opt.num_threads = threads
             if priors is not None:
                 opt.use_prior_position = True
                 opt.use_robust_loss_on_prior_position = True
             return pycolmap.incremental_mapping(db_path, img_dir, out, opt)
         opt = pycolmap.GlobalPipelineOptions()
-        opt.num_threads = map_threads
+        opt.num_threads = threads
         return pycolmap.global_mapping(db_path, img_dir, out, opt)
 
     if priors is not None and prior_mode == "triangulate":
         recs = {0: _prior_reconstruction(db_path, img_dir, out, names, priors, float(prior_std or 1.0),
-                                         num_threads=map_threads)}
+                                         num_threads=threads)}
     else:
         recs = mapping()
     sec["mapping"] = time.perf_counter() - t0

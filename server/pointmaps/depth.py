@@ -215,7 +215,6 @@ class DepthBackend(PointmapBackend):
             if v.depth.shape != v.image.shape[:2]:
                 raise InputError(f"view {v.name!r}: depth {v.depth.shape} does not match image "
                                  f"{v.image.shape[:2]}")
-        h, w = vi.image.shape[:2]
         near = seed is not None and self.icp != "off" and self.seed_max_baseline > 0 and \
             np.linalg.norm(np.asarray(seed)[:3, 3]) <= self.seed_max_baseline
         t_ij, n_in, seeded = None, 0, False
