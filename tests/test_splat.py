@@ -207,6 +207,25 @@ def test_densify_strategy_grows_and_prunes() -> None:
     assert all(opt.state[p]["exp_avg"].shape == p.shape for grp in opt.param_groups for p in grp["params"])
 
 
+def test_densify_keeps_large_gaussians_until_an_opacity_reset() -> None:
+    """The coverage fill's Gaussians are large on purpose: pruning by size before any opacity reset dropped them
+    (the demo at 1600 iterations with densification 22.90 -> 23.68 dB once kept; README)."""
+
+    def run(step: int, reset_every: int) -> dict:
+        g = init_from_points(np.random.default_rng(2).random((10, 3)) + [0, 0, 3], sh_degree=0)
+        g.scales[:] = float(np.log(0.01))
+        g.scales[:3] = float(np.log(5.0))  # 5x the scene scale of 1: "too large" by prune_scale3d 0.1
+        for k in g.params():
+            setattr(g, k, torch.nn.Parameter(getattr(g, k).detach().clone()))
+        opt = make_optimizer(g, {"means": 1e-3, "scales": 1e-3, "quats": 1e-3, "opacities": 1e-3, "sh0": 1e-3})
+        st = DensifyStrategy(refine_start=1, refine_every=1, grow_grad2d=1e9, reset_every=reset_every)
+        return st.step_post_backward(step, g, opt, {}, 64, 48, 1.0, torch.Generator().manual_seed(0))
+
+    assert run(5, 0)["pruned"] == 0  # never reset: the large ones stay
+    assert run(5, 10)["pruned"] == 0  # before the first reset
+    assert run(15, 10)["pruned"] == 3  # after it: pruned as gsplat does
+
+
 def test_contributions_are_each_gaussians_blending_weight_and_pruning_keeps_the_heaviest() -> None:
     g = _three_gaussians()
     K = torch.tensor([[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]])

@@ -149,8 +149,9 @@ class DensifyStrategy:
     """3DGS adaptive density control, small: accumulate the screen-space gradient norm of each Gaussian's
     mean (pixels, scaled by half the image size as gsplat does); every ``refine_every`` steps between
     ``refine_start`` and ``refine_stop`` clone small and split large Gaussians whose mean norm exceeds
-    ``grow_grad2d``, prune those with opacity under ``prune_opa`` or too large, keep at most ``max_gaussians``;
-    reset opacities every ``reset_every`` steps."""
+    ``grow_grad2d``, prune those with opacity under ``prune_opa`` (and, once an opacity reset has passed, those
+    larger than ``prune_scale3d`` of the scene, as gsplat: before it, that rule would drop the coverage fill's
+    deliberately large Gaussians), keep at most ``max_gaussians``; reset opacities every ``reset_every`` steps."""
 
     grow_grad2d: float = 0.0002
     grow_scale3d: float = 0.01
@@ -185,13 +186,14 @@ class DensifyStrategy:
             self._count.index_add_(0, ids, torch.ones(len(ids), device=dev))
         out = {}
         if self.refine_start <= step < self.refine_stop and step % self.refine_every == 0 and step > 0:
-            out = self._refine(g, opt, scene_scale, generator)
+            out = self._refine(g, opt, scene_scale, generator, step)
             self._grad = self._count = None
         if self.reset_every and step % self.reset_every == 0 and 0 < step < self.refine_stop:
             self._reset_opacity(g, opt)
         return out
 
-    def _refine(self, g: Gaussians, opt: torch.optim.Adam, scene_scale: float, gen: torch.Generator) -> dict:
+    def _refine(self, g: Gaussians, opt: torch.optim.Adam, scene_scale: float, gen: torch.Generator,
+                step: int) -> dict:
         avg = self._grad / self._count.clamp_min(1)
         high = avg > self.grow_grad2d
         smax = torch.exp(g.scales.detach()).max(-1).values
@@ -236,7 +238,8 @@ class DensifyStrategy:
             _replace_params(g, opt, grow)
         opa = torch.sigmoid(g.opacities.detach())
         prune = opa < self.prune_opa
-        prune |= torch.exp(g.scales.detach()).max(-1).values > self.prune_scale3d * scene_scale
+        if self.reset_every and step > self.reset_every:  # large ones only once a reset has let them fade
+            prune |= torch.exp(g.scales.detach()).max(-1).values > self.prune_scale3d * scene_scale
         n_prune = int(prune.sum())
         if n_prune:
             keep = torch.nonzero(~prune).flatten()
