@@ -1,7 +1,8 @@
 """The geometry stages (select, pointmaps, align) on one dataset by this checkout and by the code of git revision REV,
 one after the other in the same run, each in its own child process and run folder (so neither reuses the other's
-cached pointmaps): the seconds of each stage, the pointmap backend's phases, the registered and placed views and the
-ATE, then this checkout's speed-up per stage (a speed-up must leave the poses as they were).
+cached pointmaps): the seconds of each stage, the pointmap backend's phases, the registered and placed views, the ATE
+and the child's peak memory (after pointmaps / after align: the process's maximum resident set), then this checkout's
+speed-up per stage (a speed-up must leave the poses as they were).
 
     flock /tmp/exploregs-bench.lock .venv/bin/python benchmarks/geometry_stages.py DATASET [--against REV]
         [--out /tmp/exploregs_geometry] [--set KEY=VALUE ...]
@@ -19,6 +20,7 @@ import argparse
 import io
 import json
 import os
+import resource
 import subprocess
 import sys
 import tarfile
@@ -49,12 +51,15 @@ def child(code: Path, dataset: str, run_dir: Path, changes: dict) -> dict:
     t = time.perf_counter()
     pm = pipeline.pointmaps(cfg, run_dir)
     sec["pointmaps"] = time.perf_counter() - t
+    peak = {"pointmaps": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20}
     t = time.perf_counter()
     al = pipeline.align(cfg, run_dir)
     sec["align"] = time.perf_counter() - t
+    peak["align"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB -> GiB, the process so far
     backends = list(pipeline._BACKENDS.values())
     phases = dict(getattr(backends[0], "seconds", {})) if backends else {}
-    return {"code": str(Path(server.__file__).parent.parent), "seconds": sec, "pairs": pm.get("n_pairs"),
+    return {"code": str(Path(server.__file__).parent.parent), "seconds": sec, "peak_gb": peak,
+            "pairs": pm.get("n_pairs"),
             "phases": phases, "n_registered": al.get("n_registered"), "n_placed_by_prior": al.get("n_placed_by_prior"),
             "ate": al.get("ate"), "rre_deg": al.get("rre_deg")}
 
@@ -106,14 +111,15 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg()[0]
     print(f"\ngeometry stages of {dataset} (load average {load:.1f} at the end)")
     print(f"{'code':18s} {'pairs':>6s} {'select s':>9s} {'pointmaps s':>12s} {'s/pair':>7s} {'align s':>8s} "
-          f"{'reg':>5s} {'prior':>5s} {'ATE %':>8s}  pointmap phases s")
+          f"{'reg':>5s} {'prior':>5s} {'ATE %':>8s} {'peak GB':>12s}  pointmap phases s")
     for label, r in rows:
         s = r["seconds"]
         ate = "-" if r["ate"] is None else f"{100 * r['ate']:.4f}"
         ph = ", ".join(f"{k} {v:.1f}" for k, v in r["phases"].items())
+        pk = f"{r['peak_gb']['pointmaps']:.2f} / {r['peak_gb']['align']:.2f}"
         print(f"{label:18s} {r['pairs'] or 0:6d} {s['select']:9.1f} {s['pointmaps']:12.1f} "
               f"{s['pointmaps'] / max(r['pairs'] or 1, 1):7.3f} {s['align']:8.1f} {r['n_registered']:5d} "
-              f"{r['n_placed_by_prior'] or 0:5d} {ate:>8s}  {ph}")
+              f"{r['n_placed_by_prior'] or 0:5d} {ate:>8s} {pk:>12s}  {ph}")
     if len(rows) == 2:
         (_, old), (_, new) = rows
         ratio = ", ".join(f"{k} {old['seconds'][k] / max(new['seconds'][k], 1e-9):.2f}x"

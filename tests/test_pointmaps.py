@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from server.pointmaps import PairPointmap, get_backend
+from server.pointmaps.base import DepthPairPointmap
 from server.pointmaps.stereo import StereoBackend, StereoConfig
 from server.views import View, load_views
 from shared.camera import Camera, invert_pose, look_at
@@ -157,6 +158,29 @@ def test_stereo_on_fox_pair(fox_dir):
     assert pm.score > 100
     assert _rot_deg(pm.T_ij[:3, :3], t[:3, :3]) < 1.0
     assert (pm.conf_i > 0).mean() > 0.3
+
+
+def test_depth_pair_keeps_no_maps_and_makes_them_from_the_views(two_views):
+    vi, vj = two_views
+    pm = get_backend("depth").infer(vi, vj, 0, 1)
+    # a mission's pairs held 3.7 GB as arrays: the pair keeps its views (held anyway) and its pose, no map
+    assert isinstance(pm, DepthPairPointmap) and pm.T_ij is not None
+    assert not [k for k, x in vars(pm).items() if isinstance(x, np.ndarray) and x.size > 16]
+    t = pm.T_ij
+    for v, pts, conf, move in ((vi, pm.pts_i, pm.conf_i, np.eye(4)), (vj, pm.pts_j, pm.conf_j, t)):
+        ok = v.depth > 0
+        assert ok.mean() > 0.5 and np.array_equal(conf, ok.astype(np.float32))
+        expect = v.camera.backproject(v.depth) @ move[:3, :3].T + move[:3, 3]
+        np.testing.assert_allclose(pts[ok], expect[ok], rtol=1e-5, atol=1e-5)
+        assert not pts[~ok].any()
+    for s in (2, 8):  # what the aligner and fusion read: the full maps strided, made alone
+        for a, b in zip(pm.strided(s), (pm.pts_i, pm.pts_j, pm.conf_i, pm.conf_j), strict=True):
+            np.testing.assert_array_equal(a, b[::s, ::s])
+    failed = DepthPairPointmap(0, 1, vi, vj, None, 0.0, metric=False)
+    assert failed.weight == 0 and not failed.conf_i.any() and not failed.pts_j.any()
+    holed = View(vj.name, vj.image, vj.camera, np.where(vj.depth > 0, np.nan, 0.0), None)
+    with pytest.raises(InputError, match="finite depth"):
+        DepthPairPointmap(0, 1, vi, holed, t, 1.0).validate()
 
 
 def test_pointmap_file_round_trip(tmp_path, two_views):

@@ -144,9 +144,9 @@ def align_pointmaps(views: list[View], pointmaps: list[PairPointmap], poses: str
         if not (0 <= p.i < len(views) and 0 <= p.j < len(views)):
             raise InputError(f"pointmap pair ({p.i}, {p.j}) is out of range for {len(views)} views")
         p.validate(f"pointmap of pair ({views[p.i].name}, {views[p.j].name})")
-        for v, pts in ((views[p.i], p.pts_i), (views[p.j], p.pts_j)):
-            if pts.shape[:2] != v.image.shape[:2]:
-                raise InputError(f"pointmap of view {v.name!r} is {pts.shape[:2]} but its image is "
+        for v, conf in ((views[p.i], p.conf_i), (views[p.j], p.conf_j)):  # validate: conf is pts' size
+            if conf.shape != v.image.shape[:2]:
+                raise InputError(f"pointmap of view {v.name!r} is {conf.shape} but its image is "
                                  f"{v.image.shape[:2]}")
     check_pair_graph(PairSet([v.name for v in views], [(p.i, p.j) for p in pointmaps]), poses != "none")
     priors, pw = _priors_for(views, poses, cfg)

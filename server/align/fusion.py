@@ -22,9 +22,10 @@ def fuse_pointmaps(images: list[np.ndarray], pointmaps: list[PairPointmap],
 
         it = bar(it, total=len(pointmaps), desc="fusion")
     for p, (s, r, t) in it:
-        for v, x, c in ((p.i, p.pts_i, p.conf_i), (p.j, p.pts_j, p.conf_j)):
-            xs = x[::stride, ::stride].reshape(-1, 3)
-            cs = c[::stride, ::stride].reshape(-1).astype(np.float64)
+        pi, pj, ci, cj = p.strided(stride)
+        for v, x, c in ((p.i, pi, ci), (p.j, pj, cj)):
+            xs = x.reshape(-1, 3)
+            cs = c.reshape(-1).astype(np.float64)
             cs = np.where(cs >= conf_threshold, cs, 0.0)
             if v not in acc:
                 acc[v] = [np.zeros_like(xs, dtype=np.float64), np.zeros(len(cs)), np.zeros(len(cs))]

@@ -201,11 +201,9 @@ class _Edge:
 
 
 def _subsample(p: PairPointmap, stride: int) -> tuple[np.ndarray, ...]:
-    xi = p.pts_i[::stride, ::stride].reshape(-1, 3).astype(np.float64)
-    xj = p.pts_j[::stride, ::stride].reshape(-1, 3).astype(np.float64)
-    ci = p.conf_i[::stride, ::stride].reshape(-1).astype(np.float64)
-    cj = p.conf_j[::stride, ::stride].reshape(-1).astype(np.float64)
-    return xi, xj, ci, cj
+    pi, pj, ci, cj = p.strided(stride)
+    return (pi.reshape(-1, 3).astype(np.float64), pj.reshape(-1, 3).astype(np.float64),
+            ci.reshape(-1).astype(np.float64), cj.reshape(-1).astype(np.float64))
 
 
 class _Flat:

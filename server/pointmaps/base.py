@@ -96,7 +96,8 @@ class PairPointmap:
                 if v.depth is None or v.depth.shape != shape:
                     raise InputError(f"{path}: view {v.name!r} has no depth map of the pair's size {shape} "
                                      f"({'none' if v.depth is None else v.depth.shape})")
-            maps = depth_pair_maps(vi, vj, t)
+            return DepthPairPointmap(i, j, vi, vj, t, None if np.isnan(sc) else sc, flags["metric"],
+                                     flags["seeded"]).validate(str(path))
         pm = cls(i, j, *maps, t, None if np.isnan(sc) else sc, **flags)
         return pm.validate(str(path))
 
@@ -120,6 +121,52 @@ class PairPointmap:
     @property
     def weight(self) -> float:
         return float(self.score) if self.score is not None else float(self.conf_i.sum() + self.conf_j.sum())
+
+    def strided(self, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``pts_i, pts_j, conf_i, conf_j`` at every ``stride``-th pixel of each axis (what the aligner and the
+        fusion read)."""
+        return (self.pts_i[::stride, ::stride], self.pts_j[::stride, ::stride], self.conf_i[::stride, ::stride],
+                self.conf_j[::stride, ::stride])
+
+
+class DepthPairPointmap(PairPointmap):
+    """A depth pair (``from_depth``) whose maps are made from its two views' depth maps on each access and never
+    kept: its state is the two views (held anyway), ``T_ij`` and the score. A mission's 1593 pairs held 3.7 GB as
+    arrays; the aligner and the fusion read them strided (:meth:`strided` makes only those pixels), so this holds
+    nothing per pair. Its maps equal :func:`depth_pair_maps` of the views."""
+
+    def __init__(self, i: int, j: int, vi, vj, T_ij: np.ndarray | None, score: float | None,  # noqa: ANN001
+                 metric: bool = True, seeded: bool = False) -> None:
+        self.i, self.j, self.views = i, j, (vi, vj)
+        self.T_ij, self.score, self.metric, self.seeded, self.from_depth = T_ij, score, metric, seeded, True
+
+    def __repr__(self) -> str:
+        return (f"DepthPairPointmap(i={self.i}, j={self.j}, views=({self.views[0].name!r}, {self.views[1].name!r}), "
+                f"score={self.score}, metric={self.metric}, seeded={self.seeded})")
+
+    pts_i = property(lambda self: self.strided(1)[0], doc="view i's points (made on access)")
+    pts_j = property(lambda self: self.strided(1)[1], doc="view j's points in view i's frame (made on access)")
+    conf_i = property(lambda self: _depth_conf(self.views[0], self.T_ij, 1), doc="1 where view i has depth")
+    conf_j = property(lambda self: _depth_conf(self.views[1], self.T_ij, 1), doc="1 where view j has depth")
+
+    def strided(self, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return depth_pair_maps(*self.views, self.T_ij, stride)
+
+    def validate(self, name: str | None = None) -> DepthPairPointmap:
+        """Raise InputError naming the pair when its views' depth maps are not finite and >= 0, or ``T_ij`` is
+        not a finite 4x4 (its maps are made from both, so they are then valid)."""
+        tag = name or f"pointmap of pair ({self.i}, {self.j})"
+        if self.i == self.j:
+            raise InputError(f"{tag}: a pair needs two different views")
+        for v in self.views:
+            d = getattr(v, "depth", None)
+            if d is None or d.ndim != 2 or not np.all(np.isfinite(d)) or np.any(d < 0):
+                raise InputError(f"{tag}: view {v.name!r} needs a finite depth map >= 0")
+        if self.T_ij is not None:
+            t = np.asarray(self.T_ij, np.float64)
+            if t.shape != (4, 4) or not np.all(np.isfinite(t)):
+                raise InputError(f"{tag}: T_ij must be a finite 4x4 matrix")
+        return self
 
 
 class PointmapBackend:
@@ -162,17 +209,28 @@ class ViewCache:
         return len(self._d)
 
 
-def depth_pair_maps(vi, vj, t_ij: np.ndarray | None) -> tuple[np.ndarray, ...]:  # noqa: ANN001 - View
-    """A depth pair's maps ``pts_i, pts_j, conf_i, conf_j`` (float32): both views' depth back-projected, view
-    ``j``'s moved into view ``i``'s frame by ``t_ij``; confidence 1 where a view has depth, else 0 and a zero point;
-    all zero where ``t_ij`` is None (the pair failed)."""
+def _depth_conf(v, t_ij: np.ndarray | None, stride: int) -> np.ndarray:  # noqa: ANN001 - View
+    d = v.depth[::stride, ::stride]
+    return (d > 0).astype(np.float32) if t_ij is not None else np.zeros(d.shape, np.float32)
+
+
+def depth_pair_maps(vi, vj, t_ij: np.ndarray | None, stride: int = 1) -> tuple[np.ndarray, ...]:  # noqa: ANN001
+    """A depth pair's maps ``pts_i, pts_j, conf_i, conf_j`` (float32) at every ``stride``-th pixel: both views'
+    depth back-projected, view ``j``'s moved into view ``i``'s frame by ``t_ij``; confidence 1 where a view has
+    depth, else 0 and a zero point; all zero where ``t_ij`` is None (the pair failed). A stride gives the same
+    values as the full maps strided."""
+    ci, cj = _depth_conf(vi, t_ij, stride), _depth_conf(vj, t_ij, stride)
     if t_ij is None:
-        return (np.zeros((*vi.depth.shape, 3), np.float32), np.zeros((*vj.depth.shape, 3), np.float32),
-                np.zeros(vi.depth.shape, np.float32), np.zeros(vj.depth.shape, np.float32))
+        return np.zeros((*ci.shape, 3), np.float32), np.zeros((*cj.shape, 3), np.float32), ci, cj
+    out = []
+    for v in (vi, vj):
+        if v.depth.shape != (v.camera.height, v.camera.width):
+            raise InputError(f"view {v.name!r}: depth shape {v.depth.shape} does not match its camera "
+                             f"{v.camera.height}x{v.camera.width}")
+        rays = v.camera.pixel_rays()[::stride, ::stride]
+        out.append((rays * np.asarray(v.depth[::stride, ::stride], np.float64)[..., None]).astype(np.float32))
     t = np.asarray(t_ij, np.float32)
-    pi = vi.camera.backproject(vi.depth).astype(np.float32)
-    pj = vj.camera.backproject(vj.depth).astype(np.float32) @ t[:3, :3].T + t[:3, 3]
-    ci, cj = (vi.depth > 0).astype(np.float32), (vj.depth > 0).astype(np.float32)
+    pi, pj = out[0], out[1] @ t[:3, :3].T + t[:3, 3]
     pi[ci == 0] = 0.0
     pj[cj == 0] = 0.0
     return pi, pj, ci, cj

@@ -34,7 +34,7 @@ from typing import Literal
 
 import numpy as np
 
-from server.pointmaps.base import PairPointmap, PointmapBackend, ViewCache, check_pair_views, depth_pair_maps
+from server.pointmaps.base import DepthPairPointmap, PairPointmap, PointmapBackend, ViewCache, check_pair_views
 from server.pointmaps.stereo import _sift
 from shared.camera import pixel_index
 from shared.errors import InputError
@@ -243,7 +243,7 @@ class DepthBackend(PointmapBackend):
         t3 = time.perf_counter()
         for k, dt in (("features", t1 - t_seed), ("match", t2 - t1), ("icp", t3 - t2 + t_seed - t0)):
             self.seconds[k] += dt
-        pm = PairPointmap(i, j, *depth_pair_maps(vi, vj, t_ij), t_ij, float(n_in) if t_ij is not None else 0.0,
-                          metric=t_ij is not None, seeded=seeded, from_depth=True).validate()
+        pm = DepthPairPointmap(i, j, vi, vj, t_ij, float(n_in) if t_ij is not None else 0.0,
+                               metric=t_ij is not None, seeded=seeded).validate()
         self.seconds["maps"] += time.perf_counter() - t3
         return pm
