@@ -163,8 +163,9 @@ def test_priors_gate_an_aliased_pair():
     pms[k].pts_j[:] = pms[k].pts_j + shift
     pms[k].T_ij = pms[k].T_ij.copy()
     pms[k].T_ij[:3, 3] += shift
+    # from the spanning tree the wrong pair drags the views off (from the priors, the default here, much less)
     cfg = override(AlignConfig(), {"solver.stride": 2, "priors.noise_pos": 0.001, "priors.drift_pos": 0.0,
-                                   "priors.noise_rot_deg": 0.1, "priors.drift_rot_deg": 0.0})
+                                   "priors.noise_rot_deg": 0.1, "priors.drift_rot_deg": 0.0, "solver.init": "tree"})
     pri = noisy_priors(gt, cfg)
     held = global_align(8, pms, [CAM] * 8, priors=pri, config=cfg, progress=False)
     assert (2, 4) in held.dropped and len(held.dropped) == 1
@@ -173,6 +174,34 @@ def test_priors_gate_an_aliased_pair():
     assert (2, 4) not in loose.dropped
     assert _pose_errors(held.c2w, gt)[0] < 0.5 * _pose_errors(loose.c2w, gt)[0]
     assert _pose_errors(held.c2w, gt)[0] < 0.005
+
+
+def test_metric_pairs_with_priors_start_at_the_priors():
+    """The depth route with odometry starts the sweeps at the priors, not a spanning tree (warehouse:0: the Eq. 10
+    cost 0.00307 against 0.00313 in 39 sweeps instead of 60; README "Whole missions")."""
+    gt = ring_cameras(10, arc=3.0, seed=9)
+    pms = exact_pointmaps(CAM, gt, sliding_window_pairs(10, 2))
+    for p in pms:
+        p.metric = True
+    cfg = override(AlignConfig(), {"solver.stride": 2, "priors.noise_pos": 0.002, "priors.drift_pos": 0.0,
+                                   "priors.noise_rot_deg": 0.2, "priors.drift_rot_deg": 0.0})
+    pri = noisy_priors(gt, cfg)
+    tree = global_align(10, pms, [CAM] * 10, priors=pri, config=override(cfg, {"solver.init": "tree"}),
+                        progress=False)
+    auto = global_align(10, pms, [CAM] * 10, priors=pri, config=cfg, progress=False)
+    assert auto.cost[-1] <= tree.cost[-1] and len(auto.cost) <= len(tree.cost)
+    assert _pose_errors(auto.c2w, gt)[0] < _pose_errors(pri, gt)[0]
+    assert _pose_errors(auto.c2w, gt)[0] <= 1.1 * _pose_errors(tree.c2w, gt)[0]
+    with pytest.raises(InputError, match="init priors needs pose priors"):
+        global_align(10, pms, [CAM] * 10, config=override(cfg, {"solver.init": "priors"}), progress=False)
+    for p in pms:
+        p.metric = False
+    with pytest.raises(InputError, match="metric pairs"):
+        global_align(10, pms, [CAM] * 10, priors=pri, config=override(cfg, {"solver.init": "priors"}),
+                     progress=False)
+    with pytest.raises(InputError, match="solver.init 'sphere'"):
+        global_align(10, pms, [CAM] * 10, priors=pri, config=override(cfg, {"solver.init": "sphere"}),
+                     progress=False)
 
 
 def test_noisy_priors_seeded():

@@ -22,8 +22,9 @@ class SolverConfig:
     tol_deg: float = 0.001
     """closed: the sweeps also stop once no pair's rotation into the world (its first camera's, as the pair sees
     it) turned by this many degrees in the last one (0: off): the demo
-    flight stops at ~21 of 60 (its largest turn a sweep 0.10 deg at the first, 0.0009 at the 22nd), a mission's 808
-    views still turn 0.007 deg at the 60th and keep every sweep (README, "Whole missions")"""
+    flight stops at ~21 of 60 (its largest turn a sweep 0.10 deg at the first, 0.0009 at the 22nd); a mission's 808
+    views, started from a spanning tree, still turned 0.007 deg at the 60th; started at the priors (``init``) they
+    stop at 39 (warehouse:1 at 52; README, "Whole missions")"""
     adam_steps: int = 300
     """adam: optimisation steps (cosine schedule)"""
     adam_lr: float = 0.01
@@ -34,6 +35,12 @@ class SolverConfig:
     swin-5: 8.1/0.80/0.41/0.41%) for 2.5-4x the align time"""
     robust: bool = True
     """IRLS for the non-squared norm of Eq. 10 (off: the squared norm)"""
+    init: Literal["auto", "tree", "priors"] = "auto"
+    """where the sweeps start: ``tree``, DUSt3R's spanning tree over the pair scores (then moved into the priors'
+    frame where there are priors); ``priors``, every pair's first camera at its prior pose, scale 1 (metric pairs
+    only); auto: priors where there are priors and every pair is metric (the depth route with odometry), else tree.
+    On warehouse:0 / :1 the priors reach a lower Eq. 10 cost in 39 / 52 sweeps instead of 60, rotation error 0.101 /
+    0.097 deg against 0.103 / 0.099, the same ATE; the demo 0.4157% against 0.4035% (README, "Whole missions")"""
     init_rotations: Literal["pairs", "points"] = "pairs"
     """spanning-tree init: rotations chained from the pairs' relative poses, or fitted to the points"""
     cam_weight: float = 1.0

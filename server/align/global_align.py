@@ -625,11 +625,22 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
     sizes = [len(cameras[v].pixel_rays()[::stride, ::stride].reshape(-1, 3)) + 1 for v in range(n_views)]
     pw = cfg.priors.weight if prior_weight is None else prior_weight
     prob = _Problem(n_views, edges, sizes, priors, pw, cfg)
-    for comp in comps:
-        if len(comp) > 1 and (priors is not None or comp == comps[0]):
-            _mst_init(prob, comp)
-            if priors is not None:
-                _gauge_to_priors(prob, comp)
+    if cfg.solver.init not in ("auto", "tree", "priors"):
+        raise InputError(f"align.solver.init {cfg.solver.init!r}: expected auto, tree or priors")
+    metric = bool(edges) and all(p.metric for p in used)
+    if cfg.solver.init == "priors" and (priors is None or not metric):
+        raise InputError("align.solver.init priors needs pose priors and metric pairs (the depth backend)")
+    from_priors = priors is not None and metric and cfg.solver.init in ("auto", "priors")
+    if from_priors:  # each pair's first camera at its prior, metric scale: the odometry is the start
+        for e in edges:
+            e.s, e.r, e.t = 1.0, priors[e.i, :3, :3].copy(), priors[e.i, :3, 3].copy()
+        prob.update_chi()
+    else:
+        for comp in comps:
+            if len(comp) > 1 and (priors is not None or comp == comps[0]):
+                _mst_init(prob, comp)
+                if priors is not None:
+                    _gauge_to_priors(prob, comp)
     hist: list[float] = []
     if edges:
         prob.normalise_gauge()
