@@ -287,8 +287,10 @@ class _Problem:
     def _stacked(self, arrays: list[np.ndarray]) -> np.ndarray:
         return np.concatenate(arrays) if arrays else np.zeros(0)
 
-    def update_chi(self) -> None:
-        """Each view's world pointmap: the confidence x IRLS-weighted mean of its pairs' points."""
+    def update_chi(self) -> np.ndarray:
+        """Each view's world pointmap: the confidence x IRLS-weighted mean of its pairs' points. Returns every point
+        moved by its pair's Sim(3) (:meth:`_Flat.transformed`), which :meth:`residuals` may reuse while the pairs
+        stay as they are."""
         f, total = self.flat, int(self.offs[-1])
         ww = f.c * self.irls
         y = f.transformed(self.edges)
@@ -299,6 +301,7 @@ class _Problem:
         for v in range(self.n):
             a, b = self.offs[v], self.offs[v + 1]
             self.chi[v], self.chi_w[v] = chi[a:b], w[a:b]
+        return y
 
     def _prior_points(self, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pseudo-correspondences of every edge (src in frame i, dst in world, weight; ``(E, 8, ...)``) from the
@@ -365,27 +368,30 @@ class _Problem:
             if ws[k] > 0 and support[k] >= 3:
                 e.s, e.r, e.t = float(s[k]), r[k], t[k]
 
-    def residuals(self) -> float:
+    def residuals(self, moved: np.ndarray | None = None) -> float:
         """Eq. 10 cost (confidence-weighted non-squared norm; squared when not robust), normalised by the
-        confidence mass, and refresh the IRLS weights."""
+        confidence mass, and refresh the IRLS weights. ``moved``: :meth:`update_chi`'s points, when the pairs have not
+        changed since."""
         f = self.flat
         if not len(f.c):
             return 0.0
         chi = self._stacked(self.chi).reshape(-1, 3)
-        r = np.linalg.norm(chi[f.pt] - f.transformed(self.edges), axis=1)
+        r = np.linalg.norm(chi[f.pt] - (f.transformed(self.edges) if moved is None else moved), axis=1)
         tot = float((f.c * (r if self.cfg.solver.robust else r * r)).sum())
         self.irls = 1.0 / np.maximum(r, self.delta) if self.cfg.solver.robust else np.ones_like(r)
         return tot / max(float(f.c.sum()), 1e-12)
 
-    def normalise_gauge(self) -> None:
+    def normalise_gauge(self) -> bool:
+        """Without priors, fix the scale gauge (the pairs' scales' geometric mean 1); whether it moved anything."""
         if self.priors is not None or not self.edges:
-            return
+            return False
         g = float(np.exp(np.mean([np.log(e.s) for e in self.edges])))
         for e in self.edges:
             e.s /= g
             e.t = e.t / g
         for v in range(self.n):
             self.chi[v] /= g
+        return True
 
     def scene_scale(self) -> float:
         pts = np.vstack([c[w > 0] for c, w in zip(self.chi, self.chi_w, strict=True) if (w > 0).any()])
@@ -651,15 +657,13 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
                 from shared.progress import progress as bar
 
                 it = bar(it, desc="global alignment")
-            prob.update_chi()
-            prev = prob.residuals()
+            prev = prob.residuals(prob.update_chi())
             hist.append(prev)
             rot = np.stack([e.r for e in prob.edges]) if cfg.solver.tol_deg > 0 else None
             for _ in it:
                 prob.update_edges()
-                prob.update_chi()
-                prob.normalise_gauge()
-                cur = prob.residuals()
+                moved = prob.update_chi()
+                cur = prob.residuals(None if prob.normalise_gauge() else moved)
                 hist.append(cur)
                 if abs(prev - cur) <= cfg.solver.tol * max(abs(prev), 1e-12):
                     break
