@@ -118,12 +118,14 @@ class Camera:
         read-only, shared by the calls on equal cameras (a mission's views share one)."""
         return _pixel_rays(self)
 
-    def backproject(self, depth: np.ndarray) -> np.ndarray:
-        """HxW z-depth to an HxWx3 pointmap in the camera frame."""
-        depth = np.asarray(depth, dtype=np.float64)
+    def backproject(self, depth: np.ndarray, stride: int = 1) -> np.ndarray:
+        """HxW z-depth to an HxWx3 pointmap in the camera frame (at every ``stride``-th pixel of each axis: the
+        full pointmap strided, only those pixels computed)."""
+        depth = np.asarray(depth)
         if depth.shape != (self.height, self.width):
             raise InputError(f"depth shape {depth.shape} does not match camera {self.height}x{self.width}")
-        return self.pixel_rays() * depth[..., None]
+        d = depth[::stride, ::stride].astype(np.float64)
+        return self.pixel_rays()[::stride, ::stride] * d[..., None]
 
     def to_dict(self) -> dict:
         return {"w": self.width, "h": self.height, "fl_x": self.fx, "fl_y": self.fy, "cx": self.cx,

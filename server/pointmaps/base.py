@@ -44,6 +44,10 @@ class PairPointmap:
                 raise InputError(f"{tag}: pts_{side} contains NaN or infinite values")
             if not np.all(np.isfinite(c)) or np.any(c < 0):
                 raise InputError(f"{tag}: conf_{side} must be finite and >= 0")
+        return self._check_pose(tag)
+
+    def _check_pose(self, tag: str) -> PairPointmap:
+        """The checks every pair shares: two different views, ``T_ij`` absent or a finite 4x4."""
         if self.i == self.j:
             raise InputError(f"{tag}: a pair needs two different views")
         if self.T_ij is not None:
@@ -156,17 +160,11 @@ class DepthPairPointmap(PairPointmap):
         """Raise InputError naming the pair when its views' depth maps are not finite and >= 0, or ``T_ij`` is
         not a finite 4x4 (its maps are made from both, so they are then valid)."""
         tag = name or f"pointmap of pair ({self.i}, {self.j})"
-        if self.i == self.j:
-            raise InputError(f"{tag}: a pair needs two different views")
         for v in self.views:
             d = getattr(v, "depth", None)
             if d is None or d.ndim != 2 or not np.all(np.isfinite(d)) or np.any(d < 0):
                 raise InputError(f"{tag}: view {v.name!r} needs a finite depth map >= 0")
-        if self.T_ij is not None:
-            t = np.asarray(self.T_ij, np.float64)
-            if t.shape != (4, 4) or not np.all(np.isfinite(t)):
-                raise InputError(f"{tag}: T_ij must be a finite 4x4 matrix")
-        return self
+        return self._check_pose(tag)
 
 
 class PointmapBackend:
@@ -222,15 +220,9 @@ def depth_pair_maps(vi, vj, t_ij: np.ndarray | None, stride: int = 1) -> tuple[n
     ci, cj = _depth_conf(vi, t_ij, stride), _depth_conf(vj, t_ij, stride)
     if t_ij is None:
         return np.zeros((*ci.shape, 3), np.float32), np.zeros((*cj.shape, 3), np.float32), ci, cj
-    out = []
-    for v in (vi, vj):
-        if v.depth.shape != (v.camera.height, v.camera.width):
-            raise InputError(f"view {v.name!r}: depth shape {v.depth.shape} does not match its camera "
-                             f"{v.camera.height}x{v.camera.width}")
-        rays = v.camera.pixel_rays()[::stride, ::stride]
-        out.append((rays * np.asarray(v.depth[::stride, ::stride], np.float64)[..., None]).astype(np.float32))
     t = np.asarray(t_ij, np.float32)
-    pi, pj = out[0], out[1] @ t[:3, :3].T + t[:3, 3]
+    pi = vi.camera.backproject(vi.depth, stride).astype(np.float32)
+    pj = vj.camera.backproject(vj.depth, stride).astype(np.float32) @ t[:3, :3].T + t[:3, 3]
     pi[ci == 0] = 0.0
     pj[cj == 0] = 0.0
     return pi, pj, ci, cj
