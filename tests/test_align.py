@@ -190,6 +190,7 @@ def test_metric_pairs_with_priors_start_at_the_priors():
                         progress=False)
     auto = global_align(10, pms, [CAM] * 10, priors=pri, config=cfg, progress=False)
     assert auto.cost[-1] <= tree.cost[-1] and len(auto.cost) <= len(tree.cost)
+    assert (auto.init, tree.init) == ("priors", "tree")  # what ran, not what was asked for
     assert _pose_errors(auto.c2w, gt)[0] < _pose_errors(pri, gt)[0]
     assert _pose_errors(auto.c2w, gt)[0] <= 1.1 * _pose_errors(tree.c2w, gt)[0]
     with pytest.raises(InputError, match="init priors needs pose priors"):

@@ -165,7 +165,7 @@ def align_pointmaps(views: list[View], pointmaps: list[PairPointmap], poses: str
              "backend": None, "poses": poses, "solver": cfg.solver.method,
              "seconds_detail": {"align": t_align, "fusion": t_fuse}, "n_points": len(pts),
              "points_source": "fused pointmaps", "align_cost": al.cost[-1] if al.cost else None,
-             "align_iters": len(al.cost)}
+             "align_iters": len(al.cost), "align_init": al.init}
     if priors is not None:
         stats["prior_metrics"] = _metrics(priors, views, np.ones(len(views), bool))
     return AlignResult([v.name for v, r in zip(views, reg, strict=True) if r], al.c2w[reg],

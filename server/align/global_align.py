@@ -60,6 +60,7 @@ class Alignment:
     dropped: list[tuple[int, int]] = field(default_factory=list)
     components: list[list[int]] = field(default_factory=list)
     placed_by_prior: np.ndarray | None = None  # (N,) bool: registered only because it kept its prior pose
+    init: str = "tree"  # where the sweeps started: "priors" or "tree" (what solver.init resolved to)
 
 
 # --------------------------------------------------------------------------------------------- helpers
@@ -686,4 +687,4 @@ def global_align(n_views: int, pointmaps: list[PairPointmap], cameras: list[Came
                 c2w[v] = priors[v]
                 reg[v] = placed[v] = True
     return Alignment(c2w, reg, used, [(e.s, e.r, e.t) for e in edges], hist,
-                     [(p.i, p.j) for p in dropped], comps, placed)
+                     [(p.i, p.j) for p in dropped], comps, placed, "priors" if from_priors else "tree")
